@@ -1,0 +1,60 @@
+// The one exception hierarchy of vgr. Owns: Error and its subclasses; the CLI turns any of them into one
+// line on stderr and a non-zero exit code. Destructors never throw; everything else reports through these.
+#pragma once
+
+#include <stdexcept>
+#include <string>
+
+namespace vgr {
+
+// Base of every error vgr throws on purpose.
+class Error : public std::runtime_error {
+public:
+    explicit Error(const std::string& what) : std::runtime_error(what) {}
+};
+
+// Bad user input: a wrong option, an unreadable file, a malformed prior.
+class InputError : public Error {
+public:
+    using Error::Error;
+};
+
+// No device matches the selector (the message lists what exists).
+class DeviceSelectionError : public Error {
+public:
+    using Error::Error;
+};
+
+// A failing OpenCL call: the call's name, its error code and the device.
+class ClError : public Error {
+public:
+    ClError(const std::string& call, int code, const std::string& device);
+    int code() const { return code_; }
+
+private:
+    int code_;
+};
+
+// A program that does not build: device, options and the full build log.
+class BuildError : public Error {
+public:
+    BuildError(const std::string& program, const std::string& device, const std::string& options,
+               const std::string& log);
+    const std::string& log() const { return log_; }
+    const std::string& options() const { return options_; }
+
+private:
+    std::string options_;
+    std::string log_;
+};
+
+// A launch that would exceed the device's limits, or mismatched shapes, caught before enqueueing.
+class LaunchError : public Error {
+public:
+    using Error::Error;
+};
+
+// Human name of an OpenCL error code ("CL_OUT_OF_RESOURCES").
+const char* cl_error_name(int code);
+
+}  // namespace vgr

@@ -1,0 +1,19 @@
+// Owns: the list of `vgr` subcommands; each cmd_*.cpp registers one on the CLI11 app.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+#include <string>
+
+namespace vgr::app {
+
+// A subcommand's action, run after parsing; returns the exit code.
+using Action = std::function<int()>;
+
+// Adds `--device` (default $VGR_DEVICE or auto) to a subcommand.
+void add_device_option(CLI::App* cmd, std::string& device);
+
+void add_devices_command(CLI::App& app, Action& action);
+void add_bench_command(CLI::App& app, Action& action);
+
+}  // namespace vgr::app

@@ -1,0 +1,84 @@
+// Plain double-precision CPU reference of the splatting engine (forward and vector-Jacobian product).
+// Owns: nothing but the math of docs/conventions.md, written independently of kernels/splat/.
+// Used only by tests and by `vgr bench` cross-checks; it is slow on purpose (clarity first).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+namespace vgr::ref {
+
+struct Camera {
+    int width = 0;
+    int height = 0;
+    double Rv[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // row-major 3x3
+    double tv[3] = {0, 0, 0};
+    double bg[3] = {0, 0, 0};
+    double bg_depth = 1.0;
+};
+
+// Per-Gaussian parameters (layouts as in docs/conventions.md).
+struct Gaussians {
+    int n = 0;
+    int P = 0;  // polynomial degree of the trajectories
+    int L = 0;  // Fourier terms of the trajectories
+    int C = 0;  // extra channels
+    std::vector<double> means;           // [N,3]
+    std::vector<double> quats;           // [N,4] (w,x,y,z)
+    std::vector<double> log_scales;      // [N,3]
+    std::vector<double> opacity_logits;  // [N]
+    std::vector<double> colors;          // [N,3]
+    std::vector<double> pos_coefs;       // [N,NB,3]
+    std::vector<double> rot_coefs;       // [N,NB,4]
+    std::vector<double> extras;          // [N,C]
+    int nb() const { return P + 2 * L; }
+};
+
+// Per-Gaussian projection at one time.
+struct Projected {
+    std::vector<uint8_t> visible;  // [N]
+    std::vector<double> uv;        // [N,2] pixel coordinates of the centre
+    std::vector<double> depth;     // [N]
+    std::vector<double> conic;     // [N,3] (a,b,c)
+    std::vector<double> opacity;   // [N] sigmoid(logit)
+    std::vector<int> radius;       // [N]
+    std::vector<int> tile_rect;    // [N,4] x0,y0,x1,y1 (exclusive ends); zeros when culled
+    // Real-valued quantities that integer decisions were taken from, for tests that want to avoid
+    // scenes sitting on a decision boundary: 3*sqrt(lambda_max) and (u-r)/16,(u+r)/16,(v-r)/16,(v+r)/16.
+    std::vector<double> radius_real;  // [N]
+    std::vector<double> tile_edges;   // [N,4]
+};
+
+struct Image {
+    int width = 0, height = 0, C = 0;
+    std::vector<double> color;   // [3,H,W]
+    std::vector<double> depth;   // [H,W]
+    std::vector<double> alpha;   // [H,W]
+    std::vector<double> extras;  // [C,H,W]
+};
+
+struct Forward {
+    Projected proj;
+    Image image;
+    std::vector<std::vector<int>> tile_lists;  // [tiles] Gaussian indices in compositing order
+    std::vector<int> n_contrib;                // [H,W] how many list entries the pixel walked (index of the
+                                               // stopping entry, or the list length)
+};
+
+// Upstream gradients on every output map (same shapes as Image).
+using Upstream = Image;
+
+struct Grads {
+    std::vector<double> means, quats, log_scales, opacity_logits, colors, pos_coefs, rot_coefs, extras;
+    std::vector<double> grad2d_norm;  // [N] densification statistic (docs/conventions.md)
+};
+
+Projected project(const Gaussians& g, const Camera& cam, double tau);
+Forward render(const Gaussians& g, const Camera& cam, double tau);
+Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up);
+
+// sum over every map of up * render(g) — the scalar whose gradient vjp() returns; used by the
+// finite-difference self-check.
+double dot(const Image& up, const Image& img);
+
+}  // namespace vgr::ref
