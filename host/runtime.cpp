@@ -96,6 +96,7 @@ Runtime::Runtime(const DeviceInfo& device, RuntimeOptions options)
     quirks_.local_mem_dedicated = device_.local_mem_is_dedicated;
     quirks_.implementation = device_.implementation();
     quirks_.kernel_wg_size_underreported = quirks_.implementation == "rusticl" && device_.type == "cpu";
+    quirks_.kernel_local_mem_doubled = quirks_.implementation == "rusticl";
 
     cl_int err = CL_SUCCESS;
     cl_context_properties props[] = {CL_CONTEXT_PLATFORM, (cl_context_properties)device_.platform, 0};
@@ -257,7 +258,7 @@ Kernel Runtime::kernel(cl_program program, const std::string& name) {
     k.max_wg_ = (wg && !quirks_.kernel_wg_size_underreported) ? wg : device_.max_work_group_size;
     cl_ulong lm = 0;
     clGetKernelWorkGroupInfo(k.k_.get(), device_.device, CL_KERNEL_LOCAL_MEM_SIZE, sizeof(lm), &lm, nullptr);
-    k.static_local_ = lm;
+    k.static_local_ = quirks_.kernel_local_mem_doubled ? lm / 2 : lm;
     return k;
 }
 

@@ -36,6 +36,9 @@ struct DeviceQuirks {
     // work-groups up to the device maximum correctly (checked with barriers and __local memory): trust the
     // device limit there. See docs/devices.md.
     bool kernel_wg_size_underreported = false;
+    // rusticl (Mesa 22.3.6) reports CL_KERNEL_LOCAL_MEM_SIZE as twice the __local bytes a kernel declares
+    // (a 4 KiB array reads 8192) and launches kernels whose real use fits: halve it for the launch check.
+    bool kernel_local_mem_doubled = false;
     std::string implementation;              // VGR_IMPL_<NAME> defined
 };
 

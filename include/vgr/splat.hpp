@@ -1,0 +1,127 @@
+// Owns: the public API of the differentiable splatting engine — render a set of moving 3D Gaussians at a
+// (fractional) time under the fixed orthographic camera, and back-propagate gradients of any loss on the
+// rendered maps to every Gaussian parameter. Conventions and layouts: docs/conventions.md.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "host/runtime.hpp"
+
+namespace vgr {
+
+// Sizes fixed for an engine: image size, trajectory basis, extra channels.
+struct SplatConfig {
+    int width = 0;
+    int height = 0;
+    int P = 8;  // polynomial degree of the trajectories
+    int L = 8;  // Fourier terms
+    int C = 0;  // extra channels (labels, features, positions at a second time)
+    int nb() const { return P + 2 * L; }
+};
+
+// The orthographic camera: view transform (identity for the fitting camera) and backgrounds.
+struct SplatCamera {
+    std::array<float, 9> Rv = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // row-major
+    std::array<float, 3> tv = {0, 0, 0};
+    std::array<float, 3> bg = {0, 0, 0};
+    float bg_depth = 1.0f;
+};
+
+// One set of per-Gaussian arrays: the parameters, or their gradients (same shapes). Buffers may hold more
+// Gaussians than `count` (capacity for densification); only the first `count` are used.
+struct GaussianBuffers {
+    size_t count = 0;
+    Buffer<float> means;           // [N,3]
+    Buffer<float> quats;           // [N,4]
+    Buffer<float> log_scales;      // [N,3]
+    Buffer<float> opacity_logits;  // [N]
+    Buffer<float> colors;          // [N,3]
+    Buffer<float> pos_coefs;       // [N,NB,3]
+    Buffer<float> rot_coefs;       // [N,NB,4]
+    Buffer<float> extras;          // [N,C]
+
+    // Allocates zeroed arrays for `capacity` Gaussians.
+    static GaussianBuffers allocate(Runtime& rt, const SplatConfig& cfg, size_t capacity, const std::string& tag);
+};
+
+// Upstream gradients on the rendered maps.
+struct RenderGrads {
+    Buffer<float> color;   // [3,H,W]
+    Buffer<float> depth;   // [H,W]
+    Buffer<float> alpha;   // [H,W]
+    Buffer<float> extras;  // [C,H,W]
+    static RenderGrads allocate(Runtime& rt, const SplatConfig& cfg);
+};
+
+class SplatEngine {
+public:
+    SplatEngine(Runtime& rt, const SplatConfig& cfg);
+
+    // Renders params at normalised time tau. Outputs stay on the device (color(), depth(), ...); the
+    // state the backward needs is kept until the next forward.
+    void forward(const GaussianBuffers& params, const SplatCamera& cam, float tau);
+    // Gradients of the loss whose map gradients are `up` w.r.t. every parameter of the last forward.
+    // With accumulate, adds to `grads` instead of overwriting. grad2d_norm [N] receives the densification
+    // statistic (added when accumulating).
+    void backward(const GaussianBuffers& params, const RenderGrads& up, GaussianBuffers& grads,
+                  Buffer<float>& grad2d_norm, bool accumulate = false);
+
+    const Buffer<float>& color() const { return color_; }    // [3,H,W]
+    const Buffer<float>& depth() const { return depth_; }    // [H,W]
+    const Buffer<float>& alpha() const { return alpha_; }    // [H,W]
+    const Buffer<float>& extras() const { return extras_; }  // [C,H,W]
+    const Buffer<uint32_t>& n_contrib() const { return ncontrib_; }  // [H,W]
+
+    const SplatConfig& config() const { return cfg_; }
+    int tiles_x() const { return tiles_x_; }
+    int tiles_y() const { return tiles_y_; }
+    // Tile/Gaussian intersections of the last forward.
+    size_t intersections() const { return m_; }
+    int backward_batch() const { return bwd_batch_; }
+    // Every tile's Gaussian list in compositing order (reads back; for tests and debugging).
+    std::vector<std::vector<uint32_t>> tile_lists();
+    // Device bytes the engine holds now (scratch and outputs, not the parameters).
+    long long scratch_bytes() const;
+
+private:
+    void ensure_gaussians(size_t n);
+    void ensure_intersections(size_t m);
+    // Sorts (keys, vals) in place by the low `bits` bits of the keys (stable); uses the spare buffers.
+    void sort_pairs(Buffer<uint32_t>& keys, Buffer<uint32_t>& vals, Buffer<uint32_t>& keys_tmp,
+                    Buffer<uint32_t>& vals_tmp, size_t n, int bits);
+    // Exclusive scan of in[0..n) into out; returns the total (read back).
+    uint32_t scan(const Buffer<uint32_t>& in, Buffer<uint32_t>& out, size_t n);
+
+    Runtime& rt_;
+    SplatConfig cfg_;
+    int tiles_x_ = 0, tiles_y_ = 0;
+    int bwd_batch_ = 8;
+    size_t chunks_ = 256;    // work-items of the chunked scan/sort kernels
+    size_t small_wg_ = 64;   // work-group of the per-Gaussian kernels
+    Kernel k_project_, k_project_bwd_, k_gather_counts_, k_emit_, k_ranges_, k_fwd_, k_bwd_;
+    Kernel k_scan_sums_, k_scan_serial_, k_scan_apply_, k_radix_count_, k_radix_scatter_;
+
+    // Last forward.
+    size_t n_ = 0, m_ = 0;
+    float tau_ = 0;
+    SplatCamera cam_;
+
+    // Per Gaussian.
+    size_t cap_n_ = 0;
+    Buffer<float> uv_, pdepth_, conic_, opacity_;
+    Buffer<int32_t> rect_;
+    Buffer<uint32_t> ntiles_, depth_key_, depth_order_, key_tmp_, val_tmp_, counts_, offsets_, gauss_offset_;
+    // Per intersection.
+    size_t cap_m_ = 0;
+    Buffer<uint32_t> isect_tile_, isect_k_, isect_gid_, isect_tile_tmp_, isect_k_tmp_;
+    Buffer<float> records_;
+    // Scan/sort scratch and outputs.
+    Buffer<uint32_t> chunk_sums_, total_, radix_counts_, ranges_;
+    Buffer<float> color_, depth_, alpha_, extras_, T_;
+    Buffer<uint32_t> ncontrib_;
+};
+
+}  // namespace vgr

@@ -1,0 +1,104 @@
+// Owns: the forward projection stage. One work-item per Gaussian: evaluates its trajectory at tau,
+// applies the view transform, projects it orthographically (EWA, docs/conventions.md), culls it, and
+// computes its radius, tile rectangle and tile count. Saves for the backward: uv, conic, opacity, depth,
+// rect (nothing else: the backward recomputes the rest from the parameters).
+// Defines: TRAJ_P, TRAJ_L (trajectory basis).
+#include "common/splat_constants.h"
+#include "common/camera.h"
+#include "common/quat.h"
+
+// view: s0..s8 = Rv row-major, s9..s11 = tv.
+inline float3 view_point(float16 view, float3 p) {
+    return (float3)(view.s0 * p.x + view.s1 * p.y + view.s2 * p.z + view.s9,
+                    view.s3 * p.x + view.s4 * p.y + view.s5 * p.z + view.sa,
+                    view.s6 * p.x + view.s7 * p.y + view.s8 * p.z + view.sb);
+}
+
+__kernel void project_forward(const uint n, const int width, const int height, const float tau,
+                              const float16 view,
+                              __global const float* means,          // [N,3]
+                              __global const float* quats,          // [N,4]
+                              __global const float* log_scales,     // [N,3]
+                              __global const float* opacity_logits, // [N]
+                              __global const float* pos_coefs,      // [N,NB,3]
+                              __global const float* rot_coefs,      // [N,NB,4]
+                              __global float* out_uv,               // [N,2]
+                              __global float* out_depth,            // [N]
+                              __global float* out_conic,            // [N,3]
+                              __global float* out_opacity,          // [N]
+                              __global int* out_rect,               // [N,4] x0,y0,x1,y1 (tiles, exclusive ends)
+                              __global uint* out_ntiles,            // [N]
+                              __global uint* out_depth_key,         // [N] sortable depth bits; ~0 when culled
+                              __global uint* out_index) {           // [N] identity, the sort's values
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    out_index[i] = i;
+
+    // Trajectory at tau.
+    float3 mu = vload3(i, means);
+    float4 q = vload4(i, quats);
+    for (int j = 0; j < TRAJ_NB; ++j) {
+        const float b = traj_basis(j, tau);
+        mu += b * vload3(i * TRAJ_NB + j, pos_coefs);
+        q += b * vload4(i * TRAJ_NB + j, rot_coefs);
+    }
+    const float3 p = view_point(view, mu);
+
+    // Covariance: Sigma = Rv R S S^T R^T Rv^T.
+    const float qn = rsqrt(max(dot(q, q), 1e-30f));
+    float R[9];
+    quat_to_rot(q.s0 * qn, q.s1 * qn, q.s2 * qn, q.s3 * qn, R);
+    const float3 s = exp(vload3(i, log_scales));
+    // U = Rv R S
+    float V[16];
+    vstore16(view, 0, V);
+    float U[9];
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) {
+            const float sc = c == 0 ? s.x : (c == 1 ? s.y : s.z);
+            U[r * 3 + c] = (V[r * 3 + 0] * R[0 * 3 + c] + V[r * 3 + 1] * R[1 * 3 + c] + V[r * 3 + 2] * R[2 * 3 + c]) * sc;
+        }
+    const float sxx = U[0] * U[0] + U[1] * U[1] + U[2] * U[2];
+    const float sxy = U[0] * U[3] + U[1] * U[4] + U[2] * U[5];
+    const float syy = U[3] * U[3] + U[4] * U[4] + U[5] * U[5];
+    const float fx = 0.5f * (float)width, fy = 0.5f * (float)height;
+    const float c00 = fx * fx * sxx + VGR_LOWPASS;
+    const float c01 = fx * fy * sxy;
+    const float c11 = fy * fy * syy + VGR_LOWPASS;
+    const float det = c00 * c11 - c01 * c01;
+
+    const float u = (p.x + 1.f) * fx - 0.5f;
+    const float v = (p.y + 1.f) * fy - 0.5f;
+    bool visible = p.z > VGR_NEAR && fabs(p.x) <= VGR_CULL_EXTENT && fabs(p.y) <= VGR_CULL_EXTENT && det > 0.f;
+    int4 rect = (int4)(0, 0, 0, 0);
+    if (visible) {
+        const float mid = 0.5f * (c00 + c11);
+        const float lambda = mid + sqrt(max(VGR_LAMBDA_FLOOR, mid * mid - det));
+        const float radius = ceil(VGR_RADIUS_SIGMAS * sqrt(lambda));
+        const int tiles_x = (width + VGR_TILE_SIZE - 1) / VGR_TILE_SIZE;
+        const int tiles_y = (height + VGR_TILE_SIZE - 1) / VGR_TILE_SIZE;
+        const float ts = (float)VGR_TILE_SIZE;
+        rect.x = clamp((int)floor((u - radius) / ts), 0, tiles_x);
+        rect.y = clamp((int)floor((v - radius) / ts), 0, tiles_y);
+        rect.z = clamp((int)floor((u + radius) / ts) + 1, 0, tiles_x);
+        rect.w = clamp((int)floor((v + radius) / ts) + 1, 0, tiles_y);
+        if (rect.z <= rect.x || rect.w <= rect.y) visible = false;
+    }
+    if (!visible) {
+        vstore2((float2)(0.f, 0.f), i, out_uv);
+        out_depth[i] = p.z;
+        vstore3((float3)(0.f, 0.f, 0.f), i, out_conic);
+        out_opacity[i] = 0.f;
+        vstore4((int4)(0, 0, 0, 0), i, out_rect);
+        out_ntiles[i] = 0u;
+        out_depth_key[i] = 0xffffffffu;
+        return;
+    }
+    vstore2((float2)(u, v), i, out_uv);
+    out_depth[i] = p.z;
+    vstore3((float3)(c11 / det, -c01 / det, c00 / det), i, out_conic);
+    out_opacity[i] = 1.f / (1.f + exp(-opacity_logits[i]));
+    vstore4(rect, i, out_rect);
+    out_ntiles[i] = (uint)((rect.z - rect.x) * (rect.w - rect.y));
+    out_depth_key[i] = as_uint(p.z);  // p.z > 0: the float's bits order like its value
+}

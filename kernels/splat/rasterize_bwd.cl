@@ -1,0 +1,197 @@
+// Owns: backward rasterization, atomic-free. One work-group per 16x16 tile, 256 work-items.
+// The tile's list is walked front to back in batches of BWD_BATCH Gaussians (B), in three phases:
+//  1. one work-item per pixel replays the forward compositing for the batch (same T as the forward) and
+//     stores, per (Gaussian, pixel) pair, the blend weight w = alpha*T and v_sigma = dL/dsigma in local
+//     memory (l_w, l_vs: [B,256]). dL/dalpha uses the remaining colour behind the Gaussian,
+//     R = (S_total - A_inclusive) + T_final*bg, from the forward's outputs.
+//  2. work-item (b, lane) of (B, 256/B) sums over the tile's 256 pixels the components k = lane,
+//     lane + 256/B, ... of Gaussian b: colour (3), depth (1), extras (C) from w and the upstream gradients,
+//     and six moments of v_sigma (1, dx, dy, dx^2, dx dy, dy^2), into l_comp [B, NCOMP].
+//  3. work-item b < B turns them into the entry's gradient record (v_uv, v_conic, v_opacity, v_colour,
+//     v_depth, v_extras; kernels/common/splat_constants.h) and writes it at the entry's emission index.
+// Extras are blended with opacity detached: they add nothing to v_sigma.
+// No atomics: every entry's record is written exactly once, and project_backward sums each Gaussian's
+// records in a fixed order, so gradients are deterministic on every device.
+// Defines: CHANNELS (C), BWD_BATCH (B, a power of two dividing 256; chosen from the device's local memory).
+#include "common/splat_constants.h"
+
+#define NCOMP (10 + CHANNELS)
+#define REC (VGR_REC_EXTRAS + CHANNELS)
+#define LANES (VGR_TILE_PIXELS / BWD_BATCH)
+
+__kernel __attribute__((reqd_work_group_size(VGR_TILE_SIZE, VGR_TILE_SIZE, 1)))
+void rasterize_backward(const int width, const int height, const int tiles_x,
+                        const float4 background,               // r, g, b, depth
+                        __global const uint* ranges,           // [tiles,2]
+                        __global const uint* sorted_k,         // [M]
+                        __global const uint* isect_gid,        // [M]
+                        __global const float* uv,              // [N,2]
+                        __global const float* depth,           // [N]
+                        __global const float* conic,           // [N,3]
+                        __global const float* opacity,         // [N]
+                        __global const float* colors,          // [N,3]
+                        __global const float* out_color,       // [3,H,W] forward output
+                        __global const float* out_depth,       // [H,W]   forward output
+                        __global const float* out_T,           // [H,W]   forward output
+                        __global const uint* out_ncontrib,     // [H,W]   forward output
+                        __global const float* v_color,         // [3,H,W]
+                        __global const float* v_depth,         // [H,W]
+                        __global const float* v_alpha,         // [H,W]
+                        __global const float* v_extras,        // [C,H,W]
+                        __global float* records) {             // [M,REC] by emission index
+    __local float2 l_uv[BWD_BATCH];
+    __local float4 l_co[BWD_BATCH];  // conic a, b, c, opacity
+    __local float4 l_cz[BWD_BATCH];  // colour, depth
+    __local float l_w[BWD_BATCH * VGR_TILE_PIXELS];
+    __local float l_vs[BWD_BATCH * VGR_TILE_PIXELS];
+    __local float4 l_up[VGR_TILE_PIXELS];  // upstream v_colour, v_depth per pixel (0 outside the image)
+    __local float l_comp[BWD_BATCH * NCOMP];
+    __local uint l_max;
+
+    const int lx = get_local_id(0), ly = get_local_id(1);
+    const int lid = ly * VGR_TILE_SIZE + lx;
+    const int tx = get_group_id(0), ty = get_group_id(1);
+    const int px = tx * VGR_TILE_SIZE + lx, py = ty * VGR_TILE_SIZE + ly;
+    const bool inside = px < width && py < height;
+    const uint tile = (uint)(ty * tiles_x + tx);
+    const uint start = ranges[2 * tile], end = ranges[2 * tile + 1];
+    const uint n = end > start ? end - start : 0u;
+    const int hw = width * height;
+    const int pix = py * width + px;
+
+    // Per-pixel state from the forward.
+    float T_final = 1.f, vA = 0.f, vD = 0.f;
+    float3 vC = (float3)(0.f, 0.f, 0.f), S = (float3)(0.f, 0.f, 0.f);
+    float S_d = 0.f;
+    uint ncontrib = 0;
+    if (inside) {
+        T_final = out_T[pix];
+        ncontrib = out_ncontrib[pix];
+        vC = (float3)(v_color[pix], v_color[hw + pix], v_color[2 * hw + pix]);
+        vD = v_depth[pix];
+        vA = v_alpha[pix];
+        S = (float3)(out_color[pix], out_color[hw + pix], out_color[2 * hw + pix]) - T_final * background.xyz;
+        S_d = out_depth[pix] - T_final * background.w;
+    }
+    l_up[lid] = (float4)(vC, vD);
+    if (lid == 0) l_max = 0;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    atomic_max(&l_max, ncontrib);
+    barrier(CLK_LOCAL_MEM_FENCE);
+    const uint walk = min(l_max, n);
+
+    float T = 1.f;
+    float3 A = (float3)(0.f, 0.f, 0.f);
+    float A_d = 0.f;
+    const float fx = (float)px, fy = (float)py;
+
+    for (uint base = 0; base < walk; base += BWD_BATCH) {
+        barrier(CLK_LOCAL_MEM_FENCE);
+        if (lid < BWD_BATCH) {
+            const uint idx = base + (uint)lid;
+            if (idx < n) {
+                const uint g = isect_gid[sorted_k[start + idx]];
+                l_uv[lid] = vload2(g, uv);
+                l_co[lid] = (float4)(vload3(g, conic), opacity[g]);
+                l_cz[lid] = (float4)(vload3(g, colors), depth[g]);
+            } else {
+                l_uv[lid] = (float2)(0.f, 0.f);
+                l_co[lid] = (float4)(0.f, 0.f, 0.f, 0.f);
+                l_cz[lid] = (float4)(0.f, 0.f, 0.f, 0.f);
+            }
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+
+        // Phase 1: per pixel, replay the batch.
+        for (int j = 0; j < BWD_BATCH; ++j) {
+            float w = 0.f, vs = 0.f;
+            if (base + (uint)j < ncontrib) {
+                const float2 d = (float2)(fx, fy) - l_uv[j];
+                const float4 co = l_co[j];
+                const float sigma = 0.5f * (co.x * d.x * d.x + co.z * d.y * d.y) + co.y * d.x * d.y;
+                if (sigma >= 0.f) {
+                    const float a0 = co.w * exp(-sigma);
+                    const float alpha = min(VGR_MAX_ALPHA, a0);
+                    if (alpha >= VGR_MIN_ALPHA) {
+                        const float4 cz = l_cz[j];
+                        w = alpha * T;
+                        A += w * cz.xyz;
+                        A_d += w * cz.w;
+                        const float inv = 1.f / (1.f - alpha);
+                        const float3 R = S - A + T_final * background.xyz;
+                        const float R_d = S_d - A_d + T_final * background.w;
+                        const float v_al = dot(vC, cz.xyz * T - R * inv) + vD * (cz.w * T - R_d * inv) +
+                                           vA * T_final * inv;
+                        vs = a0 < VGR_MAX_ALPHA ? -v_al * alpha : 0.f;
+                        T *= (1.f - alpha);
+                    }
+                }
+            }
+            l_w[j * VGR_TILE_PIXELS + lid] = w;
+            l_vs[j * VGR_TILE_PIXELS + lid] = vs;
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+
+        // Phase 2: per (Gaussian, lane), sum components over the tile's pixels.
+        {
+            const int b = lid / LANES, lane = lid % LANES;
+            const float2 mu = l_uv[b];
+            for (int k = lane; k < NCOMP; k += LANES) {
+                float sum = 0.f;
+                const __local float* wv = l_w + b * VGR_TILE_PIXELS;
+                const __local float* sv = l_vs + b * VGR_TILE_PIXELS;
+                if (k < 4) {
+                    for (int p = 0; p < VGR_TILE_PIXELS; ++p) sum += wv[p] * ((__local float*)&l_up[p])[k];
+                } else if (k < 4 + CHANNELS) {
+                    const int c = k - 4;
+                    for (int p = 0; p < VGR_TILE_PIXELS; ++p) {
+                        const float wp = wv[p];
+                        if (wp != 0.f) {
+                            const int qx = tx * VGR_TILE_SIZE + (p % VGR_TILE_SIZE);
+                            const int qy = ty * VGR_TILE_SIZE + (p / VGR_TILE_SIZE);
+                            sum += wp * v_extras[c * hw + qy * width + qx];
+                        }
+                    }
+                } else {
+                    const int m = k - 4 - CHANNELS;  // 0: 1, 1: dx, 2: dy, 3: dx^2, 4: dx dy, 5: dy^2
+                    for (int p = 0; p < VGR_TILE_PIXELS; ++p) {
+                        const float dx = (float)(tx * VGR_TILE_SIZE + (p % VGR_TILE_SIZE)) - mu.x;
+                        const float dy = (float)(ty * VGR_TILE_SIZE + (p / VGR_TILE_SIZE)) - mu.y;
+                        const float f = m == 0 ? 1.f : m == 1 ? dx : m == 2 ? dy : m == 3 ? dx * dx : m == 4 ? dx * dy : dy * dy;
+                        sum += sv[p] * f;
+                    }
+                }
+                l_comp[b * NCOMP + k] = sum;
+            }
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+
+        // Phase 3: one work-item per Gaussian writes its entry's record.
+        if (lid < BWD_BATCH && base + (uint)lid < n) {
+            const int b = lid;
+            const uint k = sorted_k[start + base + b];
+            const __local float* cp = l_comp + b * NCOMP;
+            const float4 co = l_co[b];
+            const float m0 = cp[4 + CHANNELS], m1 = cp[5 + CHANNELS], m2 = cp[6 + CHANNELS];
+            const float m3 = cp[7 + CHANNELS], m4 = cp[8 + CHANNELS], m5 = cp[9 + CHANNELS];
+            __global float* rec = records + (size_t)k * REC;
+            rec[VGR_REC_UV + 0] = -(co.x * m1 + co.y * m2);
+            rec[VGR_REC_UV + 1] = -(co.y * m1 + co.z * m2);
+            rec[VGR_REC_CONIC + 0] = 0.5f * m3;
+            rec[VGR_REC_CONIC + 1] = m4;
+            rec[VGR_REC_CONIC + 2] = 0.5f * m5;
+            rec[VGR_REC_OPACITY] = co.w > 0.f ? -m0 / co.w : 0.f;
+            rec[VGR_REC_COLOR + 0] = cp[0];
+            rec[VGR_REC_COLOR + 1] = cp[1];
+            rec[VGR_REC_COLOR + 2] = cp[2];
+            rec[VGR_REC_DEPTH] = cp[3];
+            for (int c = 0; c < CHANNELS; ++c) rec[VGR_REC_EXTRAS + c] = cp[4 + c];
+        }
+    }
+
+    // Entries no pixel walked get a zero record.
+    for (uint idx = walk + (uint)lid; idx < n; idx += VGR_TILE_PIXELS) {
+        __global float* rec = records + (size_t)sorted_k[start + idx] * REC;
+        for (int c = 0; c < REC; ++c) rec[c] = 0.f;
+    }
+}

@@ -1,0 +1,304 @@
+// Owns: the host side of the splatting engine — launch order, buffer capacities and device-dependent
+// choices (chunk counts, backward batch size) for kernels/splat/* and kernels/primitives/*.
+// Forward: project -> depth sort -> tile counts scan -> emit -> tile sort -> ranges -> rasterize.
+// Backward: rasterize_backward (per-entry records) -> project_backward (per-Gaussian sums and chain rule).
+#include "vgr/splat.hpp"
+
+#include <algorithm>
+#include <cstdlib>
+
+#include "../../kernels/common/splat_constants.h"
+
+namespace vgr {
+namespace {
+
+cl_float16 view_arg(const SplatCamera& c) {
+    cl_float16 v{};
+    for (int i = 0; i < 9; ++i) v.s[i] = c.Rv[i];
+    for (int i = 0; i < 3; ++i) v.s[9 + i] = c.tv[i];
+    return v;
+}
+
+cl_float4 bg_arg(const SplatCamera& c) {
+    cl_float4 b{};
+    b.s[0] = c.bg[0];
+    b.s[1] = c.bg[1];
+    b.s[2] = c.bg[2];
+    b.s[3] = c.bg_depth;
+    return b;
+}
+
+int bits_for(size_t values) {
+    int b = 0;
+    while ((size_t(1) << b) < values) ++b;
+    return std::max(b, 1);
+}
+
+// Largest power-of-two batch (<= 32) whose local memory fits the device (rasterize_bwd.cl's arrays).
+int choose_backward_batch(const DeviceInfo& d, int channels) {
+    if (const char* env = std::getenv("VGR_BWD_BATCH"); env && *env) {
+        int b = std::atoi(env);
+        if (b >= 1 && b <= 256 && (b & (b - 1)) == 0) return b;
+    }
+    for (int b = 32; b > 1; b /= 2) {
+        const unsigned long long need = (unsigned long long)b * VGR_TILE_PIXELS * 8 + VGR_TILE_PIXELS * 16 +
+                                        (unsigned long long)b * (10 + channels) * 4 + b * 48 + 64;
+        if (need + 1024 <= d.local_mem_bytes) return b;
+    }
+    return 1;
+}
+
+}  // namespace
+
+GaussianBuffers GaussianBuffers::allocate(Runtime& rt, const SplatConfig& cfg, size_t cap, const std::string& tag) {
+    GaussianBuffers g;
+    g.count = cap;
+    auto mk = [&](size_t per, const char* name) {
+        auto b = rt.alloc<float>(cap * per, tag + "." + name);
+        rt.fill(b, 0.0f);
+        return b;
+    };
+    g.means = mk(3, "means");
+    g.quats = mk(4, "quats");
+    g.log_scales = mk(3, "log_scales");
+    g.opacity_logits = mk(1, "opacity_logits");
+    g.colors = mk(3, "colors");
+    g.pos_coefs = mk((size_t)cfg.nb() * 3, "pos_coefs");
+    g.rot_coefs = mk((size_t)cfg.nb() * 4, "rot_coefs");
+    g.extras = mk((size_t)cfg.C, "extras");
+    return g;
+}
+
+RenderGrads RenderGrads::allocate(Runtime& rt, const SplatConfig& cfg) {
+    const size_t hw = (size_t)cfg.width * cfg.height;
+    RenderGrads r;
+    r.color = rt.alloc<float>(3 * hw, "v_color");
+    r.depth = rt.alloc<float>(hw, "v_depth");
+    r.alpha = rt.alloc<float>(hw, "v_alpha");
+    r.extras = rt.alloc<float>((size_t)cfg.C * hw, "v_extras");
+    rt.fill(r.color, 0.0f);
+    rt.fill(r.depth, 0.0f);
+    rt.fill(r.alpha, 0.0f);
+    rt.fill(r.extras, 0.0f);
+    return r;
+}
+
+SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cfg) {
+    if (cfg.width <= 0 || cfg.height <= 0 || cfg.width > 16384 || cfg.height > 16384)
+        throw InputError("image size " + std::to_string(cfg.width) + "x" + std::to_string(cfg.height) +
+                         " is outside 1..16384");
+    if (cfg.P < 0 || cfg.L < 0 || cfg.nb() > 64) throw InputError("trajectory degrees P, L must be >= 0 with P + 2L <= 64");
+    if (cfg.C < 0 || cfg.C > 256) throw InputError("extra channels C must be in 0..256");
+    tiles_x_ = (cfg.width + VGR_TILE_SIZE - 1) / VGR_TILE_SIZE;
+    tiles_y_ = (cfg.height + VGR_TILE_SIZE - 1) / VGR_TILE_SIZE;
+    const auto& dev = rt.device();
+    bwd_batch_ = choose_backward_batch(dev, cfg.C);
+    small_wg_ = std::min<size_t>(64, dev.max_work_group_size);
+    chunks_ = round_up(std::clamp<size_t>((size_t)dev.compute_units * 256, 256, 16384), small_wg_);
+
+    const std::string traj = "-DTRAJ_P=" + std::to_string(cfg.P) + " -DTRAJ_L=" + std::to_string(cfg.L);
+    const std::string ch = " -DCHANNELS=" + std::to_string(cfg.C);
+    k_project_ = rt.kernel("splat/project.cl", "project_forward", traj);
+    k_project_bwd_ = rt.kernel("splat/project_bwd.cl", "project_backward", traj + ch);
+    k_gather_counts_ = rt.kernel("splat/intersect.cl", "gather_tile_counts");
+    k_emit_ = rt.kernel("splat/intersect.cl", "emit_intersections");
+    k_ranges_ = rt.kernel("splat/intersect.cl", "tile_ranges");
+    k_fwd_ = rt.kernel("splat/rasterize_fwd.cl", "rasterize_forward", ch);
+    k_bwd_ = rt.kernel("splat/rasterize_bwd.cl", "rasterize_backward", ch + " -DBWD_BATCH=" + std::to_string(bwd_batch_));
+    k_scan_sums_ = rt.kernel("primitives/scan.cl", "scan_chunk_sums");
+    k_scan_serial_ = rt.kernel("primitives/scan.cl", "scan_sums_serial");
+    k_scan_apply_ = rt.kernel("primitives/scan.cl", "scan_chunk_apply");
+    k_radix_count_ = rt.kernel("primitives/radix_sort.cl", "radix_count");
+    k_radix_scatter_ = rt.kernel("primitives/radix_sort.cl", "radix_scatter");
+
+    const size_t hw = (size_t)cfg.width * cfg.height;
+    color_ = rt.alloc<float>(3 * hw, "render.color");
+    depth_ = rt.alloc<float>(hw, "render.depth");
+    alpha_ = rt.alloc<float>(hw, "render.alpha");
+    extras_ = rt.alloc<float>((size_t)cfg.C * hw, "render.extras");
+    T_ = rt.alloc<float>(hw, "render.T");
+    ncontrib_ = rt.alloc<uint32_t>(hw, "render.n_contrib");
+    ranges_ = rt.alloc<uint32_t>((size_t)tiles_x_ * tiles_y_ * 2, "tile_ranges");
+    chunk_sums_ = rt.alloc<uint32_t>(chunks_, "scan.chunk_sums");
+    total_ = rt.alloc<uint32_t>(1, "scan.total");
+    radix_counts_ = rt.alloc<uint32_t>(16 * chunks_, "radix.counts");
+}
+
+void SplatEngine::ensure_gaussians(size_t n) {
+    if (n <= cap_n_) return;
+    const size_t cap = std::max<size_t>(n, cap_n_ + cap_n_ / 2);
+    uv_ = rt_.alloc<float>(cap * 2, "proj.uv");
+    pdepth_ = rt_.alloc<float>(cap, "proj.depth");
+    conic_ = rt_.alloc<float>(cap * 3, "proj.conic");
+    opacity_ = rt_.alloc<float>(cap, "proj.opacity");
+    rect_ = rt_.alloc<int32_t>(cap * 4, "proj.rect");
+    ntiles_ = rt_.alloc<uint32_t>(cap, "proj.ntiles");
+    depth_key_ = rt_.alloc<uint32_t>(cap, "proj.depth_key");
+    depth_order_ = rt_.alloc<uint32_t>(cap, "proj.depth_order");
+    key_tmp_ = rt_.alloc<uint32_t>(cap, "sort.key_tmp");
+    val_tmp_ = rt_.alloc<uint32_t>(cap, "sort.val_tmp");
+    counts_ = rt_.alloc<uint32_t>(cap, "isect.counts");
+    offsets_ = rt_.alloc<uint32_t>(cap, "isect.offsets");
+    gauss_offset_ = rt_.alloc<uint32_t>(cap, "isect.gauss_offset");
+    cap_n_ = cap;
+}
+
+void SplatEngine::ensure_intersections(size_t m) {
+    if (m <= cap_m_) return;
+    const size_t cap = std::max<size_t>(std::max<size_t>(m, 1024), cap_m_ + cap_m_ / 2);
+    isect_tile_ = rt_.alloc<uint32_t>(cap, "isect.tile");
+    isect_k_ = rt_.alloc<uint32_t>(cap, "isect.k");
+    isect_gid_ = rt_.alloc<uint32_t>(cap, "isect.gid");
+    isect_tile_tmp_ = rt_.alloc<uint32_t>(cap, "isect.tile_tmp");
+    isect_k_tmp_ = rt_.alloc<uint32_t>(cap, "isect.k_tmp");
+    records_ = rt_.alloc<float>(cap * (size_t)(VGR_REC_EXTRAS + cfg_.C), "isect.records");
+    cap_m_ = cap;
+}
+
+uint32_t SplatEngine::scan(const Buffer<uint32_t>& in, Buffer<uint32_t>& out, size_t n) {
+    const uint32_t nn = (uint32_t)n, chunk = (uint32_t)((n + chunks_ - 1) / chunks_);
+    k_scan_sums_.args(nn, chunk, in, chunk_sums_);
+    rt_.launch(k_scan_sums_, Range(chunks_), Range(small_wg_));
+    k_scan_serial_.args((uint32_t)chunks_, chunk_sums_, total_);
+    rt_.launch(k_scan_serial_, Range(1), Range(1));
+    k_scan_apply_.args(nn, chunk, in, chunk_sums_, out);
+    rt_.launch(k_scan_apply_, Range(chunks_), Range(small_wg_));
+    return rt_.read(total_)[0];
+}
+
+void SplatEngine::sort_pairs(Buffer<uint32_t>& keys, Buffer<uint32_t>& vals, Buffer<uint32_t>& keys_tmp,
+                             Buffer<uint32_t>& vals_tmp, size_t n, int bits) {
+    if (n <= 1) return;
+    const uint32_t nn = (uint32_t)n, chunk = (uint32_t)((n + chunks_ - 1) / chunks_);
+    const int passes = (bits + 3) / 4;
+    Buffer<uint32_t>*ka = &keys, *va = &vals, *kb = &keys_tmp, *vb = &vals_tmp;
+    for (int p = 0; p < passes; ++p) {
+        const uint32_t shift = (uint32_t)(4 * p);
+        k_radix_count_.args(nn, chunk, shift, *ka, radix_counts_);
+        rt_.launch(k_radix_count_, Range(chunks_), Range(small_wg_));
+        const uint32_t nc = (uint32_t)(16 * chunks_), cchunk = (uint32_t)((16 * chunks_ + chunks_ - 1) / chunks_);
+        k_scan_sums_.args(nc, cchunk, radix_counts_, chunk_sums_);
+        rt_.launch(k_scan_sums_, Range(chunks_), Range(small_wg_));
+        k_scan_serial_.args((uint32_t)chunks_, chunk_sums_, total_);
+        rt_.launch(k_scan_serial_, Range(1), Range(1));
+        k_scan_apply_.args(nc, cchunk, radix_counts_, chunk_sums_, radix_counts_);
+        rt_.launch(k_scan_apply_, Range(chunks_), Range(small_wg_));
+        k_radix_scatter_.args(nn, chunk, shift, *ka, *va, radix_counts_, *kb, *vb);
+        rt_.launch(k_radix_scatter_, Range(chunks_), Range(small_wg_));
+        std::swap(ka, kb);
+        std::swap(va, vb);
+    }
+    if (ka != &keys) {
+        rt_.copy(*ka, keys, n);
+        rt_.copy(*va, vals, n);
+    }
+}
+
+void SplatEngine::forward(const GaussianBuffers& g, const SplatCamera& cam, float tau) {
+    const size_t n = g.count;
+    const size_t nb = (size_t)cfg_.nb();
+    auto need = [&](const Buffer<float>& b, size_t per) {
+        if (b.size() < n * per)
+            throw LaunchError("splat forward: parameter '" + b.name() + "' holds " + std::to_string(b.size()) +
+                              " values, " + std::to_string(n * per) + " needed for " + std::to_string(n) + " Gaussians");
+    };
+    need(g.means, 3);
+    need(g.quats, 4);
+    need(g.log_scales, 3);
+    need(g.opacity_logits, 1);
+    need(g.colors, 3);
+    need(g.pos_coefs, nb * 3);
+    need(g.rot_coefs, nb * 4);
+    need(g.extras, (size_t)cfg_.C);
+    ensure_gaussians(std::max<size_t>(n, 1));
+    n_ = n;
+    tau_ = tau;
+    cam_ = cam;
+    const uint32_t nn = (uint32_t)n;
+    const cl_float16 view = view_arg(cam);
+    const cl_float4 bg = bg_arg(cam);
+
+    k_project_.args(nn, cfg_.width, cfg_.height, tau, view, g.means, g.quats, g.log_scales, g.opacity_logits,
+                    g.pos_coefs, g.rot_coefs, uv_, pdepth_, conic_, opacity_, rect_, ntiles_, depth_key_, depth_order_);
+    rt_.launch(k_project_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
+    sort_pairs(depth_key_, depth_order_, key_tmp_, val_tmp_, n, 32);
+
+    k_gather_counts_.args(nn, depth_order_, ntiles_, counts_);
+    rt_.launch(k_gather_counts_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
+    m_ = n ? scan(counts_, offsets_, n) : 0;
+    ensure_intersections(m_);
+
+    k_emit_.args(nn, tiles_x_, depth_order_, offsets_, rect_, isect_tile_, isect_k_, isect_gid_, gauss_offset_);
+    rt_.launch(k_emit_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
+    sort_pairs(isect_tile_, isect_k_, isect_tile_tmp_, isect_k_tmp_, m_, bits_for((size_t)tiles_x_ * tiles_y_));
+
+    rt_.fill(ranges_, 0u);
+    k_ranges_.args((uint32_t)m_, isect_tile_, ranges_);
+    rt_.launch(k_ranges_, Range(round_up(std::max<size_t>(m_, 1), small_wg_)), Range(small_wg_));
+
+    k_fwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, opacity_,
+                g.colors, g.extras, color_, depth_, alpha_, extras_, T_, ncontrib_);
+    rt_.launch(k_fwd_, Range((size_t)tiles_x_ * VGR_TILE_SIZE, (size_t)tiles_y_ * VGR_TILE_SIZE),
+               Range(VGR_TILE_SIZE, VGR_TILE_SIZE));
+}
+
+void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, GaussianBuffers& grads,
+                           Buffer<float>& grad2d_norm, bool accumulate) {
+    const size_t n = n_, nb = (size_t)cfg_.nb(), hw = (size_t)cfg_.width * cfg_.height;
+    if (g.count != n) throw LaunchError("splat backward: parameters changed size since the forward");
+    auto need = [&](const std::string& name, size_t have, size_t want) {
+        if (have < want)
+            throw LaunchError("splat backward: '" + name + "' holds " + std::to_string(have) + " values, " +
+                              std::to_string(want) + " needed");
+    };
+    need(up.color.name(), up.color.size(), 3 * hw);
+    need(up.depth.name(), up.depth.size(), hw);
+    need(up.alpha.name(), up.alpha.size(), hw);
+    need(up.extras.name(), up.extras.size(), (size_t)cfg_.C * hw);
+    need(grads.means.name(), grads.means.size(), 3 * n);
+    need(grads.quats.name(), grads.quats.size(), 4 * n);
+    need(grads.log_scales.name(), grads.log_scales.size(), 3 * n);
+    need(grads.opacity_logits.name(), grads.opacity_logits.size(), n);
+    need(grads.colors.name(), grads.colors.size(), 3 * n);
+    need(grads.pos_coefs.name(), grads.pos_coefs.size(), nb * 3 * n);
+    need(grads.rot_coefs.name(), grads.rot_coefs.size(), nb * 4 * n);
+    need(grads.extras.name(), grads.extras.size(), (size_t)cfg_.C * n);
+    need(grad2d_norm.name(), grad2d_norm.size(), n);
+    const cl_float16 view = view_arg(cam_);
+    const cl_float4 bg = bg_arg(cam_);
+
+    k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, opacity_,
+                g.colors, color_, depth_, T_, ncontrib_, up.color, up.depth, up.alpha, up.extras, records_);
+    rt_.launch(k_bwd_, Range((size_t)tiles_x_ * VGR_TILE_SIZE, (size_t)tiles_y_ * VGR_TILE_SIZE),
+               Range(VGR_TILE_SIZE, VGR_TILE_SIZE));
+    k_project_bwd_.args((uint32_t)n, cfg_.width, cfg_.height, tau_, view, (int)(accumulate ? 1 : 0), g.means, g.quats,
+                        g.log_scales, g.opacity_logits, g.pos_coefs, g.rot_coefs, ntiles_, gauss_offset_, records_,
+                        grads.means, grads.quats, grads.log_scales, grads.opacity_logits, grads.colors,
+                        grads.pos_coefs, grads.rot_coefs, grads.extras, grad2d_norm);
+    rt_.launch(k_project_bwd_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
+}
+
+std::vector<std::vector<uint32_t>> SplatEngine::tile_lists() {
+    const size_t tiles = (size_t)tiles_x_ * tiles_y_;
+    std::vector<std::vector<uint32_t>> out(tiles);
+    if (m_ == 0) return out;
+    const auto ranges = rt_.read(ranges_);
+    const auto ks = rt_.read(isect_k_, m_);
+    const auto gid = rt_.read(isect_gid_, m_);
+    for (size_t t = 0; t < tiles; ++t)
+        for (uint32_t p = ranges[2 * t]; p < ranges[2 * t + 1]; ++p) out[t].push_back(gid[ks[p]]);
+    return out;
+}
+
+long long SplatEngine::scratch_bytes() const {
+    long long b = 0;
+    auto add = [&](const auto& buf) { b += (long long)buf.bytes(); };
+    add(uv_), add(pdepth_), add(conic_), add(opacity_), add(rect_), add(ntiles_), add(depth_key_), add(depth_order_);
+    add(key_tmp_), add(val_tmp_), add(counts_), add(offsets_), add(gauss_offset_);
+    add(isect_tile_), add(isect_k_), add(isect_gid_), add(isect_tile_tmp_), add(isect_k_tmp_), add(records_);
+    add(chunk_sums_), add(total_), add(radix_counts_), add(ranges_);
+    add(color_), add(depth_), add(alpha_), add(extras_), add(T_), add(ncontrib_);
+    return b;
+}
+
+}  // namespace vgr

@@ -1,0 +1,173 @@
+// Owns: the splatting engine's correctness tests — device forward maps, tile lists and gradients of every
+// parameter against the double-precision CPU reference, on hard random scenes, on every device.
+#include "splat_scene.hpp"
+#include "test_devices.hpp"
+
+using namespace vgr;
+using namespace vgr::test;
+
+namespace {
+
+struct Case {
+    std::string name;
+    ref::SceneSpec spec;
+    ref::Camera cam;
+};
+
+Case make_case(const char* name, int n, int W, int H, int P, int L, int C, uint32_t seed, bool view, double tau) {
+    Case c;
+    c.name = name;
+    c.spec.n = n;
+    c.spec.width = W;
+    c.spec.height = H;
+    c.spec.P = P;
+    c.spec.L = L;
+    c.spec.C = C;
+    c.spec.seed = seed;
+    c.spec.tau = tau;
+    c.cam.width = W;
+    c.cam.height = H;
+    c.cam.bg[0] = 0.25;
+    c.cam.bg[1] = 0.5;
+    c.cam.bg[2] = 0.75;
+    c.cam.bg_depth = 1.0;
+    if (view) {  // a small rotation about y and a shift: a novel-view camera
+        const double a = 0.05, ca = (double)(float)std::cos(a), sa = (double)(float)std::sin(a);
+        const double R[9] = {ca, 0, sa, 0, 1, 0, -sa, 0, ca};
+        for (int i = 0; i < 9; ++i) c.cam.Rv[i] = R[i];
+        c.cam.tv[0] = 0.03125;
+        c.cam.tv[2] = 0.0625;
+    }
+    return c;
+}
+
+void check_case(Runtime& rt, const Case& cs) {
+    INFO("scene " << cs.name);
+    const auto g = ref::random_scene(cs.spec, cs.cam);
+    const double tau = cs.spec.tau;
+    const auto fr = ref::render(g, cs.cam, tau);
+
+    SplatConfig cfg{cs.spec.width, cs.spec.height, cs.spec.P, cs.spec.L, cs.spec.C};
+    SplatEngine eng(rt, cfg);
+    auto params = upload_scene(rt, g, cfg);
+    const auto cam = to_device_camera(cs.cam);
+    eng.forward(params, cam, (float)tau);
+
+    // Tile lists and counts: exactly equal.
+    const auto lists = eng.tile_lists();
+    REQUIRE(lists.size() == fr.tile_lists.size());
+    size_t entries = 0, mismatched = 0;
+    for (size_t t = 0; t < lists.size(); ++t) {
+        entries += fr.tile_lists[t].size();
+        std::vector<int> dl(lists[t].begin(), lists[t].end());
+        if (dl != fr.tile_lists[t]) ++mismatched;
+    }
+    CHECK(mismatched == 0);
+    CHECK(eng.intersections() == entries);
+    const size_t hw = (size_t)cfg.width * cfg.height;
+    MESSAGE(cs.name << ": " << g.n << " Gaussians, " << entries << " intersections, "
+                    << (double)entries / (double)lists.size() << " entries per tile, backward batch "
+                    << eng.backward_batch());
+    {
+        const auto nc = rt.read(eng.n_contrib());
+        size_t diff = 0;
+        for (size_t i = 0; i < hw; ++i) diff += nc[i] != (uint32_t)fr.n_contrib[i];
+        CHECK(diff == 0);
+    }
+
+    // Forward maps.
+    std::string freport = "forward max abs error:";
+    auto fwd = [&](const char* what, const std::vector<double>& r, const Buffer<float>& b, double tol) {
+        const auto d = compare(r, rt.read(b));
+        INFO(std::string(what) << ": max abs " << d.max_abs << " at " << d.worst << ", rel l2 " << d.rel_l2);
+        CHECK(d.max_abs <= tol);
+        freport += std::string(" ") + what + " " + std::to_string(d.max_abs);
+    };
+    fwd("color", fr.image.color, eng.color(), 5e-5);
+    fwd("depth", fr.image.depth, eng.depth(), 5e-5);
+    fwd("alpha", fr.image.alpha, eng.alpha(), 5e-5);
+    if (cfg.C > 0) fwd("extras", fr.image.extras, eng.extras(), 5e-5);
+
+    MESSAGE(freport);
+
+    // Gradients from random upstream gradients.
+    const auto up = random_upstream(cfg.width, cfg.height, cfg.C, cs.spec.seed + 101);
+    const auto rg = ref::vjp(g, cs.cam, tau, up);
+    RenderGrads dup = RenderGrads::allocate(rt, cfg);
+    rt.write(dup.color, to_f(up.color));
+    rt.write(dup.depth, to_f(up.depth));
+    rt.write(dup.alpha, to_f(up.alpha));
+    rt.write(dup.extras, to_f(up.extras));
+    auto grads = GaussianBuffers::allocate(rt, cfg, (size_t)g.n, "grad");
+    auto g2d = rt.alloc<float>((size_t)g.n, "grad2d_norm");
+    eng.backward(params, dup, grads, g2d);
+    std::string report = "gradient rel l2:";
+    auto bwd = [&](const char* what, const std::vector<double>& r, const Buffer<float>& b, double tol) {
+        const auto d = compare(r, rt.read(b));
+        INFO("v_" << std::string(what) << ": rel l2 " << d.rel_l2 << ", max abs " << d.max_abs << " at " << d.worst << " (ref norm "
+                  << d.ref_norm << ")");
+        CHECK(d.rel_l2 <= tol);
+        report += std::string(" v_") + what + " " + std::to_string(d.rel_l2);
+    };
+    bwd("means", rg.means, grads.means, 1e-4);
+    bwd("quats", rg.quats, grads.quats, 1e-4);
+    bwd("log_scales", rg.log_scales, grads.log_scales, 1e-4);
+    bwd("opacity_logits", rg.opacity_logits, grads.opacity_logits, 1e-4);
+    bwd("colors", rg.colors, grads.colors, 2e-5);
+    bwd("pos_coefs", rg.pos_coefs, grads.pos_coefs, 1e-4);
+    bwd("rot_coefs", rg.rot_coefs, grads.rot_coefs, 1e-4);
+    if (cfg.C > 0) bwd("extras", rg.extras, grads.extras, 2e-5);
+    bwd("grad2d_norm", rg.grad2d_norm, g2d, 1e-4);
+
+    MESSAGE(report);
+    // Accumulation adds exactly the same gradients again.
+    eng.backward(params, dup, grads, g2d, true);
+    const auto once = rt.read(grads.colors);
+    std::vector<double> twice(rg.colors.size());
+    for (size_t i = 0; i < twice.size(); ++i) twice[i] = 2.0 * rg.colors[i];
+    CHECK(compare(twice, once).rel_l2 <= 1e-4);
+}
+
+}  // namespace
+
+TEST_CASE("splat: device forward, tile lists and gradients match the reference (C = 3)") {
+    const auto c = make_case("128x96, 2500 Gaussians, P=2 L=1 C=3", 2500, 128, 96, 2, 1, 3, 11, false, 0.37);
+    for_each_device([&](Runtime& rt) { check_case(rt, c); });
+}
+
+TEST_CASE("splat: non-square image, no extra channels, full P=L=8 trajectories, moved camera") {
+    const auto c = make_case("200x72, 3000 Gaussians, P=8 L=8 C=0, view", 3000, 200, 72, 8, 8, 0, 23, true, 0.81);
+    for_each_device([&](Runtime& rt) { check_case(rt, c); });
+}
+
+TEST_CASE("splat: 32 extra channels") {
+    const auto c = make_case("72x56, 1200 Gaussians, P=3 L=2 C=32", 1200, 72, 56, 3, 2, 32, 5, false, 0.0);
+    for_each_device([&](Runtime& rt) { check_case(rt, c); });
+}
+
+TEST_CASE("splat: empty scene and fully culled scene render the background") {
+    for_each_device([&](Runtime& rt) {
+        SplatConfig cfg{40, 24, 1, 1, 2};
+        SplatEngine eng(rt, cfg);
+        SplatCamera cam;
+        cam.bg = {0.1f, 0.2f, 0.3f};
+        auto params = GaussianBuffers::allocate(rt, cfg, 4, "empty");
+        for (size_t n : {size_t(0), size_t(4)}) {  // 4 Gaussians at z = 0: all culled by the near plane
+            params.count = n;
+            eng.forward(params, cam, 0.5f);
+            CHECK(eng.intersections() == 0);
+            const auto col = rt.read(eng.color());
+            CHECK(col[0] == doctest::Approx(0.1));
+            CHECK(col[40 * 24] == doctest::Approx(0.2));
+            CHECK(rt.read(eng.alpha())[5] == 0.0f);
+            CHECK(rt.read(eng.depth())[7] == 1.0f);
+            auto up = RenderGrads::allocate(rt, cfg);
+            rt.fill(up.color, 1.0f);
+            auto grads = GaussianBuffers::allocate(rt, cfg, 4, "g");
+            auto g2d = rt.alloc<float>(4, "g2d");
+            grads.count = n;
+            eng.backward(params, up, grads, g2d);
+            for (float v : rt.read(grads.means)) CHECK(v == 0.0f);
+        }
+    });
+}
