@@ -238,9 +238,22 @@ TEST_CASE("reference vjp matches finite differences: 20 Gaussians with degenerat
     cam.bg[0] = 0.9, cam.bg[1] = 0.1, cam.bg[2] = 0.4;
     const Gaussians g = random_scene(s, cam);
     const Projected pr = project(g, cam, s.tau);
-    int culled = 0;
-    for (int i = 0; i < g.n; ++i) culled += !pr.visible[i];
+    int culled = 0, tiny = 0, huge = 0, faint = 0, partly_out = 0;
+    for (int i = 0; i < g.n; ++i) {
+        culled += !pr.visible[i];
+        if (!pr.visible[i]) continue;
+        const double smax = std::exp(*std::max_element(&g.log_scales[3 * i], &g.log_scales[3 * i] + 3));
+        tiny += smax * (s.width + s.height) / 4 < 0.01;
+        huge += pr.radius[i] > 20;
+        faint += pr.opacity[i] < 3.0 / 255;
+        const double u = pr.uv[2 * i], v = pr.uv[2 * i + 1];
+        partly_out += u < 0 || v < 0 || u > s.width - 1 || v > s.height - 1;
+    }
     CHECK(culled > 0);
+    CHECK(tiny > 0);
+    CHECK(huge > 0);
+    CHECK(faint > 0);
+    CHECK(partly_out > 0);
     check_vjp_by_finite_differences(g, cam, s.tau, random_upstream(s.width, s.height, s.C, 103));
 }
 

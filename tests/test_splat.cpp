@@ -41,13 +41,13 @@ Case make_case(const char* name, int n, int W, int H, int P, int L, int C, uint3
     return c;
 }
 
-void check_case(Runtime& rt, const Case& cs) {
-    INFO("scene " << cs.name);
+void check_case(Runtime& rt, const Case& cs, RasterVariant variant) {
+    INFO("scene " << cs.name << ", " << std::string(variant == RasterVariant::Tile ? "tile" : "pixel") << " rasterizer");
     const auto g = ref::random_scene(cs.spec, cs.cam);
     const double tau = cs.spec.tau;
     const auto fr = ref::render(g, cs.cam, tau);
 
-    SplatConfig cfg{cs.spec.width, cs.spec.height, cs.spec.P, cs.spec.L, cs.spec.C};
+    SplatConfig cfg{cs.spec.width, cs.spec.height, cs.spec.P, cs.spec.L, cs.spec.C, variant};
     SplatEngine eng(rt, cfg);
     auto params = upload_scene(rt, g, cfg);
     const auto cam = to_device_camera(cs.cam);
@@ -65,7 +65,7 @@ void check_case(Runtime& rt, const Case& cs) {
     CHECK(mismatched == 0);
     CHECK(eng.intersections() == entries);
     const size_t hw = (size_t)cfg.width * cfg.height;
-    MESSAGE(cs.name << ": " << g.n << " Gaussians, " << entries << " intersections, "
+    MESSAGE(cs.name << " (" << std::string(variant == RasterVariant::Tile ? "tile" : "pixel") << "): " << g.n << " Gaussians, " << entries << " intersections, "
                     << (double)entries / (double)lists.size() << " entries per tile, backward batch "
                     << eng.backward_batch());
     {
@@ -126,6 +126,18 @@ void check_case(Runtime& rt, const Case& cs) {
     std::vector<double> twice(rg.colors.size());
     for (size_t i = 0; i < twice.size(); ++i) twice[i] = 2.0 * rg.colors[i];
     CHECK(compare(twice, once).rel_l2 <= 1e-4);
+}
+
+// Both rasterizer variants, wherever the device supports them.
+void check_case(Runtime& rt, const Case& cs) {
+    for (auto v : {RasterVariant::Pixel, RasterVariant::Tile}) {
+        if (!raster_variant_supported(rt.device(), v, cs.spec.C)) {
+            MESSAGE("skipping the " << std::string(v == RasterVariant::Tile ? "tile" : "pixel") << " rasterizer on "
+                                    << rt.device().label() << " (known driver bug, docs/devices.md)");
+            continue;
+        }
+        check_case(rt, cs, v);
+    }
 }
 
 }  // namespace

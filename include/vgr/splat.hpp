@@ -12,6 +12,12 @@
 
 namespace vgr {
 
+// Rasterizer variants (docs/splatting.md has the measurements behind the default):
+// Pixel — one work-item per pixel, 16x16 work-groups with local memory (GPUs);
+// Tile  — one work-item per tile, 16-wide float vectors per row, no barriers (CPU devices).
+// Auto  — Tile on CPU devices, Pixel elsewhere; $VGR_RASTER=pixel|tile overrides it.
+enum class RasterVariant { Auto, Pixel, Tile };
+
 // Sizes fixed for an engine: image size, trajectory basis, extra channels.
 struct SplatConfig {
     int width = 0;
@@ -19,8 +25,15 @@ struct SplatConfig {
     int P = 8;  // polynomial degree of the trajectories
     int L = 8;  // Fourier terms
     int C = 0;  // extra channels (labels, features, positions at a second time)
+    RasterVariant raster = RasterVariant::Auto;
     int nb() const { return P + 2 * L; }
 };
+
+// False where a device is known to compute a variant wrongly (docs/devices.md).
+bool raster_variant_supported(const DeviceInfo& d, RasterVariant v, int channels);
+
+// The NB = P + 2L trajectory basis values at normalised time tau (docs/conventions.md), in double.
+std::vector<double> trajectory_basis(int P, int L, double tau);
 
 // The orthographic camera: view transform (identity for the fitting camera) and backgrounds.
 struct SplatCamera {
@@ -81,6 +94,8 @@ public:
     // Tile/Gaussian intersections of the last forward.
     size_t intersections() const { return m_; }
     int backward_batch() const { return bwd_batch_; }
+    // The rasterizer variant in use (never Auto).
+    RasterVariant raster_variant() const { return raster_; }
     // Every tile's Gaussian list in compositing order (reads back; for tests and debugging).
     std::vector<std::vector<uint32_t>> tile_lists();
     // Device bytes the engine holds now (scratch and outputs, not the parameters).
@@ -88,6 +103,7 @@ public:
 
 private:
     void ensure_gaussians(size_t n);
+    void launch_raster(const Kernel& k);
     void ensure_intersections(size_t m);
     // Sorts (keys, vals) in place by the low `bits` bits of the keys (stable); uses the spare buffers.
     void sort_pairs(Buffer<uint32_t>& keys, Buffer<uint32_t>& vals, Buffer<uint32_t>& keys_tmp,
@@ -99,6 +115,7 @@ private:
     SplatConfig cfg_;
     int tiles_x_ = 0, tiles_y_ = 0;
     int bwd_batch_ = 8;
+    RasterVariant raster_ = RasterVariant::Pixel;
     size_t chunks_ = 256;    // work-items of the chunked scan/sort kernels
     size_t small_wg_ = 64;   // work-group of the per-Gaussian kernels
     Kernel k_project_, k_project_bwd_, k_gather_counts_, k_emit_, k_ranges_, k_fwd_, k_bwd_;
@@ -111,7 +128,7 @@ private:
 
     // Per Gaussian.
     size_t cap_n_ = 0;
-    Buffer<float> uv_, pdepth_, conic_, opacity_;
+    Buffer<float> uv_, pdepth_, conic_, opacity_, extent_;
     Buffer<int32_t> rect_;
     Buffer<uint32_t> ntiles_, depth_key_, depth_order_, key_tmp_, val_tmp_, counts_, offsets_, gauss_offset_;
     // Per intersection.
@@ -120,6 +137,7 @@ private:
     Buffer<float> records_;
     // Scan/sort scratch and outputs.
     Buffer<uint32_t> chunk_sums_, total_, radix_counts_, ranges_;
+    Buffer<float> basis_;
     Buffer<float> color_, depth_, alpha_, extras_, T_;
     Buffer<uint32_t> ncontrib_;
 };

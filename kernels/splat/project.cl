@@ -14,7 +14,7 @@ inline float3 view_point(float16 view, float3 p) {
                     view.s6 * p.x + view.s7 * p.y + view.s8 * p.z + view.sb);
 }
 
-__kernel void project_forward(const uint n, const int width, const int height, const float tau,
+__kernel void project_forward(const uint n, const int width, const int height,
                               const float16 view,
                               __global const float* means,          // [N,3]
                               __global const float* quats,          // [N,4]
@@ -22,11 +22,13 @@ __kernel void project_forward(const uint n, const int width, const int height, c
                               __global const float* opacity_logits, // [N]
                               __global const float* pos_coefs,      // [N,NB,3]
                               __global const float* rot_coefs,      // [N,NB,4]
+                              __global const float* basis,          // [NB] trajectory basis at tau
                               __global float* out_uv,               // [N,2]
                               __global float* out_depth,            // [N]
                               __global float* out_conic,            // [N,3]
                               __global float* out_opacity,          // [N]
                               __global int* out_rect,               // [N,4] x0,y0,x1,y1 (tiles, exclusive ends)
+                              __global float* out_extent,           // [N,2] half-size of the alpha >= 1/255 box
                               __global uint* out_ntiles,            // [N]
                               __global uint* out_depth_key,         // [N] sortable depth bits; ~0 when culled
                               __global uint* out_index) {           // [N] identity, the sort's values
@@ -38,7 +40,7 @@ __kernel void project_forward(const uint n, const int width, const int height, c
     float3 mu = vload3(i, means);
     float4 q = vload4(i, quats);
     for (int j = 0; j < TRAJ_NB; ++j) {
-        const float b = traj_basis(j, tau);
+        const float b = basis[j];
         mu += b * vload3(i * TRAJ_NB + j, pos_coefs);
         q += b * vload4(i * TRAJ_NB + j, rot_coefs);
     }
@@ -88,6 +90,7 @@ __kernel void project_forward(const uint n, const int width, const int height, c
         vstore2((float2)(0.f, 0.f), i, out_uv);
         out_depth[i] = p.z;
         vstore3((float3)(0.f, 0.f, 0.f), i, out_conic);
+        vstore2((float2)(-1.f, -1.f), i, out_extent);
         out_opacity[i] = 0.f;
         vstore4((int4)(0, 0, 0, 0), i, out_rect);
         out_ntiles[i] = 0u;
@@ -97,7 +100,18 @@ __kernel void project_forward(const uint n, const int width, const int height, c
     vstore2((float2)(u, v), i, out_uv);
     out_depth[i] = p.z;
     vstore3((float3)(c11 / det, -c01 / det, c00 / det), i, out_conic);
-    out_opacity[i] = 1.f / (1.f + exp(-opacity_logits[i]));
+    const float o = 1.f / (1.f + exp(-opacity_logits[i]));
+    out_opacity[i] = o;
+    // Where alpha = o exp(-sigma) can reach 1/255: sigma <= t = log(255 o), an ellipse whose bounding box has
+    // half-sizes sqrt(2 t cov_xx), sqrt(2 t cov_yy). The rasterizers skip rows and tiles outside it (a pure
+    // speed-up: those pixels fail the 1/255 test anyway); the margins cover float rounding of sigma.
+    const float t = log(255.f * o);
+    if (t > 0.f) {
+        const float tm = t * 1.001f + 1e-3f;
+        vstore2((float2)(sqrt(2.f * tm * c00) + 0.01f, sqrt(2.f * tm * c11) + 0.01f), i, out_extent);
+    } else {
+        vstore2((float2)(-1.f, -1.f), i, out_extent);
+    }
     vstore4(rect, i, out_rect);
     out_ntiles[i] = (uint)((rect.z - rect.x) * (rect.w - rect.y));
     out_depth_key[i] = as_uint(p.z);  // p.z > 0: the float's bits order like its value

@@ -13,7 +13,7 @@
 
 #define OUT(buf, idx, val) buf[idx] = (accumulate ? buf[idx] : 0.f) + (val)
 
-__kernel void project_backward(const uint n, const int width, const int height, const float tau,
+__kernel void project_backward(const uint n, const int width, const int height,
                                const float16 view, const int accumulate,
                                __global const float* means,          // [N,3]
                                __global const float* quats,          // [N,4]
@@ -21,6 +21,7 @@ __kernel void project_backward(const uint n, const int width, const int height, 
                                __global const float* opacity_logits, // [N]
                                __global const float* pos_coefs,      // [N,NB,3]
                                __global const float* rot_coefs,      // [N,NB,4]
+                              __global const float* basis,          // [NB] trajectory basis at tau
                                __global const uint* ntiles,          // [N]
                                __global const uint* gauss_offset,    // [N]
                                __global const float* records,        // [M,REC]
@@ -51,7 +52,7 @@ __kernel void project_backward(const uint n, const int width, const int height, 
     float3 mu = vload3(i, means);
     float4 q = vload4(i, quats);
     for (int j = 0; j < TRAJ_NB; ++j) {
-        const float b = traj_basis(j, tau);
+        const float b = basis[j];
         mu += b * vload3(i * TRAJ_NB + j, pos_coefs);
         q += b * vload4(i * TRAJ_NB + j, rot_coefs);
     }
@@ -138,7 +139,7 @@ __kernel void project_backward(const uint n, const int width, const int height, 
     OUT(v_colors, 3 * i + 2, r[VGR_REC_COLOR + 2]);
     for (int c = 0; c < CHANNELS; ++c) OUT(v_extras, i * CHANNELS + c, r[VGR_REC_EXTRAS + c]);
     for (int j = 0; j < TRAJ_NB; ++j) {
-        const float b = traj_basis(j, tau);
+        const float b = basis[j];
         const uint pb = (i * TRAJ_NB + j) * 3, rb = (i * TRAJ_NB + j) * 4;
         OUT(v_pos_coefs, pb + 0, b * v_mu.x);
         OUT(v_pos_coefs, pb + 1, b * v_mu.y);

@@ -1,10 +1,169 @@
-// Owns: `vgr bench` — benchmarks whose numbers go to docs/RESULTS.md (splatting engine: `vgr bench splat`).
+// Owns: `vgr bench` — benchmarks whose numbers go to docs/RESULTS.md. `vgr bench splat` times the
+// splatting engine's forward and backward on a realistic random scene: wall time (median of repeats after
+// warm-up) and OpenCL profiling time per kernel, plus the device memory the engine uses per Gaussian.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "app/cli_util.hpp"
 #include "app/commands.hpp"
+#include "splat/random_gaussians.hpp"
+#include "vgr/splat.hpp"
 
 namespace vgr::app {
+namespace {
+
+struct SplatBenchOptions {
+    std::string device;
+    std::string size = "256x256";
+    size_t gaussians = 10000;
+    int channels = 0, P = 8, L = 8;
+    int repeats = 10, warmup = 3;
+    uint32_t seed = 1;
+    std::string json;
+};
+
+struct Stats {
+    double min = 0, median = 0, max = 0;
+};
+
+Stats stats(std::vector<double> v) {
+    Stats s;
+    if (v.empty()) return s;
+    std::sort(v.begin(), v.end());
+    s.min = v.front();
+    s.max = v.back();
+    const size_t n = v.size();
+    s.median = n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+    return s;
+}
+
+nlohmann::json to_json(const Stats& s) { return {{"min", s.min}, {"median", s.median}, {"max", s.max}}; }
+
+int run_splat_bench(const SplatBenchOptions& o) {
+    SplatConfig cfg;
+    parse_size(o.size, "--size", cfg.width, cfg.height);
+    cfg.P = o.P;
+    cfg.L = o.L;
+    cfg.C = o.channels;
+    if (o.gaussians == 0 || o.gaussians > 50'000'000) throw InputError("--gaussians must be in 1..50000000");
+    if (o.repeats < 1 || o.warmup < 0) throw InputError("--repeats must be >= 1 and --warmup >= 0");
+    RuntimeOptions ro;
+    ro.profiling = true;
+    Runtime rt(o.device, ro);
+    SplatEngine eng(rt, cfg);
+    const auto host = random_gaussians(cfg, o.gaussians, o.seed);
+    auto params = upload(rt, cfg, host, "bench");
+    auto grads = GaussianBuffers::allocate(rt, cfg, o.gaussians, "bench.grad");
+    auto g2d = rt.alloc<float>(o.gaussians, "bench.grad2d");
+    auto up = RenderGrads::allocate(rt, cfg);
+    {  // fixed random upstream gradients
+        std::vector<float> v(up.color.size());
+        for (size_t i = 0; i < v.size(); ++i) v[i] = (float)((i * 2654435761u) % 1000) / 1000.f - 0.5f;
+        rt.write(up.color, v);
+        v.resize(up.depth.size());
+        rt.write(up.depth, v);
+        rt.write(up.alpha, v);
+    }
+    const long long param_bytes = rt.allocated_bytes();
+    SplatCamera cam;
+    using clock = std::chrono::steady_clock;
+    std::vector<double> fwd_ms, bwd_ms, total_ms;
+    std::map<std::string, std::vector<double>> kernel_ms;
+    std::map<std::string, int> kernel_launches;
+    size_t isects = 0;
+    for (int it = 0; it < o.warmup + o.repeats; ++it) {
+        const float tau = (float)((it % 7) / 6.0);
+        rt.finish();
+        rt.reset_timings();
+        const auto t0 = clock::now();
+        eng.forward(params, cam, tau);
+        rt.finish();
+        const auto t1 = clock::now();
+        eng.backward(params, up, grads, g2d);
+        rt.finish();
+        const auto t2 = clock::now();
+        isects = eng.intersections();
+        if (it < o.warmup) continue;
+        fwd_ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+        bwd_ms.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
+        total_ms.push_back(std::chrono::duration<double, std::milli>(t2 - t0).count());
+        std::map<std::string, double> per;
+        for (const auto& t : rt.kernel_timings()) {
+            per[t.name] += t.total_ms;
+            kernel_launches[t.name] = t.launches;
+        }
+        for (const auto& [k, v] : per) kernel_ms[k].push_back(v);
+    }
+    const auto fs = stats(fwd_ms), bs = stats(bwd_ms), ts = stats(total_ms);
+    const long long engine_bytes = eng.scratch_bytes();
+    const double per_gauss_engine = (double)engine_bytes / (double)o.gaussians;
+
+    nlohmann::json j;
+    j["benchmark"] = "splat";
+    j["device"] = rt.device().name;
+    j["platform"] = rt.device().platform_name;
+    j["driver_version"] = rt.device().driver_version;
+    j["width"] = cfg.width;
+    j["height"] = cfg.height;
+    j["gaussians"] = o.gaussians;
+    j["P"] = cfg.P;
+    j["L"] = cfg.L;
+    j["channels"] = cfg.C;
+    j["intersections"] = isects;
+    j["backward_batch"] = eng.backward_batch();
+    j["repeats"] = o.repeats;
+    j["warmup"] = o.warmup;
+    j["forward_ms"] = fs.median;
+    j["backward_ms"] = bs.median;
+    j["total_ms"] = ts.median;
+    j["forward_wall_ms"] = to_json(fs);
+    j["backward_wall_ms"] = to_json(bs);
+    j["total_wall_ms"] = to_json(ts);
+    j["kernels"] = nlohmann::json::array();
+    for (const auto& [k, v] : kernel_ms) {
+        auto s = stats(v);
+        j["kernels"].push_back({{"name", k}, {"launches", kernel_launches[k]}, {"median_ms", s.median},
+                                {"min_ms", s.min}, {"max_ms", s.max}});
+    }
+    j["engine_bytes"] = engine_bytes;
+    j["engine_bytes_per_gaussian"] = per_gauss_engine;
+    j["parameter_and_gradient_bytes_per_gaussian"] = (double)param_bytes / (double)o.gaussians;
+
+    std::printf("splat bench on %s: %dx%d, %zu Gaussians, %zu intersections, P=%d L=%d C=%d\n",
+                rt.device().label().c_str(), cfg.width, cfg.height, o.gaussians, isects, cfg.P, cfg.L, cfg.C);
+    std::printf("  forward  %8.2f ms (min %.2f, max %.2f)\n", fs.median, fs.min, fs.max);
+    std::printf("  backward %8.2f ms (min %.2f, max %.2f)\n", bs.median, bs.min, bs.max);
+    std::printf("  total    %8.2f ms\n", ts.median);
+    for (const auto& k : j["kernels"])
+        std::printf("    %-22s %8.3f ms x%d\n", k["name"].get<std::string>().c_str(), k["median_ms"].get<double>(),
+                    k["launches"].get<int>());
+    std::printf("  engine memory %.1f MiB (%.0f bytes per Gaussian)\n", engine_bytes / 1048576.0, per_gauss_engine);
+    if (!o.json.empty()) write_file_atomic(o.json, j.dump(2) + "\n");
+    return 0;
+}
+
+}  // namespace
+
 void add_bench_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("bench", "Benchmarks (JSON output for comparing devices)");
     cmd->require_subcommand(1);
-    (void)action;
+    static SplatBenchOptions o;
+    auto* s = cmd->add_subcommand("splat", "Time the splatting engine's forward and backward passes");
+    add_device_option(s, o.device);
+    s->add_option("--size", o.size, "Image size WxH")->capture_default_str();
+    s->add_option("--gaussians", o.gaussians, "Number of Gaussians")->capture_default_str();
+    s->add_option("--channels", o.channels, "Extra channels C")->capture_default_str();
+    s->add_option("--P", o.P, "Polynomial degree of the trajectories")->capture_default_str();
+    s->add_option("--L", o.L, "Fourier terms of the trajectories")->capture_default_str();
+    s->add_option("--repeats", o.repeats, "Timed repetitions")->capture_default_str();
+    s->add_option("--warmup", o.warmup, "Untimed warm-up repetitions")->capture_default_str();
+    s->add_option("--seed", o.seed, "Scene seed")->capture_default_str();
+    s->add_option("--json", o.json, "Write the results as JSON to this file");
+    s->callback([&action] { action = [] { return run_splat_bench(o); }; });
 }
+
 }  // namespace vgr::app

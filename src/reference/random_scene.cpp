@@ -53,6 +53,46 @@ enum class Kind { Regular, Tiny, Huge, Faint, Offscreen, Culled };
 
 double dist_to_integer(double x) { return std::abs(x - std::round(x)); }
 
+// Per-Gaussian decision boundaries (independent of the other Gaussians): the cull thresholds, the radius
+// ceil and the tile-edge floors.
+bool near_own_boundary(const Projected& pr, int i, int W, int H) {
+    const double x = (pr.uv[2 * i] + 0.5) * 2.0 / W - 1.0;
+    const double y = (pr.uv[2 * i + 1] + 0.5) * 2.0 / H - 1.0;
+    const double z = pr.depth[i];
+    if (std::abs(z - 0.01) < 1e-3 || std::abs(std::abs(x) - 1.3) < 1e-3 || std::abs(std::abs(y) - 1.3) < 1e-3)
+        return true;
+    if (z <= 0.01 || std::abs(x) > 1.3 || std::abs(y) > 1.3) return false;  // robustly culled
+    if (dist_to_integer(pr.radius_real[i]) < 1e-3) return true;
+    for (int k = 0; k < 4; ++k)
+        if (dist_to_integer(pr.tile_edges[4 * i + k]) < 1e-3) return true;
+    return false;
+}
+
+// What the per-pixel screening computes for Gaussian gi at pixel (px, py).
+struct PixelTerm {
+    double sigma;
+    double raw;        // opacity * exp(-sigma), before the clamp
+    double tol;        // margin on log(raw)
+    bool near_alpha;   // log(raw) within tol of log(1/255) or log(0.99)
+};
+
+PixelTerm pixel_term(const Projected& pr, int gi, int px, int py, double margin_rel, double margin_px) {
+    PixelTerm t;
+    const double dx = px - pr.uv[2 * gi], dy = py - pr.uv[2 * gi + 1];
+    const double a = pr.conic[3 * gi], b = pr.conic[3 * gi + 1], c = pr.conic[3 * gi + 2];
+    t.sigma = 0.5 * (a * dx * dx + c * dy * dy) + b * dx * dy;
+    t.raw = pr.opacity[gi] * std::exp(-t.sigma);
+    const double grad = std::hypot(a * dx + b * dy, b * dx + c * dy);
+    t.tol = margin_rel + margin_px * grad + 1e-6 * std::abs(t.sigma);
+    const double log_raw = std::log(pr.opacity[gi]) - t.sigma;
+    t.near_alpha = std::abs(log_raw - std::log(1.0 / 255.0)) < t.tol || std::abs(log_raw - std::log(0.99)) < t.tol;
+    return t;
+}
+
+double margin_px_of(const SceneSpec& spec, int W, int H) {
+    return spec.margin_px > 0 ? spec.margin_px : 1e-6 * (W + H);
+}
+
 class Builder {
 public:
     Builder(const SceneSpec& spec, const Camera& cam) : spec_(spec), cam_(cam), rng_(spec.seed) {
@@ -97,8 +137,51 @@ public:
         for (int i = 0; i < n; ++i) sample(i);
     }
 
-    // (Re-)draws every parameter of Gaussian i, keeping its kind and depth slot.
+    // (Re-)draws Gaussian i until it is clear, on its own, of the boundaries that do not depend on the
+    // other Gaussians (cull thresholds, radius, tile edges, and its alpha contours at 1/255 and 0.99 over
+    // the pixels of its tile rectangle). The whole-scene screening then only has depth ties and the
+    // transmittance test left to catch, so it converges in a few rounds even with huge Gaussians.
     void sample(int i) {
+        for (int attempt = 0; attempt < 1000; ++attempt) {
+            draw(i);
+            if (clear_on_its_own(i)) return;
+        }
+    }
+
+    Gaussians& gaussians() { return g_; }
+
+private:
+    bool clear_on_its_own(int i) const {
+        const int nb = g_.nb(), C = g_.C, W = cam_.width, H = cam_.height;
+        Gaussians one;
+        one.n = 1;
+        one.P = g_.P;
+        one.L = g_.L;
+        one.C = C;
+        auto slice = [i](const std::vector<double>& v, size_t per) {
+            return std::vector<double>(v.begin() + i * per, v.begin() + (i + 1) * per);
+        };
+        one.means = slice(g_.means, 3);
+        one.quats = slice(g_.quats, 4);
+        one.log_scales = slice(g_.log_scales, 3);
+        one.opacity_logits = slice(g_.opacity_logits, 1);
+        one.colors = slice(g_.colors, 3);
+        one.pos_coefs = slice(g_.pos_coefs, static_cast<size_t>(nb) * 3);
+        one.rot_coefs = slice(g_.rot_coefs, static_cast<size_t>(nb) * 4);
+        one.extras = slice(g_.extras, static_cast<size_t>(C));
+        const Projected pr = project(one, cam_, spec_.tau);
+        if (near_own_boundary(pr, 0, W, H)) return false;
+        if (!spec_.screen_pixels || !pr.visible[0]) return true;
+        const double margin_px = margin_px_of(spec_, W, H);
+        const int* rect = &pr.tile_rect[0];
+        for (int py = rect[1] * 16; py < std::min(H, rect[3] * 16); ++py)
+            for (int px = rect[0] * 16; px < std::min(W, rect[2] * 16); ++px)
+                if (pixel_term(pr, 0, px, py, spec_.margin_rel, margin_px).near_alpha) return false;
+        return true;
+    }
+
+    // Draws every parameter of Gaussian i, keeping its kind and depth slot.
+    void draw(int i) {
         const SceneSpec& s = spec_;
         const int nb = g_.nb();
         const Kind kind = kind_[i];
@@ -174,9 +257,6 @@ public:
         for (int k = 0; k < s.C; ++k) g_.extras[static_cast<size_t>(i) * s.C + k] = to_float(rng_.uniform(-1, 1));
     }
 
-    Gaussians& gaussians() { return g_; }
-
-private:
     const SceneSpec& spec_;
     const Camera& cam_;
     Rng rng_;
@@ -208,16 +288,10 @@ std::vector<int> boundary_cases(const Gaussians& g, const Camera& cam, double ta
     const Projected pr = project(g, cam, tau);
     std::vector<int> candidates;  // not culled by the z / x / y tests
     for (int i = 0; i < n; ++i) {
+        if (near_own_boundary(pr, i, W, H)) flag[i] = 1;
         const double x = (pr.uv[2 * i] + 0.5) * 2.0 / W - 1.0;
         const double y = (pr.uv[2 * i + 1] + 0.5) * 2.0 / H - 1.0;
-        const double z = pr.depth[i];
-        if (std::abs(z - 0.01) < 1e-3 || std::abs(std::abs(x) - 1.3) < 1e-3 || std::abs(std::abs(y) - 1.3) < 1e-3)
-            flag[i] = 1;
-        if (z <= 0.01 || std::abs(x) > 1.3 || std::abs(y) > 1.3) continue;
-        candidates.push_back(i);
-        if (dist_to_integer(pr.radius_real[i]) < 1e-3) flag[i] = 1;
-        for (int k = 0; k < 4; ++k)
-            if (dist_to_integer(pr.tile_edges[4 * i + k]) < 1e-3) flag[i] = 1;
+        if (pr.depth[i] > 0.01 && std::abs(x) <= 1.3 && std::abs(y) <= 1.3) candidates.push_back(i);
     }
     // Depths: if any two are too close, two neighbours in depth order are.
     std::stable_sort(candidates.begin(), candidates.end(),
@@ -230,8 +304,7 @@ std::vector<int> boundary_cases(const Gaussians& g, const Camera& cam, double ta
     // Per pixel: walk the lists like the compositing loop and flag the Gaussian of any near-tie.
     if (spec.screen_pixels) {
         const Forward fw = render(g, cam, tau);
-        const double margin_px = spec.margin_px > 0 ? spec.margin_px : 1e-6 * (W + H);
-        const double log_min_alpha = std::log(1.0 / 255.0), log_max_alpha = std::log(0.99);
+        const double margin_px = margin_px_of(spec, W, H);
         const double log_min_T = std::log(1e-4);
         const int tiles_x = (W + 15) / 16;
         for (int py = 0; py < H; ++py) {
@@ -240,19 +313,12 @@ std::vector<int> boundary_cases(const Gaussians& g, const Camera& cam, double ta
                 double T = 1.0;
                 double log_T_err = 0;  // error bound on log T accumulated so far
                 for (int gi : list) {
-                    const double dx = px - pr.uv[2 * gi], dy = py - pr.uv[2 * gi + 1];
-                    const double a = pr.conic[3 * gi], b = pr.conic[3 * gi + 1], c = pr.conic[3 * gi + 2];
-                    const double sigma = 0.5 * (a * dx * dx + c * dy * dy) + b * dx * dy;
-                    if (sigma < 0) continue;
-                    const double grad = std::hypot(a * dx + b * dy, b * dx + c * dy);
-                    const double tol = spec.margin_rel + margin_px * grad + 1e-6 * sigma;
-                    const double log_raw = std::log(pr.opacity[gi]) - sigma;
-                    if (std::abs(log_raw - log_min_alpha) < tol || std::abs(log_raw - log_max_alpha) < tol)
-                        flag[gi] = 1;
-                    const double raw = pr.opacity[gi] * std::exp(-sigma);
-                    const double alpha = std::min(0.99, raw);
+                    const PixelTerm t = pixel_term(pr, gi, px, py, spec.margin_rel, margin_px);
+                    if (t.near_alpha) flag[gi] = 1;
+                    if (t.sigma < 0) continue;
+                    const double alpha = std::min(0.99, t.raw);
                     if (alpha < 1.0 / 255.0) continue;
-                    const double alpha_tol = raw > 0.99 ? 0.0 : tol;  // relative error bound on alpha
+                    const double alpha_tol = t.raw > 0.99 ? 0.0 : t.tol;  // relative error bound on alpha
                     const double next = T * (1 - alpha);
                     const double next_err = log_T_err + (3e-7 + alpha_tol * alpha) / (1 - alpha);
                     if (std::abs(std::log(next) - log_min_T) < next_err + spec.margin_rel) flag[gi] = 1;

@@ -38,7 +38,9 @@ struct SceneSpec {
     // Per pixel (when screen_pixels): alpha within a margin of 1/255 or of the 0.99 clamp, or the
     // transmittance test T (1 - alpha) within a margin of 1e-4. The per-pixel margin on log(alpha) is
     // margin_rel + margin_px * |grad sigma| (+1e-6 sigma): margin_px is the pixel-position error assumed of
-    // a float32 evaluation (<= 0 picks 1e-6 * (W + H)).
+    // a float32 evaluation (<= 0 picks 1e-6 * (W + H)). Each Gaussian is first re-drawn until it is clear
+    // of the rules that involve it alone (so huge Gaussians end up with their 1/255 contour off-screen);
+    // then whole-scene rounds re-draw the Gaussians of the remaining cases (depth ties, T (1 - alpha)).
     bool screen_pixels = true;
     double margin_rel = 2e-5;
     double margin_px = -1;

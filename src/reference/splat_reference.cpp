@@ -379,12 +379,7 @@ Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up)
     const std::vector<double> basis = trajectory_basis(tau, g.P, g.L);
     const double hw = 0.5 * W, hh = 0.5 * H;
     for (int i = 0; i < n; ++i) {
-        if (!pr.visible[i]) {
-            // Culled Gaussians get zero gradient (nothing can have been accumulated for them anyway).
-            for (int k = 0; k < 3; ++k) out.colors[3 * i + k] = 0;
-            for (int k = 0; k < C; ++k) out.extras[static_cast<size_t>(i) * C + k] = 0;
-            continue;
-        }
+        if (!pr.visible[i]) continue;  // culled: in no tile list, so every gradient stays zero
         const Geometry e = evaluate(g, cam, Rv, basis, i);
 
         // Opacity.

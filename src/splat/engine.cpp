@@ -5,6 +5,7 @@
 #include "vgr/splat.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdlib>
 
 #include "../../kernels/common/splat_constants.h"
@@ -48,7 +49,38 @@ int choose_backward_batch(const DeviceInfo& d, int channels) {
     return 1;
 }
 
+RasterVariant choose_variant(const SplatConfig& cfg, const DeviceInfo& d) {
+    if (cfg.raster != RasterVariant::Auto) return cfg.raster;
+    if (const char* env = std::getenv("VGR_RASTER"); env && *env) {
+        const std::string v = env;
+        if (v == "pixel") return RasterVariant::Pixel;
+        if (v == "tile") return RasterVariant::Tile;
+        throw InputError("VGR_RASTER='" + v + "' is not 'pixel' or 'tile'");
+    }
+    // rusticl (Mesa 22.3.6, llvmpipe) computes wrong tile-variant results with 32 extra channels (right
+    // with 16 or fewer; docs/devices.md), so it keeps the GPU-style variant, which also keeps that one
+    // exercised on every CI run.
+    if (d.implementation() == "rusticl") return RasterVariant::Pixel;
+    return d.type == "cpu" ? RasterVariant::Tile : RasterVariant::Pixel;
+}
+
 }  // namespace
+
+bool raster_variant_supported(const DeviceInfo& d, RasterVariant v, int channels) {
+    if (v == RasterVariant::Tile && d.implementation() == "rusticl" && channels > 16) return false;
+    return true;
+}
+
+std::vector<double> trajectory_basis(int P, int L, double tau) {
+    const double pi = 3.14159265358979323846;
+    std::vector<double> b((size_t)(P + 2 * L));
+    for (int j = 0; j < P; ++j) b[j] = std::pow(tau, j + 1);
+    for (int l = 1; l <= L; ++l) {
+        b[P + 2 * (l - 1)] = std::cos(l * pi * tau);
+        b[P + 2 * (l - 1) + 1] = std::sin(l * pi * tau);
+    }
+    return b;
+}
 
 GaussianBuffers GaussianBuffers::allocate(Runtime& rt, const SplatConfig& cfg, size_t cap, const std::string& tag) {
     GaussianBuffers g;
@@ -103,8 +135,18 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     k_gather_counts_ = rt.kernel("splat/intersect.cl", "gather_tile_counts");
     k_emit_ = rt.kernel("splat/intersect.cl", "emit_intersections");
     k_ranges_ = rt.kernel("splat/intersect.cl", "tile_ranges");
-    k_fwd_ = rt.kernel("splat/rasterize_fwd.cl", "rasterize_forward", ch);
-    k_bwd_ = rt.kernel("splat/rasterize_bwd.cl", "rasterize_backward", ch + " -DBWD_BATCH=" + std::to_string(bwd_batch_));
+    raster_ = choose_variant(cfg, dev);
+    if (!raster_variant_supported(dev, raster_, cfg.C))
+        throw InputError(std::string("the ") + (raster_ == RasterVariant::Tile ? "tile" : "pixel") +
+                         " rasterizer is not supported on " + dev.label() + " with " + std::to_string(cfg.C) +
+                         " extra channels (docs/devices.md)");
+    if (raster_ == RasterVariant::Tile) {
+        k_fwd_ = rt.kernel("splat/rasterize_fwd_tile.cl", "rasterize_forward_tile", ch);
+        k_bwd_ = rt.kernel("splat/rasterize_bwd_tile.cl", "rasterize_backward_tile", ch);
+    } else {
+        k_fwd_ = rt.kernel("splat/rasterize_fwd.cl", "rasterize_forward", ch);
+        k_bwd_ = rt.kernel("splat/rasterize_bwd.cl", "rasterize_backward", ch + " -DBWD_BATCH=" + std::to_string(bwd_batch_));
+    }
     k_scan_sums_ = rt.kernel("primitives/scan.cl", "scan_chunk_sums");
     k_scan_serial_ = rt.kernel("primitives/scan.cl", "scan_sums_serial");
     k_scan_apply_ = rt.kernel("primitives/scan.cl", "scan_chunk_apply");
@@ -122,6 +164,15 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     chunk_sums_ = rt.alloc<uint32_t>(chunks_, "scan.chunk_sums");
     total_ = rt.alloc<uint32_t>(1, "scan.total");
     radix_counts_ = rt.alloc<uint32_t>(16 * chunks_, "radix.counts");
+    basis_ = rt.alloc<float>((size_t)std::max(cfg.nb(), 1), "trajectory_basis");
+}
+
+void SplatEngine::launch_raster(const Kernel& k) {
+    if (raster_ == RasterVariant::Tile)
+        rt_.launch(k, Range((size_t)tiles_x_, (size_t)tiles_y_), Range(1, 1));
+    else
+        rt_.launch(k, Range((size_t)tiles_x_ * VGR_TILE_SIZE, (size_t)tiles_y_ * VGR_TILE_SIZE),
+                   Range(VGR_TILE_SIZE, VGR_TILE_SIZE));
 }
 
 void SplatEngine::ensure_gaussians(size_t n) {
@@ -131,6 +182,7 @@ void SplatEngine::ensure_gaussians(size_t n) {
     pdepth_ = rt_.alloc<float>(cap, "proj.depth");
     conic_ = rt_.alloc<float>(cap * 3, "proj.conic");
     opacity_ = rt_.alloc<float>(cap, "proj.opacity");
+    extent_ = rt_.alloc<float>(cap * 2, "proj.extent");
     rect_ = rt_.alloc<int32_t>(cap * 4, "proj.rect");
     ntiles_ = rt_.alloc<uint32_t>(cap, "proj.ntiles");
     depth_key_ = rt_.alloc<uint32_t>(cap, "proj.depth_key");
@@ -218,8 +270,12 @@ void SplatEngine::forward(const GaussianBuffers& g, const SplatCamera& cam, floa
     const cl_float16 view = view_arg(cam);
     const cl_float4 bg = bg_arg(cam);
 
-    k_project_.args(nn, cfg_.width, cfg_.height, tau, view, g.means, g.quats, g.log_scales, g.opacity_logits,
-                    g.pos_coefs, g.rot_coefs, uv_, pdepth_, conic_, opacity_, rect_, ntiles_, depth_key_, depth_order_);
+    if (cfg_.nb() > 0) {
+        const auto b = trajectory_basis(cfg_.P, cfg_.L, tau);
+        rt_.write(basis_, std::vector<float>(b.begin(), b.end()));
+    }
+    k_project_.args(nn, cfg_.width, cfg_.height, view, g.means, g.quats, g.log_scales, g.opacity_logits,
+                    g.pos_coefs, g.rot_coefs, basis_, uv_, pdepth_, conic_, opacity_, rect_, extent_, ntiles_, depth_key_, depth_order_);
     rt_.launch(k_project_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
     sort_pairs(depth_key_, depth_order_, key_tmp_, val_tmp_, n, 32);
 
@@ -236,10 +292,13 @@ void SplatEngine::forward(const GaussianBuffers& g, const SplatCamera& cam, floa
     k_ranges_.args((uint32_t)m_, isect_tile_, ranges_);
     rt_.launch(k_ranges_, Range(round_up(std::max<size_t>(m_, 1), small_wg_)), Range(small_wg_));
 
-    k_fwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, opacity_,
-                g.colors, g.extras, color_, depth_, alpha_, extras_, T_, ncontrib_);
-    rt_.launch(k_fwd_, Range((size_t)tiles_x_ * VGR_TILE_SIZE, (size_t)tiles_y_ * VGR_TILE_SIZE),
-               Range(VGR_TILE_SIZE, VGR_TILE_SIZE));
+    if (raster_ == RasterVariant::Tile)
+        k_fwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, extent_,
+                    opacity_, g.colors, g.extras, color_, depth_, alpha_, extras_, T_, ncontrib_);
+    else
+        k_fwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_,
+                    opacity_, g.colors, g.extras, color_, depth_, alpha_, extras_, T_, ncontrib_);
+    launch_raster(k_fwd_);
 }
 
 void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, GaussianBuffers& grads,
@@ -267,12 +326,16 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
     const cl_float16 view = view_arg(cam_);
     const cl_float4 bg = bg_arg(cam_);
 
-    k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, opacity_,
-                g.colors, color_, depth_, T_, ncontrib_, up.color, up.depth, up.alpha, up.extras, records_);
-    rt_.launch(k_bwd_, Range((size_t)tiles_x_ * VGR_TILE_SIZE, (size_t)tiles_y_ * VGR_TILE_SIZE),
-               Range(VGR_TILE_SIZE, VGR_TILE_SIZE));
-    k_project_bwd_.args((uint32_t)n, cfg_.width, cfg_.height, tau_, view, (int)(accumulate ? 1 : 0), g.means, g.quats,
-                        g.log_scales, g.opacity_logits, g.pos_coefs, g.rot_coefs, ntiles_, gauss_offset_, records_,
+    if (raster_ == RasterVariant::Tile)
+        k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, extent_,
+                    opacity_, g.colors, color_, depth_, T_, ncontrib_, up.color, up.depth, up.alpha, up.extras, records_);
+    else
+        k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_,
+                    opacity_, g.colors, color_, depth_, T_, ncontrib_, up.color, up.depth, up.alpha, up.extras,
+                    records_);
+    launch_raster(k_bwd_);
+    k_project_bwd_.args((uint32_t)n, cfg_.width, cfg_.height, view, (int)(accumulate ? 1 : 0), g.means, g.quats,
+                        g.log_scales, g.opacity_logits, g.pos_coefs, g.rot_coefs, basis_, ntiles_, gauss_offset_, records_,
                         grads.means, grads.quats, grads.log_scales, grads.opacity_logits, grads.colors,
                         grads.pos_coefs, grads.rot_coefs, grads.extras, grad2d_norm);
     rt_.launch(k_project_bwd_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
@@ -293,7 +356,7 @@ std::vector<std::vector<uint32_t>> SplatEngine::tile_lists() {
 long long SplatEngine::scratch_bytes() const {
     long long b = 0;
     auto add = [&](const auto& buf) { b += (long long)buf.bytes(); };
-    add(uv_), add(pdepth_), add(conic_), add(opacity_), add(rect_), add(ntiles_), add(depth_key_), add(depth_order_);
+    add(uv_), add(pdepth_), add(conic_), add(opacity_), add(extent_), add(rect_), add(ntiles_), add(depth_key_), add(depth_order_);
     add(key_tmp_), add(val_tmp_), add(counts_), add(offsets_), add(gauss_offset_);
     add(isect_tile_), add(isect_k_), add(isect_gid_), add(isect_tile_tmp_), add(isect_k_tmp_), add(records_);
     add(chunk_sums_), add(total_), add(radix_counts_), add(ranges_);
