@@ -118,7 +118,8 @@ Runtime::~Runtime() {
 void Runtime::set_sources(KernelSources s) { sources_ = std::move(s); }
 
 std::string Runtime::build_options(const std::string& extra) const {
-    std::string o = "-cl-std=CL1.2";
+    // OpenCL C 1.2 everywhere, except that native float atomics (cl_ext_float_atomics) need 3.0.
+    std::string o = (quirks_.float_atomic_add && device_.opencl_c_major >= 3) ? "-cl-std=CL3.0" : "-cl-std=CL1.2";
     o += " -DVGR_HAS_FLOAT_ATOMIC_ADD=" + std::to_string(quirks_.float_atomic_add ? 1 : 0);
     o += " -DVGR_HAS_INT64_ATOMICS=" + std::to_string(quirks_.int64_atomics ? 1 : 0);
     o += " -DVGR_MAX_WORK_GROUP=" + std::to_string(quirks_.max_work_group);

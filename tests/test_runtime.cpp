@@ -85,7 +85,7 @@ TEST_CASE("runtime: a kernel with an error yields the error with its build log")
             const std::string msg = e.what();
             CHECK(msg.find("broken.cl") != std::string::npos);
             CHECK(msg.find(rt.device().name) != std::string::npos);
-            CHECK(msg.find("-cl-std=CL1.2") != std::string::npos);
+            CHECK(msg.find("-cl-std=CL") != std::string::npos);
             CHECK(e.log().find("undeclared_thing") != std::string::npos);
         }
     });

@@ -41,13 +41,34 @@ Case make_case(const char* name, int n, int W, int H, int P, int L, int C, uint3
     return c;
 }
 
-void check_case(Runtime& rt, const Case& cs, RasterVariant variant) {
-    INFO("scene " << cs.name << ", " << std::string(variant == RasterVariant::Tile ? "tile" : "pixel") << " rasterizer");
-    const auto g = ref::random_scene(cs.spec, cs.cam);
-    const double tau = cs.spec.tau;
-    const auto fr = ref::render(g, cs.cam, tau);
+// The reference side of a case, computed once for every device and variant.
+struct Expected {
+    ref::Gaussians g;
+    ref::Forward fr;
+    ref::Upstream up;
+    ref::Grads rg;
+};
 
-    SplatConfig cfg{cs.spec.width, cs.spec.height, cs.spec.P, cs.spec.L, cs.spec.C, variant};
+Expected expected(const Case& cs) {
+    Expected e;
+    e.g = ref::random_scene(cs.spec, cs.cam);
+    e.fr = ref::render(e.g, cs.cam, cs.spec.tau);
+    e.up = random_upstream(cs.spec.width, cs.spec.height, cs.spec.C, cs.spec.seed + 101);
+    e.rg = ref::vjp(e.g, cs.cam, cs.spec.tau, e.up);
+    return e;
+}
+
+void check_case(Runtime& rt, const Case& cs, const Expected& ex, RasterVariant variant, GradReduce reduce) {
+    const std::string vname = std::string(variant == RasterVariant::Tile ? "tile" : "pixel") +
+                              (reduce == GradReduce::Atomic ? ", atomic" : ", records");
+    INFO("scene " << cs.name << ", " << vname << " rasterizer");
+    const auto& g = ex.g;
+    const auto& fr = ex.fr;
+    const auto& up = ex.up;
+    const auto& rg = ex.rg;
+    const double tau = cs.spec.tau;
+
+    SplatConfig cfg{cs.spec.width, cs.spec.height, cs.spec.P, cs.spec.L, cs.spec.C, variant, reduce};
     SplatEngine eng(rt, cfg);
     auto params = upload_scene(rt, g, cfg);
     const auto cam = to_device_camera(cs.cam);
@@ -65,7 +86,7 @@ void check_case(Runtime& rt, const Case& cs, RasterVariant variant) {
     CHECK(mismatched == 0);
     CHECK(eng.intersections() == entries);
     const size_t hw = (size_t)cfg.width * cfg.height;
-    MESSAGE(cs.name << " (" << std::string(variant == RasterVariant::Tile ? "tile" : "pixel") << "): " << g.n << " Gaussians, " << entries << " intersections, "
+    MESSAGE(cs.name << " (" << vname << "): " << g.n << " Gaussians, " << entries << " intersections, "
                     << (double)entries / (double)lists.size() << " entries per tile, backward batch "
                     << eng.backward_batch());
     {
@@ -91,8 +112,6 @@ void check_case(Runtime& rt, const Case& cs, RasterVariant variant) {
     MESSAGE(freport);
 
     // Gradients from random upstream gradients.
-    const auto up = random_upstream(cfg.width, cfg.height, cfg.C, cs.spec.seed + 101);
-    const auto rg = ref::vjp(g, cs.cam, tau, up);
     RenderGrads dup = RenderGrads::allocate(rt, cfg);
     rt.write(dup.color, to_f(up.color));
     rt.write(dup.depth, to_f(up.depth));
@@ -128,15 +147,15 @@ void check_case(Runtime& rt, const Case& cs, RasterVariant variant) {
     CHECK(compare(twice, once).rel_l2 <= 1e-4);
 }
 
-// Both rasterizer variants, wherever the device supports them.
-void check_case(Runtime& rt, const Case& cs) {
+// Both rasterizer variants (wherever the device supports them), each with both gradient reductions.
+void check_case(Runtime& rt, const Case& cs, const Expected& ex) {
     for (auto v : {RasterVariant::Pixel, RasterVariant::Tile}) {
         if (!raster_variant_supported(rt.device(), v, cs.spec.C)) {
             MESSAGE("skipping the " << std::string(v == RasterVariant::Tile ? "tile" : "pixel") << " rasterizer on "
                                     << rt.device().label() << " (known driver bug, docs/devices.md)");
             continue;
         }
-        check_case(rt, cs, v);
+        for (auto r : {GradReduce::Records, GradReduce::Atomic}) check_case(rt, cs, ex, v, r);
     }
 }
 
@@ -144,17 +163,20 @@ void check_case(Runtime& rt, const Case& cs) {
 
 TEST_CASE("splat: device forward, tile lists and gradients match the reference (C = 3)") {
     const auto c = make_case("128x96, 2500 Gaussians, P=2 L=1 C=3", 2500, 128, 96, 2, 1, 3, 11, false, 0.37);
-    for_each_device([&](Runtime& rt) { check_case(rt, c); });
+    const auto ex = expected(c);
+    for_each_device([&](Runtime& rt) { check_case(rt, c, ex); });
 }
 
 TEST_CASE("splat: non-square image, no extra channels, full P=L=8 trajectories, moved camera") {
     const auto c = make_case("200x72, 3000 Gaussians, P=8 L=8 C=0, view", 3000, 200, 72, 8, 8, 0, 23, true, 0.81);
-    for_each_device([&](Runtime& rt) { check_case(rt, c); });
+    const auto ex = expected(c);
+    for_each_device([&](Runtime& rt) { check_case(rt, c, ex); });
 }
 
 TEST_CASE("splat: 32 extra channels") {
     const auto c = make_case("72x56, 1200 Gaussians, P=3 L=2 C=32", 1200, 72, 56, 3, 2, 32, 5, false, 0.0);
-    for_each_device([&](Runtime& rt) { check_case(rt, c); });
+    const auto ex = expected(c);
+    for_each_device([&](Runtime& rt) { check_case(rt, c, ex); });
 }
 
 TEST_CASE("splat: empty scene and fully culled scene render the background") {

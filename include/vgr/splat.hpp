@@ -18,6 +18,13 @@ namespace vgr {
 // Auto  — Tile on CPU devices, Pixel elsewhere; $VGR_RASTER=pixel|tile overrides it.
 enum class RasterVariant { Auto, Pixel, Tile };
 
+// How the backward sums each Gaussian's gradient over the tiles it touches:
+// Records — one record per (Gaussian, tile) entry, summed in a fixed order: deterministic, no atomics;
+// Atomic  — atomic adds into one accumulator per Gaussian (native float atomics, else compare-and-swap);
+// Auto    — Atomic where the device has native float atomic add, Records elsewhere;
+//           $VGR_GRAD_REDUCE=records|atomic overrides it.
+enum class GradReduce { Auto, Records, Atomic };
+
 // Sizes fixed for an engine: image size, trajectory basis, extra channels.
 struct SplatConfig {
     int width = 0;
@@ -26,6 +33,7 @@ struct SplatConfig {
     int L = 8;  // Fourier terms
     int C = 0;  // extra channels (labels, features, positions at a second time)
     RasterVariant raster = RasterVariant::Auto;
+    GradReduce grad_reduce = GradReduce::Auto;
     int nb() const { return P + 2 * L; }
 };
 
@@ -96,6 +104,7 @@ public:
     int backward_batch() const { return bwd_batch_; }
     // The rasterizer variant in use (never Auto).
     RasterVariant raster_variant() const { return raster_; }
+    GradReduce grad_reduce() const { return reduce_; }
     // Every tile's Gaussian list in compositing order (reads back; for tests and debugging).
     std::vector<std::vector<uint32_t>> tile_lists();
     // Device bytes the engine holds now (scratch and outputs, not the parameters).
@@ -116,6 +125,7 @@ private:
     int tiles_x_ = 0, tiles_y_ = 0;
     int bwd_batch_ = 8;
     RasterVariant raster_ = RasterVariant::Pixel;
+    GradReduce reduce_ = GradReduce::Records;
     size_t chunks_ = 256;    // work-items of the chunked scan/sort kernels
     size_t small_wg_ = 64;   // work-group of the per-Gaussian kernels
     Kernel k_project_, k_project_bwd_, k_gather_counts_, k_emit_, k_ranges_, k_fwd_, k_bwd_;

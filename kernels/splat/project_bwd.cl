@@ -1,5 +1,5 @@
 // Owns: the backward of the projection stage. One work-item per Gaussian: sums its intersection entries'
-// gradient records (written by rasterize_backward) in emission order, then carries the 2D gradients back
+// gradient records (written by rasterize_backward) in emission order (or reads its atomic accumulator), then carries the 2D gradients back
 // through the orthographic EWA projection, the view transform and the trajectory to every parameter:
 // means, quats, log_scales, opacity_logits, colors, pos_coefs, rot_coefs, extras; plus the densification
 // statistic grad2d_norm. Recomputes the forward quantities from the parameters (nothing else saved).
@@ -10,6 +10,9 @@
 #include "common/quat.h"
 
 #define REC (VGR_REC_EXTRAS + CHANNELS)
+#ifndef GRAD_ATOMIC
+#define GRAD_ATOMIC 0
+#endif
 
 #define OUT(buf, idx, val) buf[idx] = (accumulate ? buf[idx] : 0.f) + (val)
 
@@ -24,7 +27,7 @@ __kernel void project_backward(const uint n, const int width, const int height,
                               __global const float* basis,          // [NB] trajectory basis at tau
                                __global const uint* ntiles,          // [N]
                                __global const uint* gauss_offset,    // [N]
-                               __global const float* records,        // [M,REC]
+                               __global const float* records,        // [M,REC], or [N,REC] with GRAD_ATOMIC
                                __global float* v_means,              // [N,3]
                                __global float* v_quats,              // [N,4]
                                __global float* v_log_scales,         // [N,3]
@@ -39,6 +42,10 @@ __kernel void project_backward(const uint n, const int width, const int height,
     float r[REC];
     for (int c = 0; c < REC; ++c) r[c] = 0.f;
     const uint cnt = ntiles[i];
+#if GRAD_ATOMIC
+    if (cnt > 0)
+        for (int c = 0; c < REC; ++c) r[c] = records[(size_t)i * REC + c];
+#else
     if (cnt > 0) {
         const uint off = gauss_offset[i];
         for (uint e = 0; e < cnt; ++e) {
@@ -46,6 +53,7 @@ __kernel void project_backward(const uint n, const int width, const int height,
             for (int c = 0; c < REC; ++c) r[c] += rec[c];
         }
     }
+#endif
     const bool visible = cnt > 0;
 
     // Recompute the forward.

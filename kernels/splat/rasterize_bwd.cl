@@ -10,10 +10,23 @@
 //  3. work-item b < B turns them into the entry's gradient record (v_uv, v_conic, v_opacity, v_colour,
 //     v_depth, v_extras; kernels/common/splat_constants.h) and writes it at the entry's emission index.
 // Extras are blended with opacity detached: they add nothing to v_sigma.
-// No atomics: every entry's record is written exactly once, and project_backward sums each Gaussian's
-// records in a fixed order, so gradients are deterministic on every device.
+// Default (GRAD_ATOMIC=0), no atomics: every entry's record is written exactly once, and project_backward
+// sums each Gaussian's records in a fixed order, so gradients are deterministic on every device. With
+// GRAD_ATOMIC=1 the records are added into per-Gaussian accumulators instead (atomics.h), which needs no
+// [M,REC] buffer; the host picks that where the device has native float atomics.
 // Defines: CHANNELS (C), BWD_BATCH (B, a power of two dividing 256; chosen from the device's local memory).
 #include "common/splat_constants.h"
+#include "common/atomics.h"
+
+// GRAD_ATOMIC=1: instead of one record per entry, add the record into accum [N,REC] of its Gaussian.
+#ifndef GRAD_ATOMIC
+#define GRAD_ATOMIC 0
+#endif
+#if GRAD_ATOMIC
+#define PUT(rec, c, v) atomic_add_f((rec) + (c), (v))
+#else
+#define PUT(rec, c, v) (rec)[c] = (v)
+#endif
 
 #define NCOMP (10 + CHANNELS)
 #define REC (VGR_REC_EXTRAS + CHANNELS)
@@ -170,27 +183,28 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
         if (lid < BWD_BATCH && base + (uint)lid < n) {
             const int b = lid;
             const uint k = sorted_k[start + base + b];
+            const uint g = isect_gid[k];
             const __local float* cp = l_comp + b * NCOMP;
             const float4 co = l_co[b];
             const float m0 = cp[4 + CHANNELS], m1 = cp[5 + CHANNELS], m2 = cp[6 + CHANNELS];
             const float m3 = cp[7 + CHANNELS], m4 = cp[8 + CHANNELS], m5 = cp[9 + CHANNELS];
-            __global float* rec = records + (size_t)k * REC;
-            rec[VGR_REC_UV + 0] = -(co.x * m1 + co.y * m2);
-            rec[VGR_REC_UV + 1] = -(co.y * m1 + co.z * m2);
-            rec[VGR_REC_CONIC + 0] = 0.5f * m3;
-            rec[VGR_REC_CONIC + 1] = m4;
-            rec[VGR_REC_CONIC + 2] = 0.5f * m5;
-            rec[VGR_REC_OPACITY] = co.w > 0.f ? -m0 / co.w : 0.f;
-            rec[VGR_REC_COLOR + 0] = cp[0];
-            rec[VGR_REC_COLOR + 1] = cp[1];
-            rec[VGR_REC_COLOR + 2] = cp[2];
-            rec[VGR_REC_DEPTH] = cp[3];
-            for (int c = 0; c < CHANNELS; ++c) rec[VGR_REC_EXTRAS + c] = cp[4 + c];
+            __global float* rec = GRAD_ATOMIC ? records + (size_t)g * REC : records + (size_t)k * REC;
+            PUT(rec, VGR_REC_UV + 0, -(co.x * m1 + co.y * m2));
+            PUT(rec, VGR_REC_UV + 1, -(co.y * m1 + co.z * m2));
+            PUT(rec, VGR_REC_CONIC + 0, 0.5f * m3);
+            PUT(rec, VGR_REC_CONIC + 1, m4);
+            PUT(rec, VGR_REC_CONIC + 2, 0.5f * m5);
+            PUT(rec, VGR_REC_OPACITY, co.w > 0.f ? -m0 / co.w : 0.f);
+            PUT(rec, VGR_REC_COLOR + 0, cp[0]);
+            PUT(rec, VGR_REC_COLOR + 1, cp[1]);
+            PUT(rec, VGR_REC_COLOR + 2, cp[2]);
+            PUT(rec, VGR_REC_DEPTH, cp[3]);
+            for (int c = 0; c < CHANNELS; ++c) PUT(rec, VGR_REC_EXTRAS + c, cp[4 + c]);
         }
     }
 
-    // Entries no pixel walked get a zero record.
-    for (uint idx = walk + (uint)lid; idx < n; idx += VGR_TILE_PIXELS) {
+    // Entries no pixel walked get a zero record (the atomic accumulators start at zero).
+    for (uint idx = walk + (uint)lid; !GRAD_ATOMIC && idx < n; idx += VGR_TILE_PIXELS) {
         __global float* rec = records + (size_t)sorted_k[start + idx] * REC;
         for (int c = 0; c < REC; ++c) rec[c] = 0.f;
     }

@@ -2,9 +2,20 @@
 // of 1) walks the tile's list front to back once, replaying the forward for all 256 pixels as 16 rows of
 // float16 (lane = column), and sums each entry's gradient components over the tile in SIMD registers; it
 // then writes the entry's record (kernels/common/splat_constants.h) at its emission index. Same records
-// as rasterize_backward (rasterize_bwd.cl), no barriers, no local memory, no atomics.
+// as rasterize_backward (rasterize_bwd.cl), no barriers, no local memory; GRAD_ATOMIC as there.
 // Defines: CHANNELS.
 #include "common/splat_constants.h"
+#include "common/atomics.h"
+
+// GRAD_ATOMIC=1: instead of one record per entry, add the record into accum [N,REC] of its Gaussian.
+#ifndef GRAD_ATOMIC
+#define GRAD_ATOMIC 0
+#endif
+#if GRAD_ATOMIC
+#define PUT(rec, c, v) atomic_add_f((rec) + (c), (v))
+#else
+#define PUT(rec, c, v) (rec)[c] = (v)
+#endif
 
 #define TS VGR_TILE_SIZE
 #define REC (VGR_REC_EXTRAS + CHANNELS)
@@ -89,10 +100,11 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
         const uint g = isect_gid[k];
         const float2 mu = vload2(g, uv);
         const float2 ext = vload2(g, extent);
-        __global float* rec = records + (size_t)k * REC;
+        __global float* rec = GRAD_ATOMIC ? records + (size_t)g * REC : records + (size_t)k * REC;
         if (mu.x + ext.x < (float)x0 || mu.x - ext.x > (float)(x0 + TS - 1) || mu.y + ext.y < (float)y0 ||
             mu.y - ext.y > (float)(y0 + TS - 1)) {
-            for (int c = 0; c < REC; ++c) rec[c] = 0.f;  // no pixel of the tile can reach alpha >= 1/255
+            // No pixel of the tile can reach alpha >= 1/255.
+            for (int c = 0; !GRAD_ATOMIC && c < REC; ++c) rec[c] = 0.f;
             continue;
         }
         const int r_lo = max(0, (int)ceil(mu.y - ext.y) - y0), r_hi = min(rows, (int)floor(mu.y + ext.y) - y0 + 1);
@@ -150,21 +162,21 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
 #endif
         }
         const float M0 = hsum16(m0), M1 = hsum16(m1), M2 = hsum16(m2);
-        rec[VGR_REC_UV + 0] = -(co.x * M1 + co.y * M2);
-        rec[VGR_REC_UV + 1] = -(co.y * M1 + co.z * M2);
-        rec[VGR_REC_CONIC + 0] = 0.5f * hsum16(m3);
-        rec[VGR_REC_CONIC + 1] = hsum16(m4);
-        rec[VGR_REC_CONIC + 2] = 0.5f * hsum16(m5);
-        rec[VGR_REC_OPACITY] = op > 0.f ? -M0 / op : 0.f;
-        rec[VGR_REC_COLOR + 0] = hsum16(s_r);
-        rec[VGR_REC_COLOR + 1] = hsum16(s_g);
-        rec[VGR_REC_COLOR + 2] = hsum16(s_b);
-        rec[VGR_REC_DEPTH] = hsum16(s_d);
+        PUT(rec, VGR_REC_UV + 0, -(co.x * M1 + co.y * M2));
+        PUT(rec, VGR_REC_UV + 1, -(co.y * M1 + co.z * M2));
+        PUT(rec, VGR_REC_CONIC + 0, 0.5f * hsum16(m3));
+        PUT(rec, VGR_REC_CONIC + 1, hsum16(m4));
+        PUT(rec, VGR_REC_CONIC + 2, 0.5f * hsum16(m5));
+        PUT(rec, VGR_REC_OPACITY, op > 0.f ? -M0 / op : 0.f);
+        PUT(rec, VGR_REC_COLOR + 0, hsum16(s_r));
+        PUT(rec, VGR_REC_COLOR + 1, hsum16(s_g));
+        PUT(rec, VGR_REC_COLOR + 2, hsum16(s_b));
+        PUT(rec, VGR_REC_DEPTH, hsum16(s_d));
 #if CHANNELS > 0
-        for (int c = 0; c < CHANNELS; ++c) rec[VGR_REC_EXTRAS + c] = hsum16(s_e[c]);
+        for (int c = 0; c < CHANNELS; ++c) PUT(rec, VGR_REC_EXTRAS + c, hsum16(s_e[c]));
 #endif
     }
-    for (uint idx = walk; idx < n; ++idx) {
+    for (uint idx = walk; !GRAD_ATOMIC && idx < n; ++idx) {
         __global float* rec = records + (size_t)sorted_k[start + idx] * REC;
         for (int c = 0; c < REC; ++c) rec[c] = 0.f;
     }

@@ -129,6 +129,12 @@ int run_splat_bench(const SplatBenchOptions& o) {
         j["kernels"].push_back({{"name", k}, {"launches", kernel_launches[k]}, {"median_ms", s.median},
                                 {"min_ms", s.min}, {"max_ms", s.max}});
     }
+    double kernel_sum = 0;
+    for (const auto& [k, v] : kernel_ms) kernel_sum += stats(v).median;
+    // Some drivers (rusticl 22.3) return zero profiling timestamps: say so rather than report zeros.
+    j["kernel_timing_available"] = kernel_sum > 0;
+    j["grad_reduce"] = eng.grad_reduce() == GradReduce::Atomic ? "atomic" : "records";
+    j["raster"] = eng.raster_variant() == RasterVariant::Tile ? "tile" : "pixel";
     j["engine_bytes"] = engine_bytes;
     j["engine_bytes_per_gaussian"] = per_gauss_engine;
     j["parameter_and_gradient_bytes_per_gaussian"] = (double)param_bytes / (double)o.gaussians;
@@ -138,6 +144,9 @@ int run_splat_bench(const SplatBenchOptions& o) {
     std::printf("  forward  %8.2f ms (min %.2f, max %.2f)\n", fs.median, fs.min, fs.max);
     std::printf("  backward %8.2f ms (min %.2f, max %.2f)\n", bs.median, bs.min, bs.max);
     std::printf("  total    %8.2f ms\n", ts.median);
+    std::printf("  rasterizer %s, gradient reduction %s\n", j["raster"].get<std::string>().c_str(),
+                j["grad_reduce"].get<std::string>().c_str());
+    if (kernel_sum <= 0) std::printf("  (this driver reports no profiling times; kernel breakdown unavailable)\n");
     for (const auto& k : j["kernels"])
         std::printf("    %-22s %8.3f ms x%d\n", k["name"].get<std::string>().c_str(), k["median_ms"].get<double>(),
                     k["launches"].get<int>());

@@ -64,6 +64,17 @@ RasterVariant choose_variant(const SplatConfig& cfg, const DeviceInfo& d) {
     return d.type == "cpu" ? RasterVariant::Tile : RasterVariant::Pixel;
 }
 
+GradReduce choose_reduce(const SplatConfig& cfg, const DeviceInfo& d) {
+    if (cfg.grad_reduce != GradReduce::Auto) return cfg.grad_reduce;
+    if (const char* env = std::getenv("VGR_GRAD_REDUCE"); env && *env) {
+        const std::string v = env;
+        if (v == "records") return GradReduce::Records;
+        if (v == "atomic") return GradReduce::Atomic;
+        throw InputError("VGR_GRAD_REDUCE='" + v + "' is not 'records' or 'atomic'");
+    }
+    return d.float_atomic_add ? GradReduce::Atomic : GradReduce::Records;
+}
+
 }  // namespace
 
 bool raster_variant_supported(const DeviceInfo& d, RasterVariant v, int channels) {
@@ -128,24 +139,27 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     small_wg_ = std::min<size_t>(64, dev.max_work_group_size);
     chunks_ = round_up(std::clamp<size_t>((size_t)dev.compute_units * 256, 256, 16384), small_wg_);
 
-    const std::string traj = "-DTRAJ_P=" + std::to_string(cfg.P) + " -DTRAJ_L=" + std::to_string(cfg.L);
-    const std::string ch = " -DCHANNELS=" + std::to_string(cfg.C);
-    k_project_ = rt.kernel("splat/project.cl", "project_forward", traj);
-    k_project_bwd_ = rt.kernel("splat/project_bwd.cl", "project_backward", traj + ch);
-    k_gather_counts_ = rt.kernel("splat/intersect.cl", "gather_tile_counts");
-    k_emit_ = rt.kernel("splat/intersect.cl", "emit_intersections");
-    k_ranges_ = rt.kernel("splat/intersect.cl", "tile_ranges");
     raster_ = choose_variant(cfg, dev);
+    reduce_ = choose_reduce(cfg, dev);
     if (!raster_variant_supported(dev, raster_, cfg.C))
         throw InputError(std::string("the ") + (raster_ == RasterVariant::Tile ? "tile" : "pixel") +
                          " rasterizer is not supported on " + dev.label() + " with " + std::to_string(cfg.C) +
                          " extra channels (docs/devices.md)");
+    const std::string traj = "-DTRAJ_P=" + std::to_string(cfg.P) + " -DTRAJ_L=" + std::to_string(cfg.L);
+    const std::string ch = " -DCHANNELS=" + std::to_string(cfg.C);
+    const std::string red = std::string(" -DGRAD_ATOMIC=") + (reduce_ == GradReduce::Atomic ? "1" : "0");
+    k_project_ = rt.kernel("splat/project.cl", "project_forward", traj);
+    k_project_bwd_ = rt.kernel("splat/project_bwd.cl", "project_backward", traj + ch + red);
+    k_gather_counts_ = rt.kernel("splat/intersect.cl", "gather_tile_counts");
+    k_emit_ = rt.kernel("splat/intersect.cl", "emit_intersections");
+    k_ranges_ = rt.kernel("splat/intersect.cl", "tile_ranges");
     if (raster_ == RasterVariant::Tile) {
         k_fwd_ = rt.kernel("splat/rasterize_fwd_tile.cl", "rasterize_forward_tile", ch);
-        k_bwd_ = rt.kernel("splat/rasterize_bwd_tile.cl", "rasterize_backward_tile", ch);
+        k_bwd_ = rt.kernel("splat/rasterize_bwd_tile.cl", "rasterize_backward_tile", ch + red);
     } else {
         k_fwd_ = rt.kernel("splat/rasterize_fwd.cl", "rasterize_forward", ch);
-        k_bwd_ = rt.kernel("splat/rasterize_bwd.cl", "rasterize_backward", ch + " -DBWD_BATCH=" + std::to_string(bwd_batch_));
+        k_bwd_ = rt.kernel("splat/rasterize_bwd.cl", "rasterize_backward",
+                           ch + red + " -DBWD_BATCH=" + std::to_string(bwd_batch_));
     }
     k_scan_sums_ = rt.kernel("primitives/scan.cl", "scan_chunk_sums");
     k_scan_serial_ = rt.kernel("primitives/scan.cl", "scan_sums_serial");
@@ -190,6 +204,8 @@ void SplatEngine::ensure_gaussians(size_t n) {
     key_tmp_ = rt_.alloc<uint32_t>(cap, "sort.key_tmp");
     val_tmp_ = rt_.alloc<uint32_t>(cap, "sort.val_tmp");
     counts_ = rt_.alloc<uint32_t>(cap, "isect.counts");
+    if (reduce_ == GradReduce::Atomic)
+        records_ = rt_.alloc<float>(cap * (size_t)(VGR_REC_EXTRAS + cfg_.C), "grad.accumulators");
     offsets_ = rt_.alloc<uint32_t>(cap, "isect.offsets");
     gauss_offset_ = rt_.alloc<uint32_t>(cap, "isect.gauss_offset");
     cap_n_ = cap;
@@ -203,7 +219,8 @@ void SplatEngine::ensure_intersections(size_t m) {
     isect_gid_ = rt_.alloc<uint32_t>(cap, "isect.gid");
     isect_tile_tmp_ = rt_.alloc<uint32_t>(cap, "isect.tile_tmp");
     isect_k_tmp_ = rt_.alloc<uint32_t>(cap, "isect.k_tmp");
-    records_ = rt_.alloc<float>(cap * (size_t)(VGR_REC_EXTRAS + cfg_.C), "isect.records");
+    if (reduce_ == GradReduce::Records)
+        records_ = rt_.alloc<float>(cap * (size_t)(VGR_REC_EXTRAS + cfg_.C), "isect.records");
     cap_m_ = cap;
 }
 
@@ -326,6 +343,7 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
     const cl_float16 view = view_arg(cam_);
     const cl_float4 bg = bg_arg(cam_);
 
+    if (reduce_ == GradReduce::Atomic) rt_.fill(records_, 0.0f, n * (size_t)(VGR_REC_EXTRAS + cfg_.C));
     if (raster_ == RasterVariant::Tile)
         k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, extent_,
                     opacity_, g.colors, color_, depth_, T_, ncontrib_, up.color, up.depth, up.alpha, up.extras, records_);
