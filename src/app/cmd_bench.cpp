@@ -68,7 +68,6 @@ int run_splat_bench(const SplatBenchOptions& o) {
         rt.write(up.depth, v);
         rt.write(up.alpha, v);
     }
-    const long long param_bytes = rt.allocated_bytes();
     SplatCamera cam;
     using clock = std::chrono::steady_clock;
     std::vector<double> fwd_ms, bwd_ms, total_ms;
@@ -137,7 +136,10 @@ int run_splat_bench(const SplatBenchOptions& o) {
     j["raster"] = eng.raster_variant() == RasterVariant::Tile ? "tile" : "pixel";
     j["engine_bytes"] = engine_bytes;
     j["engine_bytes_per_gaussian"] = per_gauss_engine;
-    j["parameter_and_gradient_bytes_per_gaussian"] = (double)param_bytes / (double)o.gaussians;
+    // Parameters of one Gaussian; a fit also holds their gradients and two Adam moments (4x).
+    const size_t param_floats = 14 + 7 * (size_t)cfg.nb() + (size_t)cfg.C;
+    j["parameter_bytes_per_gaussian"] = 4 * param_floats;
+    j["training_state_bytes_per_gaussian"] = 16 * param_floats;
 
     std::printf("splat bench on %s: %dx%d, %zu Gaussians, %zu intersections, P=%d L=%d C=%d\n",
                 rt.device().label().c_str(), cfg.width, cfg.height, o.gaussians, isects, cfg.P, cfg.L, cfg.C);
@@ -150,7 +152,9 @@ int run_splat_bench(const SplatBenchOptions& o) {
     for (const auto& k : j["kernels"])
         std::printf("    %-22s %8.3f ms x%d\n", k["name"].get<std::string>().c_str(), k["median_ms"].get<double>(),
                     k["launches"].get<int>());
-    std::printf("  engine memory %.1f MiB (%.0f bytes per Gaussian)\n", engine_bytes / 1048576.0, per_gauss_engine);
+    std::printf("  engine memory %.1f MiB (%.0f bytes per Gaussian); parameters %zu bytes per Gaussian (x4 with "
+                "gradients and Adam moments)\n",
+                engine_bytes / 1048576.0, per_gauss_engine, 4 * param_floats);
     if (!o.json.empty()) write_file_atomic(o.json, j.dump(2) + "\n");
     return 0;
 }
