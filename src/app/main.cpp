@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
     app.set_version_flag("--version", "vgr 0.1.0");
     vgr::app::Action action;
     vgr::app::add_devices_command(app, action);
+    vgr::app::add_prep_command(app, action);
     vgr::app::add_bench_command(app, action);
     try {
         app.parse(argc, argv);

@@ -1,0 +1,38 @@
+// Owns: `vgr prep INPUT -o SCENE_DIR` — the command-line face of src/prep/prep.hpp.
+#include "app/commands.hpp"
+#include "prep/prep.hpp"
+
+namespace vgr::app {
+
+void add_prep_command(CLI::App& app, Action& action) {
+    auto* cmd = app.add_subcommand("prep", "Turn a video or frame folder (and any priors) into a scene folder");
+    static prep::PrepOptions o;
+    static std::string device;
+    cmd->add_option("input", o.input, "Video file, folder of frames, or folder in the public VGR layout")->required();
+    cmd->add_option("-o,--output", o.output, "Scene folder to create (must not exist, or be empty)")->required();
+    cmd->add_option("--frames", o.frames, "Frame range A:B or A:B:S (B inclusive; A: = to the end)");
+    cmd->add_option("--size", o.size, "Working size WxH (default: the source size)");
+    cmd->add_option("--scale", o.scale, "Working size as a factor of the source size");
+    cmd->add_option("--depth", o.depth_dir, "Depth prior folder (.npy float32, .exr, 16-bit .png)");
+    cmd->add_flag("--depth-is-disparity", o.depth_is_disparity, "The depth prior grows towards the camera");
+    cmd->add_option("--masks", o.masks_dir, "Mask folder (single-channel PNG: binary, or one id per object)");
+    cmd->add_option("--features", o.features_dir, "Feature folder (.npy [H,W,D])");
+    cmd->add_option("--tracks", o.tracks_dir, "Point tracks in the BootsTAPIR layout ({q}_{t}.npy, [N,4])");
+    cmd->add_option("--flow", o.flow_method, "Flow method for the computed prior (dis-medium, dis-fast, "
+                                              "dis-ultrafast, farneback, deepflow, tvl1, pcaflow, sparse-to-dense, rlof)")
+        ->capture_default_str();
+    cmd->add_option("--grid", o.grid, "Computed tracks: one query point every GRID pixels")->capture_default_str();
+    cmd->add_option("--query-every", o.query_every, "Computed tracks: query points in every k-th frame")
+        ->capture_default_str();
+    cmd->add_flag("--no-tracks", [](int64_t) { o.compute_tracks = false; }, "Do not compute a motion prior");
+    cmd->add_flag("-q,--quiet", o.quiet, "No progress lines");
+    add_device_option(cmd, device);  // prep's steps run on the CPU today; accepted for a uniform CLI
+    cmd->callback([&action] {
+        action = [] {
+            prep::run_prep(o);
+            return 0;
+        };
+    });
+}
+
+}  // namespace vgr::app

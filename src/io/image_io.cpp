@@ -1,0 +1,107 @@
+// Owns: the OpenImageIO and OpenCV calls behind image_io.hpp.
+#include "io/image_io.hpp"
+
+#include <OpenImageIO/imageio.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <opencv2/imgproc.hpp>
+#include <unistd.h>
+
+#include "host/errors.hpp"
+
+namespace vgr::io {
+
+Image read_image(const std::string& path, bool raw_integers) {
+    auto in = OIIO::ImageInput::open(path);
+    if (!in) {
+        std::string err = OIIO::geterror();
+        while (!err.empty() && err.back() == '\n') err.pop_back();
+        throw InputError("cannot read image " + path + (err.empty() ? "" : ": " + err));
+    }
+    const OIIO::ImageSpec& spec = in->spec();
+    if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0 || spec.width > 32768 || spec.height > 32768)
+        throw InputError(path + ": image has an invalid size");
+    Image img;
+    img.width = spec.width;
+    img.height = spec.height;
+    img.channels = spec.nchannels;
+    img.data.resize((size_t)img.width * img.height * img.channels);
+    if (!in->read_image(0, 0, 0, img.channels, OIIO::TypeDesc::FLOAT, img.data.data())) {
+        std::string err = in->geterror();
+        while (!err.empty() && err.back() == '\n') err.pop_back();
+        throw InputError("cannot decode image " + path + (err.empty() ? "" : ": " + err));
+    }
+    if (raw_integers) {
+        const auto base = spec.format.basetype;
+        const float scale = base == OIIO::TypeDesc::UINT8 ? 255.f : base == OIIO::TypeDesc::UINT16 ? 65535.f : 1.f;
+        if (scale != 1.f)
+            for (auto& v : img.data) v = std::round(v * scale);
+    }
+    in->close();
+    return img;
+}
+
+int image_bits(const std::string& path) {
+    auto in = OIIO::ImageInput::open(path);
+    if (!in) throw InputError("cannot read image " + path);
+    return (int)in->spec().format.size() * 8;
+}
+
+void write_png_u8(const std::string& path, int width, int height, int channels, const uint8_t* data) {
+    namespace fs = std::filesystem;
+    const std::string tmp = path + ".tmp" + std::to_string(::getpid()) + ".png";
+    auto out = OIIO::ImageOutput::create(tmp);
+    OIIO::ImageSpec spec(width, height, channels, OIIO::TypeDesc::UINT8);
+    if (!out || !out->open(tmp, spec) || !out->write_image(OIIO::TypeDesc::UINT8, data) || !out->close()) {
+        std::error_code ec;
+        fs::remove(tmp, ec);
+        throw InputError("cannot write " + path);
+    }
+    std::error_code ec;
+    fs::rename(tmp, path, ec);
+    if (ec) throw InputError("cannot write " + path + ": " + ec.message());
+}
+
+void write_png(const std::string& path, const Image& img) {
+    std::vector<uint8_t> bytes(img.data.size());
+    for (size_t i = 0; i < bytes.size(); ++i)
+        bytes[i] = (uint8_t)std::lround(std::clamp(img.data[i], 0.f, 1.f) * 255.f);
+    write_png_u8(path, img.width, img.height, img.channels, bytes.data());
+}
+
+Image resize(const Image& img, int width, int height, bool nearest) {
+    if (img.width == width && img.height == height) return img;
+    Image out;
+    out.width = width;
+    out.height = height;
+    out.channels = img.channels;
+    out.data.resize((size_t)width * height * img.channels);
+    const int type = CV_32FC(img.channels);
+    cv::Mat src(img.height, img.width, type, const_cast<float*>(img.data.data()));
+    cv::Mat dst(height, width, type, out.data.data());
+    const bool shrink = width < img.width && height < img.height;
+    const int interp = nearest ? cv::INTER_NEAREST : (shrink ? cv::INTER_AREA : cv::INTER_LINEAR);
+    if (img.channels <= 4) {
+        cv::resize(src, dst, cv::Size(width, height), 0, 0, interp);
+    } else {  // OpenCV resizes at most 4 channels at once for some modes: go plane by plane
+        for (int c = 0; c < img.channels; ++c) {
+            cv::Mat plane(img.height, img.width, CV_32F), rp;
+            for (int i = 0; i < img.width * img.height; ++i) plane.at<float>(i) = img.data[(size_t)i * img.channels + c];
+            cv::resize(plane, rp, cv::Size(width, height), 0, 0, interp);
+            for (int i = 0; i < width * height; ++i) out.data[(size_t)i * img.channels + c] = rp.at<float>(i);
+        }
+    }
+    return out;
+}
+
+std::vector<float> to_planar(const Image& img) {
+    const size_t hw = (size_t)img.width * img.height;
+    std::vector<float> p(hw * img.channels);
+    for (size_t i = 0; i < hw; ++i)
+        for (int c = 0; c < img.channels; ++c) p[c * hw + i] = img.data[i * img.channels + c];
+    return p;
+}
+
+}  // namespace vgr::io

@@ -1,0 +1,179 @@
+// Owns: the OpenCV optical-flow calls, the forward-backward check and track chaining of flow.hpp.
+#include "prep/flow.hpp"
+
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/optflow.hpp>
+#include <opencv2/optflow/rlofflow.hpp>
+#include <opencv2/video/tracking.hpp>
+
+#include "host/errors.hpp"
+
+namespace vgr::prep {
+
+namespace {
+const std::vector<std::pair<FlowMethod, std::string>>& names() {
+    static const std::vector<std::pair<FlowMethod, std::string>> n = {
+        {FlowMethod::DisUltrafast, "dis-ultrafast"}, {FlowMethod::DisFast, "dis-fast"},
+        {FlowMethod::DisMedium, "dis-medium"},       {FlowMethod::Farneback, "farneback"},
+        {FlowMethod::DeepFlow, "deepflow"},          {FlowMethod::DualTVL1, "tvl1"},
+        {FlowMethod::PCAFlow, "pcaflow"},            {FlowMethod::SparseToDense, "sparse-to-dense"},
+        {FlowMethod::Rlof, "rlof"}};
+    return n;
+}
+}  // namespace
+
+FlowMethod flow_method_from_name(const std::string& name) {
+    std::string all;
+    for (const auto& [m, n] : names()) {
+        if (n == name) return m;
+        all += (all.empty() ? "" : ", ") + n;
+    }
+    throw InputError("unknown flow method '" + name + "' (use one of: " + all + ")");
+}
+
+std::string flow_method_name(FlowMethod m) {
+    for (const auto& [mm, n] : names())
+        if (mm == m) return n;
+    return "?";
+}
+
+std::vector<FlowMethod> all_flow_methods() {
+    std::vector<FlowMethod> v;
+    for (const auto& [m, n] : names()) v.push_back(m);
+    return v;
+}
+
+cv::Mat compute_flow(const cv::Mat& a, const cv::Mat& b, FlowMethod method) {
+    CV_Assert(a.type() == CV_8UC3 && b.type() == CV_8UC3 && a.size() == b.size());
+    cv::Mat ga, gb, flow;
+    cv::cvtColor(a, ga, cv::COLOR_RGB2GRAY);
+    cv::cvtColor(b, gb, cv::COLOR_RGB2GRAY);
+    switch (method) {
+        case FlowMethod::DisUltrafast:
+        case FlowMethod::DisFast:
+        case FlowMethod::DisMedium: {
+            const int preset = method == FlowMethod::DisUltrafast ? cv::DISOpticalFlow::PRESET_ULTRAFAST
+                               : method == FlowMethod::DisFast    ? cv::DISOpticalFlow::PRESET_FAST
+                                                                  : cv::DISOpticalFlow::PRESET_MEDIUM;
+            auto dis = cv::DISOpticalFlow::create(preset);
+            dis->calc(ga, gb, flow);
+            break;
+        }
+        case FlowMethod::Farneback:
+            cv::calcOpticalFlowFarneback(ga, gb, flow, 0.5, 5, 15, 5, 7, 1.5, 0);
+            break;
+        case FlowMethod::DeepFlow: cv::optflow::createOptFlow_DeepFlow()->calc(ga, gb, flow); break;
+        case FlowMethod::DualTVL1: cv::optflow::DualTVL1OpticalFlow::create()->calc(ga, gb, flow); break;
+        case FlowMethod::PCAFlow: cv::optflow::createOptFlow_PCAFlow()->calc(ga, gb, flow); break;
+        case FlowMethod::SparseToDense: cv::optflow::calcOpticalFlowSparseToDense(ga, gb, flow); break;
+        case FlowMethod::Rlof: {
+            cv::Mat ba, bb;
+            cv::cvtColor(a, ba, cv::COLOR_RGB2BGR);
+            cv::cvtColor(b, bb, cv::COLOR_RGB2BGR);
+            cv::optflow::calcOpticalFlowDenseRLOF(ba, bb, flow);
+            break;
+        }
+    }
+    if (flow.type() != CV_32FC2) flow.convertTo(flow, CV_32FC2);
+    return flow;
+}
+
+cv::Vec2f sample2(const cv::Mat& f, float x, float y) {
+    x = std::min(std::max(x, 0.f), (float)(f.cols - 1));
+    y = std::min(std::max(y, 0.f), (float)(f.rows - 1));
+    const int x0 = std::min((int)x, f.cols - 2 < 0 ? 0 : f.cols - 2), y0 = std::min((int)y, f.rows - 2 < 0 ? 0 : f.rows - 2);
+    const int x1 = std::min(x0 + 1, f.cols - 1), y1 = std::min(y0 + 1, f.rows - 1);
+    const float ax = x - x0, ay = y - y0;
+    const auto& p00 = f.at<cv::Vec2f>(y0, x0);
+    const auto& p01 = f.at<cv::Vec2f>(y0, x1);
+    const auto& p10 = f.at<cv::Vec2f>(y1, x0);
+    const auto& p11 = f.at<cv::Vec2f>(y1, x1);
+    return (p00 * (1 - ax) + p01 * ax) * (1 - ay) + (p10 * (1 - ax) + p11 * ax) * ay;
+}
+
+float sample1(const cv::Mat& f, float x, float y) {
+    x = std::min(std::max(x, 0.f), (float)(f.cols - 1));
+    y = std::min(std::max(y, 0.f), (float)(f.rows - 1));
+    const int x0 = std::min((int)x, std::max(f.cols - 2, 0)), y0 = std::min((int)y, std::max(f.rows - 2, 0));
+    const int x1 = std::min(x0 + 1, f.cols - 1), y1 = std::min(y0 + 1, f.rows - 1);
+    const float ax = x - x0, ay = y - y0;
+    return (f.at<float>(y0, x0) * (1 - ax) + f.at<float>(y0, x1) * ax) * (1 - ay) +
+           (f.at<float>(y1, x0) * (1 - ax) + f.at<float>(y1, x1) * ax) * ay;
+}
+
+Consistency forward_backward(const cv::Mat& fwd, const cv::Mat& bwd, const ConsistencyParams& p) {
+    Consistency c;
+    c.confidence = cv::Mat(fwd.size(), CV_32F);
+    c.occluded = cv::Mat(fwd.size(), CV_8U);
+    const float W = (float)fwd.cols, H = (float)fwd.rows;
+    for (int y = 0; y < fwd.rows; ++y)
+        for (int x = 0; x < fwd.cols; ++x) {
+            const cv::Vec2f f = fwd.at<cv::Vec2f>(y, x);
+            const float tx = x + f[0], ty = y + f[1];
+            bool occ = !(tx >= -0.5f && ty >= -0.5f && tx <= W - 0.5f && ty <= H - 0.5f);
+            float conf = 0.f;
+            if (!occ) {
+                const cv::Vec2f b = sample2(bwd, tx, ty);
+                const float ex = f[0] + b[0], ey = f[1] + b[1];
+                const float e2 = ex * ex + ey * ey;
+                const float m2 = f.dot(f) + b.dot(b);
+                occ = e2 > p.alpha * m2 + p.beta;
+                conf = occ ? 0.f : std::exp(-e2 / (2.0f * (float)(p.sigma * p.sigma)));
+            }
+            c.confidence.at<float>(y, x) = conf;
+            c.occluded.at<uint8_t>(y, x) = occ ? 1 : 0;
+        }
+    return c;
+}
+
+QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
+                         const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd) {
+    const int T = (int)fwd.size() + 1;
+    const int W = fwd.empty() ? 0 : fwd[0].cols, H = fwd.empty() ? 0 : fwd[0].rows;
+    QueryTracks tr;
+    tr.query_frame = q;
+    tr.frames = T;
+    std::vector<cv::Point2f> pts;
+    for (int y = grid / 2; y < H; y += grid)
+        for (int x = grid / 2; x < W; x += grid) pts.emplace_back((float)x, (float)y);
+    tr.points = (int)pts.size();
+    tr.data.assign((size_t)T * tr.points * 4, 0.f);
+    auto put = [&](int t, int i, float x, float y, bool vis, float conf) {
+        float* d = &tr.data[((size_t)t * tr.points + i) * 4];
+        d[0] = x;
+        d[1] = y;
+        d[2] = vis ? 1.f : 0.f;
+        d[3] = vis ? conf : 0.f;
+    };
+    for (int i = 0; i < tr.points; ++i) {
+        put(q, i, pts[i].x, pts[i].y, true, 1.f);
+        for (int dir = -1; dir <= 1; dir += 2) {
+            float x = pts[i].x, y = pts[i].y, conf = 1.f;
+            bool alive = true;
+            for (int t = q + dir; t >= 0 && t < T; t += dir) {
+                if (alive) {
+                    const int from = t - dir;  // frame the step starts in
+                    const cv::Mat& f = dir > 0 ? fwd[from] : bwd[t];
+                    const Consistency& c = dir > 0 ? cons_fwd[from] : cons_bwd[t];
+                    // Occlusion and confidence at the nearest pixel of the current position.
+                    const int xi = std::min(std::max((int)std::lround(x), 0), W - 1);
+                    const int yi = std::min(std::max((int)std::lround(y), 0), H - 1);
+                    if (c.occluded.at<uint8_t>(yi, xi)) {
+                        alive = false;
+                    } else {
+                        const cv::Vec2f d = sample2(f, x, y);
+                        x += d[0];
+                        y += d[1];
+                        conf = std::min(conf, sample1(c.confidence, (float)xi, (float)yi));
+                        if (x < -0.5f || y < -0.5f || x > W - 0.5f || y > H - 0.5f) alive = false;
+                    }
+                }
+                put(t, i, x, y, alive, conf);
+            }
+        }
+    }
+    return tr;
+}
+
+}  // namespace vgr::prep

@@ -1,0 +1,52 @@
+// Owns: the classical motion prior — dense optical flow between frames with OpenCV (DIS, Farneback and the
+// opencv_contrib optflow methods), forward-backward consistency (occlusion and confidence), and long-range
+// tracks chained through the flow on a pixel grid. All coordinates are pixels of the working size,
+// pixel centres at integers (docs/conventions.md).
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+namespace vgr::prep {
+
+enum class FlowMethod { DisUltrafast, DisFast, DisMedium, Farneback, DeepFlow, DualTVL1, PCAFlow, SparseToDense, Rlof };
+
+// "dis-medium" etc.; throws InputError listing the names on an unknown one.
+FlowMethod flow_method_from_name(const std::string& name);
+std::string flow_method_name(FlowMethod m);
+std::vector<FlowMethod> all_flow_methods();
+
+// Dense flow from a to b (8-bit RGB frames, same size): CV_32FC2, flow(p) = where p of a lands in b, minus p.
+cv::Mat compute_flow(const cv::Mat& a_rgb8, const cv::Mat& b_rgb8, FlowMethod method);
+
+// Forward-backward check of fwd (a->b) against bwd (b->a): per pixel of a, err = |fwd(p) + bwd(p + fwd(p))|;
+// occluded where err^2 > alpha (|fwd|^2 + |bwd|^2) + beta or p + fwd(p) leaves the image; confidence =
+// exp(-err^2 / (2 sigma^2)) where not occluded, 0 where occluded.
+struct Consistency {
+    cv::Mat confidence;  // CV_32F [H,W] in [0,1]
+    cv::Mat occluded;    // CV_8U [H,W], 1 = occluded
+};
+struct ConsistencyParams {
+    double alpha = 0.01, beta = 0.5, sigma = 1.0;
+};
+Consistency forward_backward(const cv::Mat& fwd, const cv::Mat& bwd, const ConsistencyParams& p = {});
+
+// Bilinear sample of a CV_32FC2 / CV_32F field at (x, y), clamped to the border.
+cv::Vec2f sample2(const cv::Mat& f, float x, float y);
+float sample1(const cv::Mat& f, float x, float y);
+
+// Tracks from one query frame q: N query points on a grid every `grid` pixels (offset grid/2), followed
+// through the consecutive flows in both directions until they are occluded or leave the image.
+// data [T, N, 4]: x, y, visible (0/1), confidence (min of the per-step confidences along the chain).
+struct QueryTracks {
+    int query_frame = 0;
+    int frames = 0;
+    int points = 0;
+    std::vector<float> data;
+};
+// fwd[t]: flow t->t+1 (T-1 of them), bwd[t]: flow t+1->t, cons_fwd[t] / cons_bwd[t] their checks.
+QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
+                         const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd);
+
+}  // namespace vgr::prep

@@ -1,0 +1,524 @@
+// Owns: the prep pipeline of prep.hpp — input discovery, frame selection and resizing, prior import and
+// validation, the computed flow/track prior, and the atomic scene write.
+#include "prep/prep.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
+#include <random>
+#include <functional>
+#include <map>
+#include <set>
+#include <unistd.h>
+
+#include "host/errors.hpp"
+#include "io/image_io.hpp"
+#include "io/npy.hpp"
+#include "io/video.hpp"
+#include "prep/flow.hpp"
+
+namespace vgr::prep {
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string lower_ext(const fs::path& p) {
+    std::string e = p.extension().string();
+    for (auto& c : e) c = (char)std::tolower((unsigned char)c);
+    return e;
+}
+
+bool is_image_ext(const std::string& e) {
+    static const std::set<std::string> ok = {".png", ".jpg", ".jpeg", ".exr", ".tif", ".tiff", ".bmp", ".webp"};
+    return ok.count(e) != 0;
+}
+
+std::vector<fs::path> sorted_files(const fs::path& dir, const std::function<bool(const fs::path&)>& keep) {
+    std::vector<fs::path> v;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(dir, ec))
+        if (e.is_regular_file() && keep(e.path())) v.push_back(e.path());
+    if (ec) throw InputError("cannot list " + dir.string() + ": " + ec.message());
+    std::sort(v.begin(), v.end());
+    return v;
+}
+
+struct Range {
+    int first = 0, last = -1, step = 1;  // last inclusive, -1 = end
+};
+
+Range parse_range(const std::string& s) {
+    Range r;
+    if (s.empty()) return r;
+    int a = 0, b = -1, c = 1;
+    char tail = 0;
+    int n = std::sscanf(s.c_str(), "%d:%d:%d%c", &a, &b, &c, &tail);
+    if (n < 2) {
+        // "A:" (to the end) or "A::S"
+        n = std::sscanf(s.c_str(), "%d::%d%c", &a, &c, &tail);
+        if (n == 2) b = -1;
+        else if (std::sscanf(s.c_str(), "%d:%c", &a, &tail) == 1 && s.back() == ':') b = -1, c = 1;
+        else throw InputError("--frames '" + s + "' is not A:B or A:B:S");
+    } else if (n == 4) {
+        throw InputError("--frames '" + s + "' is not A:B or A:B:S");
+    }
+    if (a < 0 || c < 1 || (b >= 0 && b < a)) throw InputError("--frames '" + s + "' is not a valid range");
+    r.first = a;
+    r.last = b;
+    r.step = c;
+    return r;
+}
+
+std::vector<int> select_indices(const Range& r, int total, const std::string& what) {
+    if (r.first >= total)
+        throw InputError("--frames starts at " + std::to_string(r.first) + " but " + what + " has " +
+                         std::to_string(total) + " frames (0.." + std::to_string(total - 1) + ")");
+    if (r.last >= total)
+        throw InputError("--frames ends at " + std::to_string(r.last) + " but " + what + " has " + std::to_string(total) +
+                         " frames (0.." + std::to_string(total - 1) + ")");
+    std::vector<int> idx;
+    const int last = r.last < 0 ? total - 1 : r.last;
+    for (int i = r.first; i <= last; i += r.step) idx.push_back(i);
+    return idx;
+}
+
+void check_finite(const std::vector<float>& v, const std::string& path) {
+    for (size_t i = 0; i < v.size(); ++i)
+        if (!std::isfinite(v[i])) throw InputError(path + ": holds NaN or Inf (element " + std::to_string(i) + ")");
+}
+
+// Priors are matched to frames by sorted order: either one per selected frame, or one per source frame
+// (then the same selection applies).
+std::vector<fs::path> match_priors(const std::vector<fs::path>& files, const std::vector<int>& sel, int source_frames,
+                                   const std::string& what, const std::string& dir) {
+    if (files.size() == sel.size()) return files;
+    if ((int)files.size() == source_frames) {
+        std::vector<fs::path> out;
+        for (int i : sel) out.push_back(files[i]);
+        return out;
+    }
+    throw InputError(what + " folder " + dir + " holds " + std::to_string(files.size()) + " files, expected " +
+                     std::to_string(sel.size()) + " (one per selected frame) or " + std::to_string(source_frames) +
+                     " (one per source frame)");
+}
+
+io::Image load_depth(const fs::path& p) {
+    const std::string e = lower_ext(p);
+    io::Image img;
+    if (e == ".npy") {
+        auto a = io::read_npy(p.string());
+        if (a.shape.size() == 3 && a.shape[0] == 1) a.shape.erase(a.shape.begin());
+        if (a.shape.size() == 3 && a.shape[2] == 1) a.shape.pop_back();
+        if (a.shape.size() != 2) throw InputError(p.string() + ": depth must be a 2-D array [H,W]");
+        img.height = (int)a.shape[0];
+        img.width = (int)a.shape[1];
+        img.channels = 1;
+        img.data = std::move(a.data);
+    } else if (e == ".png" || e == ".exr" || e == ".tif" || e == ".tiff") {
+        img = io::read_image(p.string(), true);
+        if (img.channels != 1) throw InputError(p.string() + ": depth image must be single-channel, it has " + std::to_string(img.channels));
+        if (e == ".png" && io::image_bits(p.string()) != 16)
+            throw InputError(p.string() + ": depth PNGs must be 16-bit");
+    } else {
+        throw InputError(p.string() + ": unsupported depth format (use .npy, .exr, .tif or 16-bit .png)");
+    }
+    check_finite(img.data, p.string());
+    return img;
+}
+
+// A prior of another aspect ratio than the frames cannot be matched to them by resampling.
+void check_aspect(int w, int h, int W, int H, const std::string& path) {
+    const double a = (double)w / h, b = (double)W / H;
+    if (std::abs(a - b) > 0.02 * b)
+        throw InputError(path + ": is " + std::to_string(w) + "x" + std::to_string(h) + ", which does not match the " +
+                         std::to_string(W) + "x" + std::to_string(H) + " frames' aspect ratio");
+}
+
+struct SourceFrames {
+    std::vector<io::Image> frames;
+    std::vector<std::string> names;  // source file per frame, or video#index
+    int source_count = 0;
+    double fps = 0;
+    std::string kind;  // video | images | vgr-layout
+};
+
+SourceFrames load_frames(const fs::path& input, const Range& r) {
+    SourceFrames s;
+    std::error_code ec;
+    if (fs::is_regular_file(input, ec)) {
+        s.kind = "video";
+        const auto info = io::probe_video(input.string());
+        if (info.frames > 0) select_indices(r, info.frames, input.string());  // range check up front
+        io::VideoInfo got;
+        s.frames = io::decode_video(input.string(), r.first, r.last, r.step, &got);
+        s.source_count = got.frames;
+        s.fps = got.fps;
+        if (s.frames.empty())
+            throw InputError("--frames selects no frame of " + input.string() + " (" + std::to_string(got.frames) + " frames)");
+        if (r.last >= got.frames)
+            throw InputError("--frames ends at " + std::to_string(r.last) + " but " + input.string() + " has " +
+                             std::to_string(got.frames) + " frames");
+        for (size_t i = 0; i < s.frames.size(); ++i)
+            s.names.push_back(input.filename().string() + "#" + std::to_string(r.first + (int)i * r.step));
+        return s;
+    }
+    if (!fs::is_directory(input, ec)) throw InputError("input " + input.string() + " does not exist");
+    fs::path dir = input;
+    s.kind = "images";
+    if (fs::is_directory(input / "images", ec)) {
+        dir = input / "images";
+        s.kind = "vgr-layout";
+    }
+    const auto files = sorted_files(dir, [](const fs::path& p) { return is_image_ext(lower_ext(p)); });
+    if (files.empty()) throw InputError("folder " + dir.string() + " holds no images (png, jpg, exr, tif)");
+    s.source_count = (int)files.size();
+    const auto sel = select_indices(r, s.source_count, dir.string());
+    for (int i : sel) {
+        auto img = io::read_image(files[i].string());
+        if (img.channels == 1) {  // grey -> RGB
+            io::Image rgb;
+            rgb.width = img.width;
+            rgb.height = img.height;
+            rgb.channels = 3;
+            rgb.data.resize((size_t)img.width * img.height * 3);
+            for (size_t k = 0; k < img.data.size(); ++k) rgb.data[3 * k] = rgb.data[3 * k + 1] = rgb.data[3 * k + 2] = img.data[k];
+            img = std::move(rgb);
+        } else if (img.channels >= 3) {
+            if (img.channels > 3) {
+                io::Image rgb;
+                rgb.width = img.width;
+                rgb.height = img.height;
+                rgb.channels = 3;
+                rgb.data.resize((size_t)img.width * img.height * 3);
+                for (size_t k = 0; k < (size_t)img.width * img.height; ++k)
+                    for (int c = 0; c < 3; ++c) rgb.data[3 * k + c] = img.data[k * img.channels + c];
+                img = std::move(rgb);
+            }
+        } else {
+            throw InputError(files[i].string() + ": frames must be grey or RGB, it has " + std::to_string(img.channels) + " channels");
+        }
+        check_finite(img.data, files[i].string());
+        if (!s.frames.empty() && (img.width != s.frames[0].width || img.height != s.frames[0].height))
+            throw InputError(files[i].string() + ": frame is " + std::to_string(img.width) + "x" + std::to_string(img.height) +
+                             ", the first frame " + s.names[0] + " is " + std::to_string(s.frames[0].width) + "x" +
+                             std::to_string(s.frames[0].height));
+        s.frames.push_back(std::move(img));
+        s.names.push_back(files[i].string());
+    }
+    return s;
+}
+
+cv::Mat to_rgb8(const io::Image& img) {
+    cv::Mat m(img.height, img.width, CV_8UC3);
+    for (size_t i = 0; i < (size_t)img.width * img.height; ++i)
+        for (int c = 0; c < 3; ++c)
+            m.data[3 * i + c] = (uint8_t)std::lround(std::clamp(img.data[3 * i + c], 0.f, 1.f) * 255.f);
+    return m;
+}
+
+// BootsTAPIR layout: DIR/{q}_{t}.npy, [N,4] = x, y, occlusion logit, expected-distance logit, in the source
+// resolution. Returns one QueryTracks per query frame found, in our layout at the working size.
+std::vector<QueryTracks> import_bootstapir(const fs::path& dir, const std::vector<int>& sel, int source_count,
+                                           double sx, double sy) {
+    std::map<int, std::map<int, fs::path>> pairs;
+    for (const auto& p : sorted_files(dir, [](const fs::path& f) { return lower_ext(f) == ".npy"; })) {
+        int q = -1, t = -1;
+        char tail = 0;
+        if (std::sscanf(p.stem().string().c_str(), "%d_%d%c", &q, &t, &tail) != 2)
+            throw InputError(p.string() + ": track files must be named {query}_{target}.npy (BootsTAPIR layout)");
+        pairs[q][t] = p;
+    }
+    if (pairs.empty()) throw InputError("tracks folder " + dir.string() + " holds no {query}_{target}.npy files");
+    // Frame numbering: source frame indices (when they cover the source) or selected-frame indices.
+    const int maxq = pairs.rbegin()->first;
+    const bool source_numbering = maxq >= (int)sel.size() || (int)pairs.size() == source_count;
+    std::map<int, int> to_local;  // file frame number -> local frame index
+    for (size_t i = 0; i < sel.size(); ++i) to_local[source_numbering ? sel[i] : (int)i] = (int)i;
+    std::vector<QueryTracks> out;
+    auto sigmoid = [](float x) { return 1.f / (1.f + std::exp(-x)); };
+    for (const auto& [q, targets] : pairs) {
+        auto lq = to_local.find(q);
+        if (lq == to_local.end()) continue;
+        QueryTracks tr;
+        tr.query_frame = lq->second;
+        tr.frames = (int)sel.size();
+        for (size_t i = 0; i < sel.size(); ++i) {
+            const int file_t = source_numbering ? sel[i] : (int)i;
+            auto it = targets.find(file_t);
+            if (it == targets.end())
+                throw InputError("tracks folder " + dir.string() + " lacks " + std::to_string(q) + "_" + std::to_string(file_t) + ".npy");
+            auto a = io::read_npy(it->second.string());
+            if (a.shape.size() != 2 || a.shape[1] != 4)
+                throw InputError(it->second.string() + ": BootsTAPIR tracks must be [N,4], got a " + std::to_string(a.shape.size()) + "-D array");
+            check_finite(a.data, it->second.string());
+            if (tr.points == 0) {
+                tr.points = (int)a.shape[0];
+                tr.data.assign((size_t)tr.frames * tr.points * 4, 0.f);
+            } else if ((int)a.shape[0] != tr.points) {
+                throw InputError(it->second.string() + ": holds " + std::to_string(a.shape[0]) + " tracks, " +
+                                 std::to_string(q) + "_*.npy before it hold " + std::to_string(tr.points));
+            }
+            for (int k = 0; k < tr.points; ++k) {
+                const float* s = &a.data[(size_t)k * 4];
+                float* d = &tr.data[((size_t)i * tr.points + k) * 4];
+                // Pixel coordinates at the source size (pixel centres at integers) -> working size.
+                d[0] = (float)((s[0] + 0.5) * sx - 0.5);
+                d[1] = (float)((s[1] + 0.5) * sy - 0.5);
+                const float vis = 1.f - sigmoid(s[2]), conf = 1.f - sigmoid(s[3]);
+                d[2] = vis * conf > 0.5f ? 1.f : 0.f;
+                d[3] = d[2] > 0 ? conf : 0.f;
+            }
+        }
+        out.push_back(std::move(tr));
+    }
+    if (out.empty()) throw InputError("tracks folder " + dir.string() + ": no query frame matches the selected frames");
+    return out;
+}
+
+std::string frame_name(int i, const char* ext) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%05d%s", i, ext);
+    return b;
+}
+
+}  // namespace
+
+bool is_scene_dir(const std::string& path) {
+    std::error_code ec;
+    return fs::is_regular_file(fs::path(path) / "scene.json", ec);
+}
+
+void run_prep(const PrepOptions& o) {
+    using clock = std::chrono::steady_clock;
+    const auto t0 = clock::now();
+    auto say = [&](const std::string& s) {
+        if (!o.quiet) std::fprintf(stderr, "prep: %s\n", s.c_str());
+    };
+    if (o.output.empty()) throw InputError("prep needs an output folder (-o SCENE_DIR)");
+    const fs::path out = fs::absolute(o.output);
+    std::error_code ec;
+    if (fs::exists(out, ec)) {
+        if (!fs::is_directory(out, ec)) throw InputError("output " + out.string() + " exists and is not a folder");
+        if (!fs::is_empty(out, ec)) throw InputError("output folder " + out.string() + " exists and is not empty");
+    }
+    if (o.grid < 1 || o.grid > 256) throw InputError("--grid must be in 1..256");
+    if (o.query_every < 1) throw InputError("--query-every must be >= 1");
+    const FlowMethod method = flow_method_from_name(o.flow_method);
+    const Range range = parse_range(o.frames);
+
+    // Validate the prior folders before the (slow) decoding.
+    for (const auto& [dir, what] : {std::pair{o.depth_dir, "--depth"}, std::pair{o.masks_dir, "--masks"},
+                                    std::pair{o.features_dir, "--features"}, std::pair{o.tracks_dir, "--tracks"}})
+        if (!dir.empty() && !fs::is_directory(dir, ec))
+            throw InputError(std::string(what) + " folder " + dir + " does not exist");
+
+    SourceFrames src = load_frames(o.input, range);
+    const int T = (int)src.frames.size();
+    const int sw = src.frames[0].width, sh = src.frames[0].height;
+    int W = sw, H = sh;
+    if (!o.size.empty()) {
+        char tail = 0;
+        if (std::sscanf(o.size.c_str(), "%dx%d%c", &W, &H, &tail) != 2 || W <= 0 || H <= 0 || W > 16384 || H > 16384)
+            throw InputError("--size '" + o.size + "' is not a size WxH");
+    } else if (o.scale > 0) {
+        W = std::max(1, (int)std::lround(sw * o.scale));
+        H = std::max(1, (int)std::lround(sh * o.scale));
+    } else if (o.scale < 0) {
+        throw InputError("--scale must be positive");
+    }
+    const std::vector<int> sel = [&] {
+        if (src.kind == "video") {
+            std::vector<int> v;
+            for (int i = 0; i < T; ++i) v.push_back(range.first + i * range.step);
+            return v;
+        }
+        return select_indices(range, src.source_count, o.input);
+    }();
+    say(std::to_string(T) + " frames of " + o.input + " (" + std::to_string(sw) + "x" + std::to_string(sh) + ") at " +
+        std::to_string(W) + "x" + std::to_string(H));
+
+    // Everything goes into a temporary sibling folder first.
+    const fs::path tmp = out.parent_path() / ("." + out.filename().string() + ".tmp-" + std::to_string(::getpid()));
+    fs::remove_all(tmp, ec);
+    struct Cleanup {
+        fs::path p;
+        bool armed = true;
+        ~Cleanup() {
+            std::error_code e;
+            if (armed) fs::remove_all(p, e);
+        }
+    } cleanup{tmp};
+    fs::create_directories(tmp / "frames", ec);
+    if (ec) throw InputError("cannot create " + tmp.string() + ": " + ec.message());
+
+    nlohmann::json manifest;
+    manifest["format"] = "vgr-scene";
+    manifest["version"] = 1;
+    manifest["width"] = W;
+    manifest["height"] = H;
+    manifest["frames"] = T;
+    manifest["fps"] = src.fps > 0 ? src.fps : 0.0;
+    manifest["source"] = {{"path", fs::absolute(o.input).string()}, {"kind", src.kind}, {"width", sw},
+                          {"height", sh}, {"frames", src.source_count}, {"selection", sel}};
+    nlohmann::json priors = nlohmann::json::object();
+
+    std::vector<io::Image> frames;
+    for (int i = 0; i < T; ++i) {
+        frames.push_back(io::resize(src.frames[i], W, H));
+        io::write_png((tmp / "frames" / frame_name(i, ".png")).string(), frames.back());
+    }
+    src.frames.clear();
+    const double sx = (double)W / sw, sy = (double)H / sh;
+
+    // --- depth ---
+    std::string depth_dir = o.depth_dir;
+    if (depth_dir.empty() && src.kind == "vgr-layout" && fs::is_directory(fs::path(o.input) / "marigold" / "depth_npy", ec))
+        depth_dir = (fs::path(o.input) / "marigold" / "depth_npy").string();
+    if (!depth_dir.empty()) {
+        const auto files = match_priors(
+            sorted_files(depth_dir, [](const fs::path& p) {
+                const auto e = lower_ext(p);
+                return e == ".npy" || e == ".exr" || e == ".png" || e == ".tif" || e == ".tiff";
+            }),
+            sel, src.source_count, "depth", depth_dir);
+        fs::create_directories(tmp / "depth", ec);
+        for (int i = 0; i < T; ++i) {
+            auto raw = load_depth(files[i]);
+            check_aspect(raw.width, raw.height, W, H, files[i].string());
+            auto d = io::resize(raw, W, H);
+            if (o.depth_is_disparity)
+                for (auto& v : d.data) v = -v;  // larger = farther, as rendered depth
+            io::write_npy((tmp / "depth" / frame_name(i, ".npy")).string(), {(size_t)H, (size_t)W}, d.data.data());
+        }
+        priors["depth"] = {{"path", "depth"}, {"format", "npy float32 [H,W], larger = farther, affine-invariant"},
+                           {"source", fs::absolute(depth_dir).string()}, {"negated_disparity", o.depth_is_disparity}};
+    }
+
+    // --- masks ---
+    std::string masks_dir = o.masks_dir;
+    if (masks_dir.empty() && src.kind == "vgr-layout" && fs::is_directory(fs::path(o.input) / "masks", ec))
+        masks_dir = (fs::path(o.input) / "masks").string();
+    if (!masks_dir.empty()) {
+        const auto files = match_priors(
+            sorted_files(masks_dir, [](const fs::path& p) { return lower_ext(p) == ".png"; }), sel,
+            src.source_count, "masks", masks_dir);
+        fs::create_directories(tmp / "masks", ec);
+        std::vector<io::Image> ms;
+        bool binary = true;
+        int max_id = 0;
+        for (int i = 0; i < T; ++i) {
+            auto m = io::read_image(files[i].string(), true);
+            if (m.channels != 1)
+                throw InputError(files[i].string() + ": masks must be single-channel PNGs, it has " +
+                                 std::to_string(m.channels) + " channels");
+            check_aspect(m.width, m.height, W, H, files[i].string());
+            for (float v : m.data) {
+                if (v != 0.f && v != 255.f) binary = false;
+                max_id = std::max(max_id, (int)v);
+            }
+            ms.push_back(io::resize(m, W, H, true));
+        }
+        if (binary) max_id = max_id > 0 ? 1 : 0;
+        if (max_id > 255) throw InputError("masks in " + masks_dir + " use ids above 255");
+        for (int i = 0; i < T; ++i) {
+            std::vector<uint8_t> ids(ms[i].data.size());
+            for (size_t k = 0; k < ids.size(); ++k) ids[k] = (uint8_t)(binary ? (ms[i].data[k] > 127.f ? 1 : 0) : (int)ms[i].data[k]);
+            io::write_png_u8((tmp / "masks" / frame_name(i, ".png")).string(), W, H, 1, ids.data());
+        }
+        priors["masks"] = {{"path", "masks"}, {"format", "png uint8 [H,W], 0 = background, k = object k"},
+                           {"objects", max_id}, {"binary_source", binary}, {"source", fs::absolute(masks_dir).string()}};
+    }
+
+    // --- features ---
+    if (!o.features_dir.empty()) {
+        const auto files = match_priors(
+            sorted_files(o.features_dir, [](const fs::path& p) { return lower_ext(p) == ".npy"; }), sel,
+            src.source_count, "features", o.features_dir);
+        fs::create_directories(tmp / "features", ec);
+        size_t D = 0;
+        for (int i = 0; i < T; ++i) {
+            auto a = io::read_npy(files[i].string());
+            if (a.shape.size() != 3) throw InputError(files[i].string() + ": features must be [H,W,D]");
+            if (D == 0) D = a.shape[2];
+            if (a.shape[2] != D)
+                throw InputError(files[i].string() + ": has " + std::to_string(a.shape[2]) + " feature channels, the first file " + std::to_string(D));
+            check_finite(a.data, files[i].string());
+            io::Image f;
+            f.height = (int)a.shape[0];
+            f.width = (int)a.shape[1];
+            f.channels = (int)D;
+            f.data = std::move(a.data);
+            check_aspect(f.width, f.height, W, H, files[i].string());
+            f = io::resize(f, W, H);
+            io::write_npy((tmp / "features" / frame_name(i, ".npy")).string(), {(size_t)H, (size_t)W, D}, f.data.data());
+        }
+        priors["features"] = {{"path", "features"}, {"format", "npy float32 [H,W,D]"}, {"channels", D},
+                              {"source", fs::absolute(o.features_dir).string()}};
+    }
+
+    // --- tracks: imported, or computed from optical flow ---
+    std::string tracks_dir = o.tracks_dir;
+    if (tracks_dir.empty() && src.kind == "vgr-layout" && fs::is_directory(fs::path(o.input) / "bootstapir", ec))
+        tracks_dir = (fs::path(o.input) / "bootstapir").string();
+    std::vector<QueryTracks> tracks;
+    nlohmann::json track_info;
+    if (!tracks_dir.empty()) {
+        tracks = import_bootstapir(tracks_dir, sel, src.source_count, sx, sy);
+        track_info = {{"source", fs::absolute(tracks_dir).string()}, {"kind", "bootstapir"}};
+    } else if (o.compute_tracks && T >= 2) {
+        const auto tf = clock::now();
+        std::vector<cv::Mat> rgb, fwd(T - 1), bwd(T - 1);
+        for (const auto& f : frames) rgb.push_back(to_rgb8(f));
+        std::vector<Consistency> cf(T - 1), cb(T - 1);
+        for (int t = 0; t + 1 < T; ++t) {
+            fwd[t] = compute_flow(rgb[t], rgb[t + 1], method);
+            bwd[t] = compute_flow(rgb[t + 1], rgb[t], method);
+            cf[t] = forward_backward(fwd[t], bwd[t]);
+            cb[t] = forward_backward(bwd[t], fwd[t]);
+        }
+        const double flow_s = std::chrono::duration<double>(clock::now() - tf).count();
+        for (int q = 0; q < T; q += o.query_every) tracks.push_back(chain_tracks(q, o.grid, fwd, bwd, cf, cb));
+        double occl = 0;
+        for (const auto& c : cf) occl += cv::mean(c.occluded)[0];
+        track_info = {{"kind", "computed"}, {"flow_method", flow_method_name(method)}, {"grid", o.grid},
+                      {"query_every", o.query_every}, {"flow_seconds", flow_s},
+                      {"mean_occluded_fraction", T > 1 ? occl / (T - 1) : 0.0},
+                      {"consistency", {{"alpha", 0.01}, {"beta", 0.5}, {"sigma", 1.0}}}};
+        say("flow (" + flow_method_name(method) + ") for " + std::to_string(T - 1) + " frame pairs in " +
+            std::to_string((int)std::lround(flow_s)) + " s");
+    }
+    if (!tracks.empty()) {
+        fs::create_directories(tmp / "tracks", ec);
+        std::vector<int> qs;
+        for (const auto& tr : tracks) {
+            io::write_npy((tmp / "tracks" / ("q" + frame_name(tr.query_frame, ".npy"))).string(),
+                          {(size_t)tr.frames, (size_t)tr.points, 4}, tr.data.data());
+            qs.push_back(tr.query_frame);
+        }
+        track_info["path"] = "tracks";
+        track_info["format"] = "npy float32 [T,N,4] per query frame: x, y (pixels), visible (0/1), confidence";
+        track_info["query_frames"] = qs;
+        track_info["points"] = tracks[0].points;
+        priors["tracks"] = track_info;
+    }
+    manifest["priors"] = priors;
+    manifest["prep_seconds"] = std::chrono::duration<double>(clock::now() - t0).count();
+    {
+        std::FILE* f = std::fopen((tmp / "scene.json").c_str(), "wb");
+        if (!f) throw InputError("cannot write " + (tmp / "scene.json").string());
+        const std::string text = manifest.dump(2) + "\n";
+        const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+        if (std::fclose(f) != 0 || !ok) throw InputError("cannot write " + (tmp / "scene.json").string());
+    }
+    if (fs::exists(out, ec)) fs::remove(out, ec);  // an empty folder, checked above
+    fs::rename(tmp, out, ec);
+    if (ec) throw InputError("cannot move the scene into " + out.string() + ": " + ec.message());
+    cleanup.armed = false;
+    say("wrote " + out.string());
+}
+
+}  // namespace vgr::prep

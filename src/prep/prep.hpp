@@ -1,0 +1,32 @@
+// Owns: `vgr prep` — turning a video, a frame folder or a folder in the public VGR code's layout, plus any
+// priors the user brings (depth, masks, features, BootsTAPIR tracks), into a scene folder (docs/formats.md):
+// frames at the working size, priors in documented formats, a computed flow/track prior when no tracks
+// are given, and scene.json. Everything is written into a temporary sibling folder and renamed at the end.
+#pragma once
+
+#include <string>
+
+namespace vgr::prep {
+
+struct PrepOptions {
+    std::string input;
+    std::string output;
+    std::string frames;       // "A:B" or "A:B:S" (B inclusive, empty = to the end); empty = all
+    std::string size;         // "WxH"
+    double scale = 0;         // or a factor; neither: the source size
+    std::string depth_dir, masks_dir, features_dir, tracks_dir;
+    bool depth_is_disparity = false;  // the depth prior grows towards the camera (e.g. Depth Anything)
+    std::string flow_method = "dis-medium";
+    int grid = 8;             // computed tracks: a query point every `grid` pixels
+    int query_every = 1;      // computed tracks: from every k-th frame
+    bool compute_tracks = true;
+    bool quiet = false;
+};
+
+// Runs prep; throws InputError (one line naming the file and the problem) on bad input, leaving nothing.
+void run_prep(const PrepOptions& opts);
+
+// True when `path` is a folder holding a scene.json (a prepared scene).
+bool is_scene_dir(const std::string& path);
+
+}  // namespace vgr::prep

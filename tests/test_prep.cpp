@@ -1,0 +1,401 @@
+// Owns: tests of `vgr prep` and its I/O — real video decoding, image folders, the VGR layout with imported
+// priors, the computed track prior, and every bad-input case (one clear error, nothing left behind).
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
+#include <unistd.h>
+
+#include "doctest/doctest.h"
+#include "host/errors.hpp"
+#include "io/image_io.hpp"
+#include "io/npy.hpp"
+#include "prep/prep.hpp"
+
+using namespace vgr;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path scratch(const std::string& tag) {
+    auto p = fs::temp_directory_path() / ("vgr-prep-" + tag + "-" + std::to_string(::getpid()));
+    fs::remove_all(p);
+    fs::create_directories(p);
+    return p;
+}
+
+// A frame with texture that moves by (dx, dy) pixels per frame.
+std::vector<uint8_t> textured(int W, int H, double dx, double dy, int t) {
+    std::vector<uint8_t> v((size_t)W * H * 3);
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+            const double u = x - dx * t, w = y - dy * t;
+            const double s = 0.5 + 0.25 * std::sin(u * 0.37) * std::cos(w * 0.29) + 0.2 * std::sin((u + 2 * w) * 0.11);
+            for (int c = 0; c < 3; ++c) v[((size_t)y * W + x) * 3 + c] = (uint8_t)std::lround(255 * std::clamp(s + 0.05 * c, 0.0, 1.0));
+        }
+    return v;
+}
+
+void write_frames(const fs::path& dir, int n, int W, int H) {
+    fs::create_directories(dir);
+    for (int t = 0; t < n; ++t) {
+        char name[32];
+        std::snprintf(name, sizeof name, "f%03d.png", t);
+        auto px = textured(W, H, 1.5, 0.5, t);
+        io::write_png_u8((dir / name).string(), W, H, 3, px.data());
+    }
+}
+
+fs::path write_video(const fs::path& path, int n, int W, int H) {
+    cv::VideoWriter vw(path.string(), cv::CAP_FFMPEG, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10.0, cv::Size(W, H));
+    REQUIRE_MESSAGE(vw.isOpened(), "OpenCV cannot write an MJPG .avi here");
+    for (int t = 0; t < n; ++t) {
+        auto px = textured(W, H, 1.0, 0.0, t);
+        cv::Mat rgb(H, W, CV_8UC3, px.data()), bgr;
+        cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+        vw.write(bgr);
+    }
+    vw.release();
+    return path;
+}
+
+nlohmann::json manifest(const fs::path& scene) {
+    std::ifstream in(scene / "scene.json");
+    return nlohmann::json::parse(in);
+}
+
+// Runs prep and expects an InputError whose message contains `needle`; the output must not exist after.
+void expect_error(prep::PrepOptions o, const std::string& needle) {
+    o.quiet = true;
+    const bool existed = fs::exists(o.output);
+    try {
+        prep::run_prep(o);
+        FAIL("expected an error containing '" << needle << "'");
+    } catch (const InputError& e) {
+        const std::string msg = e.what();
+        INFO("message: " << msg);
+        CHECK(msg.find(needle) != std::string::npos);
+        CHECK(msg.find('\n') == std::string::npos);  // one line
+    }
+    if (!existed) CHECK_FALSE(fs::exists(o.output));
+    // No temporary folder left beside it either.
+    for (const auto& e : fs::directory_iterator(fs::path(o.output).parent_path()))
+        CHECK(e.path().filename().string().find(".tmp-") == std::string::npos);
+}
+
+}  // namespace
+
+TEST_CASE("prep: npy round trip and malformed files") {
+    auto d = scratch("npy");
+    std::vector<float> v = {1.5f, -2.f, 3.25f, 0.f, 7.f, 1e-3f};
+    io::write_npy((d / "a.npy").string(), {2, 3}, v.data());
+    auto a = io::read_npy((d / "a.npy").string());
+    CHECK(a.shape == std::vector<size_t>{2, 3});
+    CHECK(a.data == v);
+    std::ofstream((d / "bad.npy").string()) << "not numpy";
+    CHECK_THROWS_AS(io::read_npy((d / "bad.npy").string()), InputError);
+    // Truncated data.
+    fs::copy_file(d / "a.npy", d / "trunc.npy");
+    fs::resize_file(d / "trunc.npy", fs::file_size(d / "a.npy") - 5);
+    CHECK_THROWS_AS(io::read_npy((d / "trunc.npy").string()), InputError);
+    fs::remove_all(d);
+}
+
+TEST_CASE("prep: a real video becomes a scene with frames, a computed track prior and a manifest") {
+    auto d = scratch("video");
+    const auto video = write_video(d / "clip.avi", 12, 96, 64);
+    prep::PrepOptions o;
+    o.input = video.string();
+    o.output = (d / "scene").string();
+    o.frames = "2:9";
+    o.size = "48x32";
+    o.quiet = true;
+    o.grid = 4;
+    prep::run_prep(o);
+    auto m = manifest(d / "scene");
+    CHECK(m["frames"] == 8);
+    CHECK(m["width"] == 48);
+    CHECK(m["height"] == 32);
+    CHECK(m["source"]["kind"] == "video");
+    CHECK(m["source"]["frames"] == 12);
+    CHECK(m["source"]["selection"][0] == 2);
+    CHECK(fs::exists(d / "scene" / "frames" / "00007.png"));
+    CHECK_FALSE(fs::exists(d / "scene" / "frames" / "00008.png"));
+    auto f = io::read_image((d / "scene" / "frames" / "00000.png").string());
+    CHECK(f.width == 48);
+    CHECK(f.height == 32);
+    REQUIRE(m["priors"].contains("tracks"));
+    CHECK(m["priors"]["tracks"]["kind"] == "computed");
+    // The clip moves 1 source pixel per frame to the right = 0.5 working pixels: the tracks must follow.
+    auto tr = io::read_npy((d / "scene" / "tracks" / "q00000.npy").string());
+    REQUIRE(tr.shape.size() == 3);
+    CHECK(tr.shape[0] == 8);
+    const size_t N = tr.shape[1];
+    CHECK(N == (48 / 4) * (32 / 4));
+    double dx = 0, dy = 0;
+    int vis = 0;
+    for (size_t i = 0; i < N; ++i) {
+        const float* a = &tr.data[i * 4];
+        const float* b = &tr.data[(4 * N + i) * 4];  // frame 4
+        const float x0 = a[0], y0 = a[1];
+        if (b[2] > 0 && x0 > 8 && x0 < 30 && y0 > 6 && y0 < 26) {
+            dx += b[0] - x0;
+            dy += b[1] - y0;
+            ++vis;
+        }
+    }
+    REQUIRE(vis > 10);
+    CHECK(dx / vis == doctest::Approx(2.0).epsilon(0.15));  // 4 frames x 0.5 px
+    CHECK(std::abs(dy / vis) < 0.3);
+    fs::remove_all(d);
+}
+
+TEST_CASE("prep: the VGR layout with depth, masks and BootsTAPIR tracks is imported") {
+    auto d = scratch("layout");
+    const int T = 4, W = 40, H = 30;
+    write_frames(d / "in" / "images", T, W, H);
+    fs::create_directories(d / "in" / "masks");
+    fs::create_directories(d / "in" / "marigold" / "depth_npy");
+    fs::create_directories(d / "in" / "bootstapir");
+    for (int t = 0; t < T; ++t) {
+        char name[32];
+        std::vector<uint8_t> mask((size_t)W * H, 0);
+        for (int y = 10; y < 20; ++y)
+            for (int x = 5 + t; x < 15 + t; ++x) mask[(size_t)y * W + x] = 255;
+        std::snprintf(name, sizeof name, "%05d.png", t);
+        io::write_png_u8((d / "in" / "masks" / name).string(), W, H, 1, mask.data());
+        std::vector<float> depth((size_t)(H / 2) * (W / 2));
+        for (size_t i = 0; i < depth.size(); ++i) depth[i] = 0.5f + 0.01f * (float)(i % 20);
+        std::snprintf(name, sizeof name, "%05d_pred.npy", t);
+        io::write_npy((d / "in" / "marigold" / "depth_npy" / name).string(), {(size_t)H / 2, (size_t)W / 2}, depth.data());
+    }
+    for (int q = 0; q < T; ++q)
+        for (int t = 0; t < T; ++t) {
+            std::vector<float> tr = {10.f + t, 12.f, -5.f, -5.f,   // visible, confident
+                                     20.f, 8.f + t, 5.f, -5.f};     // occluded
+            char name[32];
+            std::snprintf(name, sizeof name, "%d_%d.npy", q, t);
+            io::write_npy((d / "in" / "bootstapir" / name).string(), {2, 4}, tr.data());
+        }
+    prep::PrepOptions o;
+    o.input = (d / "in").string();
+    o.output = (d / "scene").string();
+    o.size = "80x60";
+    o.quiet = true;
+    prep::run_prep(o);
+    auto m = manifest(d / "scene");
+    CHECK(m["source"]["kind"] == "vgr-layout");
+    CHECK(m["priors"]["masks"]["objects"] == 1);
+    CHECK(m["priors"]["tracks"]["kind"] == "bootstapir");
+    auto depth = io::read_npy((d / "scene" / "depth" / "00002.npy").string());
+    CHECK(depth.shape == std::vector<size_t>{60, 80});
+    auto mask = io::read_image((d / "scene" / "masks" / "00000.png").string(), true);
+    CHECK(mask.channels == 1);
+    CHECK(mask.at(2 * 10, 2 * 15, 0) == 1.0f);  // inside the object, scaled x2
+    CHECK(mask.at(2 * 30, 2 * 5, 0) == 0.0f);
+    auto tr = io::read_npy((d / "scene" / "tracks" / "q00001.npy").string());
+    CHECK(tr.shape == std::vector<size_t>{4, 2, 4});
+    // Frame 3, point 0: x = 13 at 40 px wide -> (13 + 0.5) * 2 - 0.5 = 26.5 at 80 px; visible.
+    CHECK(tr.data[(3 * 2 + 0) * 4 + 0] == doctest::Approx(26.5));
+    CHECK(tr.data[(3 * 2 + 0) * 4 + 2] == 1.0f);
+    CHECK(tr.data[(3 * 2 + 1) * 4 + 2] == 0.0f);  // the occluded point
+    fs::remove_all(d);
+}
+
+TEST_CASE("prep: image folder with depth (.npy, 16-bit .png), features and id masks") {
+    auto d = scratch("folder");
+    const int T = 3, W = 32, H = 24;
+    write_frames(d / "frames", T, W, H);
+    fs::create_directories(d / "depth");
+    fs::create_directories(d / "feat");
+    fs::create_directories(d / "masks");
+    for (int t = 0; t < T; ++t) {
+        char name[32];
+        std::vector<uint16_t> dep((size_t)W * H);
+        for (size_t i = 0; i < dep.size(); ++i) dep[i] = (uint16_t)(1000 + 10 * (i % W));
+        std::snprintf(name, sizeof name, "%02d.png", t);
+        cv::imwrite((d / "depth" / name).string(), cv::Mat(H, W, CV_16U, dep.data()));
+        std::vector<float> feat((size_t)H * W * 5, 0.25f * t);
+        std::snprintf(name, sizeof name, "%02d.npy", t);
+        io::write_npy((d / "feat" / name).string(), {(size_t)H, (size_t)W, 5}, feat.data());
+        std::vector<uint8_t> ids((size_t)W * H, 0);
+        for (int x = 0; x < 10; ++x) ids[5 * W + x] = 1, ids[15 * W + x] = 2;
+        std::snprintf(name, sizeof name, "%02d.png", t);
+        io::write_png_u8((d / "masks" / name).string(), W, H, 1, ids.data());
+    }
+    prep::PrepOptions o;
+    o.input = (d / "frames").string();
+    o.output = (d / "scene").string();
+    o.depth_dir = (d / "depth").string();
+    o.features_dir = (d / "feat").string();
+    o.masks_dir = (d / "masks").string();
+    o.quiet = true;
+    o.compute_tracks = false;
+    prep::run_prep(o);
+    auto m = manifest(d / "scene");
+    CHECK(m["priors"]["masks"]["objects"] == 2);
+    CHECK(m["priors"]["features"]["channels"] == 5);
+    CHECK_FALSE(m["priors"].contains("tracks"));
+    auto dep = io::read_npy((d / "scene" / "depth" / "00001.npy").string());
+    CHECK(dep.data[3] == doctest::Approx(1030.0));
+    auto feat = io::read_npy((d / "scene" / "features" / "00002.npy").string());
+    CHECK(feat.shape == std::vector<size_t>{(size_t)H, (size_t)W, 5});
+    CHECK(feat.data[7] == doctest::Approx(0.5));
+    fs::remove_all(d);
+}
+
+TEST_CASE("prep: bad input gives one clear error and leaves nothing") {
+    auto d = scratch("bad");
+    const int W = 32, H = 24;
+    write_frames(d / "ok", 4, W, H);
+    prep::PrepOptions base;
+    base.output = (d / "out").string();
+    base.compute_tracks = false;
+
+    SUBCASE("unreadable video") {
+        std::ofstream(d / "junk.avi") << std::string(5000, 'x');
+        auto o = base;
+        o.input = (d / "junk.avi").string();
+        expect_error(o, "junk.avi");
+    }
+    SUBCASE("truncated video") {
+        const auto v = write_video(d / "full.avi", 30, 64, 48);
+        const auto size = fs::file_size(v);
+        fs::copy_file(v, d / "cut.avi");
+        fs::resize_file(d / "cut.avi", size / 3);
+        auto o = base;
+        o.input = (d / "cut.avi").string();
+        expect_error(o, "cut.avi");
+    }
+    SUBCASE("missing input") {
+        auto o = base;
+        o.input = (d / "nothing-here").string();
+        expect_error(o, "does not exist");
+    }
+    SUBCASE("empty folder") {
+        fs::create_directories(d / "empty");
+        auto o = base;
+        o.input = (d / "empty").string();
+        expect_error(o, "holds no images");
+    }
+    SUBCASE("frames of differing sizes") {
+        write_frames(d / "mixed", 3, W, H);
+        auto px = textured(W + 2, H, 0, 0, 0);
+        io::write_png_u8((d / "mixed" / "f999.png").string(), W + 2, H, 3, px.data());
+        auto o = base;
+        o.input = (d / "mixed").string();
+        expect_error(o, "f999.png");
+    }
+    SUBCASE("depth count does not match") {
+        fs::create_directories(d / "depth3");
+        std::vector<float> z((size_t)W * H, 1.f);
+        for (int t = 0; t < 3; ++t) io::write_npy((d / "depth3" / (std::to_string(t) + ".npy")).string(), {(size_t)H, (size_t)W}, z.data());
+        auto o = base;
+        o.input = (d / "ok").string();
+        o.depth_dir = (d / "depth3").string();
+        expect_error(o, "holds 3 files, expected 4");
+    }
+    SUBCASE("depth of another aspect ratio") {
+        fs::create_directories(d / "deptha");
+        std::vector<float> z((size_t)W * W, 1.f);
+        for (int t = 0; t < 4; ++t) io::write_npy((d / "deptha" / (std::to_string(t) + ".npy")).string(), {(size_t)W, (size_t)W}, z.data());
+        auto o = base;
+        o.input = (d / "ok").string();
+        o.depth_dir = (d / "deptha").string();
+        expect_error(o, "aspect ratio");
+    }
+    SUBCASE("NaN in depth") {
+        fs::create_directories(d / "depthn");
+        std::vector<float> z((size_t)W * H, 1.f);
+        for (int t = 0; t < 4; ++t) {
+            if (t == 2) z[17] = NAN;
+            io::write_npy((d / "depthn" / (std::to_string(t) + ".npy")).string(), {(size_t)H, (size_t)W}, z.data());
+        }
+        auto o = base;
+        o.input = (d / "ok").string();
+        o.depth_dir = (d / "depthn").string();
+        expect_error(o, "2.npy: holds NaN or Inf");
+    }
+    SUBCASE("Inf in features") {
+        fs::create_directories(d / "feat");
+        std::vector<float> f((size_t)W * H * 2, 0.f);
+        for (int t = 0; t < 4; ++t) {
+            if (t == 1) f[5] = INFINITY;
+            io::write_npy((d / "feat" / (std::to_string(t) + ".npy")).string(), {(size_t)H, (size_t)W, 2}, f.data());
+        }
+        auto o = base;
+        o.input = (d / "ok").string();
+        o.features_dir = (d / "feat").string();
+        expect_error(o, "1.npy: holds NaN or Inf");
+    }
+    SUBCASE("masks that are not single-channel") {
+        fs::create_directories(d / "rgbmasks");
+        auto px = textured(W, H, 0, 0, 0);
+        for (int t = 0; t < 4; ++t) io::write_png_u8((d / "rgbmasks" / (std::to_string(t) + ".png")).string(), W, H, 3, px.data());
+        auto o = base;
+        o.input = (d / "ok").string();
+        o.masks_dir = (d / "rgbmasks").string();
+        expect_error(o, "single-channel");
+    }
+    SUBCASE("--frames outside the clip") {
+        auto o = base;
+        o.input = (d / "ok").string();
+        o.frames = "2:9";
+        expect_error(o, "has 4 frames");
+        o.frames = "7:";
+        expect_error(o, "starts at 7");
+        o.frames = "3:1";
+        expect_error(o, "not a valid range");
+    }
+    SUBCASE("--frames outside a video") {
+        const auto v = write_video(d / "short.avi", 5, 32, 24);
+        auto o = base;
+        o.input = v.string();
+        o.frames = "0:20";
+        expect_error(o, "short.avi");
+    }
+    SUBCASE("output folder with other content") {
+        fs::create_directories(d / "out");
+        std::ofstream(d / "out" / "keep.txt") << "mine";
+        auto o = base;
+        o.input = (d / "ok").string();
+        expect_error(o, "exists and is not empty");
+        CHECK(fs::exists(d / "out" / "keep.txt"));
+    }
+    SUBCASE("tracks of the wrong shape") {
+        fs::create_directories(d / "tr");
+        std::vector<float> t6(6, 1.f);
+        for (int q = 0; q < 4; ++q)
+            for (int t = 0; t < 4; ++t)
+                io::write_npy((d / "tr" / (std::to_string(q) + "_" + std::to_string(t) + ".npy")).string(), {2, 3}, t6.data());
+        auto o = base;
+        o.input = (d / "ok").string();
+        o.tracks_dir = (d / "tr").string();
+        expect_error(o, "[N,4]");
+    }
+    SUBCASE("unknown flow method") {
+        auto o = base;
+        o.input = (d / "ok").string();
+        o.flow_method = "magic";
+        expect_error(o, "unknown flow method 'magic'");
+    }
+    fs::remove_all(d);
+}
+
+TEST_CASE("prep: the vgr command turns bad input into one line on stderr and a non-zero exit") {
+    auto d = scratch("cli");
+    const std::string cmd = std::string(VGR_CLI_PATH) + " prep " + (d / "missing.avi").string() + " -o " +
+                            (d / "out").string() + " 2>" + (d / "err.txt").string();
+    const int rc = std::system(cmd.c_str());
+    CHECK(rc != 0);
+    std::ifstream in(d / "err.txt");
+    std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    CHECK(all.rfind("vgr: error: ", 0) == 0);
+    CHECK(std::count(all.begin(), all.end(), '\n') == 1);
+    CHECK_FALSE(fs::exists(d / "out"));
+    fs::remove_all(d);
+}
