@@ -14,6 +14,7 @@
 #include "host/errors.hpp"
 #include "io/image_io.hpp"
 #include "io/npy.hpp"
+#include "io/video.hpp"
 #include "prep/prep.hpp"
 
 using namespace vgr;
@@ -152,6 +153,25 @@ TEST_CASE("prep: a real video becomes a scene with frames, a computed track prio
     CHECK(dx / vis == doctest::Approx(2.0).epsilon(0.15));  // 4 frames x 0.5 px
     CHECK(std::abs(dy / vis) < 0.3);
     fs::remove_all(d);
+}
+
+TEST_CASE("prep: vtest.avi from Debian's opencv-doc decodes through FFmpeg") {
+    const std::string vtest = "/usr/share/doc/opencv-doc/examples/data/vtest.avi";
+    if (!fs::exists(vtest)) {
+        MESSAGE("opencv-doc is not installed; skipped");
+        return;
+    }
+    io::VideoInfo info;
+    auto frames = io::decode_video(vtest, 3, 5, 2, &info);
+    REQUIRE(frames.size() == 2);
+    CHECK(frames[0].width == 768);
+    CHECK(frames[0].height == 576);
+    CHECK(info.fps == doctest::Approx(10.0));
+    double mean = 0;
+    for (float v : frames[1].data) mean += v;
+    mean /= (double)frames[1].data.size();
+    CHECK(mean > 0.2);  // a real picture, not black
+    CHECK(mean < 0.9);
 }
 
 TEST_CASE("prep: the VGR layout with depth, masks and BootsTAPIR tracks is imported") {

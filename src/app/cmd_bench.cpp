@@ -2,6 +2,10 @@
 // splatting engine's forward and backward on a realistic random scene: wall time (median of repeats after
 // warm-up) and OpenCL profiling time per kernel, plus the device memory the engine uses per Gaussian.
 #include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <opencv2/core.hpp>
+#include <sstream>
 #include <chrono>
 #include <cstdio>
 #include <iostream>
@@ -10,6 +14,9 @@
 
 #include "app/cli_util.hpp"
 #include "app/commands.hpp"
+#include "io/image_io.hpp"
+#include "io/video.hpp"
+#include "prep/flow_eval.hpp"
 #include "splat/random_gaussians.hpp"
 #include "vgr/splat.hpp"
 
@@ -159,6 +166,69 @@ int run_splat_bench(const SplatBenchOptions& o) {
     return 0;
 }
 
+struct FlowBenchOptions {
+    std::string input = "/usr/share/doc/opencv-doc/examples/data/vtest.avi";
+    int frame = 0;
+    std::string size = "384x288";
+    std::string methods = "all";
+    int track_frames = 10, grid = 8;
+    std::string json;
+};
+
+int run_flow_bench(const FlowBenchOptions& o) {
+    int W = 0, H = 0;
+    parse_size(o.size, "--size", W, H);
+    io::Image img;
+    if (std::filesystem::is_directory(o.input)) {
+        std::vector<std::filesystem::path> files;
+        for (const auto& e : std::filesystem::directory_iterator(o.input))
+            if (e.is_regular_file()) files.push_back(e.path());
+        std::sort(files.begin(), files.end());
+        if (files.empty()) throw InputError("folder " + o.input + " holds no images");
+        img = io::read_image(files[std::min<size_t>(o.frame, files.size() - 1)].string());
+    } else {
+        auto frames = io::decode_video(o.input, o.frame, o.frame, 1);
+        if (frames.empty()) throw InputError("no frame " + std::to_string(o.frame) + " in " + o.input);
+        img = frames[0];
+    }
+    img = io::resize(img, W, H);
+    cv::Mat rgb(H, W, CV_8UC3);
+    for (size_t i = 0; i < (size_t)W * H * 3; ++i)
+        rgb.data[i] = (uint8_t)std::lround(std::clamp(img.data[i], 0.f, 1.f) * 255.f);
+    std::vector<prep::FlowMethod> methods;
+    if (o.methods == "all") methods = prep::all_flow_methods();
+    else {
+        std::stringstream ss(o.methods);
+        std::string m;
+        while (std::getline(ss, m, ',')) methods.push_back(prep::flow_method_from_name(m));
+    }
+    nlohmann::json j;
+    j["benchmark"] = "flow";
+    j["input"] = o.input;
+    j["frame"] = o.frame;
+    j["width"] = W;
+    j["height"] = H;
+    j["flow"] = nlohmann::json::array();
+    std::printf("optical flow on %s frame %d at %dx%d (synthetic known motion)\n", o.input.c_str(), o.frame, W, H);
+    std::printf("  %-16s %-38s %8s %9s %9s\n", "method", "motion", "EPE px", ">3px", "ms");
+    for (const auto& s : prep::evaluate_flow(rgb, methods, 7)) {
+        std::printf("  %-16s %-38s %8.3f %8.1f%% %9.1f\n", s.method.c_str(), s.motion.c_str(), s.epe,
+                    100 * s.outliers, s.ms);
+        j["flow"].push_back({{"method", s.method}, {"motion", s.motion}, {"epe", s.epe}, {"outliers_3px", s.outliers}, {"ms", s.ms}});
+    }
+    j["tracks"] = nlohmann::json::array();
+    std::printf("  chained tracks over %d frames, grid %d:\n", o.track_frames, o.grid);
+    for (auto m : methods) {
+        const auto t = prep::evaluate_tracks(rgb, m, o.track_frames, o.grid, 7);
+        std::printf("  %-16s EPE mid %.3f px, last %.3f px, visible at last %.1f%%\n", t.method.c_str(), t.epe_mid,
+                    t.epe_last, 100 * t.visible_last);
+        j["tracks"].push_back({{"method", t.method}, {"frames", t.frames}, {"epe_mid", t.epe_mid},
+                               {"epe_last", t.epe_last}, {"visible_last", t.visible_last}});
+    }
+    if (!o.json.empty()) write_file_atomic(o.json, j.dump(2) + "\n");
+    return 0;
+}
+
 }  // namespace
 
 void add_bench_command(CLI::App& app, Action& action) {
@@ -177,6 +247,17 @@ void add_bench_command(CLI::App& app, Action& action) {
     s->add_option("--seed", o.seed, "Scene seed")->capture_default_str();
     s->add_option("--json", o.json, "Write the results as JSON to this file");
     s->callback([&action] { action = [] { return run_splat_bench(o); }; });
+
+    static FlowBenchOptions fo;
+    auto* f = cmd->add_subcommand("flow", "Accuracy and speed of the optical-flow methods on known motion");
+    f->add_option("--input", fo.input, "Video or image folder to take a real frame from")->capture_default_str();
+    f->add_option("--frame", fo.frame, "Frame index")->capture_default_str();
+    f->add_option("--size", fo.size, "Working size WxH")->capture_default_str();
+    f->add_option("--methods", fo.methods, "Comma-separated methods, or all")->capture_default_str();
+    f->add_option("--track-frames", fo.track_frames, "Frames of the synthetic clip for the track test")->capture_default_str();
+    f->add_option("--grid", fo.grid, "Track query grid")->capture_default_str();
+    f->add_option("--json", fo.json, "Write the results as JSON to this file");
+    f->callback([&action] { action = [] { return run_flow_bench(fo); }; });
 }
 
 }  // namespace vgr::app

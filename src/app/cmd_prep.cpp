@@ -18,8 +18,8 @@ void add_prep_command(CLI::App& app, Action& action) {
     cmd->add_option("--masks", o.masks_dir, "Mask folder (single-channel PNG: binary, or one id per object)");
     cmd->add_option("--features", o.features_dir, "Feature folder (.npy [H,W,D])");
     cmd->add_option("--tracks", o.tracks_dir, "Point tracks in the BootsTAPIR layout ({q}_{t}.npy, [N,4])");
-    cmd->add_option("--flow", o.flow_method, "Flow method for the computed prior (dis-medium, dis-fast, "
-                                              "dis-ultrafast, farneback, deepflow, tvl1, pcaflow, sparse-to-dense, rlof)")
+    cmd->add_option("--flow", o.flow_method, "Flow method for the computed prior (deepflow, dis-medium, dis-fast, "
+                                              "dis-ultrafast, farneback, tvl1, pcaflow, sparse-to-dense, rlof)")
         ->capture_default_str();
     cmd->add_option("--grid", o.grid, "Computed tracks: one query point every GRID pixels")->capture_default_str();
     cmd->add_option("--query-every", o.query_every, "Computed tracks: query points in every k-th frame")

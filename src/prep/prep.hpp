@@ -16,7 +16,7 @@ struct PrepOptions {
     double scale = 0;         // or a factor; neither: the source size
     std::string depth_dir, masks_dir, features_dir, tracks_dir;
     bool depth_is_disparity = false;  // the depth prior grows towards the camera (e.g. Depth Anything)
-    std::string flow_method = "dis-medium";
+    std::string flow_method = "deepflow";  // docs/prep.md: most accurate of the measured methods
     int grid = 8;             // computed tracks: a query point every `grid` pixels
     int query_every = 1;      // computed tracks: from every k-th frame
     bool compute_tracks = true;
