@@ -26,6 +26,11 @@ public:
         return *this;
     }
 
+    // Another Buffer on the same device memory (the OpenCL object is reference-counted): for assembling
+    // argument sets (e.g. a render's inputs from a model's arrays) without copying. Keep it from outliving
+    // a reallocation of the original, or it keeps the old memory alive.
+    Buffer share() const { return Buffer(mem_, count_, name_); }
+
     cl_mem mem() const { return mem_.get(); }
     size_t size() const { return count_; }
     size_t bytes() const { return count_ * sizeof(T); }

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "host/runtime.hpp"
+#include "primitives/device_sort.hpp"
 
 namespace vgr {
 
@@ -114,11 +115,6 @@ private:
     void ensure_gaussians(size_t n);
     void launch_raster(const Kernel& k);
     void ensure_intersections(size_t m);
-    // Sorts (keys, vals) in place by the low `bits` bits of the keys (stable); uses the spare buffers.
-    void sort_pairs(Buffer<uint32_t>& keys, Buffer<uint32_t>& vals, Buffer<uint32_t>& keys_tmp,
-                    Buffer<uint32_t>& vals_tmp, size_t n, int bits);
-    // Exclusive scan of in[0..n) into out; returns the total (read back).
-    uint32_t scan(const Buffer<uint32_t>& in, Buffer<uint32_t>& out, size_t n);
 
     Runtime& rt_;
     SplatConfig cfg_;
@@ -126,10 +122,9 @@ private:
     int bwd_batch_ = 8;
     RasterVariant raster_ = RasterVariant::Pixel;
     GradReduce reduce_ = GradReduce::Records;
-    size_t chunks_ = 256;    // work-items of the chunked scan/sort kernels
     size_t small_wg_ = 64;   // work-group of the per-Gaussian kernels
     Kernel k_project_, k_project_bwd_, k_gather_counts_, k_emit_, k_ranges_, k_fwd_, k_bwd_;
-    Kernel k_scan_sums_, k_scan_serial_, k_scan_apply_, k_radix_count_, k_radix_scatter_;
+    DeviceSort sort_;
 
     // Last forward.
     size_t n_ = 0, m_ = 0;
@@ -146,7 +141,7 @@ private:
     Buffer<uint32_t> isect_tile_, isect_k_, isect_gid_, isect_tile_tmp_, isect_k_tmp_;
     Buffer<float> records_;
     // Scan/sort scratch and outputs.
-    Buffer<uint32_t> chunk_sums_, total_, radix_counts_, ranges_;
+    Buffer<uint32_t> ranges_;
     Buffer<float> basis_;
     Buffer<float> color_, depth_, alpha_, extras_, T_;
     Buffer<uint32_t> ncontrib_;

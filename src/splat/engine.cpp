@@ -126,7 +126,7 @@ RenderGrads RenderGrads::allocate(Runtime& rt, const SplatConfig& cfg) {
     return r;
 }
 
-SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cfg) {
+SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cfg), sort_(rt) {
     if (cfg.width <= 0 || cfg.height <= 0 || cfg.width > 16384 || cfg.height > 16384)
         throw InputError("image size " + std::to_string(cfg.width) + "x" + std::to_string(cfg.height) +
                          " is outside 1..16384");
@@ -137,7 +137,6 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     const auto& dev = rt.device();
     bwd_batch_ = choose_backward_batch(dev, cfg.C);
     small_wg_ = std::min<size_t>(64, dev.max_work_group_size);
-    chunks_ = round_up(std::clamp<size_t>((size_t)dev.compute_units * 256, 256, 16384), small_wg_);
 
     raster_ = choose_variant(cfg, dev);
     reduce_ = choose_reduce(cfg, dev);
@@ -161,11 +160,6 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
         k_bwd_ = rt.kernel("splat/rasterize_bwd.cl", "rasterize_backward",
                            ch + red + " -DBWD_BATCH=" + std::to_string(bwd_batch_));
     }
-    k_scan_sums_ = rt.kernel("primitives/scan.cl", "scan_chunk_sums");
-    k_scan_serial_ = rt.kernel("primitives/scan.cl", "scan_sums_serial");
-    k_scan_apply_ = rt.kernel("primitives/scan.cl", "scan_chunk_apply");
-    k_radix_count_ = rt.kernel("primitives/radix_sort.cl", "radix_count");
-    k_radix_scatter_ = rt.kernel("primitives/radix_sort.cl", "radix_scatter");
 
     const size_t hw = (size_t)cfg.width * cfg.height;
     color_ = rt.alloc<float>(3 * hw, "render.color");
@@ -175,9 +169,6 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     T_ = rt.alloc<float>(hw, "render.T");
     ncontrib_ = rt.alloc<uint32_t>(hw, "render.n_contrib");
     ranges_ = rt.alloc<uint32_t>((size_t)tiles_x_ * tiles_y_ * 2, "tile_ranges");
-    chunk_sums_ = rt.alloc<uint32_t>(chunks_, "scan.chunk_sums");
-    total_ = rt.alloc<uint32_t>(1, "scan.total");
-    radix_counts_ = rt.alloc<uint32_t>(16 * chunks_, "radix.counts");
     basis_ = rt.alloc<float>((size_t)std::max(cfg.nb(), 1), "trajectory_basis");
 }
 
@@ -224,45 +215,6 @@ void SplatEngine::ensure_intersections(size_t m) {
     cap_m_ = cap;
 }
 
-uint32_t SplatEngine::scan(const Buffer<uint32_t>& in, Buffer<uint32_t>& out, size_t n) {
-    const uint32_t nn = (uint32_t)n, chunk = (uint32_t)((n + chunks_ - 1) / chunks_);
-    k_scan_sums_.args(nn, chunk, in, chunk_sums_);
-    rt_.launch(k_scan_sums_, Range(chunks_), Range(small_wg_));
-    k_scan_serial_.args((uint32_t)chunks_, chunk_sums_, total_);
-    rt_.launch(k_scan_serial_, Range(1), Range(1));
-    k_scan_apply_.args(nn, chunk, in, chunk_sums_, out);
-    rt_.launch(k_scan_apply_, Range(chunks_), Range(small_wg_));
-    return rt_.read(total_)[0];
-}
-
-void SplatEngine::sort_pairs(Buffer<uint32_t>& keys, Buffer<uint32_t>& vals, Buffer<uint32_t>& keys_tmp,
-                             Buffer<uint32_t>& vals_tmp, size_t n, int bits) {
-    if (n <= 1) return;
-    const uint32_t nn = (uint32_t)n, chunk = (uint32_t)((n + chunks_ - 1) / chunks_);
-    const int passes = (bits + 3) / 4;
-    Buffer<uint32_t>*ka = &keys, *va = &vals, *kb = &keys_tmp, *vb = &vals_tmp;
-    for (int p = 0; p < passes; ++p) {
-        const uint32_t shift = (uint32_t)(4 * p);
-        k_radix_count_.args(nn, chunk, shift, *ka, radix_counts_);
-        rt_.launch(k_radix_count_, Range(chunks_), Range(small_wg_));
-        const uint32_t nc = (uint32_t)(16 * chunks_), cchunk = (uint32_t)((16 * chunks_ + chunks_ - 1) / chunks_);
-        k_scan_sums_.args(nc, cchunk, radix_counts_, chunk_sums_);
-        rt_.launch(k_scan_sums_, Range(chunks_), Range(small_wg_));
-        k_scan_serial_.args((uint32_t)chunks_, chunk_sums_, total_);
-        rt_.launch(k_scan_serial_, Range(1), Range(1));
-        k_scan_apply_.args(nc, cchunk, radix_counts_, chunk_sums_, radix_counts_);
-        rt_.launch(k_scan_apply_, Range(chunks_), Range(small_wg_));
-        k_radix_scatter_.args(nn, chunk, shift, *ka, *va, radix_counts_, *kb, *vb);
-        rt_.launch(k_radix_scatter_, Range(chunks_), Range(small_wg_));
-        std::swap(ka, kb);
-        std::swap(va, vb);
-    }
-    if (ka != &keys) {
-        rt_.copy(*ka, keys, n);
-        rt_.copy(*va, vals, n);
-    }
-}
-
 void SplatEngine::forward(const GaussianBuffers& g, const SplatCamera& cam, float tau) {
     const size_t n = g.count;
     const size_t nb = (size_t)cfg_.nb();
@@ -294,16 +246,16 @@ void SplatEngine::forward(const GaussianBuffers& g, const SplatCamera& cam, floa
     k_project_.args(nn, cfg_.width, cfg_.height, view, g.means, g.quats, g.log_scales, g.opacity_logits,
                     g.pos_coefs, g.rot_coefs, basis_, uv_, pdepth_, conic_, opacity_, rect_, extent_, ntiles_, depth_key_, depth_order_);
     rt_.launch(k_project_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
-    sort_pairs(depth_key_, depth_order_, key_tmp_, val_tmp_, n, 32);
+    sort_.sort_pairs(depth_key_, depth_order_, key_tmp_, val_tmp_, n, 32);
 
     k_gather_counts_.args(nn, depth_order_, ntiles_, counts_);
     rt_.launch(k_gather_counts_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
-    m_ = n ? scan(counts_, offsets_, n) : 0;
+    m_ = n ? sort_.scan(counts_, offsets_, n) : 0;
     ensure_intersections(m_);
 
     k_emit_.args(nn, tiles_x_, depth_order_, offsets_, rect_, isect_tile_, isect_k_, isect_gid_, gauss_offset_);
     rt_.launch(k_emit_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
-    sort_pairs(isect_tile_, isect_k_, isect_tile_tmp_, isect_k_tmp_, m_, bits_for((size_t)tiles_x_ * tiles_y_));
+    sort_.sort_pairs(isect_tile_, isect_k_, isect_tile_tmp_, isect_k_tmp_, m_, bits_for((size_t)tiles_x_ * tiles_y_));
 
     rt_.fill(ranges_, 0u);
     k_ranges_.args((uint32_t)m_, isect_tile_, ranges_);
@@ -377,7 +329,7 @@ long long SplatEngine::scratch_bytes() const {
     add(uv_), add(pdepth_), add(conic_), add(opacity_), add(extent_), add(rect_), add(ntiles_), add(depth_key_), add(depth_order_);
     add(key_tmp_), add(val_tmp_), add(counts_), add(offsets_), add(gauss_offset_);
     add(isect_tile_), add(isect_k_), add(isect_gid_), add(isect_tile_tmp_), add(isect_k_tmp_), add(records_);
-    add(chunk_sums_), add(total_), add(radix_counts_), add(ranges_);
+    add(ranges_);
     add(color_), add(depth_), add(alpha_), add(extras_), add(T_), add(ncontrib_);
     return b;
 }

@@ -1,0 +1,158 @@
+// Owns: the model folder format and the host/device copies of model.hpp.
+#include "model/model.hpp"
+
+#include <filesystem>
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "host/errors.hpp"
+#include "io/npy.hpp"
+
+namespace vgr {
+namespace fs = std::filesystem;
+
+void HostModel::resize(size_t n) {
+    count = n;
+    int i = 0;
+    for (const auto& g : param_groups(config)) group_vector(*this, i++).resize(n * (size_t)g.width);
+}
+
+std::vector<ParamGroup> param_groups(const ModelConfig& c) {
+    return {{"means", 3},           {"quats", 4},  {"log_scales", 3},          {"opacity_logits", 1},
+            {"colors", 3},          {"pos_coefs", 3 * c.nb()}, {"rot_coefs", 4 * c.nb()}, {"attributes", c.attributes()}};
+}
+
+Buffer<float>& group_buffer(GaussianBuffers& g, int i) {
+    switch (i) {
+        case 0: return g.means;
+        case 1: return g.quats;
+        case 2: return g.log_scales;
+        case 3: return g.opacity_logits;
+        case 4: return g.colors;
+        case 5: return g.pos_coefs;
+        case 6: return g.rot_coefs;
+        default: return g.extras;
+    }
+}
+const Buffer<float>& group_buffer(const GaussianBuffers& g, int i) {
+    return group_buffer(const_cast<GaussianBuffers&>(g), i);
+}
+
+std::vector<float>& group_vector(HostModel& m, int i) {
+    switch (i) {
+        case 0: return m.means;
+        case 1: return m.quats;
+        case 2: return m.log_scales;
+        case 3: return m.opacity_logits;
+        case 4: return m.colors;
+        case 5: return m.pos_coefs;
+        case 6: return m.rot_coefs;
+        default: return m.attributes;
+    }
+}
+
+void save_model(const std::string& dir, const HostModel& m, const nlohmann::json* extra) {
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    if (ec) throw InputError("cannot create model folder " + dir + ": " + ec.message());
+    const auto& c = m.config;
+    nlohmann::json j;
+    j["format"] = "vgr-model";
+    j["version"] = 1;
+    j["width"] = c.width;
+    j["height"] = c.height;
+    j["frames"] = c.frames;
+    j["P"] = c.P;
+    j["L"] = c.L;
+    j["labels"] = c.labels;
+    j["features"] = c.features;
+    j["background"] = {c.background[0], c.background[1], c.background[2]};
+    j["background_depth"] = c.background_depth;
+    j["gaussians"] = m.count;
+    j["arrays"] = nlohmann::json::object();
+    int i = 0;
+    for (const auto& g : param_groups(c)) {
+        auto& v = group_vector(const_cast<HostModel&>(m), i++);
+        const std::string file = std::string(g.name) + ".npy";
+        io::write_npy((fs::path(dir) / file).string(), {m.count, (size_t)g.width}, v.data());
+        j["arrays"][g.name] = {{"file", file}, {"shape", {m.count, g.width}}};
+    }
+    if (extra) j["fit"] = *extra;
+    const std::string tmp = (fs::path(dir) / ".model.json.tmp").string();
+    {
+        std::ofstream out(tmp);
+        out << j.dump(2) << "\n";
+        if (!out) throw InputError("cannot write " + tmp);
+    }
+    fs::rename(tmp, fs::path(dir) / "model.json", ec);
+    if (ec) throw InputError("cannot write " + dir + "/model.json: " + ec.message());
+}
+
+HostModel load_model(const std::string& dir) {
+    const fs::path mj = fs::path(dir) / "model.json";
+    std::ifstream in(mj);
+    if (!in) throw InputError("model folder " + dir + " has no model.json");
+    nlohmann::json j;
+    try {
+        j = nlohmann::json::parse(in);
+    } catch (const std::exception& e) {
+        throw InputError(mj.string() + ": not valid JSON");
+    }
+    if (j.value("format", "") != "vgr-model") throw InputError(mj.string() + ": not a vgr model");
+    HostModel m;
+    auto& c = m.config;
+    try {
+        c.width = j.at("width");
+        c.height = j.at("height");
+        c.frames = j.at("frames");
+        c.P = j.at("P");
+        c.L = j.at("L");
+        c.labels = j.value("labels", 0);
+        c.features = j.value("features", 0);
+        for (int k = 0; k < 3; ++k) c.background[k] = j.at("background")[k];
+        c.background_depth = j.value("background_depth", 1.0f);
+        m.count = j.at("gaussians");
+    } catch (const std::exception& e) {
+        throw InputError(mj.string() + ": missing or malformed field (" + std::string(e.what()) + ")");
+    }
+    int i = 0;
+    for (const auto& g : param_groups(c)) {
+        const fs::path f = fs::path(dir) / (std::string(g.name) + ".npy");
+        auto a = io::read_npy(f.string());
+        if (a.shape.size() != 2 || a.shape[0] != m.count || a.shape[1] != (size_t)g.width)
+            throw InputError(f.string() + ": expected [" + std::to_string(m.count) + "," + std::to_string(g.width) + "]");
+        for (float v : a.data)
+            if (!std::isfinite(v)) throw InputError(f.string() + ": holds NaN or Inf");
+        group_vector(m, i++) = std::move(a.data);
+    }
+    return m;
+}
+
+GaussianBuffers upload_model(Runtime& rt, const HostModel& m, size_t capacity) {
+    SplatConfig sc;
+    sc.P = m.config.P;
+    sc.L = m.config.L;
+    sc.C = m.config.attributes();
+    auto g = GaussianBuffers::allocate(rt, sc, std::max(capacity, m.count), "model");
+    g.count = m.count;
+    for (int i = 0; i < (int)param_groups(m.config).size(); ++i) {
+        auto& v = group_vector(const_cast<HostModel&>(m), i);
+        if (!v.empty()) rt.write(group_buffer(g, i), v);
+    }
+    return g;
+}
+
+HostModel download_model(Runtime& rt, const GaussianBuffers& g, const ModelConfig& c) {
+    HostModel m;
+    m.config = c;
+    m.count = g.count;
+    int i = 0;
+    for (const auto& grp : param_groups(c)) {
+        group_vector(m, i) = rt.read(group_buffer(g, i), g.count * (size_t)grp.width);
+        ++i;
+    }
+    return m;
+}
+
+}  // namespace vgr

@@ -1,0 +1,57 @@
+// Owns: the fitted Video Gaussian Representation — its configuration, its per-Gaussian parameter arrays on
+// the device, and the model folder format the other subcommands read (docs/formats.md): model.json plus one
+// .npy per parameter array. Reading and writing go through the host (checkpoints, not training steps).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "vgr/splat.hpp"
+
+namespace vgr {
+
+struct ModelConfig {
+    int width = 0, height = 0;  // the working size the model was fitted at
+    int frames = 0;             // T: tau = t / (T - 1)
+    int P = 8, L = 8;           // trajectory basis
+    int labels = 0;             // label channels (object masks)
+    int features = 0;           // feature channels
+    float background[3] = {0, 0, 0};
+    float background_depth = 1.0f;
+    int attributes() const { return labels + features; }
+    int nb() const { return P + 2 * L; }
+    // tau of a (possibly fractional) frame index.
+    double tau(double t) const { return frames > 1 ? t / (frames - 1) : 0.0; }
+};
+
+// Host copy of every parameter array (shapes as in GaussianBuffers; `extras` holds the attributes [N,A]).
+struct HostModel {
+    ModelConfig config;
+    size_t count = 0;
+    std::vector<float> means, quats, log_scales, opacity_logits, colors, pos_coefs, rot_coefs, attributes;
+    void resize(size_t n);
+};
+
+// The names and row widths of the parameter groups, in a fixed order (also Adam's and the optimiser's).
+struct ParamGroup {
+    const char* name;
+    int width;  // floats per Gaussian
+};
+std::vector<ParamGroup> param_groups(const ModelConfig& c);
+// The group's buffer inside a GaussianBuffers (attributes live in `extras`).
+Buffer<float>& group_buffer(GaussianBuffers& g, int index);
+const Buffer<float>& group_buffer(const GaussianBuffers& g, int index);
+std::vector<float>& group_vector(HostModel& m, int index);
+
+// Writes model.json and the .npy arrays into `dir` (created; files replaced atomically one by one).
+void save_model(const std::string& dir, const HostModel& m, const nlohmann::json* extra = nullptr);
+// Reads a model folder; throws InputError on a missing or inconsistent file.
+HostModel load_model(const std::string& dir);
+
+// Device <-> host.
+GaussianBuffers upload_model(Runtime& rt, const HostModel& m, size_t capacity);
+HostModel download_model(Runtime& rt, const GaussianBuffers& g, const ModelConfig& c);
+
+}  // namespace vgr

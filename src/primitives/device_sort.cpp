@@ -1,0 +1,55 @@
+// Owns: DeviceSort (device_sort.hpp): launch sizes and the pass loop of the chunked scan and radix sort.
+#include "primitives/device_sort.hpp"
+
+#include <algorithm>
+
+namespace vgr {
+
+DeviceSort::DeviceSort(Runtime& rt) : rt_(rt) {
+    const auto& dev = rt.device();
+    wg_ = std::min<size_t>(64, dev.max_work_group_size);
+    chunks_ = round_up(std::clamp<size_t>((size_t)dev.compute_units * 256, 256, 16384), wg_);
+    k_sums_ = rt.kernel("primitives/scan.cl", "scan_chunk_sums");
+    k_serial_ = rt.kernel("primitives/scan.cl", "scan_sums_serial");
+    k_apply_ = rt.kernel("primitives/scan.cl", "scan_chunk_apply");
+    k_count_ = rt.kernel("primitives/radix_sort.cl", "radix_count");
+    k_scatter_ = rt.kernel("primitives/radix_sort.cl", "radix_scatter");
+    chunk_sums_ = rt.alloc<uint32_t>(chunks_, "scan.chunk_sums");
+    total_ = rt.alloc<uint32_t>(1, "scan.total");
+    counts_ = rt.alloc<uint32_t>(16 * chunks_, "radix.counts");
+}
+
+uint32_t DeviceSort::scan(const Buffer<uint32_t>& in, Buffer<uint32_t>& out, size_t n, bool read_total) {
+    const uint32_t nn = (uint32_t)n, chunk = (uint32_t)((n + chunks_ - 1) / chunks_);
+    k_sums_.args(nn, chunk, in, chunk_sums_);
+    rt_.launch(k_sums_, Range(chunks_), Range(wg_));
+    k_serial_.args((uint32_t)chunks_, chunk_sums_, total_);
+    rt_.launch(k_serial_, Range(1), Range(1));
+    k_apply_.args(nn, chunk, in, chunk_sums_, out);
+    rt_.launch(k_apply_, Range(chunks_), Range(wg_));
+    return read_total ? rt_.read(total_)[0] : 0u;
+}
+
+void DeviceSort::sort_pairs(Buffer<uint32_t>& keys, Buffer<uint32_t>& vals, Buffer<uint32_t>& keys_tmp,
+                            Buffer<uint32_t>& vals_tmp, size_t n, int bits) {
+    if (n <= 1) return;
+    const uint32_t nn = (uint32_t)n, chunk = (uint32_t)((n + chunks_ - 1) / chunks_);
+    const int passes = (bits + 3) / 4;
+    Buffer<uint32_t>*ka = &keys, *va = &vals, *kb = &keys_tmp, *vb = &vals_tmp;
+    for (int p = 0; p < passes; ++p) {
+        const uint32_t shift = (uint32_t)(4 * p);
+        k_count_.args(nn, chunk, shift, *ka, counts_);
+        rt_.launch(k_count_, Range(chunks_), Range(wg_));
+        scan(counts_, counts_, 16 * chunks_, false);
+        k_scatter_.args(nn, chunk, shift, *ka, *va, counts_, *kb, *vb);
+        rt_.launch(k_scatter_, Range(chunks_), Range(wg_));
+        std::swap(ka, kb);
+        std::swap(va, vb);
+    }
+    if (ka != &keys) {
+        rt_.copy(*ka, keys, n);
+        rt_.copy(*va, vals, n);
+    }
+}
+
+}  // namespace vgr
