@@ -16,5 +16,6 @@ void add_device_option(CLI::App* cmd, std::string& device);
 void add_devices_command(CLI::App& app, Action& action);
 void add_bench_command(CLI::App& app, Action& action);
 void add_prep_command(CLI::App& app, Action& action);
+void add_fit_command(CLI::App& app, Action& action);
 
 }  // namespace vgr::app

@@ -1,0 +1,19 @@
+// Owns: Adam for parameter arrays whose rows mix two learning rates: columns [0, split) of each row of
+// `width` floats use lr_a, the rest lr_b (trajectory coefficients: polynomial terms first, Fourier after).
+// One work-item per float; bias corrections c1 = 1 - beta1^t, c2 = 1 - beta2^t come from the host.
+__kernel void adam_rows(const uint n, const int width, const int split, const float lr_a, const float lr_b,
+                        const float beta1, const float beta2, const float eps, const float c1, const float c2,
+                        __global float* p,         // [n]
+                        __global const float* g,   // [n]
+                        __global float* m,         // [n]
+                        __global float* v) {       // [n]
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const float gi = g[i];
+    const float mi = beta1 * m[i] + (1.f - beta1) * gi;
+    const float vi = beta2 * v[i] + (1.f - beta2) * gi * gi;
+    m[i] = mi;
+    v[i] = vi;
+    const float lr = ((int)(i % (uint)width) < split) ? lr_a : lr_b;
+    p[i] -= lr * (mi / c1) / (sqrt(vi / c2) + eps);
+}

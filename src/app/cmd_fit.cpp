@@ -1,0 +1,113 @@
+// Owns: `vgr fit SCENE -o MODEL_DIR` — the command-line face of src/train/trainer.hpp. SCENE is a scene
+// folder from `vgr prep`, or a video / frame folder, which is prepared into MODEL_DIR/scene first.
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+#include "app/commands.hpp"
+#include "host/errors.hpp"
+#include "prep/prep.hpp"
+#include "train/trainer.hpp"
+
+namespace vgr::app {
+
+void add_fit_command(CLI::App& app, Action& action) {
+    auto* cmd = app.add_subcommand("fit", "Fit a Video Gaussian Representation to a scene (or a video)");
+    static FitOptions o;
+    static std::string input, config_file, size, frames;
+    static bool no_depth = false, no_flow = false, no_labels = false, no_features = false;
+    static TrainConfig& c = o.config;
+    static CLI::App* cmd_ptr = cmd;
+    cmd->add_option("scene", input, "Scene folder from vgr prep, or a video / frame folder")->required();
+    cmd->add_option("-o,--output", o.output_dir, "Model folder to write (must not exist, or be empty)")->required();
+    add_device_option(cmd, o.device);
+    cmd->add_option("--config", config_file, "JSON file of fit options (names as in docs/training.md)");
+    cmd->add_option("--iters", c.iters, "Training steps")->capture_default_str();
+    cmd->add_option("--seed", c.seed, "Random seed")->capture_default_str();
+    cmd->add_option("--P", c.P, "Polynomial degree of the trajectories")->capture_default_str();
+    cmd->add_option("--L", c.L, "Fourier terms of the trajectories")->capture_default_str();
+    cmd->add_option("--init-gaussians", c.init_gaussians, "Gaussians to start from")->capture_default_str();
+    cmd->add_option("--max-gaussians", c.max_gaussians, "Densification cap")->capture_default_str();
+    cmd->add_option("--w-render", c.w_render, "Render loss weight")->capture_default_str();
+    cmd->add_option("--w-depth", c.w_depth, "Depth loss weight")->capture_default_str();
+    cmd->add_option("--w-flow", c.w_flow, "Flow / track loss weight")->capture_default_str();
+    cmd->add_option("--w-label", c.w_label, "Label (mask) loss weight")->capture_default_str();
+    cmd->add_option("--w-feature", c.w_feature, "Feature loss weight")->capture_default_str();
+    cmd->add_flag("--no-depth", no_depth, "Switch the depth loss off");
+    cmd->add_flag("--no-flow", no_flow, "Switch the flow / track loss off");
+    cmd->add_flag("--no-labels", no_labels, "Switch the label loss off");
+    cmd->add_flag("--no-features", no_features, "Switch the feature loss off");
+    cmd->add_flag("--resume", o.resume, "Continue from MODEL_DIR's last checkpoint");
+    cmd->add_option("--checkpoint-every", c.checkpoint_every, "Steps between checkpoints")->capture_default_str();
+    cmd->add_option("--size", size, "When SCENE is a video or folder: working size WxH for the prep step");
+    cmd->add_option("--frames", frames, "When SCENE is a video or folder: frame range A:B[:S] for the prep step");
+    cmd->add_flag("-q,--quiet", o.quiet, "No progress output");
+    cmd->callback([&action] {
+        action = [] {
+            namespace fs = std::filesystem;
+            if (!config_file.empty()) {
+                std::ifstream in(config_file);
+                if (!in) throw InputError("cannot read --config " + config_file);
+                nlohmann::json j;
+                try {
+                    j = nlohmann::json::parse(in);
+                } catch (const std::exception&) {
+                    throw InputError(config_file + ": not valid JSON");
+                }
+                // Options typed on the command line win over the file.
+                const TrainConfig typed = c;
+                c.apply_json(j, config_file);
+                auto* me = cmd_ptr;
+                auto keep = [&](const char* opt, auto field) {
+                    if (me->get_option(opt)->count() > 0) c.*field = typed.*field;
+                };
+                keep("--iters", &TrainConfig::iters);
+                keep("--seed", &TrainConfig::seed);
+                keep("--P", &TrainConfig::P);
+                keep("--L", &TrainConfig::L);
+                keep("--init-gaussians", &TrainConfig::init_gaussians);
+                keep("--max-gaussians", &TrainConfig::max_gaussians);
+                keep("--w-render", &TrainConfig::w_render);
+                keep("--w-depth", &TrainConfig::w_depth);
+                keep("--w-flow", &TrainConfig::w_flow);
+                keep("--w-label", &TrainConfig::w_label);
+                keep("--w-feature", &TrainConfig::w_feature);
+                keep("--checkpoint-every", &TrainConfig::checkpoint_every);
+            }
+            if (no_depth) c.use_depth = false;
+            if (no_flow) c.use_flow = false;
+            if (no_labels) c.use_labels = false;
+            if (no_features) c.use_features = false;
+            if (prep::is_scene_dir(input)) {
+                o.scene_dir = input;
+            } else {
+                // A video or a frame folder: prepare it into MODEL_DIR/scene first.
+                const fs::path out = fs::absolute(o.output_dir);
+                std::error_code ec;
+                if (!o.resume && fs::exists(out, ec) && !fs::is_empty(out, ec))
+                    throw InputError("output folder " + out.string() + " exists and is not empty (use --resume to continue a fit)");
+                o.scene_dir = (out / "scene").string();
+                if (!prep::is_scene_dir(o.scene_dir)) {
+                    prep::PrepOptions p;
+                    p.input = input;
+                    p.output = (fs::temp_directory_path() / ("vgr-scene-" + std::to_string(::getpid()))).string();
+                    p.size = size;
+                    p.frames = frames;
+                    p.quiet = o.quiet;
+                    prep::run_prep(p);
+                    fs::create_directories(out, ec);
+                    fs::rename(p.output, o.scene_dir, ec);
+                    if (ec) {  // another file system: copy
+                        fs::copy(p.output, o.scene_dir, fs::copy_options::recursive, ec);
+                        fs::remove_all(p.output, ec);
+                    }
+                }
+            }
+            const auto s = fit(o);
+            std::printf("psnr %.3f ssim %.4f gaussians %zu seconds %.1f\n", s.psnr, s.ssim, s.gaussians, s.seconds);
+            return 0;
+        };
+    });
+}
+
+}  // namespace vgr::app

@@ -1,0 +1,109 @@
+// Owns: the scene-folder reader of scene.hpp.
+#include "train/scene.hpp"
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "host/errors.hpp"
+#include "io/image_io.hpp"
+#include "io/npy.hpp"
+
+namespace vgr {
+namespace fs = std::filesystem;
+
+namespace {
+std::string numbered(const fs::path& dir, int i, const char* ext, const char* prefix = "") {
+    char b[48];
+    std::snprintf(b, sizeof b, "%s%05d%s", prefix, i, ext);
+    return (dir / b).string();
+}
+}  // namespace
+
+Scene load_scene(const std::string& dir) {
+    Scene s;
+    s.dir = dir;
+    const fs::path root(dir);
+    std::ifstream in(root / "scene.json");
+    if (!in) throw InputError("scene folder " + dir + " has no scene.json (make one with vgr prep)");
+    nlohmann::json j;
+    try {
+        j = nlohmann::json::parse(in);
+        s.width = j.at("width");
+        s.height = j.at("height");
+        s.frames = j.at("frames");
+        s.fps = j.value("fps", 0.0);
+    } catch (const std::exception& e) {
+        throw InputError((root / "scene.json").string() + ": malformed (" + std::string(e.what()) + ")");
+    }
+    if (s.width <= 0 || s.height <= 0 || s.frames <= 0) throw InputError((root / "scene.json").string() + ": bad size or frame count");
+    const size_t hw = (size_t)s.width * s.height;
+    for (int t = 0; t < s.frames; ++t) {
+        const auto path = numbered(root / "frames", t, ".png");
+        auto img = io::read_image(path);
+        if (img.width != s.width || img.height != s.height || img.channels < 3)
+            throw InputError(path + ": expected a " + std::to_string(s.width) + "x" + std::to_string(s.height) + " RGB frame");
+        if (img.channels > 3) {
+            io::Image rgb = img;
+            rgb.channels = 3;
+            rgb.data.resize(hw * 3);
+            for (size_t k = 0; k < hw; ++k)
+                for (int c = 0; c < 3; ++c) rgb.data[3 * k + c] = img.data[k * img.channels + c];
+            img = std::move(rgb);
+        }
+        s.images.push_back(io::to_planar(img));
+    }
+    const auto priors = j.value("priors", nlohmann::json::object());
+    if (priors.contains("depth")) {
+        for (int t = 0; t < s.frames; ++t) {
+            const auto path = numbered(root / "depth", t, ".npy");
+            auto a = io::read_npy(path);
+            if (a.size() != hw) throw InputError(path + ": expected [" + std::to_string(s.height) + "," + std::to_string(s.width) + "]");
+            s.depth.push_back(std::move(a.data));
+        }
+    }
+    if (priors.contains("masks")) {
+        s.objects = priors["masks"].value("objects", 0);
+        for (int t = 0; t < s.frames && s.objects > 0; ++t) {
+            const auto path = numbered(root / "masks", t, ".png");
+            auto m = io::read_image(path, true);
+            if (m.width != s.width || m.height != s.height || m.channels != 1)
+                throw InputError(path + ": expected a single-channel " + std::to_string(s.width) + "x" + std::to_string(s.height) + " mask");
+            std::vector<float> planes((size_t)s.objects * hw, 0.f);
+            for (size_t p = 0; p < hw; ++p) {
+                const int id = (int)m.data[p];
+                if (id > 0 && id <= s.objects) planes[(size_t)(id - 1) * hw + p] = 1.f;
+            }
+            s.labels.push_back(std::move(planes));
+        }
+    }
+    if (priors.contains("features")) {
+        s.feature_channels = priors["features"].value("channels", 0);
+        for (int t = 0; t < s.frames; ++t) {
+            const auto path = numbered(root / "features", t, ".npy");
+            auto a = io::read_npy(path);
+            if (a.shape.size() != 3 || a.shape[0] != (size_t)s.height || a.shape[1] != (size_t)s.width ||
+                a.shape[2] != (size_t)s.feature_channels)
+                throw InputError(path + ": expected [H,W," + std::to_string(s.feature_channels) + "]");
+            std::vector<float> planes((size_t)s.feature_channels * hw);
+            for (size_t p = 0; p < hw; ++p)
+                for (int c = 0; c < s.feature_channels; ++c) planes[(size_t)c * hw + p] = a.data[p * s.feature_channels + c];
+            s.features.push_back(std::move(planes));
+        }
+    }
+    if (priors.contains("tracks")) {
+        for (int q : priors["tracks"].value("query_frames", std::vector<int>{})) {
+            const auto path = numbered(root / "tracks", q, ".npy", "q");
+            auto a = io::read_npy(path);
+            if (a.shape.size() != 3 || a.shape[0] != (size_t)s.frames || a.shape[2] != 4)
+                throw InputError(path + ": expected [" + std::to_string(s.frames) + ",N,4]");
+            if (s.track_points == 0) s.track_points = (int)a.shape[1];
+            if ((int)a.shape[1] != s.track_points) throw InputError(path + ": holds another number of tracks");
+            s.tracks[q] = std::move(a.data);
+        }
+    }
+    return s;
+}
+
+}  // namespace vgr

@@ -1,0 +1,67 @@
+// Owns: the fit — the trainer's configuration (every option and its default, docs/training.md), the
+// initialisation of a model from a scene's priors, and the optimisation loop with every per-step
+// computation on the device: render, losses and their gradients, Adam, densification.
+#pragma once
+
+#include <functional>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "model/model.hpp"
+#include "train/scene.hpp"
+
+namespace vgr {
+
+struct TrainConfig {
+    int iters = 3000;
+    uint32_t seed = 1;
+    int P = 8, L = 8;
+    // Loss weights (the paper's) and switches.
+    float w_render = 5.f, w_depth = 1.f, w_flow = 2.f, w_label = 1.f, w_feature = 1.f;
+    bool use_depth = true, use_flow = true, use_labels = true, use_features = true;
+    // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
+    float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
+    float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;
+    float lr_poly0 = 1e-3f, lr_poly1 = 1e-5f, lr_fourier0 = 6e-5f, lr_fourier1 = 1.6e-6f;
+    // Densification.
+    int densify_from = 500, densify_every = 100, densify_until = -1;  // -1: iters * 3 / 4
+    int opacity_reset_every = 3000;
+    float grad_threshold = 2e-4f, min_opacity = 0.05f, percent_dense = 0.01f, max_scale = 0.5f;
+    size_t max_gaussians = 300000;
+    // Initialisation.
+    size_t init_gaussians = 20000;
+    float init_opacity = 0.1f;
+    // Output cadence.
+    int log_every = 10, checkpoint_every = 1000, progress_every = 25;
+    float background[3] = {0, 0, 0};
+
+    nlohmann::json to_json() const;
+    // Sets fields from a JSON object of the same names; InputError on an unknown key or a bad value.
+    void apply_json(const nlohmann::json& j, const std::string& source);
+    void validate() const;
+};
+
+struct FitOptions {
+    std::string scene_dir, output_dir, device;
+    TrainConfig config;
+    bool resume = false;
+    bool quiet = false;
+};
+
+struct FitSummary {
+    double psnr = 0, ssim = 0, seconds = 0;
+    int iterations = 0;
+    size_t gaussians = 0;
+    std::string device;
+};
+
+// Runs the whole fit: writes log.jsonl, loss.png, checkpoints, the model and summary.json into the output
+// folder (docs/formats.md). Throws InputError on bad input.
+FitSummary fit(const FitOptions& opts);
+
+// Initial model from a scene: lifted tracks fitted by least squares (CLBlast), else depth-lifted pixels,
+// else the paper's random box.
+HostModel initialise_model(Runtime& rt, const Scene& scene, const TrainConfig& cfg, std::string* how = nullptr);
+
+}  // namespace vgr
