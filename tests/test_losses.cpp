@@ -1,0 +1,153 @@
+// Owns: the trainer's loss and optimiser tests — render loss (L1 + SSIM), MSE/PSNR, depth loss, Adam,
+// exponential_lr and LossSums: device against the double-precision reference on every device, and the
+// reference gradients against central finite differences.
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <random>
+
+#include "reference/loss_reference.hpp"
+#include "splat_scene.hpp"
+#include "test_devices.hpp"
+
+using namespace vgr;
+using namespace vgr::test;
+
+namespace {
+
+double uni(std::mt19937& rng) { return rng() / 4294967296.0; }
+
+// A target with structure (smooth waves + noise) and a render that differs from it by at least 0.01 per
+// value (so |x - y| has no kink within finite-difference steps). Values exactly representable as float.
+struct ImagePair {
+    int W, H;
+    std::vector<double> x, y;
+};
+ImagePair image_pair(int W, int H, uint32_t seed) {
+    std::mt19937 rng(seed);
+    ImagePair p{W, H, {}, {}};
+    const size_t n = 3 * (size_t)W * H;
+    p.x.resize(n);
+    p.y.resize(n);
+    for (int c = 0; c < 3; ++c)
+        for (int i = 0; i < H; ++i)
+            for (int j = 0; j < W; ++j) {
+                const size_t k = ((size_t)c * H + i) * W + j;
+                const double base = 0.5 + 0.3 * std::sin(0.4 * j + 1.3 * c) * std::cos(0.3 * i - 0.7 * c);
+                p.y[k] = (double)(float)(base + 0.15 * (uni(rng) - 0.5));
+                const double off = (0.01 + 0.12 * uni(rng)) * (uni(rng) < 0.5 ? -1.0 : 1.0);
+                p.x[k] = (double)(float)(p.y[k] + off + 0.1 * std::sin(0.9 * j + 0.5 * i));
+                if (std::abs(p.x[k] - p.y[k]) < 0.01) p.x[k] = (double)(float)(p.y[k] + 0.02);
+            }
+    return p;
+}
+
+double max_abs(const std::vector<double>& v) {
+    double m = 0;
+    for (double a : v) m = std::max(m, std::abs(a));
+    return m;
+}
+
+std::vector<float> random_floats(size_t n, uint32_t seed, double lo, double hi) {
+    std::mt19937 rng(seed);
+    std::vector<float> v(n);
+    for (auto& a : v) a = (float)(lo + (hi - lo) * uni(rng));
+    return v;
+}
+
+// Positive depths: a random permutation of a progression with jitter, so the gap between any two values
+// (and so around the median) is at least spacing / 2.
+std::vector<double> spaced_depths(size_t n, uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::vector<size_t> perm(n);
+    std::iota(perm.begin(), perm.end(), 0);
+    std::shuffle(perm.begin(), perm.end(), rng);
+    std::vector<double> d(n);
+    for (size_t i = 0; i < n; ++i) d[i] = (double)(float)(0.5 + 1.5 * ((double)perm[i] + 0.5 * uni(rng)) / (double)n);
+    return d;
+}
+
+std::vector<uint8_t> random_mask(size_t n, uint32_t seed, double keep) {
+    std::mt19937 rng(seed);
+    std::vector<uint8_t> m(n);
+    for (auto& v : m) v = uni(rng) < keep ? 1 : 0;
+    return m;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------------
+// Render loss
+
+TEST_CASE("loss: reference render loss gradient matches central finite differences") {
+    for (auto [W, H] : {std::pair{13, 11}, std::pair{6, 4}}) {  // 6x4 is smaller than the window
+        INFO("image " << W << "x" << H);
+        auto p = image_pair(W, H, 7 + W);
+        const auto r = ref::image_loss(p.x, p.y, W, H, 1.0, true);
+        CHECK(r.loss == doctest::Approx(0.8 * r.l1 + 0.2 * (1 - r.ssim)).epsilon(1e-14));
+        const double h = 1e-6, gmax = max_abs(r.grad);
+        double worst = 0;
+        for (size_t i = 0; i < p.x.size(); ++i) {
+            auto xp = p.x, xm = p.x;
+            xp[i] += h;
+            xm[i] -= h;
+            const double fd = (ref::image_loss(xp, p.y, W, H, 1.0, false).loss -
+                               ref::image_loss(xm, p.y, W, H, 1.0, false).loss) / (2 * h);
+            worst = std::max(worst, std::abs(fd - r.grad[i]));
+        }
+        MESSAGE(W << "x" << H << ": max |fd - grad| " << worst << " (max |grad| " << gmax << ")");
+        CHECK(worst <= 1e-6 * gmax);
+        // The weight scales the gradient.
+        const auto r5 = ref::image_loss(p.x, p.y, W, H, 5.0, true);
+        CHECK(r5.grad[3] == doctest::Approx(5.0 * r.grad[3]).epsilon(1e-12));
+    }
+}
+
+TEST_CASE("loss: reference SSIM of identical images is 1 and window is normalised") {
+    const auto w = ref::ssim_window();
+    CHECK(std::accumulate(w.begin(), w.end(), 0.0) == doctest::Approx(1.0).epsilon(1e-15));
+    CHECK(w[5] == doctest::Approx(0.266011724).epsilon(1e-8));
+    auto p = image_pair(20, 9, 3);
+    const auto r = ref::image_loss(p.y, p.y, 20, 9);
+    CHECK(r.ssim == doctest::Approx(1.0).epsilon(1e-12));
+    CHECK(r.l1 == 0.0);
+    CHECK(max_abs(r.grad) <= 1e-12);  // sign(0) = 0 and SSIM is stationary at its maximum
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Depth loss
+
+TEST_CASE("loss: reference depth gradient matches central finite differences (median moves)") {
+    for (auto [n, masked] : {std::pair{63, false}, std::pair{64, false}, std::pair{80, true}}) {
+        INFO("n = " << n << (masked ? ", masked" : ""));
+        const auto D = spaced_depths((size_t)n, 21 + n);
+        const auto mask = masked ? random_mask((size_t)n, 5, 0.7) : std::vector<uint8_t>{};
+        const auto Pn = ref::normalize_depth(spaced_depths((size_t)n, 99), mask).xn;
+        const double weight = 1.5;
+        const auto r = ref::depth_loss(D, Pn, mask, weight);
+        REQUIRE(r.n > 2);
+        const double h = 1e-7;
+        double worst = 0, median_term = 0;
+        for (size_t i = 0; i < D.size(); ++i) {
+            auto dp = D, dm = D;
+            dp[i] += h;
+            dm[i] -= h;
+            const double fd =
+                weight * (ref::depth_loss(dp, Pn, mask, 1).loss - ref::depth_loss(dm, Pn, mask, 1).loss) / (2 * h);
+            worst = std::max(worst, std::abs(fd - r.grad[i]));
+            if (D[i] == r.median) {
+                // Holding the median fixed would miss this pixel's derivative by dL/dm.
+                const double fixed = weight * (2.0 / r.n) * ((D[i] - r.median) / r.scale - Pn[i]) / r.scale;
+                median_term = std::abs(r.grad[i] - fixed);
+            }
+        }
+        const double gmax = max_abs(r.grad);
+        MESSAGE("n " << r.n << ": max |fd - grad| " << worst << " (max |grad| " << gmax << "), median's own term "
+                     << median_term);
+        CHECK(worst <= 1e-6 * gmax);
+        CHECK(median_term > 1e-3 * gmax);  // the median's derivative is not negligible
+        if (masked)
+            for (size_t i = 0; i < D.size(); ++i)
+                if (!mask[i]) CHECK(r.grad[i] == 0.0);
+    }
+}
