@@ -9,6 +9,7 @@
 #include "reference/loss_reference.hpp"
 #include "splat_scene.hpp"
 #include "test_devices.hpp"
+#include "train/image_loss.hpp"
 
 using namespace vgr;
 using namespace vgr::test;
@@ -112,6 +113,99 @@ TEST_CASE("loss: reference SSIM of identical images is 1 and window is normalise
     CHECK(r.ssim == doctest::Approx(1.0).epsilon(1e-12));
     CHECK(r.l1 == 0.0);
     CHECK(max_abs(r.grad) <= 1e-12);  // sign(0) = 0 and SSIM is stationary at its maximum
+}
+
+TEST_CASE("loss: render loss terms and gradient match the reference on every device") {
+    struct Size { int W, H; };
+    const Size sizes[] = {{37, 23}, {64, 48}, {5, 3}, {130, 17}};
+    for_each_device([&](Runtime& rt) {
+        for (const auto& s : sizes) {
+            INFO("image " << s.W << "x" << s.H);
+            auto p = image_pair(s.W, s.H, 100 + s.W);
+            const double weight = 5.0;
+            const auto r = ref::image_loss(p.x, p.y, s.W, s.H, weight, true);
+            ImageLoss loss(rt, s.W, s.H);
+            auto x = rt.upload(to_f(p.x), "x");
+            auto y = rt.upload(to_f(p.y), "y");
+            auto grad = rt.alloc<float>(p.x.size(), "v_x");
+            loss.compute(x, y, (float)weight, grad, false);
+            const auto t = rt.read(loss.terms());
+            const double e_l1 = std::abs(t[0] - r.l1) / r.l1, e_ssim = std::abs(t[1] - r.ssim),
+                         e_mse = std::abs(t[2] - r.mse) / r.mse;
+            const auto d = compare(r.grad, rt.read(grad));
+            MESSAGE(s.W << "x" << s.H << ": l1 " << r.l1 << " rel err " << e_l1 << ", ssim " << r.ssim << " abs err "
+                        << e_ssim << ", mse rel err " << e_mse << "; grad rel l2 " << d.rel_l2 << ", max abs "
+                        << d.max_abs << " (max |ref| " << max_abs(r.grad) << ")");
+            CHECK(e_l1 <= 1e-6);
+            CHECK(e_ssim <= 1e-6);
+            CHECK(e_mse <= 1e-6);
+            CHECK(d.rel_l2 <= 2e-6);
+            CHECK(d.max_abs <= 1e-5 * max_abs(r.grad));
+
+            // Accumulate adds to what is there; evaluate() gives the same terms without a gradient.
+            const auto pre = random_floats(p.x.size(), 9, -1, 1);
+            rt.write(grad, pre);
+            loss.compute(x, y, (float)weight, grad, true);
+            std::vector<double> sum(pre.size());
+            for (size_t i = 0; i < sum.size(); ++i) sum[i] = (double)pre[i] + r.grad[i];
+            CHECK(compare(sum, rt.read(grad)).max_abs <= 1e-6);
+            loss.evaluate(y, y);
+            CHECK(rt.read(loss.terms())[1] == doctest::Approx(1.0).epsilon(1e-6));
+            loss.evaluate(x, y);
+            CHECK(rt.read(loss.terms()) == t);
+        }
+    });
+}
+
+TEST_CASE("loss: render loss is deterministic and rejects short buffers") {
+    for_each_device([&](Runtime& rt) {
+        auto p = image_pair(50, 31, 5);
+        ImageLoss loss(rt, 50, 31);
+        auto x = rt.upload(to_f(p.x), "x");
+        auto y = rt.upload(to_f(p.y), "y");
+        auto g1 = rt.alloc<float>(p.x.size(), "g1");
+        auto g2 = rt.alloc<float>(p.x.size(), "g2");
+        loss.compute(x, y, 1.0f, g1);
+        const auto t1 = rt.read(loss.terms());
+        loss.compute(x, y, 1.0f, g2);
+        CHECK(rt.read(loss.terms()) == t1);  // bitwise
+        CHECK(rt.read(g1) == rt.read(g2));
+        auto small = rt.alloc<float>(10, "small");
+        CHECK_THROWS_AS(loss.compute(x, small, 1.0f, g1), LaunchError);
+        CHECK_THROWS_AS(loss.compute(x, y, 1.0f, small), LaunchError);
+        CHECK_THROWS_AS(ImageLoss(rt, 0, 4), InputError);
+    });
+}
+
+// ---------------------------------------------------------------------------------------------------
+// MSE / PSNR
+
+TEST_CASE("loss: MSE reduction and PSNR") {
+    CHECK(psnr_from_mse(0.01) == doctest::Approx(20.0).epsilon(1e-14));
+    CHECK(psnr_from_mse(1.0) == 0.0);
+    CHECK(std::isinf(psnr_from_mse(0.0)));
+    for_each_device([&](Runtime& rt) {
+        for (size_t n : {size_t(1), size_t(1000), size_t(3 * 384 * 288 + 7)}) {
+            INFO("n = " << n);
+            const auto a = random_floats(n, 11, 0, 1), b = random_floats(n, 12, 0, 1);
+            const double want = ref::mse(to_d(a), to_d(b));
+            MeanSquaredError mse(rt, n);
+            auto da = rt.upload(a, "a");
+            auto db = rt.upload(b, "b");
+            mse.compute(da, db);
+            const double got = rt.read(mse.value())[0];
+            CHECK(std::abs(got - want) <= 1e-6 * want);
+        }
+        // The render loss's MSE term is the same number.
+        auto p = image_pair(40, 20, 13);
+        ImageLoss il(rt, 40, 20);
+        MeanSquaredError mse(rt, p.x.size());
+        auto x = rt.upload(to_f(p.x), "x");
+        auto y = rt.upload(to_f(p.y), "y");
+        il.evaluate(x, y);
+        mse.compute(x, y);
+        CHECK(rt.read(il.terms())[2] == doctest::Approx(rt.read(mse.value())[0]).epsilon(1e-6));
+    });
 }
 
 // ---------------------------------------------------------------------------------------------------
