@@ -9,6 +9,7 @@
 #include "reference/loss_reference.hpp"
 #include "splat_scene.hpp"
 #include "test_devices.hpp"
+#include "train/depth_loss.hpp"
 #include "train/image_loss.hpp"
 
 using namespace vgr;
@@ -244,4 +245,144 @@ TEST_CASE("loss: reference depth gradient matches central finite differences (me
             for (size_t i = 0; i < D.size(); ++i)
                 if (!mask[i]) CHECK(r.grad[i] == 0.0);
     }
+}
+
+TEST_CASE("loss: depth normalisation matches the reference, median exact") {
+    struct Case { int W, H; bool masked; double lo, hi; };
+    // odd and even counts, with and without mask, and values of both signs (the keys order negatives too)
+    const Case cases[] = {{37, 23, false, 0.5, 2.0}, {32, 16, false, 0.5, 2.0}, {41, 29, true, 0.2, 3.0},
+                          {20, 10, true, -2.0, 1.0}, {384, 288, false, 0.5, 2.0}};
+    for_each_device([&](Runtime& rt) {
+        for (const auto& c : cases) {
+            const size_t n = (size_t)c.W * c.H;
+            INFO(c.W << "x" << c.H << (c.masked ? " masked" : ""));
+            const auto X = random_floats(n, 31 + c.W, c.lo, c.hi);
+            const auto mask = c.masked ? random_mask(n, 17, 0.6) : std::vector<uint8_t>{};
+            const auto r = ref::normalize_depth(to_d(X), mask);
+            DepthLoss dl(rt, c.W, c.H);
+            auto dx = rt.upload(X, "X");
+            auto xn = rt.alloc<float>(n, "Xn");
+            Buffer<uint8_t> dm;
+            if (c.masked) dm = rt.upload(mask, "mask");
+            dl.normalize(dx, c.masked ? &dm : nullptr, xn);
+            const auto info = rt.read(dl.normalize_info());
+            CHECK(info[0] == (float)r.median);  // exact: the median is one of the values
+            CHECK(std::abs(info[1] - r.scale) <= 1e-6 * r.scale);
+            CHECK(info[2] == (float)r.n);
+            const auto d = compare(r.xn, rt.read(xn));
+            INFO("Xn max abs " << d.max_abs);
+            CHECK(d.max_abs <= 1e-5);
+        }
+    });
+}
+
+TEST_CASE("loss: depth loss and gradient match the reference on every device") {
+    struct Case { int W, H; bool masked; };
+    const Case cases[] = {{37, 23, false}, {32, 16, false}, {41, 29, true}, {7, 5, true}, {384, 288, true}};
+    for_each_device([&](Runtime& rt) {
+        for (const auto& c : cases) {
+            const size_t n = (size_t)c.W * c.H;
+            INFO(c.W << "x" << c.H << (c.masked ? " masked" : ""));
+            const auto D = random_floats(n, 41 + c.W, 0.5, 2.0);
+            const auto P = random_floats(n, 43 + c.W, 0.1, 5.0);
+            // correlated with D so that the loss is not trivially ~2
+            std::vector<float> Pc(n);
+            for (size_t i = 0; i < n; ++i) Pc[i] = 3.0f * D[i] + 0.3f * P[i];
+            const auto mask = c.masked ? random_mask(n, 19, 0.7) : std::vector<uint8_t>{};
+            const double weight = 2.5;
+            const auto pr = ref::normalize_depth(to_d(Pc), mask);
+            DepthLoss dl(rt, c.W, c.H);
+            auto dD = rt.upload(D, "D");
+            auto dP = rt.upload(Pc, "P");
+            auto dPn = rt.alloc<float>(n, "Pn");
+            auto grad = rt.alloc<float>(n, "v_depth");
+            Buffer<uint8_t> dm;
+            if (c.masked) dm = rt.upload(mask, "mask");
+            const Buffer<uint8_t>* mp = c.masked ? &dm : nullptr;
+            dl.normalize(dP, mp, dPn);
+            // The reference takes the device's normalised prior, so the loss comparison isolates compute().
+            const auto Pn_dev = to_d(rt.read(dPn));
+            CHECK(compare(pr.xn, rt.read(dPn)).max_abs <= 1e-5);
+            const auto r = ref::depth_loss(to_d(D), Pn_dev, mask, weight);
+            dl.compute(dD, dPn, mp, (float)weight, grad, false);
+            const auto t = rt.read(dl.terms());
+            const auto d = compare(r.grad, rt.read(grad));
+            MESSAGE(c.W << "x" << c.H << ": n " << r.n << ", loss " << r.loss << " rel err "
+                        << std::abs(t[0] - r.loss) / r.loss << ", grad rel l2 " << d.rel_l2 << ", max abs "
+                        << d.max_abs << " (max |ref| " << max_abs(r.grad) << ")");
+            CHECK(std::abs(t[0] - r.loss) <= 1e-5 * r.loss);
+            CHECK(t[1] == (float)r.median);
+            CHECK(std::abs(t[2] - r.scale) <= 1e-6 * r.scale);
+            CHECK(t[3] == (float)r.n);
+            CHECK(d.rel_l2 <= 1e-5);
+            CHECK(d.max_abs <= 1e-4 * max_abs(r.grad));
+            // The median pixel carries dL/dm.
+            size_t med = n;
+            for (size_t i = 0; i < n; ++i)
+                if ((mask.empty() || mask[i]) && (double)D[i] == r.median) med = i;
+            REQUIRE(med < n);
+            CHECK(std::abs(rt.read(grad)[med] - r.grad[med]) <= 1e-4 * max_abs(r.grad));
+
+            // Accumulate adds; invalid pixels get exactly 0 added.
+            const auto pre = random_floats(n, 3, -1, 1);
+            rt.write(grad, pre);
+            dl.compute(dD, dPn, mp, (float)weight, grad, true);
+            const auto acc = rt.read(grad);
+            std::vector<double> sum(n);
+            for (size_t i = 0; i < n; ++i) sum[i] = (double)pre[i] + r.grad[i];
+            CHECK(compare(sum, acc).max_abs <= 1e-5);
+            if (c.masked)
+                for (size_t i = 0; i < n; ++i)
+                    if (!mask[i]) CHECK(acc[i] == pre[i]);
+        }
+    });
+}
+
+TEST_CASE("loss: depth loss edge cases (ties at the median, empty mask, constant depth)") {
+    for_each_device([&](Runtime& rt) {
+        const int W = 9, H = 7;
+        const size_t n = (size_t)W * H;
+        DepthLoss dl(rt, W, H);
+        auto dD = rt.alloc<float>(n, "D");
+        auto dPn = rt.alloc<float>(n, "Pn");
+        auto grad = rt.alloc<float>(n, "v_depth");
+        const auto Pn = to_d(random_floats(n, 8, -1, 1));
+        rt.write(dPn, to_f(Pn));
+        {  // ties: values on a coarse grid, several equal to the median
+            std::vector<float> D(n);
+            std::mt19937 rng(4);
+            for (auto& v : D) v = 1.0f + 0.25f * (float)(rng() % 5);
+            const auto r = ref::depth_loss(to_d(D), Pn, {}, 1.0);
+            dl.compute(dD = rt.upload(D, "D"), dPn, nullptr, 1.0f, grad);
+            const auto t = rt.read(dl.terms());
+            CHECK(t[1] == (float)r.median);
+            CHECK(std::abs(t[0] - r.loss) <= 1e-5 * r.loss);
+            CHECK(compare(r.grad, rt.read(grad)).rel_l2 <= 1e-5);
+        }
+        {  // nothing valid: zero terms and gradient
+            std::vector<uint8_t> none(n, 0);
+            auto dm = rt.upload(none, "mask");
+            rt.write(dD, random_floats(n, 2, 0.5, 2));
+            dl.compute(dD, dPn, &dm, 1.0f, grad);
+            for (float v : rt.read(dl.terms())) CHECK(v == 0.0f);
+            for (float v : rt.read(grad)) CHECK(v == 0.0f);
+            auto xn = rt.alloc<float>(n, "Xn");
+            dl.normalize(dD, &dm, xn);
+            for (float v : rt.read(xn)) CHECK(v == 0.0f);
+            CHECK(rt.read(dl.normalize_info())[2] == 0.0f);
+        }
+        {  // constant depth: the scale is clamped, everything finite and as the reference says
+            rt.fill(dD, 1.25f);
+            const auto r = ref::depth_loss(std::vector<double>(n, 1.25), Pn, {}, 1.0);
+            dl.compute(dD, dPn, nullptr, 1.0f, grad);
+            const auto t = rt.read(dl.terms());
+            CHECK(std::abs(t[0] - r.loss) <= 1e-5 * r.loss);
+            CHECK(t[2] == doctest::Approx(ref::kDepthScaleEps).epsilon(1e-6));
+            CHECK(compare(r.grad, rt.read(grad)).rel_l2 <= 1e-5);
+        }
+        auto small = rt.alloc<float>(10, "small");
+        CHECK_THROWS_AS(dl.compute(small, dPn, nullptr, 1.0f, grad), LaunchError);
+        auto small_mask = rt.alloc<uint8_t>(10, "small_mask");
+        CHECK_THROWS_AS(dl.compute(dD, dPn, &small_mask, 1.0f, grad), LaunchError);
+    });
 }
