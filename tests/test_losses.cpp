@@ -9,6 +9,7 @@
 #include "reference/loss_reference.hpp"
 #include "splat_scene.hpp"
 #include "test_devices.hpp"
+#include "train/adam.hpp"
 #include "train/depth_loss.hpp"
 #include "train/image_loss.hpp"
 
@@ -385,4 +386,64 @@ TEST_CASE("loss: depth loss edge cases (ties at the median, empty mask, constant
         auto small_mask = rt.alloc<uint8_t>(10, "small_mask");
         CHECK_THROWS_AS(dl.compute(dD, dPn, &small_mask, 1.0f, grad), LaunchError);
     });
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Adam and the learning-rate schedule
+
+TEST_CASE("loss: Adam steps match the reference on every device") {
+    const size_t n = 1000;  // not a multiple of the work-group
+    const AdamParams prm;
+    CHECK(prm.beta1 == 0.9f);
+    CHECK(prm.beta2 == 0.999f);
+    CHECK(prm.eps == 1e-15f);
+    for_each_device([&](Runtime& rt) {
+        auto p0 = random_floats(n, 1, -1, 1);
+        std::vector<double> p = to_d(p0), m(n, 0.0), v(n, 0.0);
+        auto dp = rt.upload(p0, "p");
+        auto dg = rt.alloc<float>(n, "g");
+        auto dm = rt.alloc<float>(n, "m");
+        auto dv = rt.alloc<float>(n, "v");
+        rt.fill(dm, 0.0f);
+        rt.fill(dv, 0.0f);
+        Adam adam(rt);
+        for (int t = 1; t <= 6; ++t) {
+            auto g = random_floats(n, 100 + t, -2, 2);
+            for (size_t i = 0; i < n; i += 7) g[i] = 0.0f;  // some zero gradients
+            for (size_t i = 3; i < n; i += 11) g[i] *= 1e-6f;  // and tiny ones
+            const float lr = (float)exponential_lr(1e-2, 1e-4, t, 6);
+            rt.write(dg, g);
+            // the reference takes the float parameters the device gets (1 - 0.999f differs from 0.001 by 1e-5)
+            ref::adam_step(p, to_d(g), m, v, (double)lr, t, (double)prm.beta1, (double)prm.beta2, (double)prm.eps);
+            if (t % 2) adam.step(dp, dg, dm, dv, n, lr, t);
+            else adam_step(rt, dp, dg, dm, dv, n, lr, t);
+        }
+        const auto ep = compare(p, rt.read(dp)), em = compare(m, rt.read(dm)), ev = compare(v, rt.read(dv));
+        MESSAGE("after 6 steps: p max abs " << ep.max_abs << ", m rel l2 " << em.rel_l2 << ", v rel l2 " << ev.rel_l2);
+        CHECK(ep.max_abs <= 1e-6);
+        CHECK(em.rel_l2 <= 1e-6);
+        CHECK(ev.rel_l2 <= 1e-6);
+        CHECK_THROWS_AS(adam.step(dp, dg, dm, dv, n, 1e-3f, 0), InputError);
+        CHECK_THROWS_AS(adam.step(dp, dg, dm, dv, n + 1, 1e-3f, 1), LaunchError);
+        CHECK_NOTHROW(adam.step(dp, dg, dm, dv, 0, 1e-3f, 1));
+    });
+}
+
+TEST_CASE("loss: exponential_lr interpolates log-linearly") {
+    CHECK(exponential_lr(6e-5, 1.6e-6, 0, 20000) == doctest::Approx(6e-5).epsilon(1e-14));
+    CHECK(exponential_lr(6e-5, 1.6e-6, 20000, 20000) == doctest::Approx(1.6e-6).epsilon(1e-14));
+    CHECK(exponential_lr(6e-5, 1.6e-6, 10000, 20000) == doctest::Approx(std::sqrt(6e-5 * 1.6e-6)).epsilon(1e-14));
+    CHECK(exponential_lr(1e-3, 1e-5, 5000, 20000) == doctest::Approx(1e-3 * std::pow(1e-2, 0.25)).epsilon(1e-14));
+    CHECK(exponential_lr(6e-5, 1.6e-6, 30000, 20000) == doctest::Approx(1.6e-6).epsilon(1e-14));  // clamped
+    CHECK(exponential_lr(6e-5, 1.6e-6, -1, 20000) == 0.0);
+    CHECK(exponential_lr(0.0, 0.0, 10, 100) == 0.0);
+    CHECK(exponential_lr(2e-3, 2e-3, 77, 100) == doctest::Approx(2e-3).epsilon(1e-14));
+    CHECK(exponential_lr(1e-3, 1e-5, 5, 0) == 1e-5);
+    double prev = 1;
+    for (long s = 0; s <= 100; ++s) {
+        const double lr = exponential_lr(1e-3, 1e-5, s, 100);
+        CHECK(lr < prev);
+        prev = lr;
+    }
+    CHECK_THROWS_AS(exponential_lr(1e-3, 0.0, 1, 10), InputError);
 }

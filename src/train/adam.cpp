@@ -1,0 +1,51 @@
+// Owns: the host side of the Adam step (bias corrections, checks, launch of kernels/optim/adam.cl) and
+// the exponential learning-rate schedule.
+#include "train/adam.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace vgr {
+
+Adam::Adam(Runtime& rt, AdamParams params) : rt_(rt), params_(params) {
+    if (!(params.beta1 >= 0 && params.beta1 < 1) || !(params.beta2 >= 0 && params.beta2 < 1) || !(params.eps >= 0))
+        throw InputError("Adam: beta1, beta2 must lie in [0, 1) and eps be >= 0");
+    k_ = rt.kernel("optim/adam.cl", "adam_step");
+    wg_ = std::min<size_t>({64, k_.max_work_group(), rt.device().max_work_group_size});
+    wg_ = std::max<size_t>(wg_, 1);
+}
+
+void Adam::step(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n, float lr,
+                int t) {
+    if (t < 1) throw InputError("Adam: step " + std::to_string(t) + " (steps count from 1)");
+    if (n > 0xFFFFFFFFull) throw InputError("Adam: " + std::to_string(n) + " values exceed 2^32");
+    for (const auto* b : {&p, &m, &v})
+        if (b->size() < n)
+            throw LaunchError("Adam: buffer '" + b->name() + "' holds " + std::to_string(b->size()) + " values, " +
+                              std::to_string(n) + " needed");
+    if (g.size() < n)
+        throw LaunchError("Adam: buffer '" + g.name() + "' holds " + std::to_string(g.size()) + " values, " +
+                          std::to_string(n) + " needed");
+    if (n == 0) return;
+    const float bc1 = (float)(1.0 - std::pow((double)params_.beta1, t));
+    const float bc2 = (float)(1.0 - std::pow((double)params_.beta2, t));
+    k_.args((uint32_t)n, lr, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, g, m, v);
+    rt_.launch(k_, Range(round_up(n, wg_)), Range(wg_));
+}
+
+void adam_step(Runtime& rt, Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n,
+               float lr, int step, AdamParams params) {
+    Adam(rt, params).step(p, g, m, v, n, lr, step);
+}
+
+double exponential_lr(double lr0, double lr1, long step, long max_steps) {
+    if (step < 0 || (lr0 == 0.0 && lr1 == 0.0)) return 0.0;
+    if (!(lr0 > 0) || !(lr1 > 0))
+        throw InputError("exponential_lr: learning rates must both be > 0 (or both 0), got " + std::to_string(lr0) +
+                         " and " + std::to_string(lr1));
+    if (max_steps <= 0) return lr1;
+    const double t = std::clamp((double)step / (double)max_steps, 0.0, 1.0);
+    return std::exp(std::log(lr0) * (1.0 - t) + std::log(lr1) * t);
+}
+
+}  // namespace vgr

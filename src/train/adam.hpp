@@ -1,0 +1,41 @@
+// Owns: the trainer's optimiser step (Adam on a device parameter array, kernels/optim/adam.cl) and the
+// learning-rate schedule exponential_lr (3DGS's expon_lr without the delay).
+#pragma once
+
+#include "host/runtime.hpp"
+
+namespace vgr {
+
+struct AdamParams {
+    float beta1 = 0.9f;
+    float beta2 = 0.999f;
+    float eps = 1e-15f;  // METHOD.md
+};
+
+// Holds the kernel; step() is what the trainer calls for each parameter group every step.
+class Adam {
+public:
+    explicit Adam(Runtime& rt, AdamParams params = {});
+    // p[0..n) -= lr * mhat / (sqrt(vhat) + eps) after m, v [n] take g [n]; step t >= 1 (bias corrections
+    // 1 - beta^t in double on the host). In place, nothing read back.
+    void step(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n, float lr,
+              int t);
+    const AdamParams& params() const { return params_; }
+
+private:
+    Runtime& rt_;
+    AdamParams params_;
+    Kernel k_;
+    size_t wg_;
+};
+
+// One Adam step without keeping an Adam object (fetches the kernel from the runtime's program cache).
+void adam_step(Runtime& rt, Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n,
+               float lr, int step, AdamParams params = {});
+
+// Log-linear interpolation from lr0 (step 0) to lr1 (step >= max_steps): exp((1-t) ln lr0 + t ln lr1),
+// t = clamp(step / max_steps, 0, 1). 0 for step < 0 or lr0 = lr1 = 0; lr1 when max_steps <= 0.
+// Throws InputError when only one of lr0, lr1 is <= 0.
+double exponential_lr(double lr0, double lr1, long step, long max_steps);
+
+}  // namespace vgr
