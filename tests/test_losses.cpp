@@ -12,6 +12,7 @@
 #include "train/adam.hpp"
 #include "train/depth_loss.hpp"
 #include "train/image_loss.hpp"
+#include "train/loss_sums.hpp"
 
 using namespace vgr;
 using namespace vgr::test;
@@ -446,4 +447,47 @@ TEST_CASE("loss: exponential_lr interpolates log-linearly") {
         prev = lr;
     }
     CHECK_THROWS_AS(exponential_lr(1e-3, 0.0, 1, 10), InputError);
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Read-back
+
+TEST_CASE("loss: LossSums reads every scalar buffer in one read, also asynchronously") {
+    for_each_device([&](Runtime& rt) {
+        auto p = image_pair(24, 16, 2);
+        ImageLoss il(rt, 24, 16);
+        DepthLoss dl(rt, 24, 16);
+        auto x = rt.upload(to_f(p.x), "x");
+        auto y = rt.upload(to_f(p.y), "y");
+        auto gx = rt.alloc<float>(p.x.size(), "v_x");
+        auto D = rt.upload(random_floats(24 * 16, 3, 0.5, 2), "D");
+        auto P = rt.upload(random_floats(24 * 16, 4, 0.5, 2), "P");
+        auto Pn = rt.alloc<float>(24 * 16, "Pn");
+        auto gd = rt.alloc<float>(24 * 16, "v_depth");
+        dl.normalize(P, nullptr, Pn);
+        LossSums sums(rt, 16);
+        il.compute(x, y, 1.0f, gx);
+        dl.compute(D, Pn, nullptr, 1.0f, gd);
+        const size_t a = sums.gather(il.terms());
+        const size_t b = sums.gather(dl.terms(), 1);  // the loss only
+        CHECK(a == 0);
+        CHECK(b == 3);
+        CHECK(sums.pending() == 4);
+        sums.start_read();
+        // Work enqueued after the read does not disturb its values.
+        const auto it = rt.read(il.terms());
+        const float dloss = rt.read(dl.terms())[0];
+        il.compute(y, x, 1.0f, gx);
+        const auto got = sums.wait();
+        REQUIRE(got.size() == 4);
+        CHECK(got[0] == it[0]);
+        CHECK(got[1] == it[1]);
+        CHECK(got[2] == it[2]);
+        CHECK(got[3] == dloss);
+        CHECK(sums.wait().empty());
+        sums.gather(dl.terms());
+        CHECK(sums.read() == rt.read(dl.terms()));
+        auto big = rt.alloc<float>(20, "big");
+        CHECK_THROWS_AS(sums.gather(big), LaunchError);
+    });
 }
