@@ -22,7 +22,8 @@
 #include "primitives/device_sort.hpp"
 #include "train/adam.hpp"
 #include "train/loss_sums.hpp"
-#include "train/losses.hpp"
+#include "train/depth_loss.hpp"
+#include "train/image_loss.hpp"
 
 namespace vgr {
 namespace fs = std::filesystem;
