@@ -31,8 +31,9 @@ namespace fs = std::filesystem;
 // ---------------------------------------------------------------------------------------------------
 // Configuration as JSON: one table of fields, used by --config, the checkpoint and summary.json.
 #define VGR_TRAIN_FIELDS(X)                                                                              \
-    X(iters) X(seed) X(P) X(L) X(w_render) X(w_depth) X(w_flow) X(w_label) X(w_feature) X(use_depth)    \
-    X(use_flow) X(use_labels) X(use_features) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
+    X(iters) X(seed) X(P) X(L) X(w_render) X(w_depth) X(w_flow) X(w_arap) X(w_label) X(w_feature)       \
+    X(use_depth) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
+    X(arap_radius) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
     X(lr_opacity) X(lr_attr) X(lr_poly0) X(lr_poly1) X(lr_fourier0) X(lr_fourier1) X(densify_from)      \
     X(densify_every) X(densify_until) X(opacity_reset_every) X(grad_threshold) X(min_opacity)           \
     X(percent_dense) X(max_scale) X(max_gaussians) X(init_gaussians) X(init_opacity) X(log_every)       \
@@ -77,7 +78,8 @@ void TrainConfig::validate() const {
     auto bad = [](const std::string& m) { throw InputError(m); };
     if (iters < 0) bad("--iters must be >= 0");
     if (P < 0 || L < 0 || P + 2 * L > 64) bad("trajectory degrees need P, L >= 0 and P + 2L <= 64");
-    for (float w : {w_render, w_depth, w_flow, w_label, w_feature})
+    if (arap_nodes < 1 || arap_every < 1 || !(arap_radius > 0)) bad("ARAP needs arap_nodes, arap_every >= 1 and arap_radius > 0");
+    for (float w : {w_render, w_depth, w_flow, w_arap, w_label, w_feature})
         if (!(w >= 0) || !std::isfinite(w)) bad("loss weights must be finite and >= 0");
     for (float lr : {lr_pos0, lr_pos1, lr_color, lr_scale, lr_rot, lr_opacity, lr_attr, lr_poly0, lr_poly1,
                      lr_fourier0, lr_fourier1})
@@ -302,6 +304,20 @@ public:
         k_copy_ = rt.kernel("train/densify.cl", "densify_copy");
         k_split_ = rt.kernel("train/densify.cl", "densify_split");
         k_reset_ = rt.kernel("train/densify.cl", "opacity_reset");
+        arap_ = cfg.use_arap && cfg.w_arap > 0 && s.frames > 1;
+        if (arap_) {
+            k_positions_ = rt.kernel("train/arap.cl", "eval_positions", traj);
+            k_knn_ = rt.kernel("train/arap.cl", "arap_knn", traj);
+            k_arap_ = rt.kernel("train/arap.cl", "arap_energy", traj);
+            k_arap_scatter_ = rt.kernel("train/arap.cl", "arap_scatter", traj);
+            arap_energy_ = rt.alloc<float>((size_t)cfg.arap_nodes, "arap.energy");
+            arap_rec_ = rt.alloc<float>((size_t)cfg.arap_nodes * (kArapK + 1) * 6, "arap.records");
+            arap_nodes_ = rt.alloc<uint32_t>((size_t)cfg.arap_nodes, "arap.nodes");
+            arap_nbr_ = rt.alloc<int32_t>((size_t)cfg.arap_nodes * kArapK, "arap.neighbours");
+        }
+        arap_total_ = rt.alloc<float>(1, "arap.total");
+        rt.fill(arap_total_, 0.f);
+        basis1_ = rt.alloc<float>((size_t)std::max(mc_.nb(), 1), "basis1");
         wg_ = std::min<size_t>(64, rt.device().max_work_group_size);
 
         // Targets, uploaded once.
@@ -365,11 +381,11 @@ public:
         if (flow_ && !tracks_.count(t1)) t2 = t1;  // no query points in this frame
         const cl_float16 view = identity_view();
         const uint32_t n = (uint32_t)count_;
+        if (F_ > 0 || arap_) {
+            const auto b = trajectory_basis(mc_.P, mc_.L, mc_.tau(t2));
+            if (!b.empty()) rt_.write(basis2_, std::vector<float>(b.begin(), b.end()));
+        }
         if (C_ > 0) {
-            if (F_ > 0) {
-                const auto b = trajectory_basis(mc_.P, mc_.L, mc_.tau(t2));
-                if (!b.empty()) rt_.write(basis2_, std::vector<float>(b.begin(), b.end()));
-            }
             k_build_.args(n, s_.width, s_.height, view, F_, A_, params_.means, params_.pos_coefs, basis2_, params_.extras,
                           extras_);
             rt_.launch(k_build_, Range(round_up(std::max<size_t>(n, 1), wg_)), Range(wg_));
@@ -391,6 +407,7 @@ public:
                                grads_.extras);
             rt_.launch(k_extras_bwd_, Range(round_up(std::max<size_t>(n, 1), wg_)), Range(wg_));
         }
+        if (arap_ && count_ > (size_t)kArapK + 1) arap_step(it, t1, rng);
         k_stats_.args(n, grad2d_, accum_, denom_);
         rt_.launch(k_stats_, Range(round_up(std::max<size_t>(n, 1), wg_)), Range(wg_));
         optimise(it + 1);
@@ -403,9 +420,10 @@ public:
         sums_.gather(depth_loss_.terms(), 1);
         if (flow_) sums_.gather(flow_stats_, 1);
         sums_.gather(attr_loss_, 2);
+        sums_.gather(arap_total_, 1);
         sums_.start_read();
     }
-    // [l1, ssim, mse, depth, (flow,) label, feature] of the last request.
+    // [l1, ssim, mse, depth, flow, label, feature, arap] of the last request.
     std::vector<float> losses() {
         auto v = sums_.wait();
         if (!flow_ && !v.empty()) v.insert(v.begin() + 4, 0.f);
@@ -418,7 +436,8 @@ public:
         const uint32_t n = (uint32_t)count_;
         const float split_scale = cfg_.percent_dense * 2.0f;  // the canonical space spans [-1, 1]
         auto decide = [&](int g) {
-            k_decide_.args(n, cfg_.grad_threshold, split_scale, cfg_.min_opacity, cfg_.max_scale, g, accum_, denom_,
+            // The statistic carries the render loss weight (5 in the paper, 1 in 3DGS, whose 2e-4 this is).
+            k_decide_.args(n, cfg_.grad_threshold * std::max(cfg_.w_render, 1e-6f), split_scale, cfg_.min_opacity, cfg_.max_scale, g, accum_, denom_,
                            params_.log_scales, params_.opacity_logits, action_, dcount_);
             rt_.launch(k_decide_, Range(round_up(n, wg_)), Range(wg_));
             return sort_.scan(dcount_, doffset_, n, true);
@@ -457,6 +476,7 @@ public:
         rt_.fill(accum_, 0.f);
         rt_.fill(denom_, 0.f);
         rebuild_views();
+        arap_stale_ = true;  // node and neighbour indices refer to the old arrays
     }
 
     void reset_opacity() {
@@ -549,6 +569,37 @@ private:
         render_grad_ = view_of(grads_, v_extras_);
     }
 
+    static constexpr int kArapK = 5;
+
+    // Neighbours rebuilt every arap_every steps (and after densification) at the step's t1; energy and
+    // gradient every step between t1 and t2.
+    void arap_step(int it, int t1, std::mt19937& rng) {
+        const uint32_t n = (uint32_t)count_;
+        const uint32_t m = (uint32_t)std::min<size_t>((size_t)cfg_.arap_nodes, count_);
+        const auto b1 = trajectory_basis(mc_.P, mc_.L, mc_.tau(t1));
+        if (!b1.empty()) rt_.write(basis1_, std::vector<float>(b1.begin(), b1.end()));
+        if (arap_stale_ || it % cfg_.arap_every == 0) {
+            std::vector<uint32_t> idx(count_);
+            std::iota(idx.begin(), idx.end(), 0u);
+            for (uint32_t k = 0; k < m; ++k) std::swap(idx[k], idx[k + rng() % (count_ - k)]);
+            idx.resize(m);
+            rt_.write(arap_nodes_, idx);
+            if (arap_pos_.size() < 3 * count_) arap_pos_ = rt_.alloc<float>(3 * cap_, "arap.positions");
+            k_positions_.args(n, params_.means, params_.pos_coefs, basis1_, arap_pos_);
+            rt_.launch(k_positions_, Range(round_up(n, wg_)), Range(wg_));
+            k_knn_.args(m, n, cfg_.arap_radius * cfg_.arap_radius, arap_nodes_, arap_pos_, arap_nbr_);
+            rt_.launch(k_knn_, Range(round_up(m, wg_)), Range(wg_));
+            arap_m_ = m;
+            arap_stale_ = false;
+        }
+        k_arap_.args(arap_m_, cfg_.w_arap, arap_nodes_, arap_nbr_, params_.means, params_.pos_coefs, basis1_, basis2_,
+                     arap_rec_, arap_energy_);
+        rt_.launch(k_arap_, Range(round_up(arap_m_, wg_)), Range(wg_));
+        k_arap_scatter_.args(arap_m_, arap_nodes_, arap_nbr_, basis1_, basis2_, arap_rec_, arap_energy_, grads_.means,
+                             grads_.pos_coefs, arap_total_);
+        rt_.launch(k_arap_scatter_, Range(1), Range(1));
+    }
+
     void flow_loss(int t1, int t2) {
         const auto& tr = tracks_.at(t1);
         const uint32_t np = (uint32_t)npts_;
@@ -607,7 +658,12 @@ private:
     std::unique_ptr<SplatEngine> engine_;
     SplatCamera cam_;
     size_t hw_ = 0, wg_ = 64, count_ = 0, cap_ = 0, npts_ = 0, attr_groups_ = 0;
-    bool flow_ = false, use_depth_ = false;
+    bool flow_ = false, use_depth_ = false, arap_ = false, arap_stale_ = true;
+    uint32_t arap_m_ = 0;
+    Kernel k_positions_, k_knn_, k_arap_, k_arap_scatter_;
+    Buffer<float> arap_energy_, arap_rec_, arap_pos_, arap_total_, basis1_;
+    Buffer<uint32_t> arap_nodes_;
+    Buffer<int32_t> arap_nbr_;
     int F_ = 0, A_ = 0, C_ = 0, last_t1_ = 0;
     Kernel k_build_, k_extras_bwd_, k_flow_res_, k_flow_red_, k_flow_grad_, k_attr_, k_attr_red_, k_adam_rows_;
     Kernel k_stats_, k_decide_, k_copy_, k_split_, k_reset_;
@@ -808,12 +864,12 @@ FitSummary fit(const FitOptions& o) {
         if (!pending) return;
         const auto v = st.losses();
         pending = false;
-        if (v.size() < 7) return;
+        if (v.size() < 8) return;
         const double secs = train_seconds_now();
         const double psnr = psnr_from_mse(v[2]);
         const double loss = ImageLoss::loss(v[0], v[1]);
         nlohmann::json j = {{"step", pending_step}, {"loss", loss}, {"l1", v[0]}, {"ssim", v[1]}, {"mse", v[2]},
-                            {"psnr", psnr}, {"depth", v[3]}, {"flow", v[4]}, {"label", v[5]}, {"feature", v[6]},
+                            {"psnr", psnr}, {"depth", v[3]}, {"flow", v[4]}, {"label", v[5]}, {"feature", v[6]}, {"arap", v[7]},
                             {"gaussians", st.count()}, {"seconds", secs}};
         log << j.dump() << "\n";
         curve.push_back({pending_step, {v[0], v[1], v[2]}});
@@ -821,8 +877,9 @@ FitSummary fit(const FitOptions& o) {
             const double done = pending_step - start;
             const double rate = done / std::max(1e-9, std::chrono::duration<double>(clock::now() - t_loop).count());
             std::fprintf(stderr,
-                         "\rstep %d/%d  %.1f it/s  loss %.4f (l1 %.4f ssim %.3f depth %.4f flow %.4f)  PSNR %.2f  %zu G  ETA %s   ",
-                         pending_step, cfg.iters, rate, loss, v[0], v[1], v[3], v[4], psnr, st.count(),
+                         "\rstep %d/%d  %.1f it/s  loss %.4f (l1 %.4f ssim %.3f depth %.4f flow %.4f arap %.2g)  PSNR %.2f  %zu G  "
+                         "ETA %s   ",
+                         pending_step, cfg.iters, rate, loss, v[0], v[1], v[3], v[4], v[7], psnr, st.count(),
                          duration((cfg.iters - pending_step) / std::max(rate, 1e-9)).c_str());
         }
     };

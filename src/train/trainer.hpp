@@ -18,8 +18,12 @@ struct TrainConfig {
     uint32_t seed = 1;
     int P = 8, L = 8;
     // Loss weights (the paper's) and switches.
-    float w_render = 5.f, w_depth = 1.f, w_flow = 2.f, w_label = 1.f, w_feature = 1.f;
-    bool use_depth = true, use_flow = true, use_labels = true, use_features = true;
+    float w_render = 5.f, w_depth = 1.f, w_flow = 2.f, w_arap = 0.1f, w_label = 1.f, w_feature = 1.f;
+    bool use_depth = true, use_flow = true, use_arap = true, use_labels = true, use_features = true;
+    // ARAP neighbour term: sampled nodes, K = 5 neighbours (fixed in the kernel), rebuilt every N steps,
+    // neighbours beyond the radius (NDC units) dropped except the first 3.
+    int arap_nodes = 512, arap_every = 100;
+    float arap_radius = 0.1f;
     // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
     float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
     float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;
