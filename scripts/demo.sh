@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # README command 1: installs the dependencies, builds, and runs the main job on the default input with the
-# default device ($VGR_DEVICE or auto). Until `vgr fit` lands this lists the devices and benchmarks the
-# splatting engine on a random scene.
+# default device ($VGR_DEVICE or auto): fits 30 frames of vtest.avi (Debian's opencv-doc) at 384x288 into
+# out/vtest (the scene, the model, log.jsonl, loss.png, summary.json).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh
 BUILD_TYPE=Release scripts/build.sh
 build/vgr devices
-if build/vgr bench splat --help >/dev/null 2>&1; then
-  mkdir -p out
-  build/vgr bench splat --size 256x256 --gaussians 10000 --json out/bench-splat.json
-fi
+VIDEO=/usr/share/doc/opencv-doc/examples/data/vtest.avi
+rm -rf out/vtest
+mkdir -p out
+build/vgr fit "$VIDEO" -o out/vtest --frames 0:29 --size 384x288 "$@"
+echo "demo: wrote out/vtest (summary.json, loss.png, render_mid.png, model/)"

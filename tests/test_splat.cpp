@@ -1,5 +1,6 @@
 // Owns: the splatting engine's correctness tests — device forward maps, tile lists and gradients of every
 // parameter against the double-precision CPU reference, on hard random scenes, on every device.
+#include "splat/random_gaussians.hpp"
 #include "splat_scene.hpp"
 #include "test_devices.hpp"
 
@@ -203,5 +204,35 @@ TEST_CASE("splat: empty scene and fully culled scene render the background") {
             eng.backward(params, up, grads, g2d);
             for (float v : rt.read(grads.means)) CHECK(v == 0.0f);
         }
+    });
+}
+
+TEST_CASE("splat: renders without a count read-back match the synchronised one; overflow grows the capacity") {
+    for_each_device([&](Runtime& rt) {
+        SplatConfig cfg{96, 64, 2, 1, 0};
+        SplatEngine eng(rt, cfg);
+        SplatCamera cam;
+        auto h = random_gaussians(cfg, 1500, 3);
+        auto params = upload(rt, cfg, h, "a");
+        eng.forward(params, cam, 0.3f);  // first render: exact count
+        const auto first = rt.read(eng.color());
+        const size_t m = eng.intersections();
+        eng.forward(params, cam, 0.3f);  // same size: capacity kept, count read asynchronously
+        CHECK(rt.read(eng.color()) == first);
+        CHECK(eng.intersections() == m);
+        CHECK(eng.overflows() == 0);
+        // Same count of bigger Gaussians: more intersections than the capacity holds.
+        for (auto& s : h.log_scales) s += 1.0f;
+        auto big = upload(rt, cfg, h, "b");
+        eng.forward(big, cam, 0.3f);
+        const size_t m2 = eng.intersections();
+        CHECK(m2 > m);
+        CHECK(eng.overflows() == 1);
+        eng.forward(big, cam, 0.3f);  // grown: complete again
+        const auto grown = rt.read(eng.color());
+        eng.sync_next();
+        eng.forward(big, cam, 0.3f);
+        CHECK(rt.read(eng.color()) == grown);
+        CHECK(eng.overflows() == 1);
     });
 }

@@ -100,8 +100,12 @@ public:
     const SplatConfig& config() const { return cfg_; }
     int tiles_x() const { return tiles_x_; }
     int tiles_y() const { return tiles_y_; }
-    // Tile/Gaussian intersections of the last forward.
-    size_t intersections() const { return m_; }
+    // Tile/Gaussian intersections of the last forward (may wait for that render's count).
+    size_t intersections();
+    // Renders whose intersections overflowed the buffers' capacity (entries dropped; capacity grown after).
+    int overflows() const { return overflows_; }
+    // The next forward reads the intersection count back exactly (e.g. after an edit of the Gaussians).
+    void sync_next() { sync_next_ = true; }
     int backward_batch() const { return bwd_batch_; }
     // The rasterizer variant in use (never Auto).
     RasterVariant raster_variant() const { return raster_; }
@@ -114,6 +118,7 @@ public:
 private:
     void ensure_gaussians(size_t n);
     void launch_raster(const Kernel& k);
+    void collect_pending_count();
     void ensure_intersections(size_t m);
 
     Runtime& rt_;
@@ -127,7 +132,11 @@ private:
     DeviceSort sort_;
 
     // Last forward.
-    size_t n_ = 0, m_ = 0;
+    size_t n_ = 0, m_ = 0, m_used_ = 0, last_n_ = SIZE_MAX;
+    bool m_known_ = true, sync_next_ = true;
+    int overflows_ = 0;
+    uint32_t pending_total_ = 0;
+    Handle<cl_event> pending_event_;
     float tau_ = 0;
     SplatCamera cam_;
 

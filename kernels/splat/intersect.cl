@@ -14,7 +14,8 @@ __kernel void gather_tile_counts(const uint n,
     if (s < n) counts[s] = ntiles[depth_order[s]];
 }
 
-__kernel void emit_intersections(const uint n, const int tiles_x,
+// Entries at k >= cap are dropped (the host grows the capacity when the count it reads later exceeds it).
+__kernel void emit_intersections(const uint n, const int tiles_x, const uint cap,
                                  __global const uint* depth_order,  // [N]
                                  __global const uint* offsets,      // [N] exclusive scan of counts
                                  __global const int* rect,          // [N,4]
@@ -29,7 +30,7 @@ __kernel void emit_intersections(const uint n, const int tiles_x,
     gauss_offset[g] = k;
     const int4 r = vload4(g, rect);
     for (int ty = r.y; ty < r.w; ++ty)
-        for (int tx = r.x; tx < r.z; ++tx) {
+        for (int tx = r.x; tx < r.z && k < cap; ++tx) {
             isect_tile[k] = (uint)(ty * tiles_x + tx);
             isect_k[k] = k;
             isect_gid[k] = g;
@@ -37,12 +38,14 @@ __kernel void emit_intersections(const uint n, const int tiles_x,
         }
 }
 
-__kernel void tile_ranges(const uint m,
+// Keys >= tiles mark unused entries (they sort last).
+__kernel void tile_ranges(const uint m, const uint tiles,
                           __global const uint* sorted_tile,  // [M]
                           __global uint* ranges) {           // [tiles,2] start,end (pre-zeroed)
     const uint p = get_global_id(0);
     if (p >= m) return;
     const uint t = sorted_tile[p];
+    if (t >= tiles) return;
     if (p == 0 || sorted_tile[p - 1] != t) ranges[2 * t] = p;
     if (p == m - 1 || sorted_tile[p + 1] != t) ranges[2 * t + 1] = p + 1;
 }

@@ -16,7 +16,7 @@
 
 #define OUT(buf, idx, val) buf[idx] = (accumulate ? buf[idx] : 0.f) + (val)
 
-__kernel void project_backward(const uint n, const int width, const int height,
+__kernel void project_backward(const uint n, const int width, const int height, const uint cap,
                                const float16 view, const int accumulate,
                                __global const float* means,          // [N,3]
                                __global const float* quats,          // [N,4]
@@ -48,7 +48,7 @@ __kernel void project_backward(const uint n, const int width, const int height,
 #else
     if (cnt > 0) {
         const uint off = gauss_offset[i];
-        for (uint e = 0; e < cnt; ++e) {
+        for (uint e = 0; e < cnt && off + e < cap; ++e) {  // entries past the capacity were dropped
             const __global float* rec = records + (size_t)(off + e) * REC;
             for (int c = 0; c < REC; ++c) r[c] += rec[c];
         }

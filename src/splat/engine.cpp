@@ -250,16 +250,43 @@ void SplatEngine::forward(const GaussianBuffers& g, const SplatCamera& cam, floa
 
     k_gather_counts_.args(nn, depth_order_, ntiles_, counts_);
     rt_.launch(k_gather_counts_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
-    m_ = n ? sort_.scan(counts_, offsets_, n) : 0;
-    ensure_intersections(m_);
+    // Intersection count: exact (one 4-byte read) when the Gaussian count changed or nothing is known yet;
+    // otherwise the buffers keep their capacity and the count comes back with a non-blocking read that the
+    // next render checks (growing the capacity when it overflowed). No per-render synchronisation then.
+    const size_t tiles = (size_t)tiles_x_ * tiles_y_;
+    collect_pending_count();
+    size_t M = 0;
+    if (n == 0) {
+        m_ = 0;
+        m_known_ = true;
+    } else if (sync_next_ || n != last_n_ || cap_m_ == 0) {
+        m_ = sort_.scan(counts_, offsets_, n, true);
+        m_known_ = true;
+        ensure_intersections(m_);
+        M = m_;
+    } else {
+        sort_.scan(counts_, offsets_, n, false);
+        cl_event ev = nullptr;
+        check_cl(clEnqueueReadBuffer(rt_.queue(), sort_.total().mem(), CL_FALSE, 0, sizeof(uint32_t), &pending_total_,
+                                     0, nullptr, &ev),
+                 "clEnqueueReadBuffer(intersection count)", rt_.device().label());
+        pending_event_ = Handle<cl_event>(ev);
+        m_known_ = false;
+        M = cap_m_;
+        rt_.fill(isect_tile_, (uint32_t)tiles, M);  // unused entries sort last and belong to no tile
+    }
+    last_n_ = n;
+    sync_next_ = false;
+    m_used_ = M;
 
-    k_emit_.args(nn, tiles_x_, depth_order_, offsets_, rect_, isect_tile_, isect_k_, isect_gid_, gauss_offset_);
+    k_emit_.args(nn, tiles_x_, (uint32_t)cap_m_, depth_order_, offsets_, rect_, isect_tile_, isect_k_, isect_gid_,
+                 gauss_offset_);
     rt_.launch(k_emit_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
-    sort_.sort_pairs(isect_tile_, isect_k_, isect_tile_tmp_, isect_k_tmp_, m_, bits_for((size_t)tiles_x_ * tiles_y_));
+    sort_.sort_pairs(isect_tile_, isect_k_, isect_tile_tmp_, isect_k_tmp_, M, bits_for(tiles + 1));
 
     rt_.fill(ranges_, 0u);
-    k_ranges_.args((uint32_t)m_, isect_tile_, ranges_);
-    rt_.launch(k_ranges_, Range(round_up(std::max<size_t>(m_, 1), small_wg_)), Range(small_wg_));
+    k_ranges_.args((uint32_t)M, (uint32_t)tiles, isect_tile_, ranges_);
+    rt_.launch(k_ranges_, Range(round_up(std::max<size_t>(M, 1), small_wg_)), Range(small_wg_));
 
     if (raster_ == RasterVariant::Tile)
         k_fwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, extent_,
@@ -304,20 +331,40 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
                     opacity_, g.colors, color_, depth_, T_, ncontrib_, up.color, up.depth, up.alpha, up.extras,
                     records_);
     launch_raster(k_bwd_);
-    k_project_bwd_.args((uint32_t)n, cfg_.width, cfg_.height, view, (int)(accumulate ? 1 : 0), g.means, g.quats,
+    k_project_bwd_.args((uint32_t)n, cfg_.width, cfg_.height, (uint32_t)cap_m_, view, (int)(accumulate ? 1 : 0), g.means, g.quats,
                         g.log_scales, g.opacity_logits, g.pos_coefs, g.rot_coefs, basis_, ntiles_, gauss_offset_, records_,
                         grads.means, grads.quats, grads.log_scales, grads.opacity_logits, grads.colors,
                         grads.pos_coefs, grads.rot_coefs, grads.extras, grad2d_norm);
     rt_.launch(k_project_bwd_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
 }
 
+void SplatEngine::collect_pending_count() {
+    if (!pending_event_) return;
+    cl_event ev = pending_event_.get();
+    check_cl(clWaitForEvents(1, &ev), "clWaitForEvents(intersection count)", rt_.device().label());
+    pending_event_ = Handle<cl_event>();
+    if (!m_known_) {
+        m_ = pending_total_;
+        m_known_ = true;
+    }
+    if (pending_total_ > cap_m_) {
+        ++overflows_;  // that render dropped the entries past the capacity; grow for the next ones
+        ensure_intersections(pending_total_ + pending_total_ / 4);
+    }
+}
+
+size_t SplatEngine::intersections() {
+    if (!m_known_) collect_pending_count();
+    return m_;
+}
+
 std::vector<std::vector<uint32_t>> SplatEngine::tile_lists() {
     const size_t tiles = (size_t)tiles_x_ * tiles_y_;
     std::vector<std::vector<uint32_t>> out(tiles);
-    if (m_ == 0) return out;
+    if (m_used_ == 0) return out;
     const auto ranges = rt_.read(ranges_);
-    const auto ks = rt_.read(isect_k_, m_);
-    const auto gid = rt_.read(isect_gid_, m_);
+    const auto ks = rt_.read(isect_k_, m_used_);
+    const auto gid = rt_.read(isect_gid_, m_used_);
     for (size_t t = 0; t < tiles; ++t)
         for (uint32_t p = ranges[2 * t]; p < ranges[2 * t + 1]; ++p) out[t].push_back(gid[ks[p]]);
     return out;

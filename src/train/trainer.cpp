@@ -872,6 +872,7 @@ FitSummary fit(const FitOptions& o) {
                             {"psnr", psnr}, {"depth", v[3]}, {"flow", v[4]}, {"label", v[5]}, {"feature", v[6]}, {"arap", v[7]},
                             {"gaussians", st.count()}, {"seconds", secs}};
         log << j.dump() << "\n";
+        log.flush();
         curve.push_back({pending_step, {v[0], v[1], v[2]}});
         if (print && !o.quiet) {
             const double done = pending_step - start;
