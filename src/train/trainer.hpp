@@ -32,7 +32,7 @@ struct TrainConfig {
     int densify_from = 500, densify_every = 100, densify_until = -1;  // -1: iters * 3 / 4
     int opacity_reset_every = 3000;
     float grad_threshold = 2e-4f, min_opacity = 0.05f, percent_dense = 0.01f, max_scale = 0.5f;
-    size_t max_gaussians = 300000;
+    size_t max_gaussians = 100000;  // docs/training.md: keeps a 427x240 fit under 10 minutes on 2 cores
     // Initialisation.
     size_t init_gaussians = 20000;
     float init_opacity = 0.1f;
