@@ -1,0 +1,1310 @@
+// Owns: the trainer's correctness tests — flow/track loss, attribute MSE, extra channels, ARAP, densification,
+// two-rate Adam (device against src/reference/train_reference on every device, reference against finite
+// differences), the model folder format, and one small end-to-end fit with resume and bad input (default device).
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <numeric>
+#include <random>
+#include <set>
+#include <unistd.h>
+
+#include <nlohmann/json.hpp>
+
+#include "host/errors.hpp"
+#include "io/image_io.hpp"
+#include "io/npy.hpp"
+#include "model/model.hpp"
+#include "prep/prep.hpp"
+#include "primitives/device_sort.hpp"
+#include "reference/loss_reference.hpp"
+#include "reference/train_reference.hpp"
+#include "splat_scene.hpp"
+#include "test_devices.hpp"
+#include "train/trainer.hpp"
+
+using namespace vgr;
+using namespace vgr::test;
+namespace fs = std::filesystem;
+
+namespace {
+
+double uni(std::mt19937& rng) { return rng() / 4294967296.0; }
+double uni(std::mt19937& rng, double lo, double hi) { return lo + (hi - lo) * uni(rng); }
+
+double max_abs(const std::vector<double>& v) {
+    double m = 0;
+    for (double a : v) m = std::max(m, std::abs(a));
+    return m;
+}
+
+// Doubles rounded to float, so the reference sees exactly what the device gets.
+std::vector<double> as_float(std::vector<double> v) {
+    for (auto& a : v) a = (double)(float)a;
+    return v;
+}
+
+std::vector<double> random_vec(size_t n, uint32_t seed, double lo, double hi) {
+    std::mt19937 rng(seed);
+    std::vector<double> v(n);
+    for (auto& a : v) a = (double)(float)uni(rng, lo, hi);
+    return v;
+}
+
+size_t wg_of(Runtime& rt) { return std::min<size_t>(64, rt.device().max_work_group_size); }
+
+std::string traj_defines(int P, int L) { return "-DTRAJ_P=" + std::to_string(P) + " -DTRAJ_L=" + std::to_string(L); }
+
+cl_float16 view16(const std::array<double, 9>& Rv, const std::array<double, 3>& tv) {
+    cl_float16 v{};
+    for (int k = 0; k < 9; ++k) v.s[k] = (float)Rv[k];
+    for (int k = 0; k < 3; ++k) v.s[9 + k] = (float)tv[k];
+    return v;
+}
+
+// Rotation matrix of a unit quaternion (w, x, y, z), row-major.
+ref::Mat3 quat_rot(double w, double x, double y, double z) {
+    const double n = std::sqrt(w * w + x * x + y * y + z * z);
+    w /= n, x /= n, y /= n, z /= n;
+    return {1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
+            2 * (x * y + w * z),     1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y),     2 * (y * z + w * x),     1 - 2 * (x * x + y * y)};
+}
+ref::Mat3 as_float_mat(ref::Mat3 m) {
+    for (auto& a : m) a = (double)(float)a;
+    return m;
+}
+ref::Mat3 random_rotation(std::mt19937& rng) {
+    return quat_rot(uni(rng, -1, 1), uni(rng, -1, 1), uni(rng, -1, 1), uni(rng, -1, 1));
+}
+double mat_diff(const ref::Mat3& a, const ref::Mat3& b) {
+    double m = 0;
+    for (int k = 0; k < 9; ++k) m = std::max(m, std::abs(a[k] - b[k]));
+    return m;
+}
+std::array<double, 3> mat_vec(const ref::Mat3& R, const double* v) {
+    return {R[0] * v[0] + R[1] * v[1] + R[2] * v[2], R[3] * v[0] + R[4] * v[1] + R[5] * v[2],
+            R[6] * v[0] + R[7] * v[1] + R[8] * v[2]};
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Flow / track loss: the three kernels and the sort, launched as FitState::flow_loss does.
+struct FlowOut {
+    std::vector<float> stats;  // loss, kept, threshold, valid
+    std::vector<float> resid, v_extras;
+};
+FlowOut device_flow(Runtime& rt, const std::vector<double>& tracks, int npts, const std::vector<double>& extras,
+                    int C, int W, int H, int t1, int t2, int T, float weight, const std::vector<float>& v_pre) {
+    const size_t wg = wg_of(rt);
+    auto k_res = rt.kernel("loss/flow.cl", "flow_residuals");
+    auto k_red = rt.kernel("loss/flow.cl", "flow_reduce");
+    auto k_grad = rt.kernel("loss/flow.cl", "flow_grad");
+    DeviceSort sort(rt);
+    const uint32_t np = (uint32_t)npts;
+    auto tr = rt.upload(to_f(tracks), "tracks");
+    auto ex = rt.upload(to_f(extras), "extras");
+    auto resid = rt.alloc<float>(npts, "resid");
+    auto keys = rt.alloc<uint32_t>(npts, "keys"), idx = rt.alloc<uint32_t>(npts, "index");
+    auto keys_tmp = rt.alloc<uint32_t>(npts, "keys_tmp"), idx_tmp = rt.alloc<uint32_t>(npts, "index_tmp");
+    auto stats = rt.alloc<float>(4, "stats");
+    auto vex = rt.upload(v_pre, "v_extras");
+    REQUIRE(v_pre.size() == (size_t)C * W * H);
+    k_res.args(np, W, H, t1, t2, tr, ex, resid, keys, idx);
+    rt.launch(k_res, Range(round_up(np, wg)), Range(wg));
+    sort.sort_pairs(keys, idx, keys_tmp, idx_tmp, npts, 32);
+    k_red.args(np, W, H, t1, t2, T, tr, keys, resid, stats);
+    rt.launch(k_red, Range(1), Range(1));
+    k_grad.args(np, W, H, t1, t2, T, weight, tr, ex, resid, stats, vex);
+    rt.launch(k_grad, Range(round_up(np, wg)), Range(wg));
+    return {rt.read(stats), rt.read(resid), rt.read(vex)};
+}
+
+// Random tracks [T,N,4] and extras [C,H,W] on a 1/16 grid (exact in float, so residuals, their ties and the
+// threshold are exact on the device too). Each valid point gets its own query pixel unless `shared_pixels`
+// > 0 (then the points share that many pixels). Includes points invisible at t1 or t2, off the image, query
+// positions off the pixel centre (also x.5, rounded half to even), zero differences (the |.| kink).
+struct FlowCase {
+    int W, H, T, t1, t2, C, npts;
+    std::vector<double> tracks, extras;
+};
+FlowCase flow_case(int W, int H, int npts, uint32_t seed, int shared_pixels = 0) {
+    std::mt19937 rng(seed);
+    FlowCase f{W, H, 6, 2, 4, 3, npts, {}, {}};
+    const size_t hw = (size_t)W * H;
+    f.tracks.assign((size_t)f.T * npts * 4, 0.0);
+    f.extras.assign((size_t)f.C * hw, 0.0);
+    for (auto& e : f.extras) e = std::round(uni(rng, -100, 100) * 16) / 16;  // pixels no point uses
+    std::vector<size_t> pixels(hw);
+    std::iota(pixels.begin(), pixels.end(), 0);
+    std::shuffle(pixels.begin(), pixels.end(), rng);
+    REQUIRE((shared_pixels > 0 || (size_t)npts <= hw));
+    auto grid = [&](double lo, double hi) { return std::round(uni(rng, lo, hi) * 16) / 16; };
+    for (int n = 0; n < npts; ++n) {
+        const size_t p = shared_pixels > 0 ? pixels[n % shared_pixels] : pixels[n];
+        const int px = (int)(p % W), py = (int)(p / W);
+        for (int t = 0; t < f.T; ++t) {
+            double* d = &f.tracks[((size_t)t * npts + n) * 4];
+            d[0] = px + grid(-6, 6);
+            d[1] = py + grid(-6, 6);
+            d[2] = uni(rng) < 0.85 ? 1.0 : 0.0;
+            d[3] = std::round(uni(rng, 1, 16)) / 16;  // confidence
+        }
+        double* a = &f.tracks[((size_t)f.t1 * npts + n) * 4];
+        // the query position at t1: on the pixel, or off its centre but rounding to it (half to even)
+        const int r = (int)(rng() % 6);
+        a[0] = px + (r == 1 ? 0.25 : r == 2 ? -0.3125 : 0.0);
+        a[1] = py + (r == 3 ? 0.4375 : 0.0);
+        if (r == 4 && px % 2 == 0) a[0] = px + 0.5;  // rint(2k + 0.5) = 2k
+        if (r == 5 && px % 2 == 0 && px > 0) a[0] = px - 0.5;  // rint(2k - 0.5) = 2k
+        if (uni(rng) < 0.04) a[0] = -0.75;                    // off the image (rounds to -1)
+        if (uni(rng) < 0.03) a[1] = H - 0.5 + (H % 2 ? 0.0 : 1.0);  // rounds to H: off
+        if (uni(rng) < 0.03) a[0] = W + 0.125;
+        const double* b = &f.tracks[((size_t)f.t2 * npts + n) * 4];
+        const double du = (rng() % 13 == 0) ? 0.0 : grid(-5, 5), dv = (rng() % 11 == 0) ? 0.0 : grid(-5, 5);
+        f.extras[p] = b[0] + du;
+        f.extras[hw + p] = b[1] + dv;
+    }
+    return f;
+}
+
+// The valid point at a given rank of the ascending residual order.
+int point_at_rank(const ref::FlowResult& r, size_t rank) {
+    std::vector<std::pair<double, int>> v;
+    for (size_t n = 0; n < r.resid.size(); ++n)
+        if (r.resid[n] >= 0) v.emplace_back(r.resid[n], (int)n);
+    std::stable_sort(v.begin(), v.end(), [](auto& a, auto& b) { return a.first < b.first; });
+    return rank < v.size() ? v[rank].second : -1;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------------
+// Flow / track loss
+
+TEST_CASE("train: reference flow loss gradient matches central finite differences") {
+    // Continuous random data: every |du|, |dv| >= 0.02 (no kink within h), the threshold point apart from
+    // its neighbours in the order; the dropped points have zero gradient.
+    const int W = 21, H = 15, T = 7, t1 = 3, t2 = 1, C = 3, npts = 180;
+    std::mt19937 rng(77);
+    const size_t hw = (size_t)W * H;
+    std::vector<double> tracks((size_t)T * npts * 4), extras((size_t)C * hw);
+    for (auto& e : extras) e = uni(rng, -30, 30);
+    std::vector<size_t> pixels(hw);
+    std::iota(pixels.begin(), pixels.end(), 0);
+    std::shuffle(pixels.begin(), pixels.end(), rng);
+    for (int n = 0; n < npts; ++n) {
+        for (int t = 0; t < T; ++t) {
+            double* d = &tracks[((size_t)t * npts + n) * 4];
+            d[0] = uni(rng, 0, W);
+            d[1] = uni(rng, 0, H);
+            d[2] = uni(rng) < 0.9 ? 1 : 0;
+            d[3] = uni(rng, 0.1, 1);
+        }
+        double* a = &tracks[((size_t)t1 * npts + n) * 4];
+        a[0] = (double)(pixels[n] % W) + uni(rng, -0.4, 0.4);
+        a[1] = (double)(pixels[n] / W) + uni(rng, -0.4, 0.4);
+        const double* b = &tracks[((size_t)t2 * npts + n) * 4];
+        const double du = uni(rng, 0.02, 4) * (rng() % 2 ? 1 : -1), dv = uni(rng, 0.02, 4) * (rng() % 2 ? 1 : -1);
+        extras[pixels[n]] = b[0] + du;
+        extras[hw + pixels[n]] = b[1] + dv;
+    }
+    const double weight = 2.0;
+    const auto r = ref::flow_loss(tracks, npts, extras, C, W, H, t1, t2, T, weight);
+    REQUIRE(r.valid > 100);
+    REQUIRE(r.kept < r.valid);  // some points are dropped
+    CHECK(r.kept == (int)std::count_if(r.resid.begin(), r.resid.end(), [&](double v) { return v >= 0 && v <= r.threshold; }));
+    CHECK(r.kept == r.valid * 98 / 100 + 1);  // distinct residuals: ranks 0..floor(0.98 n) kept
+    const double h = 1e-6, gmax = max_abs(r.grad);
+    double worst = 0;
+    int checked = 0, skipped = 0, dropped_checked = 0;
+    for (int n = 0; n < npts; ++n) {
+        if (r.resid[n] < 0) continue;
+        double gap = INFINITY;
+        for (int m = 0; m < npts; ++m)
+            if (m != n && r.resid[m] >= 0) gap = std::min(gap, std::abs(r.resid[m] - r.resid[n]));
+        if (gap < 20 * h) {
+            ++skipped;
+            continue;
+        }
+        for (int plane = 0; plane < 2; ++plane) {
+            const size_t e = (size_t)plane * hw + pixels[n];
+            auto xp = extras, xm = extras;
+            xp[e] += h;
+            xm[e] -= h;
+            const double fd = weight * (ref::flow_loss(tracks, npts, xp, C, W, H, t1, t2, T).loss -
+                                        ref::flow_loss(tracks, npts, xm, C, W, H, t1, t2, T).loss) / (2 * h);
+            worst = std::max(worst, std::abs(fd - r.grad[e]));
+            ++checked;
+            if (r.resid[n] > r.threshold) {
+                CHECK(r.grad[e] == 0.0);
+                ++dropped_checked;
+            }
+        }
+    }
+    MESSAGE("flow reference: " << r.valid << " valid, " << r.kept << " kept, " << checked << " entries checked ("
+                               << skipped << " points skipped near a tie), max |fd - grad| " << worst
+                               << " (max |grad| " << gmax << ")");
+    CHECK(skipped < 10);
+    CHECK(dropped_checked > 0);
+    CHECK(worst <= 1e-6 * gmax);
+}
+
+TEST_CASE("train: flow loss value, kept count, threshold and gradient match the reference on every device") {
+    struct Size { int W, H, npts; uint32_t seed; };
+    const Size sizes[] = {{29, 19, 300, 1}, {64, 48, 2000, 2}, {7, 5, 30, 3}};
+    for_each_device([&](Runtime& rt) {
+        for (const auto& s : sizes) {
+            INFO("image " << s.W << "x" << s.H << ", " << s.npts << " points");
+            auto f = flow_case(s.W, s.H, s.npts, s.seed);
+            auto r = ref::flow_loss(f.tracks, f.npts, f.extras, f.C, f.W, f.H, f.t1, f.t2, f.T);
+            REQUIRE(r.valid > 10);
+            // A tie at the threshold: the point one rank above gets the threshold point's residual (both kept).
+            const size_t k = (size_t)r.valid * 98 / 100;
+            const int pk = point_at_rank(r, k), pk1 = point_at_rank(r, k + 1);
+            if (pk1 >= 0) {
+                const size_t hw = (size_t)f.W * f.H;
+                auto qpix = [&](int n) {
+                    const double* a = &f.tracks[((size_t)f.t1 * f.npts + n) * 4];
+                    return (size_t)std::nearbyint(a[1]) * f.W + (size_t)std::nearbyint(a[0]);
+                };
+                const double* bk = &f.tracks[((size_t)f.t2 * f.npts + pk) * 4];
+                const double* b1 = &f.tracks[((size_t)f.t2 * f.npts + pk1) * 4];
+                f.extras[qpix(pk1)] = b1[0] + (f.extras[qpix(pk)] - bk[0]);
+                f.extras[hw + qpix(pk1)] = b1[1] + (f.extras[hw + qpix(pk)] - bk[1]);
+                r = ref::flow_loss(f.tracks, f.npts, f.extras, f.C, f.W, f.H, f.t1, f.t2, f.T);
+                CHECK(std::count(r.resid.begin(), r.resid.end(), r.threshold) >= 2);
+            }
+            int invalid = 0;
+            for (double v : r.resid) invalid += v < 0;
+            CHECK(invalid > 0);
+            const float weight = 2.0f;
+            const size_t n_ex = f.extras.size();
+            auto out = device_flow(rt, f.tracks, f.npts, f.extras, f.C, f.W, f.H, f.t1, f.t2, f.T, weight,
+                                   std::vector<float>(n_ex, 0.f));
+            MESSAGE(s.W << "x" << s.H << ": valid " << r.valid << ", kept " << r.kept << ", threshold " << r.threshold
+                        << ", loss " << r.loss << " (device " << out.stats[0] << ")");
+            CHECK(out.stats[3] == (float)r.valid);
+            CHECK(out.stats[1] == (float)r.kept);
+            CHECK(out.stats[2] == (float)r.threshold);  // exact: one of the residuals
+            CHECK(std::abs(out.stats[0] - r.loss) <= 1e-6 * r.loss);
+            for (int n = 0; n < f.npts; ++n) {
+                INFO("point " << n);
+                CHECK(out.resid[n] == (float)r.resid[n]);  // exact on the 1/16 grid; -1 = not valid
+            }
+            std::vector<double> want(n_ex);
+            for (size_t i = 0; i < n_ex; ++i) want[i] = (double)weight * r.grad[i];
+            // the reference was computed with weight 1
+            const auto d = compare(want, out.v_extras);
+            const double gmax = max_abs(want);
+            MESSAGE("  gradient rel l2 " << d.rel_l2 << ", max abs " << d.max_abs << " (max |ref| " << gmax << ")");
+            CHECK(gmax > 0);
+            CHECK(d.max_abs <= 1e-6 * gmax);
+            // Added to what is there; the third plane and pixels without a kept point untouched.
+            std::vector<float> pre(n_ex);
+            std::mt19937 rng(9);
+            for (auto& v : pre) v = (float)(gmax * uni(rng, -1, 1));
+            auto acc = device_flow(rt, f.tracks, f.npts, f.extras, f.C, f.W, f.H, f.t1, f.t2, f.T, weight, pre);
+            double worst = 0;
+            for (size_t i = 0; i < n_ex; ++i) {
+                if (want[i] == 0.0) CHECK(acc.v_extras[i] == pre[i]);
+                worst = std::max(worst, std::abs((double)acc.v_extras[i] - ((double)pre[i] + want[i])));
+            }
+            CHECK(worst <= 1e-6 * gmax);
+        }
+    });
+}
+
+TEST_CASE("train: flow loss sums the gradient of points that share a query pixel, bitwise repeatably") {
+    // Imported tracks resized to a smaller working size can put several query points on one pixel.
+    for_each_device([&](Runtime& rt) {
+        auto f = flow_case(16, 12, 512, 5, 24);
+        for (int n = 0; n < f.npts; ++n) {  // all visible and on the image, so many points meet on each pixel
+            f.tracks[((size_t)f.t1 * f.npts + n) * 4 + 2] = 1;
+            f.tracks[((size_t)f.t2 * f.npts + n) * 4 + 2] = 1;
+            double* a = &f.tracks[((size_t)f.t1 * f.npts + n) * 4];
+            a[0] = std::clamp(a[0], 0.0, f.W - 1.0);
+            a[1] = std::clamp(a[1], 0.0, f.H - 1.0);
+        }
+        const auto r = ref::flow_loss(f.tracks, f.npts, f.extras, f.C, f.W, f.H, f.t1, f.t2, f.T);
+        const auto zero = std::vector<float>(f.extras.size(), 0.f);
+        const auto a = device_flow(rt, f.tracks, f.npts, f.extras, f.C, f.W, f.H, f.t1, f.t2, f.T, 1.0f, zero);
+        const auto b = device_flow(rt, f.tracks, f.npts, f.extras, f.C, f.W, f.H, f.t1, f.t2, f.T, 1.0f, zero);
+        CHECK(a.stats[1] == (float)r.kept);
+        const auto d = compare(r.grad, a.v_extras);
+        MESSAGE("shared pixels: max abs " << d.max_abs << " (max |ref| " << max_abs(r.grad) << ")");
+        CHECK(d.max_abs <= 1e-6 * max_abs(r.grad));
+        CHECK(a.v_extras == b.v_extras);
+    });
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Attribute MSE
+
+TEST_CASE("train: reference attribute MSE gradient matches central finite differences") {
+    const int W = 9, H = 7, C = 5, c0 = 2, K = 3;
+    const auto ex = random_vec((size_t)C * W * H, 3, -1, 2), tg = random_vec((size_t)K * W * H, 4, 0, 1);
+    const auto r = ref::attr_mse(ex, C, W, H, c0, K, tg, 1.5);
+    const double h = 1e-6;
+    double worst = 0;
+    for (size_t i = 0; i < ex.size(); ++i) {
+        auto xp = ex, xm = ex;
+        xp[i] += h;
+        xm[i] -= h;
+        const double fd = 1.5 * (ref::attr_mse(xp, C, W, H, c0, K, tg).loss - ref::attr_mse(xm, C, W, H, c0, K, tg).loss) / (2 * h);
+        worst = std::max(worst, std::abs(fd - r.grad[i]));
+        if (i < (size_t)c0 * W * H) CHECK(r.grad[i] == 0.0);
+    }
+    CHECK(worst <= 1e-7 * max_abs(r.grad));
+}
+
+TEST_CASE("train: attribute MSE value and gradient match the reference on every device") {
+    struct Case { int W, H, C, c0, K; };
+    const Case cases[] = {{37, 23, 5, 2, 3}, {16, 16, 1, 0, 1}, {130, 17, 7, 3, 4}};
+    for_each_device([&](Runtime& rt) {
+        const size_t wg = wg_of(rt);
+        auto k_mse = rt.kernel("loss/attributes.cl", "attr_mse");
+        auto k_red = rt.kernel("loss/attributes.cl", "attr_reduce");
+        for (const auto& c : cases) {
+            INFO(c.W << "x" << c.H << " C " << c.C << " planes [" << c.c0 << ", " << c.c0 + c.K << ")");
+            const size_t hw = (size_t)c.W * c.H, groups = (hw + wg - 1) / wg;
+            const auto ex = random_vec((size_t)c.C * hw, 10 + c.W, -0.5, 1.5);
+            const auto tg = random_vec((size_t)c.K * hw, 20 + c.W, 0, 1);
+            const double weight = 3.0;
+            const auto r = ref::attr_mse(ex, c.C, c.W, c.H, c.c0, c.K, tg, weight);
+            const auto pre = random_vec(ex.size(), 5, -1e-3, 1e-3);
+            auto dex = rt.upload(to_f(ex), "extras");
+            auto dtg = rt.upload(to_f(tg), "target");
+            auto vex = rt.upload(to_f(pre), "v_extras");
+            auto partials = rt.alloc<float>(groups, "partials");
+            auto out = rt.alloc<float>(2, "out");
+            rt.fill(out, -7.f);
+            k_mse.args((uint32_t)hw, c.c0, c.K, (float)weight, dex, dtg, vex, partials, Local{wg * sizeof(float)});
+            rt.launch(k_mse, Range(groups * wg), Range(wg));
+            k_red.args((uint32_t)groups, 1u, partials, out);
+            rt.launch(k_red, Range(1), Range(1));
+            const auto o = rt.read(out);
+            CHECK(o[0] == -7.f);  // the other slot untouched
+            CHECK(std::abs(o[1] - r.loss) <= 1e-6 * r.loss);
+            const auto got = rt.read(vex);
+            double worst = 0;
+            for (size_t i = 0; i < got.size(); ++i) {
+                if (r.grad[i] == 0.0) CHECK(got[i] == (float)pre[i]);  // planes outside [c0, c0 + K)
+                worst = std::max(worst, std::abs((double)got[i] - (pre[i] + r.grad[i])));
+            }
+            MESSAGE("loss " << r.loss << " device " << o[1] << ", gradient max abs err " << worst << " (max |ref| "
+                            << max_abs(r.grad) << ")");
+            CHECK(worst <= 1e-6 * max_abs(r.grad) + 2e-10);
+        }
+    });
+}
+
+TEST_CASE("train: reference flow loss on a hand-computed example") {
+    // 4x4 image, T = 3, t1 = 0, t2 = 2; residuals 1 (conf 0.5) and 3 (conf 1); a third point hidden at t2,
+    // a fourth off the image. floor(0.98 * 2) = 1: both valid points kept.
+    const int W = 4, H = 4, T = 3, npts = 4;
+    std::vector<double> tr((size_t)T * npts * 4, 0.0), ex(2 * 16, 0.0);
+    auto set = [&](int t, int n, double x, double y, double vis, double conf) {
+        double* d = &tr[((size_t)t * npts + n) * 4];
+        d[0] = x, d[1] = y, d[2] = vis, d[3] = conf;
+    };
+    set(0, 0, 1, 1, 1, 1), set(2, 0, 3, 2, 1, 0.5);  // pixel 5; u2 = 4, v2 = 1 -> (1 + 1) / 2 = 1
+    ex[5] = 4, ex[16 + 5] = 1;
+    set(0, 1, 2.5, 0, 1, 1), set(2, 1, 0, 0, 1, 1);  // rint(2.5) = 2: pixel 2; (|-2| + |4|) / 2 = 3
+    ex[2] = -2, ex[16 + 2] = 4;
+    set(0, 2, 3, 3, 1, 1), set(2, 2, 0, 0, 0, 1);    // hidden at t2
+    set(0, 3, 4.5, 0, 1, 1), set(2, 3, 0, 0, 1, 1);  // rint(4.5) = 4: off the image
+    const auto r = ref::flow_loss(tr, npts, ex, 2, W, H, 0, 2, T, 1.0);
+    CHECK(r.valid == 2);
+    CHECK(r.kept == 2);
+    CHECK(r.threshold == 3.0);
+    CHECK(r.resid == std::vector<double>{1.0, 3.0, -1.0, -1.0});
+    const double decay = std::exp(-4.0 / 3.0);
+    CHECK(r.loss == doctest::Approx((0.5 * 1 + 1 * 3) * decay / (2 * 4)).epsilon(1e-14));
+    CHECK(r.grad[5] == doctest::Approx(0.5 * decay * 0.5 / 8).epsilon(1e-14));
+    CHECK(r.grad[16 + 5] == doctest::Approx(-0.5 * decay * 0.5 / 8).epsilon(1e-14));
+    CHECK(r.grad[2] == doctest::Approx(-decay * 0.5 / 8).epsilon(1e-14));
+    for_each_device([&](Runtime& rt) {
+        const auto o = device_flow(rt, tr, npts, ex, 2, W, H, 0, 2, T, 1.0f, std::vector<float>(32, 0.f));
+        CHECK(o.stats[0] == doctest::Approx(r.loss).epsilon(1e-6));
+        CHECK(o.stats[1] == 2.f);
+        CHECK(o.stats[2] == 3.f);
+        CHECK(o.stats[3] == 2.f);
+        CHECK(compare(r.grad, o.v_extras).max_abs <= 1e-7);
+    });
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Extra render channels
+
+namespace {
+struct ExtrasCase {
+    int n, NB, A, W, H;
+    std::vector<double> means, coefs, attrs, basis2;
+    std::array<double, 9> Rv;
+    std::array<double, 3> tv;
+};
+ExtrasCase extras_case(int n, int P, int L, int A, bool identity, uint32_t seed) {
+    std::mt19937 rng(seed);
+    ExtrasCase c{n, P + 2 * L, A, 41, 27, {}, {}, {}, {}, {}, {}};
+    c.means = random_vec((size_t)n * 3, seed + 1, -1, 1);
+    c.coefs = random_vec((size_t)n * c.NB * 3, seed + 2, -0.3, 0.3);
+    c.attrs = random_vec((size_t)n * A, seed + 3, -2, 2);
+    c.basis2 = as_float(trajectory_basis(P, L, 0.37));
+    c.Rv = identity ? ref::Mat3{1, 0, 0, 0, 1, 0, 0, 0, 1} : as_float_mat(random_rotation(rng));
+    c.tv = identity ? std::array<double, 3>{0, 0, 0} : std::array<double, 3>{0.1, -0.05, 0.2};
+    return c;
+}
+}  // namespace
+
+TEST_CASE("train: build_extras matches the reference and extras_backward is its exact adjoint on every device") {
+    struct Cfg { int P, L, A, F; bool identity; };
+    const Cfg cfgs[] = {{2, 1, 3, 2, false}, {2, 1, 3, 2, true}, {3, 0, 0, 2, true}, {1, 2, 4, 0, true}};
+    for_each_device([&](Runtime& rt) {
+        const size_t wg = wg_of(rt);
+        for (const auto& g : cfgs) {
+            INFO("P " << g.P << " L " << g.L << " F " << g.F << " A " << g.A << (g.identity ? " identity view" : " moved view"));
+            auto k_build = rt.kernel("train/extras.cl", "build_extras", traj_defines(g.P, g.L));
+            auto k_bwd = rt.kernel("train/extras.cl", "extras_backward", traj_defines(g.P, g.L));
+            const int n = 77, C = g.F + g.A;
+            const auto c = extras_case(n, g.P, g.L, g.A, g.identity, 31 + g.P + g.A);
+            const auto view = view16(c.Rv, c.tv);
+            auto nonempty = [](std::vector<float> v) {
+                if (v.empty()) v.push_back(0.f);
+                return v;
+            };
+            auto basis2 = rt.upload(to_f(c.basis2), "basis2");
+            auto build = [&](const std::vector<double>& m, const std::vector<double>& pc, const std::vector<double>& at) {
+                auto dm = rt.upload(to_f(m), "means");
+                auto dc = rt.upload(to_f(pc), "pos_coefs");
+                auto da = rt.upload(nonempty(to_f(at)), "attrs");
+                auto out = rt.alloc<float>((size_t)n * C, "extras");
+                k_build.args((uint32_t)n, c.W, c.H, view, g.F, g.A, dm, dc, basis2, da, out);
+                rt.launch(k_build, Range(round_up(n, wg)), Range(wg));
+                return rt.read(out);
+            };
+            // Values.
+            const auto want = ref::build_extras(c.means, c.coefs, c.basis2, c.attrs, n, g.A, g.F, c.W, c.H, c.Rv, c.tv);
+            const auto got = build(c.means, c.coefs, c.attrs);
+            double pos_err = 0;
+            for (int i = 0; i < n; ++i) {
+                for (int k = 0; k < g.F; ++k) pos_err = std::max(pos_err, std::abs(got[(size_t)i * C + k] - want[(size_t)i * C + k]));
+                for (int a = 0; a < g.A; ++a) CHECK(got[(size_t)i * C + g.F + a] == (float)c.attrs[(size_t)i * g.A + a]);
+            }
+            MESSAGE("projected position max abs error " << pos_err << " px");
+            CHECK(pos_err <= 2e-6 * std::max(c.W, c.H));
+
+            // Adjoint: J x = build(x) - build(0) (the map is affine), J^T y = extras_backward(y).
+            const auto xm = random_vec(c.means.size(), 61, -1, 1), xc = random_vec(c.coefs.size(), 62, -1, 1),
+                       xa = random_vec(c.attrs.size(), 63, -1, 1);
+            const auto y = random_vec((size_t)n * C, 64, -1, 1);
+            const auto b0 = build(std::vector<double>(xm.size(), 0.0), std::vector<double>(xc.size(), 0.0),
+                                  std::vector<double>(xa.size(), 0.0));
+            const auto bx = build(xm, xc, xa);
+            const auto pre_m = random_vec(xm.size(), 65, -1, 1), pre_c = random_vec(xc.size(), 66, -1, 1);
+            auto vy = rt.upload(nonempty(to_f(y)), "v_extras");
+            auto vm = rt.upload(to_f(pre_m), "v_means");
+            auto vc = rt.upload(to_f(pre_c), "v_pos_coefs");
+            auto va = rt.upload(nonempty(std::vector<float>(xa.size(), 123.f)), "v_attrs");
+            k_bwd.args((uint32_t)n, c.W, c.H, view, g.F, g.A, basis2, vy, vm, vc, va);
+            rt.launch(k_bwd, Range(round_up(n, wg)), Range(wg));
+            const auto gm = rt.read(vm), gc = rt.read(vc), ga = rt.read(va);
+            double lhs = 0, rhs = 0, scale = 0;
+            for (size_t i = 0; i < y.size(); ++i) {
+                lhs += ((double)bx[i] - (double)b0[i]) * y[i];
+                scale += std::abs(((double)bx[i] - (double)b0[i]) * y[i]);
+            }
+            for (size_t i = 0; i < xm.size(); ++i) rhs += xm[i] * ((double)gm[i] - pre_m[i]);
+            for (size_t i = 0; i < xc.size(); ++i) rhs += xc[i] * ((double)gc[i] - pre_c[i]);
+            for (size_t i = 0; i < xa.size(); ++i) rhs += xa[i] * (double)ga[i];
+            MESSAGE("<J x, y> " << lhs << ", <x, J^T y> " << rhs << " (sum |terms| " << scale << ")");
+            CHECK(std::abs(lhs - rhs) <= 1e-5 * scale);
+            // Element by element against the reference's J (columns by unit steps, exact for an affine map).
+            double worst = 0, gscale = 0;
+            for (int i = 0; i < n; ++i) {
+                std::vector<double> m1(c.means.begin() + 3 * i, c.means.begin() + 3 * i + 3);
+                std::vector<double> c1(c.coefs.begin() + (size_t)i * c.NB * 3, c.coefs.begin() + (size_t)(i + 1) * c.NB * 3);
+                std::vector<double> a1(c.attrs.begin() + (size_t)i * g.A, c.attrs.begin() + (size_t)(i + 1) * g.A);
+                const auto base = ref::build_extras(m1, c1, c.basis2, a1, 1, g.A, g.F, c.W, c.H, c.Rv, c.tv);
+                auto column_dot = [&](const std::vector<double>& e) {
+                    double s = 0;
+                    for (int k = 0; k < C; ++k) s += (e[k] - base[k]) * y[(size_t)i * C + k];
+                    return s;
+                };
+                for (int q = 0; q < 3; ++q) {
+                    auto mp = m1;
+                    mp[q] += 1;
+                    const double want_g = pre_m[3 * i + q] + column_dot(ref::build_extras(mp, c1, c.basis2, a1, 1, g.A, g.F, c.W, c.H, c.Rv, c.tv));
+                    worst = std::max(worst, std::abs(gm[3 * i + q] - want_g));
+                    gscale = std::max(gscale, std::abs(want_g));
+                }
+                for (int q = 0; q < c.NB * 3; ++q) {
+                    auto cp = c1;
+                    cp[q] += 1;
+                    const double want_g = pre_c[(size_t)i * c.NB * 3 + q] +
+                                          column_dot(ref::build_extras(m1, cp, c.basis2, a1, 1, g.A, g.F, c.W, c.H, c.Rv, c.tv));
+                    worst = std::max(worst, std::abs(gc[(size_t)i * c.NB * 3 + q] - want_g));
+                }
+                for (int a = 0; a < g.A; ++a) CHECK(ga[(size_t)i * g.A + a] == (float)y[(size_t)i * C + g.F + a]);
+            }
+            MESSAGE("J^T y max abs error " << worst << " (max |ref| " << gscale << ")");
+            CHECK(worst <= 1e-6 * std::max(gscale, 1.0));
+            if (g.F == 0) {  // no position channels: the position gradients are left as they were
+                CHECK(gm == to_f(pre_m));
+                CHECK(gc == to_f(pre_c));
+            }
+        }
+    });
+}
+
+// ---------------------------------------------------------------------------------------------------
+// ARAP
+
+namespace {
+
+constexpr int kK = 5;  // ARAP_K of kernels/train/arap.cl
+
+// best_rotation() of arap.cl on its own, through a test kernel appended to the file's source.
+std::vector<float> device_best_rotation(Runtime& rt, const std::vector<ref::Mat3>& S) {
+    const std::string src = rt.sources().resolve("train/arap.cl") + R"CL(
+__kernel void test_best_rotation(const uint n, __global const float* S, __global float* R) {
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    float s[9], r[9];
+    for (int k = 0; k < 9; ++k) s[k] = S[9 * i + k];
+    best_rotation(s, r);
+    for (int k = 0; k < 9; ++k) R[9 * i + k] = r[k];
+}
+)CL";
+    auto k = rt.kernel(rt.program_from_source("test_best_rotation.cl", src, traj_defines(1, 0)), "test_best_rotation");
+    std::vector<float> flat;
+    for (const auto& m : S)
+        for (double v : m) flat.push_back((float)v);
+    auto dS = rt.upload(flat, "S");
+    auto dR = rt.alloc<float>(flat.size(), "R");
+    const size_t wg = wg_of(rt);
+    k.args((uint32_t)S.size(), dS, dR);
+    rt.launch(k, Range(round_up(S.size(), wg)), Range(wg));
+    return rt.read(dR);
+}
+
+ref::Mat3 mat_mul(const ref::Mat3& a, const ref::Mat3& b) {
+    ref::Mat3 c{};
+    for (int r = 0; r < 3; ++r)
+        for (int k = 0; k < 3; ++k)
+            for (int q = 0; q < 3; ++q) c[3 * r + q] += a[3 * r + k] * b[3 * k + q];
+    return c;
+}
+ref::Mat3 transpose(const ref::Mat3& a) { return {a[0], a[3], a[6], a[1], a[4], a[7], a[2], a[5], a[8]}; }
+double det3(const ref::Mat3& a) {
+    return a[0] * (a[4] * a[8] - a[5] * a[7]) - a[1] * (a[3] * a[8] - a[5] * a[6]) + a[2] * (a[3] * a[7] - a[4] * a[6]);
+}
+
+// A model whose trajectories pass through p1 at basis1 and p2 at basis2 (random other coefficients), rounded
+// to float; returns means [N,3], pos_coefs [N,NB,3].
+struct Traj {
+    std::vector<double> means, coefs, basis1, basis2;
+    int n, NB;
+};
+Traj trajectories(const std::vector<double>& p1, const std::vector<double>& p2, int P, int L, double tau1, double tau2,
+                  uint32_t seed) {
+    std::mt19937 rng(seed);
+    Traj t;
+    t.n = (int)(p1.size() / 3);
+    t.NB = P + 2 * L;
+    t.basis1 = as_float(trajectory_basis(P, L, tau1));
+    t.basis2 = as_float(trajectory_basis(P, L, tau2));
+    REQUIRE(P >= 1);
+    REQUIRE(t.basis1[0] != t.basis2[0]);
+    t.means.resize(p1.size());
+    t.coefs.assign((size_t)t.n * t.NB * 3, 0.0);
+    for (int i = 0; i < t.n; ++i)
+        for (int c = 0; c < 3; ++c) {
+            double r1 = 0, r2 = 0;
+            for (int j = 1; j < t.NB; ++j) {
+                const double v = uni(rng, -0.2, 0.2);
+                t.coefs[((size_t)i * t.NB + j) * 3 + c] = v;
+                r1 += t.basis1[j] * v;
+                r2 += t.basis2[j] * v;
+            }
+            const double c0 = (p2[3 * i + c] - p1[3 * i + c] - (r2 - r1)) / (t.basis2[0] - t.basis1[0]);
+            t.coefs[((size_t)i * t.NB) * 3 + c] = c0;
+            t.means[3 * i + c] = p1[3 * i + c] - t.basis1[0] * c0 - r1;
+        }
+    t.means = as_float(t.means);
+    t.coefs = as_float(t.coefs);
+    return t;
+}
+
+struct ArapDev {
+    std::vector<float> pos1;
+    std::vector<int32_t> nbr;
+    std::vector<float> node_energy, v_means, v_coefs;
+    float total = 0;
+};
+// eval_positions + arap_knn (unless nbr is given) + arap_energy + arap_scatter, as FitState::arap_step.
+ArapDev device_arap(Runtime& rt, int P, int L, const Traj& t, const std::vector<uint32_t>& nodes, float weight,
+                    float radius2, const std::vector<int32_t>* nbr_given, const std::vector<double>& pre_m,
+                    const std::vector<double>& pre_c) {
+    const std::string defs = traj_defines(P, L);
+    auto k_pos = rt.kernel("train/arap.cl", "eval_positions", defs);
+    auto k_knn = rt.kernel("train/arap.cl", "arap_knn", defs);
+    auto k_en = rt.kernel("train/arap.cl", "arap_energy", defs);
+    auto k_sc = rt.kernel("train/arap.cl", "arap_scatter", defs);
+    const size_t wg = wg_of(rt);
+    const uint32_t n = (uint32_t)t.n, m = (uint32_t)nodes.size();
+    auto means = rt.upload(to_f(t.means), "means");
+    auto coefs = rt.upload(to_f(t.coefs), "pos_coefs");
+    auto b1 = rt.upload(to_f(t.basis1), "basis1");
+    auto b2 = rt.upload(to_f(t.basis2), "basis2");
+    auto dnodes = rt.upload(nodes, "nodes");
+    auto pos = rt.alloc<float>(3 * n, "positions");
+    auto nbr = rt.alloc<int32_t>((size_t)m * kK, "nbr");
+    auto rec = rt.alloc<float>((size_t)m * (kK + 1) * 6, "records");
+    auto energy = rt.alloc<float>(m, "energy");
+    auto vm = rt.upload(to_f(pre_m), "v_means");
+    auto vc = rt.upload(to_f(pre_c), "v_pos_coefs");
+    auto total = rt.alloc<float>(1, "total");
+    k_pos.args(n, means, coefs, b1, pos);
+    rt.launch(k_pos, Range(round_up(n, wg)), Range(wg));
+    if (nbr_given) rt.write(nbr, *nbr_given);
+    else {
+        k_knn.args(m, n, radius2, dnodes, pos, nbr);
+        rt.launch(k_knn, Range(round_up(m, wg)), Range(wg));
+    }
+    k_en.args(m, weight, dnodes, nbr, means, coefs, b1, b2, rec, energy);
+    rt.launch(k_en, Range(round_up(m, wg)), Range(wg));
+    k_sc.args(m, dnodes, nbr, b1, b2, rec, energy, vm, vc, total);
+    rt.launch(k_sc, Range(1), Range(1));
+    ArapDev d;
+    d.pos1 = rt.read(pos);
+    d.nbr = rt.read(nbr);
+    d.node_energy = rt.read(energy);
+    d.v_means = rt.read(vm);
+    d.v_coefs = rt.read(vc);
+    d.total = rt.read(total)[0];
+    return d;
+}
+
+// Random cloud at t1 and a rotated, moved and slightly deformed copy at t2.
+struct Cloud {
+    std::vector<double> p1, p2;
+    ref::Mat3 Q;
+};
+Cloud cloud(int n, uint32_t seed, double noise) {
+    std::mt19937 rng(seed);
+    Cloud c;
+    c.Q = random_rotation(rng);
+    const double t[3] = {0.1, -0.2, 0.05};
+    for (int i = 0; i < n; ++i) {
+        const double p[3] = {uni(rng, -0.5, 0.5), uni(rng, -0.5, 0.5), uni(rng, 0.8, 1.2)};
+        const auto q = mat_vec(c.Q, p);
+        for (int k = 0; k < 3; ++k) {
+            c.p1.push_back(p[k]);
+            c.p2.push_back(q[k] + t[k] + noise * uni(rng, -1, 1));
+        }
+    }
+    return c;
+}
+
+std::vector<uint32_t> pick_nodes(int n, int m, uint32_t seed) {
+    std::vector<uint32_t> idx((size_t)n);
+    std::iota(idx.begin(), idx.end(), 0u);
+    std::mt19937 rng(seed);
+    std::shuffle(idx.begin(), idx.end(), rng);
+    idx.resize((size_t)m);
+    return idx;
+}
+
+// Every node's first K + 1 squared distances apart by a relative 1e-4 and away from the radius, so float
+// and double agree on the neighbour sets.
+bool distances_distinct(const std::vector<uint32_t>& nodes, const std::vector<double>& pos, double radius2) {
+    const int n = (int)(pos.size() / 3);
+    for (uint32_t i : nodes) {
+        std::vector<double> d;
+        for (int j = 0; j < n; ++j) {
+            if (j == (int)i) continue;
+            double s = 0;
+            for (int c = 0; c < 3; ++c) s += (pos[3 * j + c] - pos[3 * i + c]) * (pos[3 * j + c] - pos[3 * i + c]);
+            d.push_back(s);
+        }
+        std::sort(d.begin(), d.end());
+        for (size_t k = 0; k + 1 < d.size() && k <= (size_t)kK; ++k)
+            if (d[k + 1] - d[k] < 1e-4 * d[k + 1]) return false;
+        for (size_t k = 0; k < d.size() && k <= (size_t)kK; ++k)
+            if (std::abs(d[k] - radius2) < 1e-4 * radius2) return false;
+    }
+    return true;
+}
+
+}  // namespace
+
+TEST_CASE("train: device best rotation matches Eigen's SVD (reflections, rank 2, repeated singular values)") {
+    std::mt19937 rng(5);
+    std::vector<ref::Mat3> S;
+    std::vector<std::string> what;
+    for (int k = 0; k < 40; ++k) {  // U diag(s) V^T, s distinct in [0.5, 2], det of either sign
+        const auto U = random_rotation(rng), V = random_rotation(rng);
+        double s[3] = {uni(rng, 1.5, 2.0), uni(rng, 1.0, 1.3), uni(rng, 0.5, 0.8)};
+        if (k % 2) s[2] = -s[2];  // a reflection: det S < 0
+        if (k % 5 == 0) s[2] = 0;  // rank 2: coplanar edges
+        ref::Mat3 D{s[0], 0, 0, 0, s[1], 0, 0, 0, s[2]};
+        S.push_back(as_float_mat(mat_mul(mat_mul(U, D), transpose(V))));
+        what.push_back(k % 5 == 0 ? "rank 2" : k % 2 ? "det < 0" : "generic");
+    }
+    // Structured cases of real neighbourhoods: a rotation of a symmetric edge covariance with equal diagonal
+    // (a square grid: 4 axis neighbours and one diagonal), isotropic, and a pure rotation.
+    const auto Q = as_float_mat(random_rotation(rng));
+    S.push_back(as_float_mat(mat_mul(Q, {3, 1, 0, 1, 3, 0, 0, 0, 0})));
+    what.push_back("grid, rank 2, equal diagonal");
+    S.push_back(as_float_mat(mat_mul(Q, {1.25, 1, 0, 1, 1.25, 0, 0, 0, 0.5})));
+    what.push_back("equal diagonal, full rank");
+    S.push_back(as_float_mat(mat_mul(Q, {2, 0, 0, 0, 2, 0, 0, 0, 2})));
+    what.push_back("isotropic");
+    S.push_back({1.25, 1, 0, 1, 1.25, 0, 0, 0, 0.5});
+    what.push_back("symmetric positive definite, equal diagonal (R = I)");
+    for_each_device([&](Runtime& rt) {
+        const auto R = device_best_rotation(rt, S);
+        double worst = 0;
+        for (size_t i = 0; i < S.size(); ++i) {
+            INFO("case " << i << ": " << what[i]);
+            const auto want = ref::best_rotation(S[i]);
+            ref::Mat3 got;
+            for (int k = 0; k < 9; ++k) got[k] = R[9 * i + k];
+            CHECK(det3(want) == doctest::Approx(1.0).epsilon(1e-12));
+            CHECK(mat_diff(mat_mul(want, transpose(want)), {1, 0, 0, 0, 1, 0, 0, 0, 1}) <= 1e-12);
+            const double e = mat_diff(got, want);
+            worst = std::max(worst, e);
+            CHECK(e <= 2e-5);
+            if (i >= S.size() - 4 && i + 1 < S.size()) CHECK(mat_diff(want, Q) <= 1e-6);
+            if (i + 1 == S.size()) CHECK(mat_diff(want, {1, 0, 0, 0, 1, 0, 0, 0, 1}) <= 1e-12);
+        }
+        MESSAGE("best rotation: max abs error " << worst << " over " << S.size() << " matrices");
+    });
+}
+
+TEST_CASE("train: reference ARAP gradient matches finite differences, with R frozen and with R refitted") {
+    const int P = 2, L = 1, n = 40;
+    const auto c = cloud(n, 21, 0.05);
+    const auto t = trajectories(c.p1, c.p2, P, L, 0.2, 0.7, 4);
+    const auto nodes = pick_nodes(n, 12, 3);
+    const auto nbr = ref::knn(nodes, ref::positions(t.means, t.coefs, t.basis1, n), n, kK, 0.2 * 0.2);
+    const double weight = 0.7;
+    const auto r = ref::arap(nodes, nbr, kK, t.means, t.coefs, n, t.NB, t.basis1, t.basis2, weight);
+    REQUIRE(r.energy > 0);
+    const double gmax = std::max(max_abs(r.v_means), max_abs(r.v_pos_coefs)), h = 1e-6;
+    double worst_frozen = 0, worst_refit = 0;
+    auto energy = [&](const std::vector<double>& m, const std::vector<double>& pc, bool frozen) {
+        return ref::arap(nodes, nbr, kK, m, pc, n, t.NB, t.basis1, t.basis2, weight, frozen ? &r.R : nullptr).energy;
+    };
+    for (int which = 0; which < 2; ++which) {
+        const auto& base = which == 0 ? t.means : t.coefs;
+        const auto& grad = which == 0 ? r.v_means : r.v_pos_coefs;
+        for (size_t i = 0; i < base.size(); ++i) {
+            auto xp = base, xm = base;
+            xp[i] += h;
+            xm[i] -= h;
+            for (int frozen = 1; frozen >= 0; --frozen) {
+                const double fd = which == 0 ? (energy(xp, t.coefs, frozen) - energy(xm, t.coefs, frozen)) / (2 * h)
+                                             : (energy(t.means, xp, frozen) - energy(t.means, xm, frozen)) / (2 * h);
+                double& w = frozen ? worst_frozen : worst_refit;
+                w = std::max(w, std::abs(fd - grad[i]));
+            }
+        }
+    }
+    MESSAGE("ARAP reference: energy " << r.energy << ", max |fd - grad| with R frozen " << worst_frozen
+                                      << ", with R refitted " << worst_refit << " (max |grad| " << gmax << ")");
+    CHECK(worst_frozen <= 1e-7 * gmax);
+    // E(x) = min_R f(x, R): by the envelope theorem the frozen-R gradient is the whole gradient.
+    CHECK(worst_refit <= 1e-5 * gmax);
+    // A Gaussian no node touches gets no gradient.
+    std::set<int> touched(nodes.begin(), nodes.end());
+    for (int j : nbr) touched.insert(j);
+    for (int i = 0; i < n; ++i)
+        if (!touched.count(i)) CHECK(r.v_means[3 * i] == 0.0);
+}
+
+TEST_CASE("train: ARAP positions, neighbours, energy and gradient match the reference on every device") {
+    const int P = 2, L = 1, n = 60, M = 20;
+    const double radius2 = 0.17 * 0.17;
+    const auto c = cloud(n, 8, 0.04);
+    const auto t = trajectories(c.p1, c.p2, P, L, 0.25, 0.8, 9);
+    const auto nodes = pick_nodes(n, M, 10);
+    const auto p1 = ref::positions(t.means, t.coefs, t.basis1, n);
+    REQUIRE(distances_distinct(nodes, p1, radius2));
+    const auto nbr = ref::knn(nodes, p1, n, kK, radius2);
+    const int dropped = (int)std::count(nbr.begin(), nbr.end(), -1);
+    MESSAGE("neighbours beyond the radius dropped: " << dropped << " of " << nbr.size());
+    REQUIRE(dropped > 0);
+    REQUIRE(dropped < M * 2);
+    for (size_t a = 0; a < nodes.size(); ++a)
+        for (int k = 0; k < 3; ++k) REQUIRE(nbr[a * kK + k] >= 0);
+    const double weight = 0.1;
+    const auto r = ref::arap(nodes, nbr, kK, t.means, t.coefs, n, t.NB, t.basis1, t.basis2, weight);
+    const auto pre_m = random_vec(t.means.size(), 1, -1e-3, 1e-3), pre_c = random_vec(t.coefs.size(), 2, -1e-3, 1e-3);
+    for_each_device([&](Runtime& rt) {
+        const auto d = device_arap(rt, P, L, t, nodes, (float)weight, (float)radius2, nullptr, pre_m, pre_c);
+        CHECK(compare(p1, d.pos1).max_abs <= 1e-6);
+        CHECK(std::vector<int>(d.nbr.begin(), d.nbr.end()) == nbr);
+        double worst_node = 0;
+        for (int a = 0; a < M; ++a) worst_node = std::max(worst_node, std::abs(d.node_energy[a] - r.node_energy[a]) / r.node_energy[a]);
+        std::vector<double> gm(pre_m.size()), gc(pre_c.size());
+        for (size_t i = 0; i < gm.size(); ++i) gm[i] = pre_m[i] + r.v_means[i];
+        for (size_t i = 0; i < gc.size(); ++i) gc[i] = pre_c[i] + r.v_pos_coefs[i];
+        const auto em = compare(gm, d.v_means), ec = compare(gc, d.v_coefs);
+        const double gmax = std::max(max_abs(r.v_means), max_abs(r.v_pos_coefs));
+        MESSAGE("energy " << r.energy << " device " << d.total << ", worst node rel err " << worst_node
+                          << "; v_means max abs " << em.max_abs << ", v_pos_coefs max abs " << ec.max_abs << " (max |ref| "
+                          << gmax << ")");
+        CHECK(std::abs(d.total - r.energy) <= 2e-5 * r.energy);
+        CHECK(worst_node <= 5e-5);
+        CHECK(em.max_abs <= 1e-4 * gmax);
+        CHECK(ec.max_abs <= 1e-4 * gmax);
+    });
+}
+
+TEST_CASE("train: ARAP of a rigid motion is zero and its rotation is the motion's, also on a square grid") {
+    // A random cloud rotated and moved; a square grid at constant depth (the init from grid tracks without
+    // a depth prior) rotated and moved; the same grid only moved, with every position exact in float (a
+    // static region of such an init): planar neighbourhoods whose edge covariance has an equal diagonal.
+    for (int config = 0; config < 3; ++config) {
+        const std::string names[] = {"random cloud", "rotated square grid", "translated square grid, exact"};
+        INFO(names[config]);
+        Cloud c = cloud(50, 30, 0.0);
+        if (config > 0) {
+            if (config == 2) c.Q = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+            c.p1.clear();
+            c.p2.clear();
+            for (int y = 0; y < 7; ++y)
+                for (int x = 0; x < 7; ++x) {
+                    const double p[3] = {-0.375 + 0.125 * x, -0.375 + 0.125 * y, 1.0};
+                    const auto q = mat_vec(c.Q, p);
+                    for (int k = 0; k < 3; ++k) c.p1.push_back(p[k]), c.p2.push_back(q[k] + 0.0625 * k);
+                }
+        }
+        const int n = (int)(c.p1.size() / 3);
+        const int P = 1, L = config == 2 ? 0 : 1;
+        const auto t = config == 2 ? trajectories(c.p1, c.p2, P, L, 0.0, 1.0, 12) : trajectories(c.p1, c.p2, P, L, 0.1, 0.9, 12);
+        const auto nodes = config ? std::vector<uint32_t>{8, 16, 24, 32, 40} : pick_nodes(n, 15, 4);
+        const auto p1 = ref::positions(t.means, t.coefs, t.basis1, n), p2 = ref::positions(t.means, t.coefs, t.basis2, n);
+        if (config == 2) CHECK(p1 == c.p1);  // exact
+        const auto nbr = ref::knn(nodes, p1, n, kK, 1.0);
+        const std::vector<int32_t> nbr32(nbr.begin(), nbr.end());
+        const auto r = ref::arap(nodes, nbr, kK, t.means, t.coefs, n, t.NB, t.basis1, t.basis2, 1.0);
+        double edge2 = 0;  // the energy's scale: the mean squared edge
+        std::vector<ref::Mat3> S(nodes.size(), ref::Mat3{});
+        for (size_t a = 0; a < nodes.size(); ++a) {
+            CHECK(mat_diff(r.R[a], c.Q) <= 1e-5);
+            for (int k = 0; k < kK; ++k) {
+                const int j = nbr[a * kK + k], i = (int)nodes[a];
+                for (int q = 0; q < 3; ++q) edge2 += std::pow(p2[3 * j + q] - p2[3 * i + q], 2) / (nodes.size() * kK);
+                for (int rr = 0; rr < 3; ++rr)
+                    for (int cc = 0; cc < 3; ++cc)
+                        S[a][3 * rr + cc] += (p2[3 * j + rr] - p2[3 * i + rr]) * (p1[3 * j + cc] - p1[3 * i + cc]);
+            }
+        }
+        CHECK(r.energy <= 1e-10 * edge2);
+        const auto zero_m = std::vector<double>(t.means.size(), 0.0), zero_c = std::vector<double>(t.coefs.size(), 0.0);
+        for_each_device([&](Runtime& rt) {
+            const auto d = device_arap(rt, P, L, t, nodes, 1.0f, 1.0f, &nbr32, zero_m, zero_c);
+            MESSAGE(names[config] << ": device energy " << d.total << " (mean squared edge " << edge2 << ")");
+            CHECK(d.total <= 1e-8 * edge2);
+            CHECK(max_abs(to_d(d.v_means)) <= 1e-5);
+            const auto R = device_best_rotation(rt, S);
+            for (size_t a = 0; a < nodes.size(); ++a) {
+                ref::Mat3 got;
+                for (int k = 0; k < 9; ++k) got[k] = R[9 * a + k];
+                INFO("node " << nodes[a]);
+                CHECK(mat_diff(got, c.Q) <= 2e-5);
+            }
+        });
+    }
+}
+
+TEST_CASE("train: ARAP neighbours match a brute-force search; the radius keeps the first 3 always") {
+    const int P = 1, L = 0, n = 45;
+    const auto c = cloud(n, 14, 0.01);
+    const auto t = trajectories(c.p1, c.p2, P, L, 0.0, 1.0, 15);
+    const auto nodes = pick_nodes(n, 30, 16);
+    const auto p1 = ref::positions(t.means, t.coefs, t.basis1, n);
+    const auto zero_m = std::vector<double>(t.means.size(), 0.0), zero_c = std::vector<double>(t.coefs.size(), 0.0);
+    for_each_device([&](Runtime& rt) {
+        for (double radius : {1e-4, 0.15, 0.2, 10.0}) {
+            INFO("radius " << radius);
+            REQUIRE(distances_distinct(nodes, p1, radius * radius));
+            const auto want = ref::knn(nodes, p1, n, kK, radius * radius);
+            const auto d = device_arap(rt, P, L, t, nodes, 1.0f, (float)(radius * radius), nullptr, zero_m, zero_c);
+            CHECK(std::vector<int>(d.nbr.begin(), d.nbr.end()) == want);
+            const int dropped = (int)std::count(want.begin(), want.end(), -1);
+            if (radius < 1e-3) CHECK(dropped == 2 * (int)nodes.size());  // only the first 3 kept
+            if (radius > 1) CHECK(dropped == 0);
+            for (size_t a = 0; a < nodes.size(); ++a) {
+                std::set<int> s;
+                for (int k = 0; k < kK; ++k) {
+                    const int j = want[a * kK + k];
+                    if (j < 0) continue;
+                    CHECK(j != (int)nodes[a]);
+                    CHECK(s.insert(j).second);
+                }
+            }
+        }
+        // Fewer Gaussians than K + 1: the missing slots are -1.
+        std::vector<double> q1(c.p1.begin(), c.p1.begin() + 12), q2(c.p2.begin(), c.p2.begin() + 12);
+        const auto t4 = trajectories(q1, q2, P, L, 0.0, 1.0, 17);
+        const std::vector<uint32_t> all = {0, 1, 2, 3};
+        const auto want = ref::knn(all, ref::positions(t4.means, t4.coefs, t4.basis1, 4), 4, kK, 100.0);
+        const auto d = device_arap(rt, P, L, t4, all, 1.0f, 100.0f, nullptr, std::vector<double>(12, 0.0),
+                                   std::vector<double>(12, 0.0));
+        CHECK(std::vector<int>(d.nbr.begin(), d.nbr.end()) == want);
+        for (int a = 0; a < 4; ++a) CHECK(d.nbr[a * kK + 3] == -1);
+        CHECK(std::isfinite(d.total));
+    });
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Densification
+
+TEST_CASE("train: densification statistics accumulate where the Gaussian was visible") {
+    for_each_device([&](Runtime& rt) {
+        auto k = rt.kernel("train/densify.cl", "densify_stats");
+        const size_t wg = wg_of(rt);
+        const std::vector<float> g1 = {0.f, 0.5f, 1e-3f, 0.f, 2.f}, g2 = {0.25f, 0.f, 1e-3f, 0.f, 2.f};
+        auto grad2d = rt.upload(g1, "grad2d");
+        auto accum = rt.upload(std::vector<float>(5, 0.f), "accum");
+        auto denom = rt.upload(std::vector<float>(5, 0.f), "denom");
+        for (const auto* g : {&g1, &g2}) {
+            rt.write(grad2d, *g);
+            k.args(5u, grad2d, accum, denom);
+            rt.launch(k, Range(round_up(5, wg)), Range(wg));
+        }
+        CHECK(rt.read(accum) == std::vector<float>{0.25f, 0.5f, 2e-3f, 0.f, 4.f});
+        CHECK(rt.read(denom) == std::vector<float>{1.f, 1.f, 2.f, 0.f, 2.f});
+    });
+}
+
+TEST_CASE("train: densification decides, copies and splits a hand-made set as the reference says") {
+    // grad threshold 2^-12 (a mean exactly at it clones or splits), split scale 1 (exp(0) = 1 exactly:
+    // a scale exactly at it clones), min opacity 0.05, max scale 8.
+    const double thr = std::ldexp(1.0, -12), split_scale = 1.0, min_op = 0.05, max_scale = 8.0;
+    const double nan = std::nan("");
+    struct G { double accum, denom, s0, s1, s2, logit; int want; const char* why; };
+    const G set[] = {
+        {1e-4, 2, -1, -1.5, -2, 0, ref::kKeep, "small statistic"},
+        {0.01, 1, -1, -1, -1, std::log(0.01 / 0.99), ref::kPrune, "opacity 0.01"},
+        {3 * thr, 3, -2, -1.5, -3, 1, ref::kClone, "mean exactly at the threshold, small"},
+        {0.01, 2, 0.5, -0.2, 0.1, 2, ref::kSplit, "large"},
+        {0.01, 1, 2.5, -1, -1, 3, ref::kPrune, "huge: exp(2.5) > 8"},
+        {0.01, 0, -1, -1, -1, 0, ref::kKeep, "never visible (denom 0)"},
+        {0.02, 4, 0, -0.5, 0, 0, ref::kClone, "max scale exactly the split scale"},
+        {0.003, 1, -3, 1.0, -2, 0.5, ref::kSplit, "large in y"},
+        {0.01, 1, -1, -1, -1, nan, ref::kPrune, "opacity NaN"},
+        {0.99 * thr, 1, -1, -1, -1, 0, ref::kKeep, "just under the threshold"},
+        {0.01, 1, -1, INFINITY, -1, 0, ref::kPrune, "infinite scale"},
+        {0.01, 1, -1, -1, -1, -3.0, ref::kPrune, "opacity 0.047"},
+    };
+    const int n = (int)(sizeof set / sizeof set[0]);
+    std::vector<double> accum, denom, ls, op;
+    for (const auto& g : set) {
+        accum.push_back(g.accum), denom.push_back(g.denom), op.push_back(g.logit);
+        ls.push_back(g.s0), ls.push_back(g.s1), ls.push_back(g.s2);
+    }
+    accum = as_float(accum), ls = as_float(ls), op = as_float(op);
+    const auto want = ref::densify_decide(accum, denom, ls, op, thr, split_scale, min_op, max_scale, true);
+    for (int i = 0; i < n; ++i) {
+        INFO(i << ": " << set[i].why);
+        CHECK(want[i] == set[i].want);  // the reference says what the hand-made set means
+    }
+    const auto no_grow = ref::densify_decide(accum, denom, ls, op, thr, split_scale, min_op, max_scale, false);
+    const auto rows = ref::densify_rows(want);
+    REQUIRE(rows.size() == 11);
+
+    ModelConfig mc;
+    mc.P = 1, mc.L = 1, mc.labels = 1, mc.features = 1;
+    const auto groups = param_groups(mc);
+    for_each_device([&](Runtime& rt) {
+        const size_t wg = wg_of(rt);
+        auto k_decide = rt.kernel("train/densify.cl", "densify_decide");
+        auto k_copy = rt.kernel("train/densify.cl", "densify_copy");
+        auto k_split = rt.kernel("train/densify.cl", "densify_split");
+        DeviceSort sort(rt);
+        auto d_accum = rt.upload(to_f(accum), "accum");
+        auto d_denom = rt.upload(to_f(denom), "denom");
+        auto d_ls = rt.upload(to_f(ls), "log_scales");
+        auto d_op = rt.upload(to_f(op), "opacity_logits");
+        auto action = rt.alloc<uint8_t>(n, "action");
+        auto count = rt.alloc<uint32_t>(n, "count");
+        auto offset = rt.alloc<uint32_t>(n, "offset");
+        auto decide = [&](int grow) {
+            k_decide.args((uint32_t)n, (float)thr, (float)split_scale, (float)min_op, (float)max_scale, grow, d_accum, d_denom,
+                          d_ls, d_op, action, count);
+            rt.launch(k_decide, Range(round_up(n, wg)), Range(wg));
+            return sort.scan(count, offset, n, true);
+        };
+        CHECK(decide(0) == (uint32_t)std::count(no_grow.begin(), no_grow.end(), (int)ref::kKeep));
+        for (int i = 0; i < n; ++i) CHECK((int)rt.read(action)[i] == no_grow[i]);
+        const uint32_t total = decide(1);
+        CHECK(total == rows.size());
+        const auto act = rt.read(action);
+        const auto cnt = rt.read(count), off = rt.read(offset);
+        uint32_t run = 0;
+        for (int i = 0; i < n; ++i) {
+            INFO(i << ": " << set[i].why);
+            CHECK((int)act[i] == want[i]);
+            CHECK(cnt[i] == (want[i] == ref::kPrune ? 0u : want[i] == ref::kKeep ? 1u : 2u));
+            CHECK(off[i] == run);
+            run += cnt[i];
+        }
+        // Every group's rows, and Adam moments (zero for new rows), copied to their output rows.
+        std::vector<std::vector<double>> in(groups.size()), moments(groups.size());
+        std::vector<Buffer<float>> out(groups.size()), mout(groups.size());
+        for (size_t gi = 0; gi < groups.size(); ++gi) {
+            const int w = groups[gi].width;
+            in[gi] = gi == 2 ? ls : gi == 3 ? op : random_vec((size_t)n * w, 100 + (uint32_t)gi, -1, 1);
+            if (gi == 1)  // quaternions, not normalised
+                for (int i = 0; i < n; ++i) in[gi][4 * i] += 1.5;
+            moments[gi] = random_vec((size_t)n * w, 200 + (uint32_t)gi, 0.1, 1);
+            auto src = rt.upload(to_f(in[gi]), groups[gi].name);
+            auto msrc = rt.upload(to_f(moments[gi]), "moments");
+            out[gi] = rt.alloc<float>(total * (size_t)w, groups[gi].name);
+            mout[gi] = rt.alloc<float>(total * (size_t)w, "moments.out");
+            for (int mv = 0; mv < 2; ++mv) {
+                k_copy.args((uint32_t)n, w, mv, action, offset, mv ? msrc : src, mv ? mout[gi] : out[gi]);
+                rt.launch(k_copy, Range(round_up(n, wg)), Range(wg));
+            }
+        }
+        k_split.args((uint32_t)n, 700u, action, offset, out[0], out[1], out[2]);
+        rt.launch(k_split, Range(round_up(n, wg)), Range(wg));
+        for (size_t gi = 0; gi < groups.size(); ++gi) {
+            const int w = groups[gi].width;
+            const auto got = rt.read(out[gi]), mgot = rt.read(mout[gi]);
+            for (size_t r = 0; r < rows.size(); ++r) {
+                const int s = rows[r].source;
+                INFO("group " << groups[gi].name << ", output row " << r << " from Gaussian " << s << " (" << set[s].why << ")");
+                for (int c = 0; c < w; ++c) {
+                    const float parent = (float)in[gi][(size_t)s * w + c], v = got[r * w + c];
+                    CHECK(mgot[r * w + c] == (rows[r].fresh ? 0.f : (float)moments[gi][(size_t)s * w + c]));
+                    if (want[s] == ref::kSplit && gi == 2) CHECK(v == doctest::Approx(parent - std::log(1.6)).epsilon(1e-6));
+                    else if (!(want[s] == ref::kSplit && gi == 0)) CHECK(v == parent);
+                }
+            }
+        }
+        // Split children: centres from the parent's Gaussian, mean + R S eps, |eps| small and the two differ.
+        const auto means = rt.read(out[0]);
+        for (size_t r = 0; r < rows.size(); ++r) {
+            const int s = rows[r].source;
+            if (want[s] != ref::kSplit) continue;
+            const double* q = &in[1][4 * (size_t)s];
+            const auto R = quat_rot(q[0], q[1], q[2], q[3]);
+            double d[3], eps[3];
+            for (int c = 0; c < 3; ++c) d[c] = means[3 * r + c] - in[0][3 * (size_t)s + c];
+            const auto local = mat_vec(transpose(R), d);
+            for (int c = 0; c < 3; ++c) eps[c] = local[c] / std::exp(ls[3 * (size_t)s + c]);
+            INFO("split child row " << r << ": eps " << eps[0] << " " << eps[1] << " " << eps[2]);
+            CHECK(std::sqrt(eps[0] * eps[0] + eps[1] * eps[1] + eps[2] * eps[2]) < 6);
+            CHECK(std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2]) > 0);
+            if (r + 1 < rows.size() && rows[r + 1].source == s)
+                CHECK((means[3 * r] != means[3 * r + 3] || means[3 * r + 1] != means[3 * r + 4]));
+        }
+        // A clone's two rows are the same Gaussian.
+        for (size_t r = 0; r + 1 < rows.size(); ++r)
+            if (want[rows[r].source] == ref::kClone && rows[r + 1].source == rows[r].source)
+                for (int c = 0; c < 3; ++c) CHECK(means[3 * r + c] == means[3 * r + 3 + c]);
+    });
+}
+
+TEST_CASE("train: opacity reset caps the opacity at 0.01 and leaves lower ones") {
+    const float cap = std::log(0.01f / 0.99f);  // what FitState::reset_opacity passes
+    const std::vector<float> in = {-9.f, -4.6f, cap, -4.5f, 0.f, 3.f, 12.f};
+    for_each_device([&](Runtime& rt) {
+        auto k = rt.kernel("train/densify.cl", "opacity_reset");
+        auto op = rt.upload(in, "opacity_logits");
+        k.args((uint32_t)in.size(), cap, op);
+        rt.launch(k, Range(round_up(in.size(), wg_of(rt))), Range(wg_of(rt)));
+        const auto got = rt.read(op);
+        for (size_t i = 0; i < in.size(); ++i) {
+            CHECK(got[i] == std::min(in[i], cap));
+            CHECK(1.0 / (1.0 + std::exp(-(double)got[i])) <= 0.01 + 1e-7);
+        }
+    });
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Adam with two learning rates per row
+
+TEST_CASE("train: adam_rows matches a reference Adam with the learning rate by column on every device") {
+    struct Case { int rows, width, split; };
+    const Case cases[] = {{37, 3 * 4, 3 * 2}, {50, 4 * 4, 4 * 2}, {9, 12, 0}, {9, 12, 12}};
+    for_each_device([&](Runtime& rt) {
+        auto k = rt.kernel("optim/adam_rows.cl", "adam_rows");
+        const size_t wg = wg_of(rt);
+        for (const auto& c : cases) {
+            INFO(c.rows << " rows of " << c.width << ", split " << c.split);
+            const size_t n = (size_t)c.rows * c.width;
+            auto p = random_vec(n, 1, -1, 1);
+            std::vector<double> m(n, 0.0), v(n, 0.0);
+            auto dp = rt.upload(to_f(p), "p");
+            auto dg = rt.alloc<float>(n, "g");
+            auto dm = rt.upload(std::vector<float>(n, 0.f), "m");
+            auto dv = rt.upload(std::vector<float>(n, 0.f), "v");
+            const float b1 = 0.9f, b2 = 0.999f, eps = 1e-15f;
+            for (int t = 1; t <= 5; ++t) {
+                auto g = random_vec(n, 10 + t, -2, 2);
+                for (size_t i = 0; i < n; i += 7) g[i] = 0;
+                const float lr_a = (float)(1e-2 / t), lr_b = (float)(3e-4 / t);
+                rt.write(dg, to_f(g));
+                ref::adam_rows_step(p, g, m, v, c.width, c.split, lr_a, lr_b, t, b1, b2, eps);
+                const double c1 = 1.0 - std::pow(0.9, t), c2 = 1.0 - std::pow(0.999, t);  // as FitState::optimise
+                k.args((uint32_t)n, c.width, c.split, lr_a, lr_b, b1, b2, eps, (float)c1, (float)c2, dp, dg, dm, dv);
+                rt.launch(k, Range(round_up(n, wg)), Range(wg));
+            }
+            const auto ep = compare(p, rt.read(dp)), em = compare(m, rt.read(dm)), ev = compare(v, rt.read(dv));
+            MESSAGE("after 5 steps: p max abs " << ep.max_abs << ", m rel l2 " << em.rel_l2 << ", v rel l2 " << ev.rel_l2);
+            CHECK(ep.max_abs <= 1e-6);
+            CHECK(em.rel_l2 <= 1e-6);
+            CHECK(ev.rel_l2 <= 1e-6);
+            // The two rates are really used by column: against single-rate references, the step differs.
+            if (c.split > 0 && c.split < c.width) {
+                auto p1 = random_vec(n, 1, -1, 1), p0 = p1;
+                std::vector<double> m1(n, 0.0), v1(n, 0.0);
+                ref::adam_rows_step(p1, random_vec(n, 11, -2, 2), m1, v1, c.width, c.split, 1e-2, 3e-4, 1, b1, b2, eps);
+                CHECK(std::abs(p1[0] - p0[0]) == doctest::Approx(1e-2).epsilon(1e-3));
+                CHECK(std::abs(p1[c.width - 1] - p0[c.width - 1]) == doctest::Approx(3e-4).epsilon(1e-3));
+            }
+        }
+    });
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Model folder
+
+namespace {
+fs::path scratch_dir(const std::string& tag) {
+    auto p = fs::temp_directory_path() / ("vgr-train-" + tag + "-" + std::to_string(::getpid()));
+    fs::remove_all(p);
+    fs::create_directories(p);
+    return p;
+}
+
+HostModel random_model(int P, int L, int labels, int features, size_t n, uint32_t seed) {
+    HostModel m;
+    m.config.width = 40, m.config.height = 24, m.config.frames = 7, m.config.P = P, m.config.L = L;
+    m.config.labels = labels, m.config.features = features;
+    m.config.background[0] = 0.25f, m.config.background[1] = 0.5f, m.config.background[2] = 1.0f;
+    m.config.background_depth = 1.75f;
+    m.resize(n);
+    std::mt19937 rng(seed);
+    for (int g = 0; g < (int)param_groups(m.config).size(); ++g)
+        for (auto& v : group_vector(m, g)) {
+            // awkward float values: exact bits must survive
+            const uint32_t r = rng() % 8;
+            v = r == 0 ? -0.0f : r == 1 ? 1e-40f : r == 2 ? 3.4e38f : (float)uni(rng, -5, 5) * 1.0000001f;
+        }
+    return m;
+}
+
+bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
+    return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0);
+}
+
+// Expects an InputError whose message names `needle`.
+template <typename F> void expect_input_error(F&& f, const std::string& needle) {
+    try {
+        f();
+        FAIL("expected an InputError naming '" << needle << "'");
+    } catch (const InputError& e) {
+        const std::string msg = e.what();
+        INFO("message: " << msg);
+        CHECK(msg.find(needle) != std::string::npos);
+        CHECK(msg.find('\n') == std::string::npos);
+    }
+}
+}  // namespace
+
+TEST_CASE("train: model folder round trip is bit-exact; a bad array names its file") {
+    auto d = scratch_dir("model");
+    for (auto [labels, features] : {std::pair{1, 3}, std::pair{0, 0}}) {
+        INFO("labels " << labels << " features " << features);
+        const auto m = random_model(2, 1, labels, features, 57, 3 + labels);
+        const auto dir = (d / ("m" + std::to_string(labels))).string();
+        nlohmann::json extra = {{"iterations", 12}};
+        save_model(dir, m, &extra);
+        const auto back = load_model(dir);
+        CHECK(back.count == m.count);
+        CHECK(back.config.width == m.config.width);
+        CHECK(back.config.height == m.config.height);
+        CHECK(back.config.frames == m.config.frames);
+        CHECK(back.config.P == m.config.P);
+        CHECK(back.config.L == m.config.L);
+        CHECK(back.config.labels == m.config.labels);
+        CHECK(back.config.features == m.config.features);
+        for (int k = 0; k < 3; ++k) CHECK(back.config.background[k] == m.config.background[k]);
+        CHECK(back.config.background_depth == m.config.background_depth);
+        for (int g = 0; g < (int)param_groups(m.config).size(); ++g) {
+            INFO("group " << param_groups(m.config)[g].name);
+            CHECK(same_bits(group_vector(const_cast<HostModel&>(m), g), group_vector(const_cast<HostModel&>(back), g)));
+        }
+        std::ifstream in(fs::path(dir) / "model.json");
+        CHECK(nlohmann::json::parse(in)["fit"]["iterations"] == 12);
+    }
+    // Through the device and back, too.
+    for_each_device([&](Runtime& rt) {
+        const auto m = random_model(1, 2, 2, 0, 33, 9);
+        const auto g = upload_model(rt, m, 50);
+        const auto back = download_model(rt, g, m.config);
+        CHECK(back.count == 33);
+        for (int k = 0; k < (int)param_groups(m.config).size(); ++k)
+            CHECK(same_bits(group_vector(const_cast<HostModel&>(m), k), group_vector(const_cast<HostModel&>(back), k)));
+    });
+
+    const auto good = random_model(2, 1, 1, 3, 20, 5);
+    auto fresh = [&](const std::string& name) {
+        const auto dir = (d / name).string();
+        save_model(dir, good);
+        return fs::path(dir);
+    };
+    {  // an array of the wrong shape
+        const auto dir = fresh("shape");
+        std::vector<float> v(20 * 4, 0.5f);
+        io::write_npy((dir / "means.npy").string(), {20, 4}, v.data());
+        expect_input_error([&] { load_model(dir.string()); }, "means.npy");
+        expect_input_error([&] { load_model(dir.string()); }, "[20,3]");
+    }
+    {  // a NaN
+        const auto dir = fresh("nan");
+        auto v = good.opacity_logits;
+        v[7] = std::nanf("");
+        io::write_npy((dir / "opacity_logits.npy").string(), {20, 1}, v.data());
+        expect_input_error([&] { load_model(dir.string()); }, "opacity_logits.npy");
+        expect_input_error([&] { load_model(dir.string()); }, "NaN");
+    }
+    {  // an infinity in the trajectory coefficients
+        const auto dir = fresh("inf");
+        auto v = good.pos_coefs;
+        v.back() = -INFINITY;
+        io::write_npy((dir / "pos_coefs.npy").string(), {20, (size_t)3 * good.config.nb()}, v.data());
+        expect_input_error([&] { load_model(dir.string()); }, "pos_coefs.npy");
+    }
+    {  // model.json counts more Gaussians than the arrays hold
+        const auto dir = fresh("count");
+        std::ifstream in(dir / "model.json");
+        auto j = nlohmann::json::parse(in);
+        in.close();
+        j["gaussians"] = 21;
+        std::ofstream(dir / "model.json") << j.dump();
+        expect_input_error([&] { load_model(dir.string()); }, "means.npy");
+    }
+    {  // a missing array, a truncated array, a broken model.json, no folder
+        const auto dir = fresh("missing");
+        fs::remove(dir / "rot_coefs.npy");
+        expect_input_error([&] { load_model(dir.string()); }, "rot_coefs.npy");
+        const auto dir2 = fresh("trunc");
+        fs::resize_file(dir2 / "colors.npy", fs::file_size(dir2 / "colors.npy") - 8);
+        expect_input_error([&] { load_model(dir2.string()); }, "colors.npy");
+        const auto dir3 = fresh("json");
+        std::ofstream(dir3 / "model.json") << "{ not json";
+        expect_input_error([&] { load_model(dir3.string()); }, "model.json");
+        expect_input_error([&] { load_model((d / "nowhere").string()); }, "model.json");
+    }
+    fs::remove_all(d);
+}
