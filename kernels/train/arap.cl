@@ -69,7 +69,9 @@ inline void jacobi3(float* A, float* w, float* V) {
                 const float apq = A[p * 3 + q];
                 if (fabs(apq) < 1e-30f) continue;
                 const float theta = (A[q * 3 + q] - A[p * 3 + p]) / (2.f * apq);
-                const float t = sign(theta) / (fabs(theta) + sqrt(theta * theta + 1.f));
+                // sign(0) is 0 in OpenCL C: with equal diagonal entries (theta = 0) the rotation must still be
+                // 45 degrees (t = 1), or the off-diagonal entry is never removed.
+                const float t = (theta >= 0.f ? 1.f : -1.f) / (fabs(theta) + sqrt(theta * theta + 1.f));
                 const float c = rsqrt(t * t + 1.f), s = t * c;
                 for (int k = 0; k < 3; ++k) {  // A = J^T A J
                     const float akp = A[k * 3 + p], akq = A[k * 3 + q];
