@@ -117,7 +117,7 @@ FlowOut device_flow(Runtime& rt, const std::vector<double>& tracks, int npts, co
     k_red.args(np, W, H, t1, t2, T, tr, keys, resid, stats);
     rt.launch(k_red, Range(1), Range(1));
     k_grad.args(np, W, H, t1, t2, T, weight, tr, ex, resid, stats, vex);
-    rt.launch(k_grad, Range(round_up(np, wg)), Range(wg));
+    rt.launch(k_grad, Range(1), Range(1));
     return {rt.read(stats), rt.read(resid), rt.read(vex)};
 }
 

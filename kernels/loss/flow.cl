@@ -3,7 +3,8 @@
 // at the query pixel are compared with where the track is at t2: residual r = (|du| + |dv|) / 2, weight
 // w = confidence(t2) exp(-2 |t2 - t1| / T); only points visible at t1 and t2; the worst 2% of the valid
 // residuals are dropped; L = sum w r / (kept points) / max(H, W). Three launches: residuals (and sort
-// keys), the threshold and the sums (one work-item, fixed order), the gradient scatter (one pixel each).
+// keys), the threshold and the sums (one work-item, fixed order), the gradient scatter (one work-item, in
+// point order: several query points can share a pixel, e.g. imported tracks at a smaller working size).
 
 __kernel void flow_residuals(const uint npts, const int width, const int height, const int t1, const int t2,
                              __global const float* tracks,    // [T,N,4] of query frame t1
@@ -61,7 +62,8 @@ __kernel void flow_reduce(const uint npts, const int width, const int height, co
     out[3] = (float)valid;
 }
 
-// dL/d(extras planes 0, 1) at each kept query pixel, times `weight`, added to v_extras.
+// dL/d(extras planes 0, 1) at each kept query pixel, times `weight`, added to v_extras. One work-item, points
+// in order: points that share a pixel add up (no lost updates) and the result is bitwise repeatable.
 __kernel void flow_grad(const uint npts, const int width, const int height, const int t1, const int t2,
                         const int frames, const float weight,
                         __global const float* tracks,   // [T,N,4]
@@ -69,17 +71,20 @@ __kernel void flow_grad(const uint npts, const int width, const int height, cons
                         __global const float* resid,    // [N]
                         __global const float* stats,    // [4] from flow_reduce
                         __global float* v_extras) {     // [C,H,W]
-    const uint n = get_global_id(0);
-    if (n >= npts) return;
-    const float r = resid[n];
+    if (get_global_id(0) != 0) return;
     const float kept = stats[1], thr = stats[2];
-    if (r < 0.f || r > thr || kept <= 0.f) return;
-    const float4 a = vload4((size_t)t1 * npts + n, tracks);
-    const float4 b = vload4((size_t)t2 * npts + n, tracks);
-    const int pix = (int)rint(a.y) * width + (int)rint(a.x);
+    if (kept <= 0.f) return;
     const float decay = exp(-2.f * fabs((float)(t2 - t1)) / (float)frames);
-    const float g = weight * b.w * decay * 0.5f / (kept * (float)max(width, height));
-    const float du = extras[pix] - b.x, dv = extras[width * height + pix] - b.y;
-    v_extras[pix] += g * (du > 0.f ? 1.f : (du < 0.f ? -1.f : 0.f));
-    v_extras[width * height + pix] += g * (dv > 0.f ? 1.f : (dv < 0.f ? -1.f : 0.f));
+    const float norm = weight * decay * 0.5f / (kept * (float)max(width, height));
+    for (uint n = 0; n < npts; ++n) {
+        const float r = resid[n];
+        if (r < 0.f || r > thr) continue;
+        const float4 a = vload4((size_t)t1 * npts + n, tracks);
+        const float4 b = vload4((size_t)t2 * npts + n, tracks);
+        const int pix = (int)rint(a.y) * width + (int)rint(a.x);
+        const float g = b.w * norm;
+        const float du = extras[pix] - b.x, dv = extras[width * height + pix] - b.y;
+        v_extras[pix] += g * (du > 0.f ? 1.f : (du < 0.f ? -1.f : 0.f));
+        v_extras[width * height + pix] += g * (dv > 0.f ? 1.f : (dv < 0.f ? -1.f : 0.f));
+    }
 }

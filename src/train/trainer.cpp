@@ -610,7 +610,7 @@ private:
         rt_.launch(k_flow_red_, Range(1), Range(1));
         k_flow_grad_.args(np, s_.width, s_.height, t1, t2, s_.frames, cfg_.w_flow, tr, engine_->extras(), resid_,
                           flow_stats_, up_.extras);
-        rt_.launch(k_flow_grad_, Range(round_up(np, wg_)), Range(wg_));
+        rt_.launch(k_flow_grad_, Range(1), Range(1));
     }
 
     void attr_loss(int c0, int K, const Buffer<float>& target, float weight, int slot) {
