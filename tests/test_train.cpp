@@ -2,6 +2,7 @@
 // two-rate Adam (device against src/reference/train_reference on every device, reference against finite
 // differences), the model folder format, and one small end-to-end fit with resume and bad input (default device).
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -23,6 +24,7 @@
 #include "reference/train_reference.hpp"
 #include "splat_scene.hpp"
 #include "test_devices.hpp"
+#include "train/image_loss.hpp"
 #include "train/trainer.hpp"
 
 using namespace vgr;
@@ -1307,4 +1309,234 @@ TEST_CASE("train: model folder round trip is bit-exact; a bad array names its fi
         expect_input_error([&] { load_model((d / "nowhere").string()); }, "model.json");
     }
     fs::remove_all(d);
+}
+
+// ---------------------------------------------------------------------------------------------------
+// End to end: prep a tiny synthetic clip, fit, resume, bad input (default device only)
+
+namespace {
+
+// T frames W x H: a texture moving right 1 px per frame and a red disc moving left in front of it, with a
+// depth prior (disc 1, background 2) and the disc's mask; prepared into `scene` with computed tracks.
+fs::path make_scene(const fs::path& d, int T, int W, int H) {
+    for (const char* sub : {"frames", "depth", "masks"}) fs::create_directories(d / "in" / sub);
+    for (int t = 0; t < T; ++t) {
+        std::vector<uint8_t> rgb((size_t)W * H * 3), mask((size_t)W * H, 0);
+        std::vector<float> depth((size_t)W * H, 2.0f);
+        const double cx = 30.0 - 1.5 * t, cy = 14.0 + 0.5 * t, rad = 6.0;
+        for (int y = 0; y < H; ++y)
+            for (int x = 0; x < W; ++x) {
+                const size_t p = (size_t)y * W + x;
+                const double u = x - 1.0 * t;
+                double c[3] = {0.45 + 0.3 * std::sin(0.45 * u) * std::cos(0.37 * y), 0.5 + 0.25 * std::sin(0.2 * (u + 2 * y)),
+                               0.55 + 0.3 * std::cos(0.31 * u - 0.2 * y)};
+                if ((x - cx) * (x - cx) + (y - cy) * (y - cy) <= rad * rad) {
+                    c[0] = 0.9, c[1] = 0.15 + 0.1 * std::sin(0.8 * x), c[2] = 0.1;
+                    mask[p] = 1;
+                    depth[p] = 1.0f;
+                }
+                for (int k = 0; k < 3; ++k) rgb[p * 3 + k] = (uint8_t)std::lround(255 * std::clamp(c[k], 0.0, 1.0));
+            }
+        char name[32];
+        std::snprintf(name, sizeof name, "%03d.png", t);
+        io::write_png_u8((d / "in" / "frames" / name).string(), W, H, 3, rgb.data());
+        io::write_png_u8((d / "in" / "masks" / name).string(), W, H, 1, mask.data());
+        std::snprintf(name, sizeof name, "%03d.npy", t);
+        io::write_npy((d / "in" / "depth" / name).string(), {(size_t)H, (size_t)W}, depth.data());
+    }
+    prep::PrepOptions o;
+    o.input = (d / "in" / "frames").string();
+    o.depth_dir = (d / "in" / "depth").string();
+    o.masks_dir = (d / "in" / "masks").string();
+    o.output = (d / "scene").string();
+    o.grid = 4;
+    o.quiet = true;
+    prep::run_prep(o);
+    return d / "scene";
+}
+
+// Small and fast, constant learning rates (so a run cut at step k and resumed follows the same schedule as
+// an uninterrupted one; the decays run over `iters`), densification, ARAP rebuilds and checkpoints inside.
+TrainConfig small_config(int iters) {
+    TrainConfig c;
+    c.iters = iters;
+    c.P = 2, c.L = 2;
+    c.init_gaussians = 500, c.max_gaussians = 2000, c.init_opacity = 0.5f;
+    // No opacity reset: with min_opacity 0.05 above the reset cap 0.01, the next densification 50 steps
+    // later prunes nearly every Gaussian (562 -> 10 here); opacity_reset has its own test.
+    c.densify_from = 100, c.densify_every = 50, c.densify_until = 250, c.opacity_reset_every = 0;
+    c.grad_threshold = 5e-3f;  // some Gaussians densify, others not: the statistic matters on resume
+    c.arap_nodes = 64, c.arap_every = 50;
+    c.log_every = 10, c.checkpoint_every = 100;
+    c.lr_pos0 = c.lr_pos1 = 2e-4f;
+    c.lr_poly0 = c.lr_poly1 = 1e-3f;
+    c.lr_fourier0 = c.lr_fourier1 = 2e-4f;
+    return c;
+}
+
+FitSummary run_fit(const fs::path& scene, const fs::path& out, const TrainConfig& c, bool resume = false) {
+    FitOptions o;
+    o.scene_dir = scene.string();
+    o.output_dir = out.string();
+    o.config = c;
+    o.resume = resume;
+    o.quiet = true;
+    return fit(o);
+}
+
+nlohmann::json read_json(const fs::path& p) {
+    std::ifstream in(p);
+    REQUIRE_MESSAGE(in.good(), "cannot open " << p.string());
+    return nlohmann::json::parse(in);
+}
+
+std::vector<nlohmann::json> read_log(const fs::path& p) {
+    std::ifstream in(p);
+    std::vector<nlohmann::json> v;
+    std::string line;
+    while (std::getline(in, line)) v.push_back(nlohmann::json::parse(line));
+    return v;
+}
+
+// Largest difference over every parameter array of two model folders (-1 when the counts differ).
+double model_diff(const fs::path& a, const fs::path& b) {
+    auto ma = load_model(a.string()), mb = load_model(b.string());
+    if (ma.count != mb.count) return -1;
+    double m = 0;
+    for (int g = 0; g < (int)param_groups(ma.config).size(); ++g) {
+        const auto &va = group_vector(ma, g), &vb = group_vector(mb, g);
+        for (size_t i = 0; i < va.size(); ++i) m = std::max(m, (double)std::abs(va[i] - vb[i]));
+    }
+    return m;
+}
+
+}  // namespace
+
+TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes exactly and rejects bad input") {
+    using clock = std::chrono::steady_clock;
+    const auto t0 = clock::now();
+    auto d = scratch_dir("fit");
+    const fs::path scene = make_scene(d, 6, 48, 32);
+    const Scene s = load_scene(scene.string());
+    REQUIRE(s.has_tracks());
+    REQUIRE(s.has_depth());
+    REQUIRE(s.objects == 1);
+
+    // Mean-colour baseline: every pixel of a frame predicted by the frame's mean colour.
+    double base_psnr = 0;
+    const size_t hw = (size_t)s.width * s.height;
+    for (const auto& img : s.images) {
+        double se = 0;
+        for (int c = 0; c < 3; ++c) {
+            double mean = 0;
+            for (size_t p = 0; p < hw; ++p) mean += img[c * hw + p] / hw;
+            for (size_t p = 0; p < hw; ++p) se += std::pow(img[c * hw + p] - mean, 2);
+        }
+        base_psnr += psnr_from_mse(se / (3 * hw)) / s.frames;
+    }
+
+    // The uninterrupted run.
+    const int N = 300;
+    const auto full = run_fit(scene, d / "full", small_config(N));
+    const auto sj = read_json(d / "full" / "summary.json");
+    MESSAGE("fit: PSNR " << full.psnr << " dB (mean-colour baseline " << base_psnr << " dB), SSIM " << full.ssim << ", "
+                         << full.gaussians << " Gaussians, " << full.seconds << " s on " << full.device);
+    CHECK(sj.at("psnr").get<double>() == doctest::Approx(full.psnr).epsilon(1e-12));
+    CHECK(std::isfinite(full.psnr));
+    CHECK(full.psnr > base_psnr + 5.0);
+    CHECK(sj.at("ssim").get<double>() == doctest::Approx(full.ssim).epsilon(1e-12));
+    CHECK(full.ssim > 0.3);
+    CHECK(full.ssim <= 1.0);
+    CHECK(sj.at("seconds").get<double>() > 0);
+    CHECK(sj.at("iterations") == N);
+    CHECK(sj.at("gaussians") == full.gaussians);
+    CHECK(full.gaussians > 0);
+    CHECK(full.gaussians <= 2000);
+    CHECK(sj.at("device") == full.device);
+    CHECK(!full.device.empty());
+    CHECK(sj.at("per_frame_psnr").size() == (size_t)s.frames);
+    CHECK(sj.at("priors").at("tracks") == true);
+    const auto log = read_log(d / "full" / "log.jsonl");
+    REQUIRE(log.size() == (size_t)N / 10);
+    for (size_t i = 0; i < log.size(); ++i) {
+        CHECK(log[i].at("step") == 10 * (int)(i + 1));
+        for (const char* k : {"loss", "l1", "ssim", "psnr", "depth", "flow", "label", "arap", "gaussians"})
+            CHECK_MESSAGE(log[i].contains(k), "log line " << i << " has no '" << k << "'");
+        CHECK(std::isfinite(log[i].at("loss").get<double>()));
+    }
+    CHECK(log.back().at("loss").get<double>() < log.front().at("loss").get<double>());
+    CHECK(log.back().at("flow").get<double>() > 0);  // the flow/track loss ran
+    CHECK(log.back().at("label").get<double>() > 0);
+    CHECK(log.back().at("gaussians") != log.front().at("gaussians"));  // densification ran
+    const auto png = io::read_image((d / "full" / "loss.png").string());
+    CHECK(png.width == 800);
+    CHECK(fs::exists(d / "full" / "render_mid.png"));
+    CHECK(read_json(d / "full" / "checkpoint" / "state.json").at("step") == N);
+    CHECK(fs::exists(d / "full" / "checkpoint" / "adam_m_means.npy"));
+    CHECK(load_model((d / "full" / "model").string()).count == full.gaussians);
+    CHECK(model_diff(d / "full" / "model", d / "full" / "checkpoint" / "model") == 0.0);
+
+    // Cut at step 200 (a densification, ARAP rebuild and checkpoint step) and resumed to 300: the same fit.
+    const auto part = run_fit(scene, d / "cut", small_config(200));
+    CHECK(part.iterations == 200);
+    CHECK(read_json(d / "cut" / "checkpoint" / "state.json").at("step") == 200);
+    const auto resumed = run_fit(scene, d / "cut", small_config(N), true);
+    CHECK(resumed.iterations == N);
+    CHECK(read_json(d / "cut" / "checkpoint" / "state.json").at("step") == N);
+    const double diff = model_diff(d / "full" / "model", d / "cut" / "model");
+    MESSAGE("resumed at 200: PSNR " << resumed.psnr << " vs " << full.psnr << ", max parameter difference " << diff);
+    CHECK(resumed.gaussians == full.gaussians);
+    CHECK(diff == 0.0);  // bitwise: the fit is deterministic on this device
+    CHECK(resumed.psnr == full.psnr);
+    const auto log2 = read_log(d / "cut" / "log.jsonl");
+    REQUIRE(log2.size() == log.size());
+    for (size_t i = 0; i < log.size(); ++i) {
+        INFO("log line " << i);
+        CHECK(log2[i].at("step") == log[i].at("step"));
+        CHECK(log2[i].at("loss") == log[i].at("loss"));
+    }
+
+    // Cut between densification / ARAP rebuild steps (175) and resumed: the checkpoint carries the
+    // densification statistics and the ARAP nodes and neighbours.
+    run_fit(scene, d / "cut175", small_config(175));
+    const auto st175 = read_json(d / "cut175" / "checkpoint" / "state.json");
+    CHECK(st175.at("arap").at("nodes").size() == 64);
+    CHECK(st175.at("arap").at("neighbours").size() == 64 * 5);
+    CHECK(io::read_npy((d / "cut175" / "checkpoint" / "densify_accum.npy").string()).size() == st175.at("gaussians"));
+    const auto resumed175 = run_fit(scene, d / "cut175", small_config(N), true);
+    const double diff175 = model_diff(d / "full" / "model", d / "cut175" / "model");
+    MESSAGE("resumed at 175: PSNR " << resumed175.psnr << " vs " << full.psnr << ", max parameter difference " << diff175);
+    CHECK(diff175 == 0.0);
+
+    // Bad input: one clear InputError each.
+    fs::create_directories(d / "noscene");
+    expect_input_error([&] { run_fit(d / "noscene", d / "o1", small_config(10)); }, "scene.json");
+    expect_input_error([&] { run_fit(scene, d / "full", small_config(10)); }, "not empty");
+    fs::create_directories(d / "o2");
+    std::ofstream(d / "o2" / "notes.txt") << "x";
+    expect_input_error([&] { run_fit(scene, d / "o2", small_config(10), true); }, "no checkpoint");
+    TrainConfig c;
+    expect_input_error([&] { c.apply_json(nlohmann::json{{"iters", 5}, {"itres", 5}}, "my.json"); }, "unknown option 'itres'");
+    expect_input_error([&] { c.apply_json(nlohmann::json{{"iters", 5}, {"itres", 5}}, "my.json"); }, "my.json");
+    expect_input_error([&] { c.apply_json(nlohmann::json{{"iters", "many"}}, "my.json"); }, "iters");
+    expect_input_error([&] { c.apply_json(nlohmann::json::array({1, 2}), "my.json"); }, "my.json");
+    auto bad = small_config(10);
+    bad.init_gaussians = 5000;
+    expect_input_error([&] { run_fit(scene, d / "o3", bad); }, "init_gaussians");
+    {  // the command line: --config with an unknown key is one line on stderr and a non-zero exit
+        std::ofstream(d / "bad.json") << R"({"iters": 10, "learning_rate": 0.1})";
+        const std::string cmd = std::string(VGR_CLI_PATH) + " fit " + scene.string() + " -o " + (d / "o4").string() +
+                                " --config " + (d / "bad.json").string() + " 2>" + (d / "err.txt").string();
+        CHECK(std::system(cmd.c_str()) != 0);
+        std::ifstream in(d / "err.txt");
+        std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        INFO("stderr: " << all);
+        CHECK(all.rfind("vgr: error: ", 0) == 0);
+        CHECK(all.find("unknown option 'learning_rate'") != std::string::npos);
+        CHECK(std::count(all.begin(), all.end(), '\n') == 1);
+        CHECK_FALSE(fs::exists(d / "o4" / "model"));
+    }
+    const double secs = std::chrono::duration<double>(clock::now() - t0).count();
+    MESSAGE("end-to-end test took " << secs << " s");
+    if (!std::getenv("VGR_KEEP_TEST_DIR")) fs::remove_all(d);  // keep it for a look
 }
