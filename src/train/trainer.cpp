@@ -363,6 +363,49 @@ public:
         rebuild_views();
     }
 
+    // What a checkpoint holds beyond the parameters and Adam moments, so that a resume continues exactly as
+    // the uninterrupted fit would: the densification statistics (accumulated since the last densification)
+    // and the ARAP nodes and neighbours (rebuilt only every arap_every steps, and a rebuild draws from the
+    // RNG). Without them a fit resumed between densification or ARAP rebuild steps took another course.
+    void save_resume_state(const fs::path& dir, nlohmann::json& state) {
+        const auto acc = rt_.read(accum_, count_), den = rt_.read(denom_, count_);
+        io::write_npy((dir / "densify_accum.npy").string(), {count_}, acc.data());
+        io::write_npy((dir / "densify_denom.npy").string(), {count_}, den.data());
+        if (arap_ && !arap_stale_ && arap_m_ > 0)
+            state["arap"] = {{"nodes", rt_.read(arap_nodes_, arap_m_)},
+                             {"neighbours", rt_.read(arap_nbr_, (size_t)arap_m_ * kArapK)}};
+    }
+    // The inverse; a checkpoint without these (written before they were saved) starts them afresh.
+    void restore_resume_state(const fs::path& dir, const nlohmann::json& state) {
+        for (auto [name, buf] : {std::pair<const char*, Buffer<float>*>{"densify_accum.npy", &accum_},
+                                 std::pair<const char*, Buffer<float>*>{"densify_denom.npy", &denom_}}) {
+            const fs::path f = dir / name;
+            std::error_code ec;
+            if (!fs::exists(f, ec)) continue;
+            auto a = io::read_npy(f.string());
+            if (a.data.size() != count_) throw InputError(f.string() + ": expected [" + std::to_string(count_) + "]");
+            if (count_ > 0) rt_.write(*buf, a.data);
+        }
+        if (!arap_ || !state.contains("arap")) return;
+        std::vector<uint32_t> nodes;
+        std::vector<int32_t> nbr;
+        try {
+            nodes = state.at("arap").at("nodes").get<std::vector<uint32_t>>();
+            nbr = state.at("arap").at("neighbours").get<std::vector<int32_t>>();
+        } catch (const std::exception&) {
+            throw InputError((dir / "state.json").string() + ": malformed 'arap' entry");
+        }
+        const size_t m = std::min<size_t>((size_t)cfg_.arap_nodes, count_);
+        bool ok = nodes.size() == m && nbr.size() == m * kArapK;
+        for (uint32_t v : nodes) ok = ok && v < count_;
+        for (int32_t v : nbr) ok = ok && v >= -1 && v < (int32_t)count_;
+        if (!ok) return;  // another arap_nodes than the checkpoint's: rebuild as after a densification
+        rt_.write(arap_nodes_, nodes);
+        rt_.write(arap_nbr_, nbr);
+        arap_m_ = (uint32_t)m;
+        arap_stale_ = false;
+    }
+
     // Adam moments in [group][m|v] order, exposed for checkpoints.
     std::vector<Buffer<float>>& moments() { return moments_; }
     GaussianBuffers& params() { return params_; }
@@ -805,6 +848,7 @@ FitSummary fit(const FitOptions& o) {
                 if (a.data.size() != st.count() * (size_t)groups[gi].width) throw InputError("checkpoint Adam state does not match the model");
                 if (!a.data.empty()) rt.write(st.moments()[gi * 2 + mv], a.data);
             }
+        st.restore_resume_state(ckpt, state);
     }
 
     // log.jsonl: appended on resume (lines past the checkpoint's step are dropped first).
@@ -849,6 +893,7 @@ FitSummary fit(const FitOptions& o) {
         rs << rng;
         nlohmann::json s = {{"step", step}, {"rng", rs.str()}, {"order", order}, {"gaussians", st.count()},
                             {"config", cfg.to_json()}, {"init", how}, {"seconds", train_seconds_now()}};
+        st.save_resume_state(tmp, s);
         write_json_atomic(tmp / "state.json", s);
         const fs::path old = out / "checkpoint.old";
         fs::remove_all(old, ec);
