@@ -1312,6 +1312,121 @@ TEST_CASE("train: model folder round trip is bit-exact; a bad array names its fi
 }
 
 // ---------------------------------------------------------------------------------------------------
+// Initialisation and configuration
+
+TEST_CASE("train: initialisation lifts the tracks and fits their trajectories on every device") {
+    // 40x30, 5 frames, one query frame with 24 tracks 5 px apart: half static (some hidden at some frames:
+    // held at the nearest visible frame), half moving linearly; depth grows to the right.
+    Scene s;
+    s.width = 40, s.height = 30, s.frames = 5;
+    const size_t hw = (size_t)s.width * s.height;
+    std::mt19937 rng(3);
+    for (int t = 0; t < s.frames; ++t) {
+        s.images.push_back(to_f(random_vec(3 * hw, 50 + t, 0, 1)));
+        std::vector<float> d(hw);
+        for (size_t p = 0; p < hw; ++p) d[p] = 1.0f + (float)(p % s.width) / s.width;
+        s.depth.push_back(d);
+    }
+    const int N = 24;
+    s.track_points = N;
+    std::vector<float> tr((size_t)s.frames * N * 4);
+    std::vector<std::array<double, 2>> start(N);
+    for (int n = 0; n < N; ++n) {
+        start[n] = {5.0 + 5 * (n % 6), 4.0 + 5 * (n / 6)};
+        const bool moving = n % 2;
+        for (int t = 0; t < s.frames; ++t) {
+            float* d = &tr[((size_t)t * N + n) * 4];
+            d[0] = (float)(start[n][0] + (moving ? 1.5 * t : 0));
+            d[1] = (float)(start[n][1] - (moving ? 0.5 * t : 0));
+            d[2] = (t == 0 || moving || (n + t) % 4) ? 1.f : 0.f;  // hidden static points are held in place
+            if (d[2] == 0.f) d[0] = -77.f, d[1] = 123.f;              // and their hidden positions not used
+            d[3] = 1.f;
+        }
+    }
+    s.tracks[0] = tr;
+    TrainConfig cfg;
+    cfg.P = 2, cfg.L = 1, cfg.init_gaussians = 1000, cfg.init_opacity = 0.2f, cfg.use_labels = cfg.use_features = false;
+    for_each_device([&](Runtime& rt) {
+        std::string how;
+        const auto m = initialise_model(rt, s, cfg, &how);
+        MESSAGE("init: " << how);
+        CHECK(how.find("tracks lifted with the depth prior") != std::string::npos);
+        REQUIRE(m.count == (size_t)N);  // every visible query point, as fewer than init_gaussians
+        CHECK(m.config.nb() == 4);
+        std::set<int> seen;
+        std::vector<std::pair<double, double>> static_xz;
+        double worst_static = 0, worst_moving = 0;
+        for (size_t i = 0; i < m.count; ++i) {
+            CHECK(m.quats[4 * i] == 1.f);
+            CHECK(m.opacity_logits[i] == doctest::Approx(std::log(0.2 / 0.8)).epsilon(1e-6));
+            auto pixel_at = [&](int t, int c) {
+                const auto b = trajectory_basis(2, 1, m.config.tau(t));
+                double v = m.means[3 * i + c];
+                for (int j = 0; j < 4; ++j) v += b[j] * m.pos_coefs[(i * 4 + j) * 3 + c];
+                return c == 0 ? (v + 1) * s.width / 2 - 0.5 : (v + 1) * s.height / 2 - 0.5;
+            };
+            int best = -1;
+            for (int n = 0; n < N; ++n)
+                if (std::abs(pixel_at(0, 0) - start[n][0]) < 1.5 && std::abs(pixel_at(0, 1) - start[n][1]) < 1.5) best = n;
+            REQUIRE_MESSAGE(best >= 0, "Gaussian " << i << " follows no track");
+            CHECK(seen.insert(best).second);
+            for (int c = 0; c < 3; ++c)  // the colour of the query frame at the track's pixel
+                CHECK(m.colors[3 * i + c] == s.images[0][c * hw + (size_t)start[best][1] * s.width + (size_t)start[best][0]]);
+            for (int t = 0; t < s.frames; ++t) {
+                // the track's position, held at the nearest visible frame (earlier first) where hidden
+                auto vis = [&](int f) { return tr[((size_t)f * N + best) * 4 + 2] > 0.5f; };
+                int u = t;
+                for (int dd = 1; !vis(t) && dd < s.frames; ++dd) {
+                    if (t - dd >= 0 && vis(t - dd)) { u = t - dd; break; }
+                    if (t + dd < s.frames && vis(t + dd)) { u = t + dd; break; }
+                }
+                const double ex = tr[((size_t)u * N + best) * 4], ey = tr[((size_t)u * N + best) * 4 + 1];
+                const double e = std::max(std::abs(pixel_at(t, 0) - ex), std::abs(pixel_at(t, 1) - ey));
+                (best % 2 ? worst_moving : worst_static) = std::max(best % 2 ? worst_moving : worst_static, e);
+            }
+            const double z = m.means[3 * i + 2];
+            CHECK(z >= 0.5 - 1e-6);
+            CHECK(z <= 2.0 + 1e-6);
+            if (best % 2 == 0) static_xz.emplace_back(start[best][0], z);
+        }
+        // z from the depth prior, which grows with x: static tracks further right sit deeper.
+        std::sort(static_xz.begin(), static_xz.end());
+        for (size_t k = 1; k < static_xz.size(); ++k)
+            if (static_xz[k].first > static_xz[k - 1].first) CHECK(static_xz[k].second >= static_xz[k - 1].second);
+        CHECK(static_xz.back().second > static_xz.front().second + 0.5);
+        MESSAGE("trajectory fit: static tracks max error " << worst_static << " px, moving " << worst_moving << " px");
+        CHECK(worst_static <= 1e-3);  // the ridge acts on the motion coefficients only
+        CHECK(worst_moving <= 0.35);  // the ridge's bias on a 6 px motion
+    });
+}
+
+TEST_CASE("train: fit options survive JSON; validate rejects bad values") {
+    TrainConfig a;
+    a.iters = 123, a.seed = 7, a.P = 3, a.L = 2, a.w_flow = 0.5f, a.use_arap = false, a.max_gaussians = 4242;
+    a.lr_pos0 = 1e-4f, a.densify_until = 99, a.background[1] = 0.5f;
+    TrainConfig b;
+    b.apply_json(a.to_json(), "round trip");
+    CHECK(b.to_json() == a.to_json());
+    CHECK(b.iters == 123);
+    CHECK(b.seed == 7u);
+    CHECK(b.max_gaussians == 4242u);
+    CHECK(b.use_arap == false);
+    CHECK(b.background[1] == 0.5f);
+    CHECK_NOTHROW(TrainConfig().validate());
+    auto bad = [](auto change, const std::string& needle) {
+        TrainConfig c;
+        change(c);
+        expect_input_error([&] { c.validate(); }, needle);
+    };
+    bad([](TrainConfig& c) { c.iters = -1; }, "--iters");
+    bad([](TrainConfig& c) { c.P = 40, c.L = 20; }, "P + 2L");
+    bad([](TrainConfig& c) { c.w_depth = -1; }, "loss weights");
+    bad([](TrainConfig& c) { c.lr_color = NAN; }, "learning rates");
+    bad([](TrainConfig& c) { c.init_opacity = 1.0f; }, "init_opacity");
+    bad([](TrainConfig& c) { c.arap_radius = 0; }, "ARAP");
+}
+
+// ---------------------------------------------------------------------------------------------------
 // End to end: prep a tiny synthetic clip, fit, resume, bad input (default device only)
 
 namespace {
@@ -1515,6 +1630,14 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
     fs::create_directories(d / "o2");
     std::ofstream(d / "o2" / "notes.txt") << "x";
     expect_input_error([&] { run_fit(scene, d / "o2", small_config(10), true); }, "no checkpoint");
+    {  // a broken scene folder names the file
+        fs::copy(scene, d / "bad_scene", fs::copy_options::recursive);
+        std::vector<float> v(6 * 10 * 3, 1.f);
+        io::write_npy((d / "bad_scene" / "tracks" / "q00000.npy").string(), {6, 10, 3}, v.data());
+        expect_input_error([&] { run_fit(d / "bad_scene", d / "o5", small_config(10)); }, "q00000.npy");
+        fs::remove(d / "bad_scene" / "frames" / "00003.png");
+        expect_input_error([&] { load_scene((d / "bad_scene").string()); }, "00003.png");
+    }
     TrainConfig c;
     expect_input_error([&] { c.apply_json(nlohmann::json{{"iters", 5}, {"itres", 5}}, "my.json"); }, "unknown option 'itres'");
     expect_input_error([&] { c.apply_json(nlohmann::json{{"iters", 5}, {"itres", 5}}, "my.json"); }, "my.json");
