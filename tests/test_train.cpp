@@ -161,7 +161,7 @@ FlowCase flow_case(int W, int H, int npts, uint32_t seed, int shared_pixels = 0)
         if (r == 4 && px % 2 == 0) a[0] = px + 0.5;  // rint(2k + 0.5) = 2k
         if (r == 5 && px % 2 == 0 && px > 0) a[0] = px - 0.5;  // rint(2k - 0.5) = 2k
         if (uni(rng) < 0.04) a[0] = -0.75;                    // off the image (rounds to -1)
-        if (uni(rng) < 0.03) a[1] = H - 0.5 + (H % 2 ? 0.0 : 1.0);  // rounds to H: off
+        if (uni(rng) < 0.03) a[1] = H % 2 ? H + 0.25 : H - 0.5;   // rounds to H (half to even): off
         if (uni(rng) < 0.03) a[0] = W + 0.125;
         const double* b = &f.tracks[((size_t)f.t2 * npts + n) * 4];
         const double du = (rng() % 13 == 0) ? 0.0 : grid(-5, 5), dv = (rng() % 11 == 0) ? 0.0 : grid(-5, 5);
