@@ -1659,6 +1659,24 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
         CHECK(std::count(all.begin(), all.end(), '\n') == 1);
         CHECK_FALSE(fs::exists(d / "o4" / "model"));
     }
+    {  // the command line on a frame folder: prepared into MODEL_DIR/scene; typed options win over --config
+        auto cj = small_config(40).to_json();
+        std::ofstream(d / "cli.json") << cj.dump();
+        const std::string cmd = std::string(VGR_CLI_PATH) + " fit " + (d / "in" / "frames").string() + " -o " +
+                                (d / "cli").string() + " --config " + (d / "cli.json").string() +
+                                " --iters 20 --no-arap -q > " + (d / "out.txt").string() + " 2>&1";
+        CHECK(std::system(cmd.c_str()) == 0);
+        std::ifstream in(d / "out.txt");
+        std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        INFO("output: " << all);
+        CHECK(all.rfind("psnr ", 0) == 0);
+        CHECK(fs::exists(d / "cli" / "scene" / "scene.json"));
+        const auto cs = read_json(d / "cli" / "summary.json");
+        CHECK(cs.at("iterations") == 20);
+        CHECK(cs.at("config").at("use_arap") == false);
+        CHECK(cs.at("config").at("init_gaussians") == 500);
+        CHECK(read_log(d / "cli" / "log.jsonl").back().at("arap") == 0.0);
+    }
     const double secs = std::chrono::duration<double>(clock::now() - t0).count();
     MESSAGE("end-to-end test took " << secs << " s");
     if (!std::getenv("VGR_KEEP_TEST_DIR")) fs::remove_all(d);  // keep it for a look
