@@ -1424,6 +1424,19 @@ TEST_CASE("train: fit options survive JSON; validate rejects bad values") {
     bad([](TrainConfig& c) { c.lr_color = NAN; }, "learning rates");
     bad([](TrainConfig& c) { c.init_opacity = 1.0f; }, "init_opacity");
     bad([](TrainConfig& c) { c.arap_radius = 0; }, "ARAP");
+
+    // Where a fresh fit may write: nothing there, an empty folder, or only the scene being fitted.
+    auto d = scratch_dir("outdir");
+    CHECK(output_folder_free((d / "none").string(), ""));
+    CHECK(output_folder_free(d.string(), (d / "scene").string()));
+    fs::create_directories(d / "scene");
+    CHECK(output_folder_free(d.string(), (d / "scene").string()));
+    CHECK_FALSE(output_folder_free(d.string(), ""));
+    CHECK_FALSE(output_folder_free(d.string(), (d / "other").string()));
+    std::ofstream(d / "log.jsonl") << "{}";
+    CHECK_FALSE(output_folder_free(d.string(), (d / "scene").string()));
+    CHECK_FALSE(output_folder_free((d / "log.jsonl").string(), ""));
+    fs::remove_all(d);
 }
 
 // ---------------------------------------------------------------------------------------------------

@@ -86,11 +86,13 @@ void add_fit_command(CLI::App& app, Action& action) {
                 o.scene_dir = input;
             } else {
                 // A video or a frame folder: prepare it into MODEL_DIR/scene first.
+                // (fit() accepts an output folder holding only this prepared scene; a scene left by an earlier
+                // attempt is reused.)
                 const fs::path out = fs::absolute(o.output_dir);
                 std::error_code ec;
-                if (!o.resume && fs::exists(out, ec) && !fs::is_empty(out, ec))
-                    throw InputError("output folder " + out.string() + " exists and is not empty (use --resume to continue a fit)");
                 o.scene_dir = (out / "scene").string();
+                if (!o.resume && !output_folder_free(out.string(), o.scene_dir))
+                    throw InputError("output folder " + out.string() + " exists and is not empty (use --resume to continue a fit)");
                 if (!prep::is_scene_dir(o.scene_dir)) {
                     prep::PrepOptions p;
                     p.input = input;

@@ -793,6 +793,17 @@ std::string duration(double s) {
 
 }  // namespace
 
+bool output_folder_free(const std::string& dir, const std::string& scene_dir) {
+    std::error_code ec;
+    if (!fs::exists(dir, ec)) return true;
+    if (!fs::is_directory(dir, ec)) return false;
+    for (const auto& e : fs::directory_iterator(dir, ec)) {
+        std::error_code eq;
+        if (scene_dir.empty() || !fs::equivalent(e.path(), scene_dir, eq)) return false;
+    }
+    return !ec;
+}
+
 FitSummary fit(const FitOptions& o) {
     using clock = std::chrono::steady_clock;
     const auto t_start = clock::now();
@@ -805,7 +816,7 @@ FitSummary fit(const FitOptions& o) {
     if (o.resume) {
         if (!fs::is_regular_file(ckpt / "state.json", ec))
             throw InputError("--resume: " + out.string() + " holds no checkpoint (checkpoint/state.json)");
-    } else if (fs::exists(out, ec) && !fs::is_empty(out, ec)) {
+    } else if (!output_folder_free(out.string(), o.scene_dir)) {
         throw InputError("output folder " + out.string() + " exists and is not empty (use --resume to continue a fit)");
     }
     fs::create_directories(out, ec);

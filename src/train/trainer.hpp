@@ -64,6 +64,10 @@ struct FitSummary {
 // folder (docs/formats.md). Throws InputError on bad input.
 FitSummary fit(const FitOptions& opts);
 
+// True when a fresh fit may write into `dir`: it does not exist, is empty, or holds nothing but the scene
+// folder being fitted (`vgr fit VIDEO -o DIR` prepares DIR/scene first).
+bool output_folder_free(const std::string& dir, const std::string& scene_dir);
+
 // Initial model from a scene: lifted tracks fitted by least squares (CLBlast), else depth-lifted pixels,
 // else the paper's random box.
 HostModel initialise_model(Runtime& rt, const Scene& scene, const TrainConfig& cfg, std::string* how = nullptr);
