@@ -1604,7 +1604,21 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
     CHECK(load_model((d / "full" / "model").string()).count == full.gaussians);
     CHECK(model_diff(d / "full" / "model", d / "full" / "checkpoint" / "model") == 0.0);
 
-    // Cut at step 200 (a densification, ARAP rebuild and checkpoint step) and resumed to 300: the same fit.
+    // Cut at step 200 (a densification, ARAP rebuild and checkpoint step) and resumed to 300: the same fit,
+    // bit for bit where the backward sums gradients in a fixed order (Records: every device without native
+    // float atomics, so both CPU devices here); with float atomics (GPUs) only close.
+    const char* reduce_env = std::getenv("VGR_GRAD_REDUCE");
+    const bool atomic = reduce_env && *reduce_env ? std::string(reduce_env) == "atomic" : select_device("").float_atomic_add;
+    auto same_fit = [&](const FitSummary& r, double diff) {
+        if (!atomic) {
+            CHECK(diff == 0.0);
+            CHECK(r.psnr == full.psnr);
+            CHECK(r.gaussians == full.gaussians);
+        } else {
+            CHECK(std::abs(r.psnr - full.psnr) < 1.0);
+            CHECK(std::abs((double)r.gaussians - (double)full.gaussians) < 0.1 * full.gaussians);
+        }
+    };
     const auto part = run_fit(scene, d / "cut", small_config(200));
     CHECK(part.iterations == 200);
     CHECK(read_json(d / "cut" / "checkpoint" / "state.json").at("step") == 200);
@@ -1613,15 +1627,13 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
     CHECK(read_json(d / "cut" / "checkpoint" / "state.json").at("step") == N);
     const double diff = model_diff(d / "full" / "model", d / "cut" / "model");
     MESSAGE("resumed at 200: PSNR " << resumed.psnr << " vs " << full.psnr << ", max parameter difference " << diff);
-    CHECK(resumed.gaussians == full.gaussians);
-    CHECK(diff == 0.0);  // bitwise: the fit is deterministic on this device
-    CHECK(resumed.psnr == full.psnr);
+    same_fit(resumed, diff);
     const auto log2 = read_log(d / "cut" / "log.jsonl");
     REQUIRE(log2.size() == log.size());
     for (size_t i = 0; i < log.size(); ++i) {
         INFO("log line " << i);
         CHECK(log2[i].at("step") == log[i].at("step"));
-        CHECK(log2[i].at("loss") == log[i].at("loss"));
+        if (!atomic) CHECK(log2[i].at("loss") == log[i].at("loss"));
     }
 
     // Cut between densification / ARAP rebuild steps (175) and resumed: the checkpoint carries the
@@ -1634,7 +1646,7 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
     const auto resumed175 = run_fit(scene, d / "cut175", small_config(N), true);
     const double diff175 = model_diff(d / "full" / "model", d / "cut175" / "model");
     MESSAGE("resumed at 175: PSNR " << resumed175.psnr << " vs " << full.psnr << ", max parameter difference " << diff175);
-    CHECK(diff175 == 0.0);
+    same_fit(resumed175, diff175);
 
     // Bad input: one clear InputError each.
     fs::create_directories(d / "noscene");
