@@ -262,7 +262,8 @@ void SplatEngine::forward(const GaussianBuffers& g, const SplatCamera& cam, floa
     } else if (sync_next_ || n != last_n_ || cap_m_ == 0) {
         m_ = sort_.scan(counts_, offsets_, n, true);
         m_known_ = true;
-        ensure_intersections(m_);
+        // Headroom: later renders (other frames, moving Gaussians) may need more entries than this one.
+        ensure_intersections(m_ + m_ / 2);
         M = m_;
     } else {
         sort_.scan(counts_, offsets_, n, false);
@@ -347,10 +348,10 @@ void SplatEngine::collect_pending_count() {
         m_ = pending_total_;
         m_known_ = true;
     }
-    if (pending_total_ > cap_m_) {
-        ++overflows_;  // that render dropped the entries past the capacity; grow for the next ones
-        ensure_intersections(pending_total_ + pending_total_ / 4);
-    }
+    if (pending_total_ > cap_m_) ++overflows_;  // that render dropped the entries past the capacity
+    // Grow before the count comes near the capacity, so that overflows stay rare: a render only overflows
+    // when its count jumps by more than a quarter over the last one seen.
+    if (pending_total_ > cap_m_ - cap_m_ / 5) ensure_intersections(pending_total_ + pending_total_ / 2);
 }
 
 size_t SplatEngine::intersections() {

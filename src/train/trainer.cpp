@@ -36,7 +36,7 @@ namespace fs = std::filesystem;
     X(arap_radius) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
     X(lr_opacity) X(lr_attr) X(lr_poly0) X(lr_poly1) X(lr_fourier0) X(lr_fourier1) X(densify_from)      \
     X(densify_every) X(densify_until) X(opacity_reset_every) X(grad_threshold) X(min_opacity)           \
-    X(percent_dense) X(max_scale) X(max_gaussians) X(init_gaussians) X(init_opacity) X(log_every)       \
+    X(percent_dense) X(max_scale) X(opacity_grace) X(max_gaussians) X(init_gaussians) X(init_opacity) X(log_every)       \
     X(checkpoint_every) X(progress_every)
 
 nlohmann::json TrainConfig::to_json() const {
@@ -480,8 +480,12 @@ public:
         const float split_scale = cfg_.percent_dense * 2.0f;  // the canonical space spans [-1, 1]
         auto decide = [&](int g) {
             // The statistic carries the render loss weight (5 in the paper, 1 in 3DGS, whose 2e-4 this is).
-            k_decide_.args(n, cfg_.grad_threshold * std::max(cfg_.w_render, 1e-6f), split_scale, cfg_.min_opacity, cfg_.max_scale, g, accum_, denom_,
-                           params_.log_scales, params_.opacity_logits, action_, dcount_);
+            // After an opacity reset (to 0.01, below min_opacity 0.05) opacities need steps to recover:
+            // no opacity pruning in the `opacity_grace` steps that follow one (docs/training.md).
+            const bool grace = last_reset_ >= 0 && it - last_reset_ < cfg_.opacity_grace;
+            k_decide_.args(n, cfg_.grad_threshold * std::max(cfg_.w_render, 1e-6f), split_scale,
+                           grace ? 0.f : cfg_.min_opacity, cfg_.max_scale, g, accum_, denom_, params_.log_scales,
+                           params_.opacity_logits, action_, dcount_);
             rt_.launch(k_decide_, Range(round_up(n, wg_)), Range(wg_));
             return sort_.scan(dcount_, doffset_, n, true);
         };
@@ -522,7 +526,8 @@ public:
         arap_stale_ = true;  // node and neighbour indices refer to the old arrays
     }
 
-    void reset_opacity() {
+    void reset_opacity(int it) {
+        last_reset_ = it;
         k_reset_.args((uint32_t)count_, logit(0.01f), params_.opacity_logits);
         rt_.launch(k_reset_, Range(round_up(std::max<size_t>(count_, 1), wg_)), Range(wg_));
         rt_.fill(moments_[3 * 2 + 0], 0.f);
@@ -702,6 +707,7 @@ private:
     SplatCamera cam_;
     size_t hw_ = 0, wg_ = 64, count_ = 0, cap_ = 0, npts_ = 0, attr_groups_ = 0;
     bool flow_ = false, use_depth_ = false, arap_ = false, arap_stale_ = true;
+    int last_reset_ = -1;
     uint32_t arap_m_ = 0;
     Kernel k_positions_, k_knn_, k_arap_, k_arap_scatter_;
     Buffer<float> arap_energy_, arap_rec_, arap_pos_, arap_total_, basis1_;
@@ -952,7 +958,7 @@ FitSummary fit(const FitOptions& o) {
         }
         if (done >= cfg.densify_from && done < st.densify_until() && done % cfg.densify_every == 0) st.densify(done);
         if (cfg.opacity_reset_every > 0 && done % cfg.opacity_reset_every == 0 && done < st.densify_until())
-            st.reset_opacity();
+            st.reset_opacity(done);
         if (done % cfg.checkpoint_every == 0 && done < cfg.iters) {
             flush_losses(false);
             save_checkpoint(done);

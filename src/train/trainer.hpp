@@ -31,6 +31,7 @@ struct TrainConfig {
     // Densification.
     int densify_from = 500, densify_every = 100, densify_until = -1;  // -1: iters * 3 / 4
     int opacity_reset_every = 3000;
+    int opacity_grace = 500;  // steps after a reset without opacity pruning
     float grad_threshold = 2e-4f, min_opacity = 0.05f, percent_dense = 0.01f, max_scale = 0.5f;
     size_t max_gaussians = 100000;  // docs/training.md: keeps a 427x240 fit under 10 minutes on 2 cores
     // Initialisation.
