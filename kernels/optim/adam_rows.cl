@@ -1,6 +1,7 @@
 // Owns: Adam for parameter arrays whose rows mix two learning rates: columns [0, split) of each row of
 // `width` floats use lr_a, the rest lr_b (trajectory coefficients: polynomial terms first, Fourier after).
-// One work-item per float; bias corrections c1 = 1 - beta1^t, c2 = 1 - beta2^t come from the host.
+// One work-item per float; bias corrections c1 = 1 - beta1^t, c2 = 1 - beta2^t come from the host in double.
+// A single rate is width = split = 1 (src/train/adam.cpp).
 __kernel void adam_rows(const uint n, const int width, const int split, const float lr_a, const float lr_b,
                         const float beta1, const float beta2, const float eps, const float c1, const float c2,
                         __global float* p,         // [n]

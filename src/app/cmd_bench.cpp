@@ -257,6 +257,8 @@ void add_bench_command(CLI::App& app, Action& action) {
     f->add_option("--track-frames", fo.track_frames, "Frames of the synthetic clip for the track test")->capture_default_str();
     f->add_option("--grid", fo.grid, "Track query grid")->capture_default_str();
     f->add_option("--json", fo.json, "Write the results as JSON to this file");
+    static std::string flow_device;
+    add_device_option(f, flow_device);  // OpenCV's flow runs on the CPU; accepted for a uniform CLI
     f->callback([&action] { action = [] { return run_flow_bench(fo); }; });
 }
 

@@ -10,13 +10,19 @@ namespace vgr {
 Adam::Adam(Runtime& rt, AdamParams params) : rt_(rt), params_(params) {
     if (!(params.beta1 >= 0 && params.beta1 < 1) || !(params.beta2 >= 0 && params.beta2 < 1) || !(params.eps >= 0))
         throw InputError("Adam: beta1, beta2 must lie in [0, 1) and eps be >= 0");
-    k_ = rt.kernel("optim/adam.cl", "adam_step");
+    k_ = rt.kernel("optim/adam_rows.cl", "adam_rows");
     wg_ = std::min<size_t>({64, k_.max_work_group(), rt.device().max_work_group_size});
     wg_ = std::max<size_t>(wg_, 1);
 }
 
 void Adam::step(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n, float lr,
                 int t) {
+    step_rows(p, g, m, v, n, 1, 1, lr, lr, t);
+}
+
+void Adam::step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n,
+                     int width, int split, float lr_a, float lr_b, int t) {
+    if (width < 1) throw InputError("Adam: row width must be >= 1");
     if (t < 1) throw InputError("Adam: step " + std::to_string(t) + " (steps count from 1)");
     if (n > 0xFFFFFFFFull) throw InputError("Adam: " + std::to_string(n) + " values exceed 2^32");
     for (const auto* b : {&p, &m, &v})
@@ -29,7 +35,7 @@ void Adam::step(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buff
     if (n == 0) return;
     const float bc1 = (float)(1.0 - std::pow((double)params_.beta1, t));
     const float bc2 = (float)(1.0 - std::pow((double)params_.beta2, t));
-    k_.args((uint32_t)n, lr, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, g, m, v);
+    k_.args((uint32_t)n, width, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, g, m, v);
     rt_.launch(k_, Range(round_up(n, wg_)), Range(wg_));
 }
 

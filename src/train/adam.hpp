@@ -1,4 +1,4 @@
-// Owns: the trainer's optimiser step (Adam on a device parameter array, kernels/optim/adam.cl) and the
+// Owns: the trainer's optimiser step (Adam on a device parameter array, kernels/optim/adam_rows.cl) and the
 // learning-rate schedule exponential_lr (3DGS's expon_lr without the delay).
 #pragma once
 
@@ -18,6 +18,10 @@ public:
     explicit Adam(Runtime& rt, AdamParams params = {});
     // p[0..n) -= lr * mhat / (sqrt(vhat) + eps) after m, v [n] take g [n]; step t >= 1 (bias corrections
     // 1 - beta^t in double on the host). In place, nothing read back.
+    // The same with two learning rates: in rows of `width` values, columns [0, split) take lr_a, the rest
+    // lr_b (trajectory coefficients: polynomial terms, then Fourier terms).
+    void step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n, int width,
+                   int split, float lr_a, float lr_b, int t);
     void step(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n, float lr,
               int t);
     const AdamParams& params() const { return params_; }

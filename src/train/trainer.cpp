@@ -298,7 +298,6 @@ public:
         k_flow_grad_ = rt.kernel("loss/flow.cl", "flow_grad");
         k_attr_ = rt.kernel("loss/attributes.cl", "attr_mse");
         k_attr_red_ = rt.kernel("loss/attributes.cl", "attr_reduce");
-        k_adam_rows_ = rt.kernel("optim/adam_rows.cl", "adam_rows");
         k_stats_ = rt.kernel("train/densify.cl", "densify_stats");
         k_decide_ = rt.kernel("train/densify.cl", "densify_decide");
         k_copy_ = rt.kernel("train/densify.cl", "densify_copy");
@@ -684,10 +683,7 @@ private:
             auto& v = moments_[gi * 2 + 1];
             if (gi == 5 || gi == 6) {  // trajectory coefficients: polynomial columns, then Fourier
                 const int comps = gi == 5 ? 3 : 4;
-                const double c1 = 1.0 - std::pow(0.9, t), c2 = 1.0 - std::pow(0.999, t);
-                k_adam_rows_.args((uint32_t)len, groups[gi].width, mc_.P * comps, lr_poly, lr_four, 0.9f, 0.999f,
-                                  1e-15f, (float)c1, (float)c2, p, g, m, v);
-                rt_.launch(k_adam_rows_, Range(round_up(len, wg_)), Range(wg_));
+                adam_.step_rows(p, g, m, v, len, groups[gi].width, mc_.P * comps, lr_poly, lr_four, t);
             } else {
                 adam_.step(p, g, m, v, len, lrs[gi], t);
             }
@@ -714,7 +710,7 @@ private:
     Buffer<uint32_t> arap_nodes_;
     Buffer<int32_t> arap_nbr_;
     int F_ = 0, A_ = 0, C_ = 0, last_t1_ = 0;
-    Kernel k_build_, k_extras_bwd_, k_flow_res_, k_flow_red_, k_flow_grad_, k_attr_, k_attr_red_, k_adam_rows_;
+    Kernel k_build_, k_extras_bwd_, k_flow_res_, k_flow_red_, k_flow_grad_, k_attr_, k_attr_red_;
     Kernel k_stats_, k_decide_, k_copy_, k_split_, k_reset_;
     std::vector<Buffer<float>> frames_, depth_n_, labels_, feats_;
     std::map<int, Buffer<float>> tracks_;
