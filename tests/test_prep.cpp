@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "doctest/doctest.h"
+#include "scratch_dir.hpp"
 #include "host/errors.hpp"
 #include "io/image_io.hpp"
 #include "io/npy.hpp"
@@ -22,12 +23,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-fs::path scratch(const std::string& tag) {
-    auto p = fs::temp_directory_path() / ("vgr-prep-" + tag + "-" + std::to_string(::getpid()));
-    fs::remove_all(p);
-    fs::create_directories(p);
-    return p;
-}
 
 // A frame with texture that moves by (dx, dy) pixels per frame.
 std::vector<uint8_t> textured(int W, int H, double dx, double dy, int t) {
@@ -91,7 +86,7 @@ void expect_error(prep::PrepOptions o, const std::string& needle) {
 }  // namespace
 
 TEST_CASE("prep: npy round trip and malformed files") {
-    auto d = scratch("npy");
+    auto d = test::scratch_dir("prep-npy");
     std::vector<float> v = {1.5f, -2.f, 3.25f, 0.f, 7.f, 1e-3f};
     io::write_npy((d / "a.npy").string(), {2, 3}, v.data());
     auto a = io::read_npy((d / "a.npy").string());
@@ -107,7 +102,7 @@ TEST_CASE("prep: npy round trip and malformed files") {
 }
 
 TEST_CASE("prep: a real video becomes a scene with frames, a computed track prior and a manifest") {
-    auto d = scratch("video");
+    auto d = test::scratch_dir("prep-video");
     const auto video = write_video(d / "clip.avi", 12, 96, 64);
     prep::PrepOptions o;
     o.input = video.string();
@@ -175,7 +170,7 @@ TEST_CASE("prep: vtest.avi from Debian's opencv-doc decodes through FFmpeg") {
 }
 
 TEST_CASE("prep: the VGR layout with depth, masks and BootsTAPIR tracks is imported") {
-    auto d = scratch("layout");
+    auto d = test::scratch_dir("prep-layout");
     const int T = 4, W = 40, H = 30;
     write_frames(d / "in" / "images", T, W, H);
     fs::create_directories(d / "in" / "masks");
@@ -227,7 +222,7 @@ TEST_CASE("prep: the VGR layout with depth, masks and BootsTAPIR tracks is impor
 }
 
 TEST_CASE("prep: image folder with depth (.npy, 16-bit .png), features and id masks") {
-    auto d = scratch("folder");
+    auto d = test::scratch_dir("prep-folder");
     const int T = 3, W = 32, H = 24;
     write_frames(d / "frames", T, W, H);
     fs::create_directories(d / "depth");
@@ -269,7 +264,7 @@ TEST_CASE("prep: image folder with depth (.npy, 16-bit .png), features and id ma
 }
 
 TEST_CASE("prep: bad input gives one clear error and leaves nothing") {
-    auto d = scratch("bad");
+    auto d = test::scratch_dir("prep-bad");
     const int W = 32, H = 24;
     write_frames(d / "ok", 4, W, H);
     prep::PrepOptions base;
@@ -407,7 +402,7 @@ TEST_CASE("prep: bad input gives one clear error and leaves nothing") {
 }
 
 TEST_CASE("prep: the vgr command turns bad input into one line on stderr and a non-zero exit") {
-    auto d = scratch("cli");
+    auto d = test::scratch_dir("prep-cli");
     const std::string cmd = std::string(VGR_CLI_PATH) + " prep " + (d / "missing.avi").string() + " -o " +
                             (d / "out").string() + " 2>" + (d / "err.txt").string();
     const int rc = std::system(cmd.c_str());

@@ -6,18 +6,13 @@
 #include <unistd.h>
 
 #include "host/blas.hpp"
+#include "scratch_dir.hpp"
 #include "test_devices.hpp"
 
 using namespace vgr;
 namespace fs = std::filesystem;
 
 namespace {
-fs::path fresh_dir(const std::string& tag) {
-    auto p = fs::temp_directory_path() / ("vgr-test-" + tag + "-" + std::to_string(::getpid()));
-    fs::remove_all(p);
-    fs::create_directories(p);
-    return p;
-}
 }  // namespace
 
 TEST_CASE("devices: PoCL's CPU device is present and described") {
@@ -152,7 +147,7 @@ TEST_CASE("runtime: launch limits are checked before enqueueing") {
 }
 
 TEST_CASE("runtime: program cache in memory and on disk, corrupt entries rebuilt") {
-    const auto dir = fresh_dir("cache");
+    const auto dir = test::scratch_dir("cache");
     const std::string src = "__kernel void twice(__global float* x) { x[get_global_id(0)] *= 2.0f; }\n";
     auto run = [&](Runtime& rt) {
         auto k = rt.kernel(rt.program_from_source("twice.cl", src), "twice");

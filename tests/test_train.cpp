@@ -23,6 +23,7 @@
 #include "reference/loss_reference.hpp"
 #include "reference/train_reference.hpp"
 #include "splat_scene.hpp"
+#include "scratch_dir.hpp"
 #include "test_devices.hpp"
 #include "train/image_loss.hpp"
 #include "train/trainer.hpp"
@@ -1181,12 +1182,6 @@ TEST_CASE("train: adam_rows matches a reference Adam with the learning rate by c
 // Model folder
 
 namespace {
-fs::path scratch_dir(const std::string& tag) {
-    auto p = fs::temp_directory_path() / ("vgr-train-" + tag + "-" + std::to_string(::getpid()));
-    fs::remove_all(p);
-    fs::create_directories(p);
-    return p;
-}
 
 HostModel random_model(int P, int L, int labels, int features, size_t n, uint32_t seed) {
     HostModel m;
@@ -1224,7 +1219,7 @@ template <typename F> void expect_input_error(F&& f, const std::string& needle) 
 }  // namespace
 
 TEST_CASE("train: model folder round trip is bit-exact; a bad array names its file") {
-    auto d = scratch_dir("model");
+    auto d = test::scratch_dir("train-model");
     for (auto [labels, features] : {std::pair{1, 3}, std::pair{0, 0}}) {
         INFO("labels " << labels << " features " << features);
         const auto m = random_model(2, 1, labels, features, 57, 3 + labels);
@@ -1426,7 +1421,7 @@ TEST_CASE("train: fit options survive JSON; validate rejects bad values") {
     bad([](TrainConfig& c) { c.arap_radius = 0; }, "ARAP");
 
     // Where a fresh fit may write: nothing there, an empty folder, or only the scene being fitted.
-    auto d = scratch_dir("outdir");
+    auto d = test::scratch_dir("train-outdir");
     CHECK(output_folder_free((d / "none").string(), ""));
     CHECK(output_folder_free(d.string(), (d / "scene").string()));
     fs::create_directories(d / "scene");
@@ -1543,7 +1538,7 @@ double model_diff(const fs::path& a, const fs::path& b) {
 TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes exactly and rejects bad input") {
     using clock = std::chrono::steady_clock;
     const auto t0 = clock::now();
-    auto d = scratch_dir("fit");
+    auto d = test::scratch_dir("train-fit");
     const fs::path scene = make_scene(d, 6, 48, 32);
     const Scene s = load_scene(scene.string());
     REQUIRE(s.has_tracks());
