@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh
-BUILD_TYPE=Release scripts/build.sh
+scripts/build.sh
 build/vgr devices
 VIDEO=/usr/share/doc/opencv-doc/examples/data/vtest.avi
 rm -rf out/vtest
