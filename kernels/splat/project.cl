@@ -3,9 +3,7 @@
 // computes its radius, tile rectangle and tile count. Saves for the backward: uv, conic, opacity, depth,
 // rect (nothing else: the backward recomputes the rest from the parameters).
 // Defines: TRAJ_P, TRAJ_L (trajectory basis).
-#include "common/splat_constants.h"
-#include "common/camera.h"
-#include "common/quat.h"
+#include "splat/projection.h"
 
 // view: s0..s8 = Rv row-major, s9..s11 = tv.
 inline float3 view_point(float16 view, float3 p) {
@@ -36,38 +34,16 @@ __kernel void project_forward(const uint n, const int width, const int height,
     if (i >= n) return;
     out_index[i] = i;
 
-    // Trajectory at tau.
-    float3 mu = vload3(i, means);
-    float4 q = vload4(i, quats);
-    for (int j = 0; j < TRAJ_NB; ++j) {
-        const float b = basis[j];
-        mu += b * vload3(i * TRAJ_NB + j, pos_coefs);
-        q += b * vload4(i * TRAJ_NB + j, rot_coefs);
-    }
+    float3 mu;
+    float4 q;
+    trajectory_at(i, means, quats, pos_coefs, rot_coefs, basis, &mu, &q);
     const float3 p = view_point(view, mu);
-
-    // Covariance: Sigma = Rv R S S^T R^T Rv^T.
-    const float qn = rsqrt(max(dot(q, q), 1e-30f));
-    float R[9];
-    quat_to_rot(q.s0 * qn, q.s1 * qn, q.s2 * qn, q.s3 * qn, R);
-    const float3 s = exp(vload3(i, log_scales));
-    // U = Rv R S
     float V[16];
     vstore16(view, 0, V);
-    float U[9];
-    for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) {
-            const float sc = c == 0 ? s.x : (c == 1 ? s.y : s.z);
-            U[r * 3 + c] = (V[r * 3 + 0] * R[0 * 3 + c] + V[r * 3 + 1] * R[1 * 3 + c] + V[r * 3 + 2] * R[2 * 3 + c]) * sc;
-        }
-    const float sxx = U[0] * U[0] + U[1] * U[1] + U[2] * U[2];
-    const float sxy = U[0] * U[3] + U[1] * U[4] + U[2] * U[5];
-    const float syy = U[3] * U[3] + U[4] * U[4] + U[5] * U[5];
+    EwaCovariance ec;
+    ewa_covariance(q, vload3(i, log_scales), V, width, height, &ec);
+    const float c00 = ec.c00, c01 = ec.c01, c11 = ec.c11, det = ec.det;
     const float fx = 0.5f * (float)width, fy = 0.5f * (float)height;
-    const float c00 = fx * fx * sxx + VGR_LOWPASS;
-    const float c01 = fx * fy * sxy;
-    const float c11 = fy * fy * syy + VGR_LOWPASS;
-    const float det = c00 * c11 - c01 * c01;
 
     const float u = (p.x + 1.f) * fx - 0.5f;
     const float v = (p.y + 1.f) * fy - 0.5f;

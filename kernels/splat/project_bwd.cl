@@ -5,9 +5,7 @@
 // statistic grad2d_norm. Recomputes the forward quantities from the parameters (nothing else saved).
 // Culled Gaussians get zero gradients. With accumulate != 0 the gradients are added to the outputs.
 // Defines: TRAJ_P, TRAJ_L, CHANNELS.
-#include "common/splat_constants.h"
-#include "common/camera.h"
-#include "common/quat.h"
+#include "splat/projection.h"
 
 #define REC (VGR_REC_EXTRAS + CHANNELS)
 #ifndef GRAD_ATOMIC
@@ -57,33 +55,20 @@ __kernel void project_backward(const uint n, const int width, const int height, 
     const bool visible = cnt > 0;
 
     // Recompute the forward.
-    float3 mu = vload3(i, means);
-    float4 q = vload4(i, quats);
-    for (int j = 0; j < TRAJ_NB; ++j) {
-        const float b = basis[j];
-        mu += b * vload3(i * TRAJ_NB + j, pos_coefs);
-        q += b * vload4(i * TRAJ_NB + j, rot_coefs);
-    }
-    const float qn = rsqrt(max(dot(q, q), 1e-30f));
-    const float4 qh = q * qn;
-    float R[9];
-    quat_to_rot(qh.s0, qh.s1, qh.s2, qh.s3, R);
-    const float3 s3 = exp(vload3(i, log_scales));
-    const float s[3] = {s3.x, s3.y, s3.z};
+    float3 mu;
+    float4 q;
+    trajectory_at(i, means, quats, pos_coefs, rot_coefs, basis, &mu, &q);
     float V[16];
     vstore16(view, 0, V);
-    float Wm[9], U[9];  // Wm = Rv R, U = Wm S
-    for (int a = 0; a < 3; ++a)
-        for (int c = 0; c < 3; ++c) {
-            Wm[a * 3 + c] = V[a * 3 + 0] * R[0 * 3 + c] + V[a * 3 + 1] * R[1 * 3 + c] + V[a * 3 + 2] * R[2 * 3 + c];
-            U[a * 3 + c] = Wm[a * 3 + c] * s[c];
-        }
+    EwaCovariance ec;
+    ewa_covariance(q, vload3(i, log_scales), V, width, height, &ec);
+    const float qn = ec.qn;
+    const float4 qh = ec.qh;
+    const float* s = ec.s;
+    const float* Wm = ec.Wm;
+    const float* U = ec.U;
+    const float c00 = ec.c00, c01 = ec.c01, c11 = ec.c11, det = ec.det;
     const float fx = 0.5f * (float)width, fy = 0.5f * (float)height;
-    const float sxx = U[0] * U[0] + U[1] * U[1] + U[2] * U[2];
-    const float sxy = U[0] * U[3] + U[1] * U[4] + U[2] * U[5];
-    const float syy = U[3] * U[3] + U[4] * U[4] + U[5] * U[5];
-    const float c00 = fx * fx * sxx + VGR_LOWPASS, c01 = fx * fy * sxy, c11 = fy * fy * syy + VGR_LOWPASS;
-    const float det = c00 * c11 - c01 * c01;
     const float ia = c11 / det, ib = -c01 / det, ic = c00 / det;  // conic
 
     // conic -> covariance: dL/dCov = -Inv G Inv with G = [[va, vb/2], [vb/2, vc]].

@@ -15,21 +15,9 @@
 // GRAD_ATOMIC=1 the records are added into per-Gaussian accumulators instead (atomics.h), which needs no
 // [M,REC] buffer; the host picks that where the device has native float atomics.
 // Defines: CHANNELS (C), BWD_BATCH (B, a power of two dividing 256; chosen from the device's local memory).
-#include "common/splat_constants.h"
-#include "common/atomics.h"
-
-// GRAD_ATOMIC=1: instead of one record per entry, add the record into accum [N,REC] of its Gaussian.
-#ifndef GRAD_ATOMIC
-#define GRAD_ATOMIC 0
-#endif
-#if GRAD_ATOMIC
-#define PUT(rec, c, v) atomic_add_f((rec) + (c), (v))
-#else
-#define PUT(rec, c, v) (rec)[c] = (v)
-#endif
+#include "splat/grad_record.h"
 
 #define NCOMP (10 + CHANNELS)
-#define REC (VGR_REC_EXTRAS + CHANNELS)
 #define LANES (VGR_TILE_PIXELS / BWD_BATCH)
 
 __kernel __attribute__((reqd_work_group_size(VGR_TILE_SIZE, VGR_TILE_SIZE, 1)))

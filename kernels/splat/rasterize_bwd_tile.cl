@@ -4,21 +4,9 @@
 // then writes the entry's record (kernels/common/splat_constants.h) at its emission index. Same records
 // as rasterize_backward (rasterize_bwd.cl), no barriers, no local memory; GRAD_ATOMIC as there.
 // Defines: CHANNELS.
-#include "common/splat_constants.h"
-#include "common/atomics.h"
-
-// GRAD_ATOMIC=1: instead of one record per entry, add the record into accum [N,REC] of its Gaussian.
-#ifndef GRAD_ATOMIC
-#define GRAD_ATOMIC 0
-#endif
-#if GRAD_ATOMIC
-#define PUT(rec, c, v) atomic_add_f((rec) + (c), (v))
-#else
-#define PUT(rec, c, v) (rec)[c] = (v)
-#endif
+#include "splat/grad_record.h"
 
 #define TS VGR_TILE_SIZE
-#define REC (VGR_REC_EXTRAS + CHANNELS)
 
 inline float hsum16(float16 v) {
     const float8 a = v.lo + v.hi;
