@@ -7,6 +7,7 @@
 #ifndef WG
 #define WG 64
 #endif
+#include "loss/group_sum.h"
 #define SEL_DIGITS 256
 #define KEY_INVALID 0xFFFFFFFFu  // masked pixels sort after every finite value
 
@@ -91,28 +92,6 @@ __kernel void depth_select_pick(const uint nt, const uint shift,
 
 // --- statistics, normalisation, loss and gradient ---------------------------------------------------
 
-// Work-group sums of a, b, c into partials[k*G + group]: one barrier, then work-item 0 adds the WG values
-// in order (fixed order, so deterministic; a barrier tree costs more on CPU devices).
-inline void group_sum3(__local float (*red)[WG], const uint lid, float a, float b, float c,
-                       __global float* partials) {  // [3,G]
-    red[0][lid] = a;
-    red[1][lid] = b;
-    red[2][lid] = c;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    if (lid == 0) {
-        float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f;
-        for (int t = 0; t < WG; ++t) {
-            s0 += red[0][t];
-            s1 += red[1][t];
-            s2 += red[2][t];
-        }
-        const size_t G = get_num_groups(0), g = get_group_id(0);
-        partials[g] = s0;
-        partials[G + g] = s1;
-        partials[2 * G + g] = s2;
-    }
-}
-
 // The scale the normalisation divides by: max(sum|X - m| / n, eps) (same expression in every kernel).
 inline float norm_scale(const float sum_abs, const uint n) {
     return fmax(sum_abs / (float)max(n, 1u), VGR_DEPTH_SCALE_EPS);
@@ -136,7 +115,7 @@ __kernel void depth_stats_a(const uint n, const int use_mask,
         b = sign(d);
         c = float_key(xv) == mkey ? 1.0f : 0.0f;
     }
-    group_sum3(red, lid, a, b, c, partials);
+    group_sum3(red, lid, a, b, c, get_num_groups(0), get_group_id(0), partials);
 }
 
 // Xn = (X - m) / s on valid pixels, 0 elsewhere; work-item 0 writes info = [median, scale, n_valid].
@@ -180,7 +159,7 @@ __kernel void depth_stats_b(const uint n, const int use_mask,
         b = r * dn;
         c = r;
     }
-    group_sum3(red, lid, a, b, c, partials);
+    group_sum3(red, lid, a, b, c, get_num_groups(0), get_group_id(0), partials);
 }
 
 // One work-item: terms = [L, median, scale, n_valid]; coefs = [k0, k1, g_median, scale] for depth_grad:

@@ -13,6 +13,7 @@
 #ifndef WG
 #define WG 64
 #endif
+#include "loss/group_sum.h"
 #define SR VGR_SSIM_RADIUS
 #define TAPS (2 * SR + 1)
 
@@ -105,24 +106,8 @@ __kernel void ssim_blur_v5(const int W, const int H, const int Wx, const int Ws,
     coef[cplane + o] = inside ? cb : 0.0f;
     coef[2 * cplane + o] = inside ? cc : 0.0f;
     const float d = xp[o] - yp[o];  // 0 outside the image
-    red[0][lid] = fabs(d);
-    red[1][lid] = inside ? s : 0.0f;
-    red[2][lid] = d * d;
-    // One barrier, then a fixed-order sum by work-item 0 (a barrier tree costs more on CPU devices).
-    barrier(CLK_LOCAL_MEM_FENCE);
-    if (lid == 0) {
-        float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f;
-        for (int t = 0; t < WG; ++t) {
-            s0 += red[0][t];
-            s1 += red[1][t];
-            s2 += red[2][t];
-        }
-        const size_t G = get_num_groups(0) * get_num_groups(1);
-        const size_t g = get_group_id(1) * get_num_groups(0) + get_group_id(0);
-        partials[g] = s0;
-        partials[G + g] = s1;
-        partials[2 * G + g] = s2;
-    }
+    group_sum3(red, lid, fabs(d), inside ? s : 0.0f, d * d, get_num_groups(0) * get_num_groups(1),
+               get_group_id(1) * get_num_groups(0) + get_group_id(0), partials);
 }
 
 // Horizontal blur of the 3 coefficient maps on every padded row (the window is symmetric, so the adjoint

@@ -49,14 +49,20 @@ int choose_backward_batch(const DeviceInfo& d, int channels) {
     return 1;
 }
 
+// An environment override of an Auto choice: -1 when unset, 0 for value a, 1 for value b.
+int env_choice(const char* var, const char* a, const char* b) {
+    const char* env = std::getenv(var);
+    if (!env || !*env) return -1;
+    const std::string v = env;
+    if (v == a) return 0;
+    if (v == b) return 1;
+    throw InputError(std::string(var) + "='" + v + "' is not '" + a + "' or '" + b + "'");
+}
+
 RasterVariant choose_variant(const SplatConfig& cfg, const DeviceInfo& d) {
     if (cfg.raster != RasterVariant::Auto) return cfg.raster;
-    if (const char* env = std::getenv("VGR_RASTER"); env && *env) {
-        const std::string v = env;
-        if (v == "pixel") return RasterVariant::Pixel;
-        if (v == "tile") return RasterVariant::Tile;
-        throw InputError("VGR_RASTER='" + v + "' is not 'pixel' or 'tile'");
-    }
+    if (const int c = env_choice("VGR_RASTER", "pixel", "tile"); c >= 0)
+        return c == 0 ? RasterVariant::Pixel : RasterVariant::Tile;
     // rusticl (Mesa 22.3.6, llvmpipe) computes wrong tile-variant results with 32 extra channels (right
     // with 16 or fewer; docs/devices.md), so it keeps the GPU-style variant, which also keeps that one
     // exercised on every CI run.
@@ -66,12 +72,8 @@ RasterVariant choose_variant(const SplatConfig& cfg, const DeviceInfo& d) {
 
 GradReduce choose_reduce(const SplatConfig& cfg, const DeviceInfo& d) {
     if (cfg.grad_reduce != GradReduce::Auto) return cfg.grad_reduce;
-    if (const char* env = std::getenv("VGR_GRAD_REDUCE"); env && *env) {
-        const std::string v = env;
-        if (v == "records") return GradReduce::Records;
-        if (v == "atomic") return GradReduce::Atomic;
-        throw InputError("VGR_GRAD_REDUCE='" + v + "' is not 'records' or 'atomic'");
-    }
+    if (const int c = env_choice("VGR_GRAD_REDUCE", "records", "atomic"); c >= 0)
+        return c == 0 ? GradReduce::Records : GradReduce::Atomic;
     return d.float_atomic_add ? GradReduce::Atomic : GradReduce::Records;
 }
 
