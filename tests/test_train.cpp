@@ -99,7 +99,8 @@ struct FlowOut {
     std::vector<float> resid, v_extras;
 };
 FlowOut device_flow(Runtime& rt, const std::vector<double>& tracks, int npts, const std::vector<double>& extras,
-                    int C, int W, int H, int t1, int t2, int T, float weight, const std::vector<float>& v_pre) {
+                    int C, int W, int H, int t1, int t2, int T, float weight, const std::vector<float>& v_pre,
+                    const std::vector<double>* alpha = nullptr, float min_alpha = 0.f) {
     const size_t wg = wg_of(rt);
     auto k_res = rt.kernel("loss/flow.cl", "flow_residuals");
     auto k_red = rt.kernel("loss/flow.cl", "flow_reduce");
@@ -114,12 +115,13 @@ FlowOut device_flow(Runtime& rt, const std::vector<double>& tracks, int npts, co
     auto stats = rt.alloc<float>(4, "stats");
     auto vex = rt.upload(v_pre, "v_extras");
     REQUIRE(v_pre.size() == (size_t)C * W * H);
-    k_res.args(np, W, H, t1, t2, tr, ex, resid, keys, idx);
+    auto al = rt.upload(alpha ? to_f(*alpha) : std::vector<float>((size_t)W * H, 1.f), "alpha");
+    k_res.args(np, W, H, t1, t2, tr, ex, al, min_alpha, resid, keys, idx);
     rt.launch(k_res, Range(round_up(np, wg)), Range(wg));
     sort.sort_pairs(keys, idx, keys_tmp, idx_tmp, npts, 32);
     k_red.args(np, W, H, t1, t2, T, tr, keys, resid, stats);
     rt.launch(k_red, Range(1), Range(1));
-    k_grad.args(np, W, H, t1, t2, T, weight, tr, ex, resid, stats, vex);
+    k_grad.args(np, W, H, t1, t2, T, weight, tr, ex, al, resid, stats, vex);
     rt.launch(k_grad, Range(1), Range(1));
     return {rt.read(stats), rt.read(resid), rt.read(vex)};
 }
@@ -435,6 +437,51 @@ TEST_CASE("train: reference flow loss on a hand-computed example") {
         CHECK(o.stats[2] == 3.f);
         CHECK(o.stats[3] == 2.f);
         CHECK(compare(r.grad, o.v_extras).max_abs <= 1e-7);
+    });
+}
+
+TEST_CASE("train: flow loss compares the alpha-normalised position channels; low-alpha pixels hold no residual") {
+    // The position channels blend with weights summing to the pixel's alpha: a half-covered pixel whose
+    // Gaussians all sit exactly on the track at t2 renders 0.5 x target and must have residual 0 (the loss
+    // compared the raw channel with the target before, reading 0.5 x target as a residual of half the position).
+    const int W = 4, H = 4, T = 3, npts = 3;
+    std::vector<double> tr((size_t)T * npts * 4, 0.0), ex(2 * 16, 0.0), alpha(16, 1.0);
+    auto set = [&](int t, int n, double x, double y) {
+        double* d = &tr[((size_t)t * npts + n) * 4];
+        d[0] = x, d[1] = y, d[2] = 1, d[3] = 1;
+    };
+    set(0, 0, 1, 1), set(2, 0, 3, 2);  // pixel 5, alpha 0.5, rendered 0.5 x (3, 2): on the track
+    alpha[5] = 0.5, ex[5] = 1.5, ex[16 + 5] = 1.0;
+    set(0, 1, 2, 0), set(2, 1, 2, 2);  // pixel 2, alpha 0.25, rendered 0.25 x (4, 2): residual (2 + 0) / 2 = 1
+    alpha[2] = 0.25, ex[2] = 1.0, ex[16 + 2] = 0.5;
+    set(0, 2, 3, 3), set(2, 2, 0, 0);  // pixel 15, alpha 0.01 < min_alpha: not valid
+    alpha[15] = 0.01, ex[15] = 7, ex[16 + 15] = 7;
+    const auto r = ref::flow_loss(tr, npts, ex, 2, W, H, 0, 2, T, 1.0, &alpha, 0.05);
+    CHECK(r.resid == std::vector<double>{0.0, 1.0, -1.0});
+    CHECK(r.valid == 2);
+    const double decay = std::exp(-4.0 / 3.0);
+    CHECK(r.grad[2] == doctest::Approx(decay * 0.5 / (2 * 4) / 0.25).epsilon(1e-14));  // sign / alpha
+    CHECK(r.grad[16 + 2] == 0.0);
+    const auto unnormalised = ref::flow_loss(tr, npts, ex, 2, W, H, 0, 2, T, 1.0);
+    CHECK(unnormalised.resid[0] > 1.0);  // what the channel read without the division
+    for_each_device([&](Runtime& rt) {
+        const auto o = device_flow(rt, tr, npts, ex, 2, W, H, 0, 2, T, 1.0f, std::vector<float>(32, 0.f), &alpha, 0.05f);
+        CHECK(o.resid[0] == 0.f);
+        CHECK(o.resid[1] == 1.f);
+        CHECK(o.resid[2] == -1.f);
+        CHECK(o.stats[3] == 2.f);
+        CHECK(o.stats[0] == doctest::Approx(r.loss).epsilon(1e-6));
+        CHECK(compare(r.grad, o.v_extras).max_abs <= 1e-7);
+        // Random alphas: device against the reference, and the reference against finite differences.
+        auto f = flow_case(29, 19, 300, 7);
+        auto al = random_vec((size_t)f.W * f.H, 8, 0.02, 1.0);
+        const auto rr = ref::flow_loss(f.tracks, f.npts, f.extras, f.C, f.W, f.H, f.t1, f.t2, f.T, 2.0, &al, 0.05);
+        CHECK(rr.valid > 50);
+        const auto od = device_flow(rt, f.tracks, f.npts, f.extras, f.C, f.W, f.H, f.t1, f.t2, f.T, 2.0f,
+                                    std::vector<float>(f.extras.size(), 0.f), &al, 0.05f);
+        CHECK(od.stats[3] == (float)rr.valid);
+        CHECK(std::abs(od.stats[0] - rr.loss) <= 1e-5 * rr.loss);
+        CHECK(compare(rr.grad, od.v_extras).max_abs <= 1e-5 * max_abs(rr.grad));
     });
 }
 
@@ -1441,7 +1488,7 @@ namespace {
 
 // T frames W x H: a texture moving right 1 px per frame and a red disc moving left in front of it, with a
 // depth prior (disc 1, background 2) and the disc's mask; prepared into `scene` with computed tracks.
-fs::path make_scene(const fs::path& d, int T, int W, int H) {
+fs::path make_scene(const fs::path& d, int T, int W, int H, int query_every = 1) {
     for (const char* sub : {"frames", "depth", "masks"}) fs::create_directories(d / "in" / sub);
     for (int t = 0; t < T; ++t) {
         std::vector<uint8_t> rgb((size_t)W * H * 3), mask((size_t)W * H, 0);
@@ -1473,6 +1520,7 @@ fs::path make_scene(const fs::path& d, int T, int W, int H) {
     o.masks_dir = (d / "in" / "masks").string();
     o.output = (d / "scene").string();
     o.grid = 4;
+    o.query_every = query_every;
     o.quiet = true;
     prep::run_prep(o);
     return d / "scene";
@@ -1700,4 +1748,24 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
     const double secs = std::chrono::duration<double>(clock::now() - t0).count();
     MESSAGE("end-to-end test took " << secs << " s");
     if (!std::getenv("VGR_KEEP_TEST_DIR")) fs::remove_all(d);  // keep it for a look
+}
+
+TEST_CASE("train: the ARAP term runs on steps whose frame has no query points") {
+    // Tracks from frames 0 and 4 of 6 only: steps at frames 1, 2, 3, 5 have no flow term, and still compare
+    // the neighbourhoods at t1 with those at a second frame (they compared t1 with itself, energy 0, before).
+    auto d = test::scratch_dir("train-arap-no-tracks");
+    const fs::path scene = make_scene(d, 6, 48, 32, 4);
+    const Scene s = load_scene(scene.string());
+    REQUIRE(s.tracks.size() == 2);
+    TrainConfig c = small_config(24);
+    c.log_every = 1;
+    c.densify_from = 1000;
+    run_fit(scene, d / "fit", c);
+    const auto log = read_log(d / "fit" / "log.jsonl");
+    REQUIRE(log.size() == 24);
+    int with_energy = 0;
+    for (const auto& l : log) with_energy += l.at("arap").get<double>() > 1e-9;
+    MESSAGE(with_energy << " of 24 steps with an ARAP energy");
+    // t2 = t1 by chance on about 1 in 6 steps; every other step has a non-rigid neighbourhood change.
+    CHECK(with_energy >= 14);
 }

@@ -22,6 +22,8 @@ int main(int argc, char** argv) {
     vgr::app::add_devices_command(app, action);
     vgr::app::add_prep_command(app, action);
     vgr::app::add_fit_command(app, action);
+    vgr::app::add_track_command(app, action);
+    vgr::app::add_eval_command(app, action);
     vgr::app::add_bench_command(app, action);
     try {
         app.parse(argc, argv);

@@ -155,4 +155,34 @@ HostModel download_model(Runtime& rt, const GaussianBuffers& g, const ModelConfi
     return m;
 }
 
+std::string model_folder(const std::string& path) {
+    std::error_code ec;
+    if (fs::is_regular_file(fs::path(path) / "model" / "model.json", ec)) return (fs::path(path) / "model").string();
+    if (fs::is_regular_file(fs::path(path) / "model.json", ec)) return path;
+    if (!fs::exists(path, ec)) throw InputError("model " + path + " does not exist");
+    throw InputError(path + " holds no model (expected a fit folder with model/model.json, or a model folder)");
+}
+
+std::string fitted_scene_folder(const std::string& path, const std::string& explicit_scene) {
+    std::error_code ec;
+    auto is_scene = [&](const fs::path& p) { return fs::is_regular_file(p / "scene.json", ec); };
+    if (!explicit_scene.empty()) {
+        if (!is_scene(explicit_scene)) throw InputError("--scene " + explicit_scene + " is not a scene folder (no scene.json)");
+        return explicit_scene;
+    }
+    fs::path root = path;
+    if (fs::is_regular_file(root / "model.json", ec) && root.has_parent_path()) root = root.parent_path();
+    if (is_scene(root / "scene")) return (root / "scene").string();
+    std::ifstream in(root / "summary.json");
+    if (in) {
+        try {
+            const auto j = nlohmann::json::parse(in);
+            const std::string s = j.value("scene", std::string());
+            if (!s.empty() && is_scene(s)) return s;
+        } catch (const std::exception&) {
+        }
+    }
+    return {};
+}
+
 }  // namespace vgr

@@ -49,6 +49,12 @@ std::vector<float>& group_vector(HostModel& m, int index);
 void save_model(const std::string& dir, const HostModel& m, const nlohmann::json* extra = nullptr);
 // Reads a model folder; throws InputError on a missing or inconsistent file.
 HostModel load_model(const std::string& dir);
+// The model folder a user names: a fit folder (MODEL_DIR, holding model/) or the model folder itself.
+// Throws InputError when neither holds a model.json.
+std::string model_folder(const std::string& path);
+// The scene a fit folder was fitted to (explicit, else MODEL_DIR/scene, else the `scene` of its
+// summary.json); empty when none is found.
+std::string fitted_scene_folder(const std::string& path, const std::string& explicit_scene = {});
 
 // Device <-> host.
 GaussianBuffers upload_model(Runtime& rt, const HostModel& m, size_t capacity);

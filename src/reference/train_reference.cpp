@@ -17,7 +17,8 @@ double sgn(double x) { return x > 0 ? 1.0 : (x < 0 ? -1.0 : 0.0); }
 
 // ---------------------------------------------------------------------------------------------------
 FlowResult flow_loss(const std::vector<double>& tracks, int npts, const std::vector<double>& extras, int C, int W,
-                     int H, int t1, int t2, int T, double weight) {
+                     int H, int t1, int t2, int T, double weight, const std::vector<double>* alpha,
+                     double min_alpha) {
     const size_t hw = (size_t)W * H;
     if (C < 2 || extras.size() != (size_t)C * hw) throw std::invalid_argument("flow_loss: extras size");
     if (tracks.size() != (size_t)T * npts * 4) throw std::invalid_argument("flow_loss: tracks size");
@@ -25,7 +26,8 @@ FlowResult flow_loss(const std::vector<double>& tracks, int npts, const std::vec
     r.resid.assign((size_t)npts, -1.0);
     r.grad.assign((size_t)C * hw, 0.0);
     std::vector<long> pix((size_t)npts, -1);
-    std::vector<double> du((size_t)npts, 0), dv((size_t)npts, 0), valid;
+    std::vector<double> du((size_t)npts, 0), dv((size_t)npts, 0), al((size_t)npts, 1.0), valid;
+    if (alpha && alpha->size() != hw) throw std::invalid_argument("flow_loss: alpha size");
     auto at = [&](int t, int n) { return &tracks[((size_t)t * npts + n) * 4]; };
     for (int n = 0; n < npts; ++n) {
         const double* a = at(t1, n);
@@ -34,9 +36,11 @@ FlowResult flow_loss(const std::vector<double>& tracks, int npts, const std::vec
         const double px = std::nearbyint(a[0]), py = std::nearbyint(a[1]);  // round half to even
         if (px < 0 || py < 0 || px >= W || py >= H) continue;
         const long p = (long)py * W + (long)px;
+        if (alpha) al[n] = (*alpha)[p];
+        if (al[n] < min_alpha || al[n] <= 0) continue;
         pix[n] = p;
-        du[n] = extras[p] - b[0];
-        dv[n] = extras[hw + p] - b[1];
+        du[n] = extras[p] / al[n] - b[0];
+        dv[n] = extras[hw + p] / al[n] - b[1];
         r.resid[n] = 0.5 * (std::abs(du[n]) + std::abs(dv[n]));
         valid.push_back(r.resid[n]);
     }
@@ -57,7 +61,7 @@ FlowResult flow_loss(const std::vector<double>& tracks, int npts, const std::vec
     r.loss = sum * norm;
     for (int n = 0; n < npts; ++n)
         if (r.resid[n] >= 0 && r.resid[n] <= r.threshold) {
-            const double g = weight * at(t2, n)[3] * decay * 0.5 * norm;
+            const double g = weight * at(t2, n)[3] * decay * 0.5 * norm / al[n];
             r.grad[pix[n]] += g * sgn(du[n]);
             r.grad[hw + pix[n]] += g * sgn(dv[n]);
         }

@@ -12,7 +12,8 @@ namespace vgr::ref {
 // ---- flow / track loss -----------------------------------------------------------------------------
 // tracks [T,N,4] (x, y, visible, confidence) of query frame t1, extras [C,H,W] (planes 0, 1 = rendered
 // pixel position at t2). Point n is valid when visible (> 0.5) at t1 and t2 and its query pixel
-// (round-half-even of x, y at t1) lies in the image. r_n = (|u2 - x_t2| + |v2 - y_t2|) / 2 at that pixel.
+// (round-half-even of x, y at t1) lies in the image and its alpha a (alpha [H,W]; none: 1) is >= min_alpha.
+// r_n = (|u2 / a - x_t2| + |v2 / a - y_t2|) / 2 at that pixel (a is a constant: opacity is detached).
 // Threshold = the valid residual at rank floor(0.98 n_valid) of the ascending order (clamped to the last);
 // kept = valid points with r <= threshold; L = sum_kept conf_t2 exp(-2 |t2 - t1| / T) r / (kept max(W, H)).
 // grad [C,H,W] = weight * dL/dextras (sign subgradient, 0 at 0; summed where points share a pixel).
@@ -23,7 +24,8 @@ struct FlowResult {
     std::vector<double> grad;   // [C,H,W]
 };
 FlowResult flow_loss(const std::vector<double>& tracks, int npts, const std::vector<double>& extras, int C, int W,
-                     int H, int t1, int t2, int T, double weight = 1.0);
+                     int H, int t1, int t2, int T, double weight = 1.0,
+                     const std::vector<double>* alpha = nullptr, double min_alpha = 0.0);
 
 // ---- attribute (label / feature) MSE -----------------------------------------------------------------
 // L = mean over the K planes [c0, c0 + K) of extras [C,H,W] and the pixels of (extras - target)^2, target

@@ -33,7 +33,7 @@ namespace fs = std::filesystem;
 #define VGR_TRAIN_FIELDS(X)                                                                              \
     X(iters) X(seed) X(P) X(L) X(w_render) X(w_depth) X(w_flow) X(w_arap) X(w_label) X(w_feature)       \
     X(use_depth) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
-    X(arap_radius) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
+    X(arap_radius) X(flow_min_alpha) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
     X(lr_opacity) X(lr_attr) X(lr_poly0) X(lr_poly1) X(lr_fourier0) X(lr_fourier1) X(densify_from)      \
     X(densify_every) X(densify_until) X(opacity_reset_every) X(grad_threshold) X(min_opacity)           \
     X(percent_dense) X(max_scale) X(opacity_grace) X(max_gaussians) X(init_gaussians) X(init_opacity) X(log_every)       \
@@ -420,7 +420,8 @@ public:
         }
         const int t1 = order[it % T];
         int t2 = T > 1 ? (int)(rng() % (uint32_t)T) : t1;
-        if (flow_ && !tracks_.count(t1)) t2 = t1;  // no query points in this frame
+        // t2 is drawn on every step: the flow term runs where t1 has query points, ARAP on every step (it
+        // compares the neighbourhoods at t1 and t2, so a step with t2 = t1 would hold no ARAP term at all).
         const cl_float16 view = identity_view();
         const uint32_t n = (uint32_t)count_;
         if (F_ > 0 || arap_) {
@@ -650,12 +651,13 @@ private:
     void flow_loss(int t1, int t2) {
         const auto& tr = tracks_.at(t1);
         const uint32_t np = (uint32_t)npts_;
-        k_flow_res_.args(np, s_.width, s_.height, t1, t2, tr, engine_->extras(), resid_, fkeys_, fidx_);
+        k_flow_res_.args(np, s_.width, s_.height, t1, t2, tr, engine_->extras(), engine_->alpha(), cfg_.flow_min_alpha,
+                         resid_, fkeys_, fidx_);
         rt_.launch(k_flow_res_, Range(round_up(np, wg_)), Range(wg_));
         sort_.sort_pairs(fkeys_, fidx_, fkeys_tmp_, fidx_tmp_, npts_, 32);
         k_flow_red_.args(np, s_.width, s_.height, t1, t2, s_.frames, tr, fkeys_, resid_, flow_stats_);
         rt_.launch(k_flow_red_, Range(1), Range(1));
-        k_flow_grad_.args(np, s_.width, s_.height, t1, t2, s_.frames, cfg_.w_flow, tr, engine_->extras(), resid_,
+        k_flow_grad_.args(np, s_.width, s_.height, t1, t2, s_.frames, cfg_.w_flow, tr, engine_->extras(), engine_->alpha(), resid_,
                           flow_stats_, up_.extras);
         rt_.launch(k_flow_grad_, Range(1), Range(1));
     }

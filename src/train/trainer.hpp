@@ -24,6 +24,9 @@ struct TrainConfig {
     // neighbours beyond the radius (NDC units) dropped except the first 3.
     int arap_nodes = 512, arap_every = 100;
     float arap_radius = 0.1f;
+    // Flow / track term: the rendered position channels are divided by the pixel's alpha (they blend with
+    // weights summing to alpha); pixels with less alpha than this hold no flow residual.
+    float flow_min_alpha = 0.05f;
     // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
     float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
     float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;

@@ -1,0 +1,100 @@
+// Owns: `vgr track MODEL -o TRACKS` — the command-line face of src/eval/track_model.hpp: queries from a CSV,
+// a TAP-Vid .npz or a dense grid, tracks to CSV or .npz, optionally a video of the tracks.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+
+#include "app/cli_util.hpp"
+#include "app/commands.hpp"
+#include "eval/track_model.hpp"
+#include "eval/track_viz.hpp"
+#include "host/errors.hpp"
+#include "host/runtime.hpp"
+#include "model/model.hpp"
+
+namespace vgr::app {
+
+namespace {
+std::string ext_of(const std::string& p) {
+    std::string e = std::filesystem::path(p).extension().string();
+    for (auto& ch : e) ch = (char)std::tolower((unsigned char)ch);
+    return e;
+}
+}  // namespace
+
+eval::OcclusionRule parse_occlusion_rule(const std::string& s) {
+    if (s == "alpha") return eval::OcclusionRule::Alpha;
+    if (s == "background") return eval::OcclusionRule::Background;
+    throw InputError("--occlusion '" + s + "': use alpha or background");
+}
+
+void add_track_command(CLI::App& app, Action& action) {
+    auto* cmd = app.add_subcommand("track", "Dense point tracks read out of a fitted model");
+    static std::string model, queries, output, size, viz, device, occlusion = "alpha";
+    static int grid = 0, grid_frame = 0;
+    static float margin = eval::TrackOptions{}.margin;
+    static bool quiet = false;
+    cmd->add_option("model", model, "Fit folder (MODEL_DIR) or its model/ folder")->required();
+    cmd->add_option("--queries", queries, "Queries: CSV with header t,x,y, or a TAP-Vid .npz (query_points t,y,x)");
+    cmd->add_option("--grid", grid, "Dense queries every N pixels of frame --grid-frame (instead of --queries)");
+    cmd->add_option("--grid-frame", grid_frame, "Query frame of --grid")->capture_default_str();
+    cmd->add_option("-o,--output", output, "Tracks to write: .csv (query,t,x,y,occluded) or .npz (TAP-Vid)")->required();
+    cmd->add_option("--size", size, "Queries and tracks in this pixel size WxH instead of the model's working size");
+    cmd->add_option("--viz", viz, "Also write a video of the tracks (.mp4, .avi, .mkv)");
+    cmd->add_option("--occlusion", occlusion, "Occlusion rule: alpha (depth of what is drawn) or background")->capture_default_str();
+    cmd->add_option("--margin", margin, "Occluded when behind the rendered depth by more than this fraction of the depth span")
+        ->capture_default_str();
+    cmd->add_flag("-q,--quiet", quiet, "No progress output");
+    add_device_option(cmd, device);
+    cmd->callback([&action] {
+        action = [] {
+            const std::string oext = ext_of(output);
+            if (oext != ".csv" && oext != ".npz") throw InputError("-o " + output + ": use a .csv or .npz file name");
+            if (queries.empty() == (grid <= 0)) throw InputError("give exactly one of --queries FILE and --grid N");
+            eval::TrackOptions to;
+            to.rule = parse_occlusion_rule(occlusion);
+            to.margin = margin;
+            if (!(margin >= 0)) throw InputError("--margin must be >= 0");
+            const HostModel m = load_model(model_folder(model));
+            const int W = m.config.width, H = m.config.height, T = m.config.frames;
+            int qw = W, qh = H;
+            if (!size.empty()) parse_size(size, "--size", qw, qh);
+            eval::TrackSet q;
+            if (!queries.empty()) {
+                const std::string qext = ext_of(queries);
+                if (qext == ".csv") q = eval::read_queries_csv(queries);
+                else if (qext == ".npz") q = eval::read_tracks_npz(queries, T);
+                else throw InputError("--queries " + queries + ": use a .csv or .npz file");
+                q.xy.clear();
+                q.occluded.clear();
+            } else {
+                if (grid_frame < 0 || grid_frame >= T)
+                    throw InputError("--grid-frame " + std::to_string(grid_frame) + " is outside the clip (0.." + std::to_string(T - 1) + ")");
+                for (int y = grid / 2; y < qh; y += grid)
+                    for (int x = grid / 2; x < qw; x += grid) q.queries.insert(q.queries.end(), {(float)grid_frame, (float)x, (float)y});
+            }
+            q.frames = T;
+            q.width = qw;
+            q.height = qh;
+            eval::check_queries(q, T, qw, qh, queries.empty() ? "--grid" : queries);
+            const eval::TrackSet qm = (qw == W && qh == H) ? q : q.scaled(W, H);
+            Runtime rt(device);
+            if (!quiet)
+                std::fprintf(stderr, "track: %zu queries, %d frames at %dx%d, %zu Gaussians on %s\n", q.size(), T, W, H, m.count,
+                             rt.device().label().c_str());
+            std::vector<std::vector<float>> frames;
+            const auto t0 = std::chrono::steady_clock::now();
+            auto r = eval::track_model(rt, m, qm, to, viz.empty() ? nullptr : &frames);
+            const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            if (!viz.empty()) eval::write_track_video(viz, frames, W, H, r.tracks);
+            eval::TrackSet out = (qw == W && qh == H) ? r.tracks : r.tracks.scaled(qw, qh);
+            out.queries = q.queries;  // exactly as given
+            if (oext == ".csv") eval::write_tracks_csv(output, out);
+            else eval::write_tracks_npz(output, out);
+            if (!quiet) std::fprintf(stderr, "track: %zu tracks in %.2f s; wrote %s\n", out.size(), secs, output.c_str());
+            return 0;
+        };
+    });
+}
+
+}  // namespace vgr::app

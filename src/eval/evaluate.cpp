@@ -1,0 +1,220 @@
+// Owns: the implementation of evaluate.hpp.
+#include "eval/evaluate.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "eval/tapvid.hpp"
+#include "host/errors.hpp"
+#include "train/image_loss.hpp"
+#include "vgr/splat.hpp"
+
+namespace vgr::eval {
+namespace fs = std::filesystem;
+
+std::string scene_gt_tracks(const std::string& scene_dir) {
+    std::error_code ec;
+    std::ifstream in(fs::path(scene_dir) / "scene.json");
+    if (!in) return {};
+    try {
+        const auto j = nlohmann::json::parse(in);
+        const fs::path src = j.at("source").at("path").get<std::string>();
+        if (fs::is_regular_file(src / "gt_tracks.npz", ec)) return (src / "gt_tracks.npz").string();
+    } catch (const std::exception&) {
+    }
+    return {};
+}
+
+namespace {
+
+nlohmann::json metrics_json(const TapVidMetrics& m) {
+    return {{"aj", m.aj}, {"delta_avg", m.delta_avg}, {"oa", m.oa}, {"jaccard", m.jaccard}, {"within", m.within},
+            {"median_error", m.median_error}, {"queries", m.queries}, {"scored", m.scored}};
+}
+
+std::vector<std::vector<uint8_t>> grey_frames(const Scene& s) {
+    const size_t hw = (size_t)s.width * s.height;
+    std::vector<std::vector<uint8_t>> g(s.frames, std::vector<uint8_t>(hw));
+    for (int t = 0; t < s.frames; ++t)
+        for (size_t p = 0; p < hw; ++p) {
+            const float* im = s.images[t].data();
+            const double v = 0.299 * im[p] + 0.587 * im[hw + p] + 0.114 * im[2 * hw + p];
+            g[t][p] = (uint8_t)std::lround(std::clamp(v, 0.0, 1.0) * 255.0);
+        }
+    return g;
+}
+
+std::vector<std::vector<uint8_t>> mask_ids(const Scene& s) {
+    const size_t hw = (size_t)s.width * s.height;
+    std::vector<std::vector<uint8_t>> ids(s.frames, std::vector<uint8_t>(hw, 0));
+    for (int t = 0; t < s.frames; ++t)
+        for (int k = 0; k < s.objects; ++k)
+            for (size_t p = 0; p < hw; ++p)
+                if (s.labels[t][(size_t)k * hw + p] > 0.5f) ids[t][p] = (uint8_t)(k + 1);
+    return ids;
+}
+
+}  // namespace
+
+nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scene, const EvalOptions& o) {
+    const ModelConfig& c = m.config;
+    const int W = c.width, H = c.height, T = c.frames;
+    const size_t hw = (size_t)W * H;
+    auto say = [&](const std::string& s) {
+        if (!o.quiet) std::fprintf(stderr, "eval: %s\n", s.c_str());
+    };
+    if (scene && (scene->width != W || scene->height != H || scene->frames != T))
+        throw InputError("the scene (" + std::to_string(scene->width) + "x" + std::to_string(scene->height) + ", " +
+                         std::to_string(scene->frames) + " frames) does not match the model (" + std::to_string(W) + "x" +
+                         std::to_string(H) + ", " + std::to_string(T) + " frames)");
+    nlohmann::json out = {{"device", rt.device().name}, {"platform", rt.device().platform_name}, {"frames", T},
+                          {"width", W}, {"height", H}, {"gaussians", m.count},
+                          {"occlusion_rule", occlusion_rule_name(o.track.rule)}, {"occlusion_margin", o.track.margin}};
+    const GaussianBuffers g = upload_model(rt, m, std::max<size_t>(m.count, 1));
+    SplatCamera cam;
+    cam.bg = {c.background[0], c.background[1], c.background[2]};
+    cam.bg_depth = c.background_depth;
+
+    // Image quality, and label IoU from the same renders.
+    if (scene) {
+        SplatConfig sc;
+        sc.width = W;
+        sc.height = H;
+        sc.P = c.P;
+        sc.L = c.L;
+        sc.C = c.attributes();
+        SplatEngine engine(rt, sc);
+        ImageLoss il(rt, W, H);
+        const bool labels = c.labels > 0 && scene->objects > 0;
+        const int K = labels ? std::min(c.labels, scene->objects) : 0;
+        std::vector<double> inter(K, 0), uni(K, 0);
+        nlohmann::json per = nlohmann::json::array();
+        double psnr = 0, ssim = 0;
+        for (int t = 0; t < T; ++t) {
+            engine.forward(g, cam, (float)c.tau(t));
+            auto target = rt.upload(scene->images[t], "eval.frame");
+            il.evaluate(engine.color(), target);
+            const auto terms = rt.read(il.terms());
+            const double p = psnr_from_mse(terms[2]);
+            psnr += p;
+            ssim += terms[1];
+            per.push_back({{"t", t}, {"psnr", p}, {"ssim", terms[1]}});
+            if (labels) {
+                const auto ex = rt.read(engine.extras());
+                const auto a = rt.read(engine.alpha());
+                for (int k = 0; k < K; ++k)
+                    for (size_t px = 0; px < hw; ++px) {
+                        // Attribute channels blend with background 0; a label is on where it passes 0.5 (METHOD.md).
+                        const bool pr = ex[(size_t)k * hw + px] > 0.5f;
+                        const bool gt = scene->labels[t][(size_t)k * hw + px] > 0.5f;
+                        inter[k] += pr && gt;
+                        uni[k] += pr || gt;
+                        (void)a;
+                    }
+            }
+        }
+        out["image"] = {{"psnr", psnr / T}, {"ssim", ssim / T}, {"per_frame", per}};
+        say("PSNR " + std::to_string(psnr / T) + " dB, SSIM " + std::to_string(ssim / T));
+        if (labels) {
+            nlohmann::json objs = nlohmann::json::array();
+            double mean = 0;
+            for (int k = 0; k < K; ++k) {
+                const double iou = uni[k] > 0 ? inter[k] / uni[k] : 1.0;
+                mean += iou;
+                objs.push_back({{"object", k + 1}, {"iou", iou}});
+            }
+            out["labels"] = {{"iou", mean / K}, {"per_object", objs}};
+            say("label IoU " + std::to_string(mean / K));
+        }
+    }
+
+    std::vector<std::vector<uint8_t>> grey;  // the scene's frames for the Lucas-Kanade baseline
+    // Tracking against ground truth.
+    std::string gt_path = o.gt_tracks;
+    if (gt_path.empty() && scene) gt_path = scene_gt_tracks(scene->dir);
+    if (!gt_path.empty()) {
+        TrackSet gt = read_tracks_npz(gt_path);
+        if (gt.frames != T)
+            throw InputError(gt_path + ": ground truth has " + std::to_string(gt.frames) + " frames, the model " + std::to_string(T));
+        if (!gt.has_tracks()) throw InputError(gt_path + ": holds queries but no ground-truth tracks");
+        if (gt.width <= 0 || gt.height <= 0) {
+            gt.width = W;
+            gt.height = H;
+        }
+        if (gt.width != W || gt.height != H) gt = gt.scaled(W, H);
+        nlohmann::json tj = {{"ground_truth", fs::absolute(gt_path).string()}, {"tracks", gt.size()}};
+        if (o.baseline_lk) {
+            if (!scene) throw InputError("--baseline lk needs the scene's frames (--scene)");
+            grey = grey_frames(*scene);
+        }
+        for (QueryMode mode : {QueryMode::First, QueryMode::Strided}) {
+            const TrackSet q = tapvid_queries(gt, mode);
+            TrackSet qonly = q;
+            qonly.xy.clear();
+            qonly.occluded.clear();
+            TrackReadout r = track_model(rt, m, qonly, o.track);
+            nlohmann::json mj;
+            auto model_m = tapvid_metrics(q, r.tracks, mode);
+            mj["model"] = metrics_json(model_m);
+            // Both occlusion rules, for the record (docs/tracking.md).
+            nlohmann::json rules;
+            for (OcclusionRule rule : {OcclusionRule::Alpha, OcclusionRule::Background}) {
+                TrackReadout rr = r;
+                apply_occlusion(rr, rule, o.track.margin);
+                const auto mm = tapvid_metrics(q, rr.tracks, mode);
+                rules[occlusion_rule_name(rule)] = {{"aj", mm.aj}, {"oa", mm.oa}};
+            }
+            TrackReadout never = r;
+            apply_occlusion(never, o.track.rule, 1e30f);
+            {
+                const auto mm = tapvid_metrics(q, never.tracks, mode);
+                rules["never_occluded_inside_image"] = {{"aj", mm.aj}, {"oa", mm.oa}};
+            }
+            mj["model"]["occlusion_rules"] = rules;
+            say(std::string(query_mode_name(mode)) + ": model AJ " + std::to_string(model_m.aj) + " delta_avg " +
+                std::to_string(model_m.delta_avg) + " OA " + std::to_string(model_m.oa) + " median error " +
+                std::to_string(model_m.median_error) + " px");
+            if (o.baseline_lk) {
+                const auto lk = lk_track(grey, W, H, qonly);
+                const auto lm = tapvid_metrics(q, lk, mode);
+                mj["lk"] = metrics_json(lm);
+                say(std::string(query_mode_name(mode)) + ": LK    AJ " + std::to_string(lm.aj) + " delta_avg " +
+                    std::to_string(lm.delta_avg) + " OA " + std::to_string(lm.oa));
+            }
+            tj[query_mode_name(mode)] = mj;
+        }
+        out["tracking"] = tj;
+    }
+
+    // Mask adherence (any clip with masks).
+    if (scene && scene->objects > 0) {
+        const auto ids = mask_ids(*scene);
+        TrackSet q;
+        q.frames = T;
+        q.width = W;
+        q.height = H;
+        const int step = std::max(2, std::min(W, H) / 40);
+        const int qstride = std::max(1, T / 4);
+        for (int t = 0; t < T; t += qstride)
+            for (int y = step / 2; y < H; y += step)
+                for (int x = step / 2; x < W; x += step)
+                    if (ids[t][(size_t)y * W + x] > 0) q.queries.insert(q.queries.end(), {(float)t, (float)x, (float)y});
+        if (q.size() > 0) {
+            TrackReadout r = track_model(rt, m, q, o.track);
+            const double ma = mask_adherence(r.tracks, ids, W, H);
+            nlohmann::json aj = {{"queries", q.size()}, {"model", ma}};
+            say("mask adherence " + std::to_string(ma) + " (" + std::to_string(q.size()) + " queries)");
+            if (o.baseline_lk) {
+                if (grey.empty()) grey = grey_frames(*scene);
+                aj["lk"] = mask_adherence(lk_track(grey, W, H, q), ids, W, H);
+            }
+            out["mask_adherence"] = aj;
+        }
+    }
+    return out;
+}
+
+}  // namespace vgr::eval

@@ -1,0 +1,43 @@
+// Owns: reading dense point tracks out of a fitted model (docs/tracking.md): for a query pixel at its frame,
+// the trajectories of the Gaussians composited there, averaged with their blending weights (normalised by
+// the pixel's alpha), give the point at every frame; the point is occluded at frame t when it lies behind
+// the depth rendered at t at its position (or outside the image). All rendering on the device.
+#pragma once
+
+#include <vector>
+
+#include "eval/tracks.hpp"
+#include "host/runtime.hpp"
+#include "model/model.hpp"
+
+namespace vgr::eval {
+
+// How the depth a tracked point is compared with is read from the render at frame t:
+// Alpha      — the blended depth divided by the accumulated alpha (the depth of what is drawn there);
+// Background — the blended depth with the background depth filling the rest (1 - alpha), as rendered.
+enum class OcclusionRule { Alpha, Background };
+const char* occlusion_rule_name(OcclusionRule r);
+
+struct TrackReadout {
+    TrackSet tracks;          // at the model's working size; occluded from the rule chosen in track_model
+    std::vector<float> z;     // [N,T] the tracked point's depth
+    std::vector<float> d_alpha, d_background;  // [N,T] depth rendered at its position, by each rule
+    std::vector<float> support;                // [N] alpha at the query pixel (how much the read-out saw)
+    float depth_span = 0;     // robust spread of the Gaussians' depths (98th - 2nd percentile)
+};
+
+struct TrackOptions {
+    OcclusionRule rule = OcclusionRule::Alpha;
+    float margin = 0.05f;  // occluded when z > d + margin * depth_span (docs/tracking.md)
+    int chunk = 16;        // target frames per render (3 channels each)
+};
+
+// Tracks every query of `q` (working-size pixels; frames in [0, T)) through every frame of the model.
+// With frames_out, also returns the model's colour render of every frame ([T] of [3,H,W]).
+TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, const TrackOptions& o = {},
+                         std::vector<std::vector<float>>* frames_out = nullptr);
+
+// Re-decides the occlusion flags of a read-out with another rule or margin (no rendering).
+void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin);
+
+}  // namespace vgr::eval

@@ -1,0 +1,270 @@
+// Owns: tests of the dense-tracking read-out (src/eval/track_model.hpp, kernels/track/track.cl) and of
+// `vgr track`: the kernels against plain CPU references, tracks of a hand-made model whose trajectories and
+// occlusions are known exactly, both occlusion rules, and the command's files and bad input.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "doctest/doctest.h"
+#include "eval/track_model.hpp"
+#include "eval/tracks.hpp"
+#include "host/errors.hpp"
+#include "model/model.hpp"
+#include "scratch_dir.hpp"
+#include "test_devices.hpp"
+#include "vgr/splat.hpp"
+
+using namespace vgr;
+using namespace vgr::test;
+namespace fs = std::filesystem;
+
+namespace {
+
+float logit(float p) { return std::log(p / (1 - p)); }
+
+// 64x48, 5 frames, linear trajectories (P = 1, L = 0: mu(t) = mean + a tau). A: front (z 0.8), moves from
+// NDC x -0.5 to 0.5 along y = 0; B: back (z 1.5), still at x = 0.25, covered by A at t = 3 (tau 0.75);
+// C: still at (−0.6, 0.6), depth 1.0, alone.
+HostModel crossing_model() {
+    HostModel m;
+    m.config.width = 64, m.config.height = 48, m.config.frames = 5, m.config.P = 1, m.config.L = 0;
+    m.resize(3);
+    const float sx = std::log(2.0f / 32), sy = std::log(2.0f / 24), sz = std::log(0.05f);
+    const float pos[3][3] = {{-0.5f, 0.f, 0.8f}, {0.25f, 0.f, 1.5f}, {-0.6f, 0.6f, 1.0f}};
+    const float vel[3][3] = {{1.0f, 0.f, 0.f}, {0.f, 0.f, 0.f}, {0.f, 0.f, 0.f}};
+    for (int i = 0; i < 3; ++i) {
+        for (int c = 0; c < 3; ++c) {
+            m.means[3 * i + c] = pos[i][c];
+            m.pos_coefs[3 * i + c] = vel[i][c];
+            m.colors[3 * i + c] = 0.3f + 0.2f * i;
+        }
+        m.quats[4 * i] = 1;
+        m.log_scales[3 * i] = sx, m.log_scales[3 * i + 1] = sy, m.log_scales[3 * i + 2] = sz;
+        m.opacity_logits[i] = logit(0.98f);
+    }
+    return m;
+}
+
+std::array<float, 2> pixel_of(const HostModel& m, int i, int t) {
+    const double tau = m.config.tau(t);
+    const double x = m.means[3 * i] + tau * m.pos_coefs[3 * i], y = m.means[3 * i + 1] + tau * m.pos_coefs[3 * i + 1];
+    return {(float)((x + 1) * 0.5 * m.config.width - 0.5), (float)((y + 1) * 0.5 * m.config.height - 0.5)};
+}
+
+eval::TrackSet queries_at(const HostModel& m, const std::vector<std::array<int, 2>>& gauss_frame) {
+    eval::TrackSet q;
+    q.frames = m.config.frames, q.width = m.config.width, q.height = m.config.height;
+    for (auto [i, t] : gauss_frame) {
+        const auto p = pixel_of(m, i, t);
+        q.queries.insert(q.queries.end(), {(float)t, p[0], p[1]});
+    }
+    return q;
+}
+
+std::string run(const std::string& args, int* code) {
+    const std::string cmd = std::string(VGR_CLI_PATH) + " " + args + " 2>&1";
+    FILE* p = popen(cmd.c_str(), "r");
+    std::string out;
+    char buf[512];
+    while (p && fgets(buf, sizeof buf, p)) out += buf;
+    const int st = p ? pclose(p) : -1;
+    *code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+    return out;
+}
+
+}  // namespace
+
+TEST_CASE("track: track_positions and track_sample match CPU references on every device") {
+    for_each_device([&](Runtime& rt) {
+        const int n = 37, K = 3, W = 23, H = 17, P = 2, L = 1, NB = P + 2 * L;
+        std::mt19937 rng(3);
+        std::uniform_real_distribution<float> u(-1, 1);
+        std::vector<float> means(3 * n), coefs((size_t)n * NB * 3), basis((size_t)K * NB);
+        for (auto& v : means) v = u(rng);
+        for (auto& v : coefs) v = 0.3f * u(rng);
+        for (int k = 0; k < K; ++k) {
+            const auto b = trajectory_basis(P, L, 0.2 + 0.3 * k);
+            for (int j = 0; j < NB; ++j) basis[(size_t)k * NB + j] = (float)b[j];
+        }
+        auto k_pos = rt.kernel("track/track.cl", "track_positions", "-DTRAJ_P=2 -DTRAJ_L=1");
+        auto dm = rt.upload(means, "m"), dc = rt.upload(coefs, "c"), db = rt.upload(basis, "b");
+        auto ex = rt.alloc<float>((size_t)n * 3 * K, "ex");
+        k_pos.args((uint32_t)n, K, W, H, dm, dc, db, ex);
+        rt.launch(k_pos, Range(64), Range(64));
+        const auto got = rt.read(ex);
+        double worst = 0;
+        for (int i = 0; i < n; ++i)
+            for (int k = 0; k < K; ++k) {
+                double mu[3] = {means[3 * i], means[3 * i + 1], means[3 * i + 2]};
+                for (int j = 0; j < NB; ++j)
+                    for (int c = 0; c < 3; ++c) mu[c] += (double)basis[(size_t)k * NB + j] * coefs[((size_t)i * NB + j) * 3 + c];
+                const double want[3] = {(mu[0] + 1) * 0.5 * W - 0.5, (mu[1] + 1) * 0.5 * H - 0.5, mu[2]};
+                for (int c = 0; c < 3; ++c) worst = std::max(worst, std::abs(want[c] - got[(size_t)i * 3 * K + 3 * k + c]));
+            }
+        CHECK(worst < 1e-5);
+
+        // Bilinear samples, clamped at the borders.
+        std::vector<float> maps((size_t)2 * W * H), last((size_t)W * H), pts = {0.f, 0.f, 3.25f, 4.5f, 22.f, 16.f, -3.f, 20.f, 10.7f, 0.1f};
+        for (auto& v : maps) v = u(rng);
+        for (auto& v : last) v = u(rng);
+        const int Q = (int)pts.size() / 2;
+        auto k_s = rt.kernel("track/track.cl", "track_sample");
+        auto dp = rt.upload(pts, "p"), dmap = rt.upload(maps, "maps"), dl = rt.upload(last, "last");
+        auto out = rt.alloc<float>((size_t)Q * 3, "out");
+        k_s.args((uint32_t)Q, 2, W, H, dp, dmap, dl, out);
+        rt.launch(k_s, Range(64), Range(64));
+        const auto s = rt.read(out);
+        for (int q = 0; q < Q; ++q) {
+            const double x = std::clamp((double)pts[2 * q], 0.0, W - 1.0), y = std::clamp((double)pts[2 * q + 1], 0.0, H - 1.0);
+            const int x0 = std::min((int)std::floor(x), W - 1), y0 = std::min((int)std::floor(y), H - 1);
+            const int x1 = std::min(x0 + 1, W - 1), y1 = std::min(y0 + 1, H - 1);
+            const double fx = x - x0, fy = y - y0;
+            for (int c = 0; c < 3; ++c) {
+                const float* m = c < 2 ? &maps[(size_t)c * W * H] : last.data();
+                auto at = [&](int xx, int yy) { return (double)m[(size_t)yy * W + xx]; };
+                const double want = (1 - fx) * (1 - fy) * at(x0, y0) + fx * (1 - fy) * at(x1, y0) + (1 - fx) * fy * at(x0, y1) +
+                                    fx * fy * at(x1, y1);
+                CHECK(std::abs(want - s[(size_t)q * 3 + c]) < 1e-5);
+            }
+        }
+    });
+}
+
+TEST_CASE("track: a hand-made model is tracked exactly, and a point is occluded where a nearer one covers it") {
+    const HostModel m = crossing_model();
+    for_each_device([&](Runtime& rt) {
+        // A from frame 0, B from frame 0, C from frame 2, A from frame 4 (backwards in time).
+        const auto q = queries_at(m, {{0, 0}, {1, 0}, {2, 2}, {0, 4}});
+        std::vector<std::vector<float>> frames;
+        const auto r = eval::track_model(rt, m, q, {}, &frames);
+        CHECK(frames.size() == 5);
+        const auto& s = r.tracks;
+        REQUIRE(s.size() == 4);
+        REQUIRE(s.frames == 5);
+        const int who[4] = {0, 1, 2, 0};
+        double worst = 0;
+        for (int n = 0; n < 4; ++n)
+            for (int t = 0; t < 5; ++t) {
+                const auto p = pixel_of(m, who[n], t);
+                const size_t k = (size_t)n * 5 + t;
+                // Where A covers B (n = 1, t = 3) the read-out still follows B's own Gaussian only if B is
+                // drawn at the query pixel; B's query is at frame 0 where B is alone.
+                worst = std::max({worst, (double)std::abs(s.xy[2 * k] - p[0]), (double)std::abs(s.xy[2 * k + 1] - p[1])});
+            }
+        MESSAGE("largest track error " << worst << " px");
+        CHECK(worst < 0.02);
+        CHECK(r.support[0] > 0.9f);
+        CHECK(r.depth_span > 0.4f);
+        // Occlusion: only B at frame 3, by the default (alpha) rule and by the background rule.
+        for (auto rule : {eval::OcclusionRule::Alpha, eval::OcclusionRule::Background}) {
+            auto rr = r;
+            eval::apply_occlusion(rr, rule, 0.05f);
+            INFO("rule " << eval::occlusion_rule_name(rule));
+            for (int n = 0; n < 4; ++n)
+                for (int t = 0; t < 5; ++t) {
+                    INFO("query " << n << " frame " << t);
+                    CHECK(rr.tracks.occluded[(size_t)n * 5 + t] == (n == 1 && t == 3 ? 1 : 0));
+                }
+        }
+        // Depth of the tracked point itself: B stays at 1.5, A at 0.8.
+        CHECK(std::abs(r.z[1 * 5 + 3] - 1.5f) < 1e-3);
+        CHECK(std::abs(r.z[0 * 5 + 2] - 0.8f) < 1e-3);
+        // Points that leave the image are occluded: move A fast enough to leave at frame 4.
+        HostModel fast = m;
+        fast.pos_coefs[0] = 1.8f;
+        const auto rf = eval::track_model(rt, fast, queries_at(fast, {{0, 0}}), {});
+        CHECK(rf.tracks.xy[2 * 4] > 63.5f);
+        CHECK(rf.tracks.occluded[4] == 1);
+        CHECK(rf.tracks.occluded[0] == 0);
+    });
+}
+
+TEST_CASE("track: chunked read-outs agree with one render per frame; bad queries are refused") {
+    const HostModel m = crossing_model();
+    for_each_device([&](Runtime& rt) {
+        const auto q = queries_at(m, {{0, 1}, {1, 2}});
+        eval::TrackOptions one, two;
+        one.chunk = 1;
+        two.chunk = 2;  // 5 frames: chunks of 2, the last one partly past the clip
+        const auto a = eval::track_model(rt, m, q, one), b = eval::track_model(rt, m, q, two);
+        for (size_t i = 0; i < a.tracks.xy.size(); ++i) CHECK(std::abs(a.tracks.xy[i] - b.tracks.xy[i]) < 1e-4);
+        CHECK(a.tracks.occluded == b.tracks.occluded);
+        auto bad = q;
+        bad.queries[3] = 5;  // frame outside the clip
+        CHECK_THROWS_AS(eval::track_model(rt, m, bad, {}), InputError);
+        bad = q;
+        bad.queries[4] = 64.f;  // x outside the image
+        CHECK_THROWS_AS(eval::track_model(rt, m, bad, {}), InputError);
+    });
+}
+
+TEST_CASE("track: vgr track writes CSV, npz and a video; bad input gets one line and leaves nothing") {
+    auto d = scratch_dir("track-cli");
+    const HostModel m = crossing_model();
+    save_model((d / "fit" / "model").string(), m);
+    {
+        std::ofstream q(d / "q.csv");
+        const auto a = pixel_of(m, 0, 0), b = pixel_of(m, 1, 0);
+        q << "t,x,y\n0," << a[0] << "," << a[1] << "\n0," << b[0] << "," << b[1] << "\n";
+    }
+    int code = 0;
+    std::string out = run("track " + (d / "fit").string() + " --queries " + (d / "q.csv").string() + " -o " +
+                              (d / "t.csv").string() + " --viz " + (d / "t.avi").string() + " -q",
+                          &code);
+    INFO(out);
+    REQUIRE(code == 0);
+    std::ifstream in(d / "t.csv");
+    std::string line;
+    std::getline(in, line);
+    CHECK(line == "query,t,x,y,occluded");
+    int rows = 0, occluded = 0;
+    while (std::getline(in, line)) {
+        ++rows;
+        occluded += line.back() == '1';
+    }
+    CHECK(rows == 2 * 5);
+    CHECK(occluded == 1);  // B behind A at frame 3
+    CHECK(fs::file_size(d / "t.avi") > 1000);
+
+    // A grid at another size, to npz.
+    out = run("track " + (d / "fit" / "model").string() + " --grid 16 --grid-frame 1 --size 128x96 -o " + (d / "g.npz").string() + " -q",
+              &code);
+    REQUIRE(code == 0);
+    const auto g = eval::read_tracks_npz((d / "g.npz").string());
+    CHECK(g.size() == 8 * 6);
+    CHECK(g.frames == 5);
+    CHECK(g.width == 128);
+    CHECK(g.queries[0] == 1.f);
+
+    // Bad input: one line naming the problem, exit 1, no output file.
+    auto refused = [&](const std::string& args, const std::string& needle) {
+        const std::string o = run(args, &code);
+        INFO(args << " -> " << o);
+        CHECK(code != 0);
+        CHECK(o.find(needle) != std::string::npos);
+        CHECK(std::count(o.begin(), o.end(), '\n') == 1);
+        CHECK(!fs::exists(d / "bad.csv"));
+    };
+    {
+        std::ofstream q(d / "far.csv");
+        q << "t,x,y\n0,1,1\n0,500,3\n";
+    }
+    {
+        std::ofstream q(d / "late.csv");
+        q << "t,x,y\n9,1,1\n";
+    }
+    {
+        std::ofstream q(d / "junk.csv");
+        q << "t,x,y\n0,1\n";
+    }
+    const std::string fit = (d / "fit").string(), o = " -o " + (d / "bad.csv").string();
+    refused("track " + fit + " --queries " + (d / "far.csv").string() + o, "1");
+    refused("track " + fit + " --queries " + (d / "late.csv").string() + o, "0");
+    refused("track " + fit + " --queries " + (d / "junk.csv").string() + o, "junk.csv");
+    refused("track " + fit + " --queries " + (d / "missing.csv").string() + o, "missing.csv");
+    refused("track " + (d / "nothing").string() + " --grid 8" + o, "nothing");
+    refused("track " + fit + " --grid 8 --grid-frame 7" + o, "--grid-frame");
+    refused("track " + fit + " --grid 8 -o " + (d / "bad.txt").string(), "bad.txt");
+}
