@@ -1769,3 +1769,152 @@ TEST_CASE("train: the ARAP term runs on steps whose frame has no query points") 
     // t2 = t1 by chance on about 1 in 6 steps; every other step has a non-rigid neighbourhood change.
     CHECK(with_energy >= 14);
 }
+
+// ---------------------------------------------------------------------------------------------------
+// Per-Gaussian motion term (kernels/loss/gauss_flow.cl)
+namespace {
+struct GflowCase {
+    int W = 40, H = 30, T = 5, t1 = 1, t2 = 3, NB = 4, cell = 5, gx = 8, gy = 6, npts = 48;
+    std::vector<double> means, coefs, basis1, basis2, tracks, depth, alpha;
+    std::vector<int> cells;
+    double bg = 1.0, min_alpha = 0.05, z_margin = 0.1, max_spread = 2.0;
+};
+GflowCase gflow_case(int n, uint32_t seed) {
+    GflowCase c;
+    std::mt19937 rng(seed);
+    c.means = random_vec((size_t)n * 3, seed + 1, -1, 1);
+    for (int i = 0; i < n; ++i) c.means[3 * i + 2] = uni(rng, 0.5, 2.0);
+    c.coefs = random_vec((size_t)n * c.NB * 3, seed + 2, -0.05, 0.05);
+    c.basis1 = random_vec(c.NB, seed + 3, -1, 1);
+    c.basis2 = random_vec(c.NB, seed + 4, -1, 1);
+    c.depth = random_vec((size_t)c.W * c.H, seed + 5, 0.5, 2.0);
+    c.alpha = random_vec((size_t)c.W * c.H, seed + 6, 0.0, 1.0);
+    c.tracks.assign((size_t)c.T * c.npts * 4, 0.0);
+    c.cells.assign((size_t)c.gx * c.gy, -1);
+    for (int j = 0; j < c.npts; ++j) {
+        const int cx = j % c.gx, cy = j / c.gx;
+        // A smooth displacement field with a jump (a motion boundary) at cx = 5.
+        const double dx = 1.0 + 0.2 * cy + (cx >= 5 ? 4.0 : 0.0), dy = -0.5 + 0.1 * cx;
+        for (int t = 0; t < c.T; ++t) {
+            double* d = &c.tracks[((size_t)t * c.npts + j) * 4];
+            d[0] = (cx + 0.5) * c.cell - 0.5 + dx * (t - c.t1) * 0.5;
+            d[1] = (cy + 0.5) * c.cell - 0.5 + dy * (t - c.t1) * 0.5;
+            d[2] = uni(rng) < 0.93 ? 1 : 0;
+            d[3] = uni(rng, 0.2, 1);
+        }
+        if (uni(rng) < 0.95) c.cells[(size_t)cy * c.gx + cx] = j;
+    }
+    return c;
+}
+struct GflowOut {
+    std::vector<float> stats, w, v_coefs;
+};
+GflowOut device_gflow(Runtime& rt, const GflowCase& c, float weight) {
+    const size_t n = c.means.size() / 3, wg = wg_of(rt);
+    const std::string opts = "-DTRAJ_P=" + std::to_string(c.NB) + " -DTRAJ_L=0 -DWG=" + std::to_string(wg);
+    auto k_res = rt.kernel("loss/gauss_flow.cl", "gflow_residuals", opts);
+    auto k_red = rt.kernel("loss/gauss_flow.cl", "gflow_reduce", opts);
+    auto k_grad = rt.kernel("loss/gauss_flow.cl", "gflow_grad", opts);
+    auto means = rt.upload(to_f(c.means), "means"), coefs = rt.upload(to_f(c.coefs), "coefs");
+    auto b1 = rt.upload(to_f(c.basis1), "b1"), b2 = rt.upload(to_f(c.basis2), "b2");
+    auto tr = rt.upload(to_f(c.tracks), "tracks");
+    auto cells = rt.upload(std::vector<int32_t>(c.cells.begin(), c.cells.end()), "cells");
+    auto depth = rt.upload(to_f(c.depth), "depth"), alpha = rt.upload(to_f(c.alpha), "alpha");
+    const size_t groups = (n + wg - 1) / wg;
+    auto resid = rt.alloc<float>(2 * n, "resid"), w = rt.alloc<float>(n, "w"), partials = rt.alloc<float>(3 * groups, "partials");
+    auto stats = rt.alloc<float>(2, "stats");
+    auto vc = rt.upload(std::vector<float>(c.coefs.size(), 0.f), "v_coefs");
+    k_res.args((uint32_t)n, c.W, c.H, c.t1, c.t2, c.T, (uint32_t)c.npts, c.cell, c.gx, c.gy, (float)c.bg, (float)c.min_alpha,
+               (float)c.z_margin, (float)c.max_spread, means, coefs, b1, b2, tr, cells, depth, alpha, resid, w, partials);
+    rt.launch(k_res, Range(groups * wg), Range(wg));
+    k_red.args((uint32_t)groups, c.W, c.H, partials, stats);
+    rt.launch(k_red, Range(1), Range(1));
+    k_grad.args((uint32_t)n, c.W, c.H, weight, b1, b2, resid, w, stats, vc);
+    rt.launch(k_grad, Range(round_up(n, wg)), Range(wg));
+    return {rt.read(stats), rt.read(w), rt.read(vc)};
+}
+ref::GaussFlowResult ref_gflow(const GflowCase& c, const std::vector<double>& coefs, double weight = 1.0) {
+    return ref::gauss_flow(c.means, coefs, c.NB, c.basis1, c.basis2, c.tracks, c.npts, c.cells, c.cell, c.gx, c.gy, c.depth,
+                           c.alpha, c.bg, c.min_alpha, c.z_margin, c.max_spread, c.W, c.H, c.t1, c.t2, c.T, weight);
+}
+}  // namespace
+
+TEST_CASE("train: reference Gaussian motion term gradient matches central finite differences") {
+    const auto c = gflow_case(300, 11);
+    const auto r = ref_gflow(c, c.coefs, 2.0);
+    REQUIRE(r.count > 30);
+    REQUIRE(r.count < 250);  // hidden, undrawn, boundary and off-image Gaussians are left out
+    const double h = 1e-7;
+    double worst = 0, gmax = max_abs(r.grad_coefs);
+    int checked = 0;
+    for (size_t i = 0; i < r.w.size() && checked < 60; ++i) {
+        if (r.w[i] <= 0) continue;
+        for (int e = 0; e < c.NB * 3; ++e) {
+            const size_t k = i * c.NB * 3 + e;
+            auto cp = c.coefs, cm = c.coefs;
+            cp[k] += h;
+            cm[k] -= h;
+            const auto rp = ref_gflow(c, cp), rm = ref_gflow(c, cm);
+            if (rp.count != r.count || rm.count != r.count) continue;  // crossed a pixel or cell boundary
+            const double fd = 2.0 * (rp.loss - rm.loss) / (2 * h);
+            worst = std::max(worst, std::abs(fd - r.grad_coefs[k]));
+        }
+        ++checked;
+    }
+    MESSAGE("Gaussian motion term: " << r.count << " of 300 counted, max |fd - grad| " << worst << " (max |grad| " << gmax << ")");
+    CHECK(checked == 60);
+    CHECK(worst <= 1e-5 * gmax);
+    for (size_t i = 0; i < r.w.size(); ++i)  // z (column 2) never gets a gradient: the term is 2-D motion
+        for (int j = 0; j < c.NB; ++j) CHECK(r.grad_coefs[(i * c.NB + j) * 3 + 2] == 0.0);
+}
+
+TEST_CASE("train: Gaussian motion term matches the reference on every device; exact motion costs nothing") {
+    for_each_device([&](Runtime& rt) {
+        const auto c = gflow_case(500, 21);
+        const auto r = ref_gflow(c, c.coefs, 2.0);
+        const auto o = device_gflow(rt, c, 2.0f);
+        MESSAGE("counted: reference " << r.count << ", device " << o.stats[1]);
+        CHECK(std::abs(o.stats[1] - r.count) <= 2);  // float rounding at a pixel or cell edge may differ
+        int both = 0;
+        double worst = 0;
+        for (size_t i = 0; i < r.w.size(); ++i) {
+            if (!(r.w[i] > 0 && o.w[i] > 0)) continue;
+            ++both;
+            CHECK(std::abs(o.w[i] - r.w[i]) <= 1e-5);
+            for (int e = 0; e < c.NB * 3; ++e) {
+                const size_t k = i * c.NB * 3 + e;
+                // The device divides by its own count.
+                worst = std::max(worst, std::abs(o.v_coefs[k] * o.stats[1] / r.count - r.grad_coefs[k]));
+            }
+        }
+        CHECK(both >= r.count - 2);
+        CHECK(worst <= 1e-4 * max_abs(r.grad_coefs));
+        if (o.stats[1] == (float)r.count) CHECK(std::abs(o.stats[0] - r.loss) <= 1e-4 * r.loss);
+
+        // Every Gaussian moving exactly as the prior says where it sits: no loss, no gradient. One Gaussian,
+        // drawn on the surface, on a smooth part of the field (the cells around it agree).
+        GflowCase e = c;
+        e.means = {-0.4, -0.3, 1.0};
+        e.coefs.assign((size_t)e.NB * 3, 0.0);
+        std::fill(e.alpha.begin(), e.alpha.end(), 1.0);
+        std::fill(e.depth.begin(), e.depth.end(), 1.0);
+        for (auto& v : e.cells) v = v < 0 ? 0 : v;
+        for (int j = 0; j < e.npts; ++j)
+            for (int t = 0; t < e.T; ++t) e.tracks[((size_t)t * e.npts + j) * 4 + 2] = 1.0;
+        // Uniform displacement (3, -1) px from t1 to t2 everywhere: coefficient 0 carries it.
+        for (int j = 0; j < e.npts; ++j) {
+            double* a = &e.tracks[((size_t)e.t1 * e.npts + j) * 4];
+            double* b = &e.tracks[((size_t)e.t2 * e.npts + j) * 4];
+            b[0] = a[0] + 3.0, b[1] = a[1] - 1.0;
+        }
+        e.basis1 = {0.0, 0.0, 0.0, 0.0};
+        e.basis2 = {1.0, 0.0, 0.0, 0.0};
+        e.coefs[0] = 3.0 / (0.5 * e.W), e.coefs[1] = -1.0 / (0.5 * e.H);
+        const auto oe = device_gflow(rt, e, 1.0f);
+        CHECK(oe.stats[1] == 1.f);
+        CHECK(std::abs(oe.stats[0]) < 1e-6);
+        // The same Gaussian behind the rendered surface by more than the margin is not counted.
+        e.means[2] = 1.0 + 2 * e.z_margin;
+        CHECK(device_gflow(rt, e, 1.0f).stats[1] == 0.f);
+    });
+}

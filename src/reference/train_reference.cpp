@@ -69,6 +69,77 @@ FlowResult flow_loss(const std::vector<double>& tracks, int npts, const std::vec
 }
 
 // ---------------------------------------------------------------------------------------------------
+GaussFlowResult gauss_flow(const std::vector<double>& means, const std::vector<double>& coefs, int NB,
+                           const std::vector<double>& basis1, const std::vector<double>& basis2,
+                           const std::vector<double>& tracks, int npts, const std::vector<int>& cells, int cell,
+                           int gx, int gy, const std::vector<double>& depth, const std::vector<double>& alpha,
+                           double bg_depth, double min_alpha, double z_margin, double max_spread, int W, int H,
+                           int t1, int t2, int T, double weight) {
+    const size_t n = means.size() / 3;
+    if (coefs.size() != n * NB * 3) throw std::invalid_argument("gauss_flow: coefs size");
+    if (cells.size() != (size_t)gx * gy) throw std::invalid_argument("gauss_flow: cells size");
+    GaussFlowResult r;
+    r.w.assign(n, 0.0);
+    r.grad_coefs.assign(n * NB * 3, 0.0);
+    std::vector<std::array<double, 2>> e(n, {0.0, 0.0});
+    auto pos = [&](size_t i, const std::vector<double>& b, int c) {
+        double v = means[3 * i + c];
+        for (int j = 0; j < NB; ++j) v += b[j] * coefs[(i * NB + j) * 3 + c];
+        return v;
+    };
+    double sum = 0;
+    for (size_t i = 0; i < n; ++i) {
+        const double u1 = (pos(i, basis1, 0) + 1) * 0.5 * W - 0.5, v1 = (pos(i, basis1, 1) + 1) * 0.5 * H - 0.5;
+        const double u2 = (pos(i, basis2, 0) + 1) * 0.5 * W - 0.5, v2 = (pos(i, basis2, 1) + 1) * 0.5 * H - 0.5;
+        const double px = std::nearbyint(u1), py = std::nearbyint(v1);
+        if (px < 0 || py < 0 || px >= W || py >= H) continue;
+        const size_t pix = (size_t)py * W + (size_t)px;
+        const double a = alpha[pix];
+        const double d = a > 0 ? (depth[pix] - (1 - a) * bg_depth) / a : bg_depth;
+        if (!(a >= min_alpha && pos(i, basis1, 2) <= d + z_margin)) continue;
+        const double fx = (u1 + 0.5) / cell - 0.5, fy = (v1 + 0.5) / cell - 0.5;
+        const int cx0 = (int)std::floor(fx), cy0 = (int)std::floor(fy);
+        const double ax = fx - cx0, ay = fy - cy0;
+        std::vector<std::array<double, 4>> got;  // dx, dy, b, conf
+        double wsum = 0;
+        for (int k = 0; k < 4; ++k) {
+            const int cx = std::clamp(cx0 + (k & 1), 0, gx - 1), cy = std::clamp(cy0 + (k >> 1), 0, gy - 1);
+            const double b = ((k & 1) ? ax : 1 - ax) * ((k >> 1) ? ay : 1 - ay);
+            const int j = cells[(size_t)cy * gx + cx];
+            if (j < 0 || b <= 0) continue;
+            const double* q1 = &tracks[((size_t)t1 * npts + j) * 4];
+            const double* q2 = &tracks[((size_t)t2 * npts + j) * 4];
+            if (q1[2] <= 0.5 || q2[2] <= 0.5) continue;
+            got.push_back({q2[0] - q1[0], q2[1] - q1[1], b, q2[3]});
+            wsum += b;
+        }
+        if (got.empty() || wsum < 0.5) continue;
+        double mx = 0, my = 0, c = 0;
+        for (const auto& g : got) mx += g[2] * g[0], my += g[2] * g[1], c += g[2] * g[3];
+        mx /= wsum, my /= wsum, c /= wsum;
+        double spread = 0;
+        for (const auto& g : got) spread = std::max(spread, std::abs(g[0] - mx) + std::abs(g[1] - my));
+        if (spread > max_spread) continue;
+        e[i] = {(u2 - u1) - mx, (v2 - v1) - my};
+        r.w[i] = c * std::exp(-2.0 * std::abs((double)(t2 - t1)) / T);
+        sum += r.w[i] * 0.5 * (std::abs(e[i][0]) + std::abs(e[i][1]));
+        ++r.count;
+    }
+    if (r.count == 0) return r;
+    const double norm = 1.0 / ((double)r.count * std::max(W, H));
+    r.loss = sum * norm;
+    for (size_t i = 0; i < n; ++i) {
+        if (r.w[i] <= 0) continue;
+        const double g = weight * r.w[i] * 0.5 * norm;
+        for (int j = 0; j < NB; ++j) {
+            const double db = basis2[j] - basis1[j];
+            r.grad_coefs[(i * NB + j) * 3 + 0] += g * sgn(e[i][0]) * 0.5 * W * db;
+            r.grad_coefs[(i * NB + j) * 3 + 1] += g * sgn(e[i][1]) * 0.5 * H * db;
+        }
+    }
+    return r;
+}
+
 AttrResult attr_mse(const std::vector<double>& extras, int C, int W, int H, int c0, int K,
                     const std::vector<double>& target, double weight) {
     const size_t hw = (size_t)W * H;

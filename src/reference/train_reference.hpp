@@ -27,6 +27,27 @@ FlowResult flow_loss(const std::vector<double>& tracks, int npts, const std::vec
                      int H, int t1, int t2, int T, double weight = 1.0,
                      const std::vector<double>* alpha = nullptr, double min_alpha = 0.0);
 
+// ---- per-Gaussian motion term (kernels/loss/gauss_flow.cl) ---------------------------------------------
+// Gaussian i (mu(t) = means + sum_j basis_j coefs_j; pixel u = (x + 1) W/2 - 0.5, v likewise) counts when
+// its t1 pixel (round-half-even) is in the image with alpha a >= min_alpha and its z1 <= (depth - (1 - a)
+// bg) / a + z_margin, and when the cells around it (bilinear weights b_k over the centres (k + 0.5) cell of
+// the [gy,gx] grid, clamped) give tracks visible at t1 and t2 with sum b_k >= 0.5 and displacements within
+// max_spread (|dx| + |dy| from their b-weighted mean). Motion error e = (u2 - u1, v2 - v1) - mean
+// displacement; r = (|e_u| + |e_v|) / 2, w = b-weighted conf(t2) exp(-2 |t2 - t1| / T);
+// L = sum w r / (count max(W, H)); grad_coefs [N,NB,3] = weight dL/dcoefs (sign subgradient, 0 at 0).
+struct GaussFlowResult {
+    double loss = 0;
+    int count = 0;
+    std::vector<double> w;           // [N], 0 when not counted
+    std::vector<double> grad_coefs;  // [N,NB,3]
+};
+GaussFlowResult gauss_flow(const std::vector<double>& means, const std::vector<double>& coefs, int NB,
+                           const std::vector<double>& basis1, const std::vector<double>& basis2,
+                           const std::vector<double>& tracks, int npts, const std::vector<int>& cells, int cell,
+                           int gx, int gy, const std::vector<double>& depth, const std::vector<double>& alpha,
+                           double bg_depth, double min_alpha, double z_margin, double max_spread, int W, int H,
+                           int t1, int t2, int T, double weight = 1.0);
+
 // ---- attribute (label / feature) MSE -----------------------------------------------------------------
 // L = mean over the K planes [c0, c0 + K) of extras [C,H,W] and the pixels of (extras - target)^2, target
 // [K,H,W]; grad [C,H,W] = weight * dL/dextras (0 outside the planes).

@@ -33,7 +33,7 @@ namespace fs = std::filesystem;
 #define VGR_TRAIN_FIELDS(X)                                                                              \
     X(iters) X(seed) X(P) X(L) X(w_render) X(w_depth) X(w_flow) X(w_arap) X(w_label) X(w_feature)       \
     X(use_depth) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
-    X(arap_radius) X(flow_min_alpha) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
+    X(arap_radius) X(flow_min_alpha) X(w_gflow) X(use_gflow) X(gflow_margin) X(gflow_max_spread) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
     X(lr_opacity) X(lr_attr) X(lr_poly0) X(lr_poly1) X(lr_fourier0) X(lr_fourier1) X(densify_from)      \
     X(densify_every) X(densify_until) X(opacity_reset_every) X(grad_threshold) X(min_opacity)           \
     X(percent_dense) X(max_scale) X(opacity_grace) X(max_gaussians) X(init_gaussians) X(init_opacity) X(log_every)       \
@@ -79,7 +79,8 @@ void TrainConfig::validate() const {
     if (iters < 0) bad("--iters must be >= 0");
     if (P < 0 || L < 0 || P + 2 * L > 64) bad("trajectory degrees need P, L >= 0 and P + 2L <= 64");
     if (arap_nodes < 1 || arap_every < 1 || !(arap_radius > 0)) bad("ARAP needs arap_nodes, arap_every >= 1 and arap_radius > 0");
-    for (float w : {w_render, w_depth, w_flow, w_arap, w_label, w_feature})
+    if (!(gflow_margin >= 0) || !(gflow_max_spread >= 0)) bad("gflow_margin and gflow_max_spread must be >= 0");
+    for (float w : {w_render, w_depth, w_flow, w_arap, w_label, w_feature, w_gflow})
         if (!(w >= 0) || !std::isfinite(w)) bad("loss weights must be finite and >= 0");
     for (float lr : {lr_pos0, lr_pos1, lr_color, lr_scale, lr_rot, lr_opacity, lr_attr, lr_poly0, lr_poly1,
                      lr_fourier0, lr_fourier1})
@@ -344,6 +345,19 @@ public:
             flow_stats_ = rt.alloc<float>(4, "flow.stats");
             rt.fill(flow_stats_, 0.f);
         }
+        gflow_ = flow_ && cfg.use_gflow && cfg.w_gflow > 0;
+        gflow_stats_ = rt.alloc<float>(2, "gflow.stats");
+        rt.fill(gflow_stats_, 0.f);
+        if (gflow_) {
+            const std::string gopts = traj + " -DWG=" + std::to_string(wg_);
+            k_gflow_res_ = rt.kernel("loss/gauss_flow.cl", "gflow_residuals", gopts);
+            k_gflow_red_ = rt.kernel("loss/gauss_flow.cl", "gflow_reduce", gopts);
+            k_gflow_grad_ = rt.kernel("loss/gauss_flow.cl", "gflow_grad", gopts);
+            // The lifted depths span [0.5, 2] (initialise_model); without a depth prior every z starts at 1
+            // and nothing tells front from back: no depth test then.
+            gflow_z_margin_ = s.has_depth() ? cfg.gflow_margin * 1.5f : 1e30f;
+            for (const auto& [q, tr] : s.tracks) gflow_cells_.emplace(q, track_cells(rt, s, q, tr));
+        }
         attr_groups_ = (hw_ + wg_ - 1) / wg_;
         attr_partials_ = rt.alloc<float>(attr_groups_, "attr.partials");
         attr_loss_ = rt.alloc<float>(2, "attr.loss");
@@ -450,6 +464,7 @@ public:
                                grads_.extras);
             rt_.launch(k_extras_bwd_, Range(round_up(std::max<size_t>(n, 1), wg_)), Range(wg_));
         }
+        if (gflow_ && tracks_.count(t1)) gauss_flow_loss(t1, t2);
         if (arap_ && count_ > (size_t)kArapK + 1) arap_step(it, t1, rng);
         k_stats_.args(n, grad2d_, accum_, denom_);
         rt_.launch(k_stats_, Range(round_up(std::max<size_t>(n, 1), wg_)), Range(wg_));
@@ -464,9 +479,10 @@ public:
         if (flow_) sums_.gather(flow_stats_, 1);
         sums_.gather(attr_loss_, 2);
         sums_.gather(arap_total_, 1);
+        sums_.gather(gflow_stats_, 1);
         sums_.start_read();
     }
-    // [l1, ssim, mse, depth, flow, label, feature, arap] of the last request.
+    // [l1, ssim, mse, depth, flow, label, feature, arap, gflow] of the last request.
     std::vector<float> losses() {
         auto v = sums_.wait();
         if (!flow_ && !v.empty()) v.insert(v.begin() + 4, 0.f);
@@ -587,6 +603,8 @@ private:
         extras_ = rt_.alloc<float>(cap * (size_t)C_, "extras");
         v_extras_ = rt_.alloc<float>(cap * (size_t)C_, "v_extras");
         grad2d_ = rt_.alloc<float>(cap, "grad2d");
+        gflow_resid_ = rt_.alloc<float>(cap * 2, "gflow.resid");
+        gflow_w_ = rt_.alloc<float>(cap, "gflow.weights");
         accum_ = rt_.alloc<float>(cap, "densify.accum");
         denom_ = rt_.alloc<float>(cap, "densify.denom");
         rt_.fill(accum_, 0.f);
@@ -662,6 +680,57 @@ private:
         rt_.launch(k_flow_grad_, Range(1), Range(1));
     }
 
+    // The grid of one track point per cell over query frame q (kernels/loss/gauss_flow.cl): cell size from the
+    // density of the points visible at q; in each cell the point nearest its centre.
+    struct TrackCells {
+        int cell = 8, gx = 1, gy = 1;
+        Buffer<int32_t> cells;
+    };
+    static TrackCells track_cells(Runtime& rt, const Scene& s, int q, const std::vector<float>& tr) {
+        const int np = s.track_points;
+        auto at = [&](int j) { return &tr[((size_t)q * np + j) * 4]; };
+        int vis = 0;
+        for (int j = 0; j < np; ++j) vis += at(j)[2] > 0.5f;
+        TrackCells c;
+        c.cell = std::clamp((int)std::lround(std::sqrt((double)s.width * s.height / std::max(vis, 1))), 2, 64);
+        c.gx = (s.width + c.cell - 1) / c.cell;
+        c.gy = (s.height + c.cell - 1) / c.cell;
+        std::vector<int32_t> cells((size_t)c.gx * c.gy, -1);
+        std::vector<float> best(cells.size(), 1e30f);
+        for (int j = 0; j < np; ++j) {
+            const float* d = at(j);
+            if (d[2] <= 0.5f) continue;
+            const int cx = (int)std::floor((d[0] + 0.5f) / c.cell), cy = (int)std::floor((d[1] + 0.5f) / c.cell);
+            if (cx < 0 || cy < 0 || cx >= c.gx || cy >= c.gy) continue;
+            const float ex = d[0] - ((cx + 0.5f) * c.cell - 0.5f), ey = d[1] - ((cy + 0.5f) * c.cell - 0.5f);
+            const float dist = ex * ex + ey * ey;
+            const size_t k = (size_t)cy * c.gx + cx;
+            if (dist < best[k]) best[k] = dist, cells[k] = j;
+        }
+        c.cells = rt.upload(cells, "gflow.cells");
+        return c;
+    }
+
+    void gauss_flow_loss(int t1, int t2) {
+        const uint32_t n = (uint32_t)count_;
+        if (n == 0) return;
+        const auto b1 = trajectory_basis(mc_.P, mc_.L, mc_.tau(t1));
+        if (!b1.empty()) rt_.write(basis1_, std::vector<float>(b1.begin(), b1.end()));
+        const TrackCells& c = gflow_cells_.at(t1);
+        const size_t groups = (n + wg_ - 1) / wg_;
+        if (gflow_partials_.size() < 3 * groups) gflow_partials_ = rt_.alloc<float>(3 * groups, "gflow.partials");
+        k_gflow_res_.args(n, s_.width, s_.height, t1, t2, s_.frames, (uint32_t)npts_, c.cell, c.gx, c.gy,
+                          mc_.background_depth, cfg_.flow_min_alpha, gflow_z_margin_, cfg_.gflow_max_spread, params_.means,
+                          params_.pos_coefs, basis1_, basis2_, tracks_.at(t1), c.cells, engine_->depth(), engine_->alpha(),
+                          gflow_resid_, gflow_w_, gflow_partials_);
+        rt_.launch(k_gflow_res_, Range(groups * wg_), Range(wg_));
+        k_gflow_red_.args((uint32_t)groups, s_.width, s_.height, gflow_partials_, gflow_stats_);
+        rt_.launch(k_gflow_red_, Range(1), Range(1));
+        k_gflow_grad_.args(n, s_.width, s_.height, cfg_.w_gflow, basis1_, basis2_, gflow_resid_, gflow_w_, gflow_stats_,
+                           grads_.pos_coefs);
+        rt_.launch(k_gflow_grad_, Range(round_up(n, wg_)), Range(wg_));
+    }
+
     void attr_loss(int c0, int K, const Buffer<float>& target, float weight, int slot) {
         k_attr_.args((uint32_t)hw_, c0, K, weight, engine_->extras(), target, up_.extras, attr_partials_,
                      Local{wg_ * sizeof(float)});
@@ -724,6 +793,11 @@ private:
     Buffer<uint8_t> action_;
     Buffer<uint32_t> dcount_, doffset_;
     RenderGrads up_;
+    bool gflow_ = false;
+    float gflow_z_margin_ = 0;
+    Kernel k_gflow_res_, k_gflow_red_, k_gflow_grad_;
+    std::map<int, TrackCells> gflow_cells_;
+    Buffer<float> gflow_resid_, gflow_w_, gflow_partials_, gflow_stats_;
 };
 
 }  // namespace
@@ -930,7 +1004,7 @@ FitSummary fit(const FitOptions& o) {
         const double loss = ImageLoss::loss(v[0], v[1]);
         nlohmann::json j = {{"step", pending_step}, {"loss", loss}, {"l1", v[0]}, {"ssim", v[1]}, {"mse", v[2]},
                             {"psnr", psnr}, {"depth", v[3]}, {"flow", v[4]}, {"label", v[5]}, {"feature", v[6]}, {"arap", v[7]},
-                            {"gaussians", st.count()}, {"seconds", secs}};
+                            {"gflow", v.size() > 8 ? v[8] : 0.f}, {"gaussians", st.count()}, {"seconds", secs}};
         log << j.dump() << "\n";
         log.flush();
         curve.push_back({pending_step, {v[0], v[1], v[2]}});

@@ -27,6 +27,14 @@ struct TrainConfig {
     // Flow / track term: the rendered position channels are divided by the pixel's alpha (they blend with
     // weights summing to alpha); pixels with less alpha than this hold no flow residual.
     float flow_min_alpha = 0.05f;
+    // Per-Gaussian motion term (kernels/loss/gauss_flow.cl): every Gaussian on the visible surface at t1
+    // follows the prior's displacement interpolated at its pixel. margin: fraction of the lifted depth range
+    // (1.5) a Gaussian may lie behind the rendered depth and still count (no depth test without a depth
+    // prior); max_spread: px of disagreement between neighbouring tracks beyond which a cell is a motion
+    // boundary and holds no target.
+    float w_gflow = 2.f;
+    bool use_gflow = true;
+    float gflow_margin = 0.05f, gflow_max_spread = 2.f;
     // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
     float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
     float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;
