@@ -25,6 +25,7 @@ find_package(CLBlast REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
+find_package(ZLIB REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video optflow)
 # Debian 12's OpenImageIO CMake config insists on the command-line tools being installed; its
 # pkg-config file does not.
@@ -52,7 +53,7 @@ file(GLOB_RECURSE VGR_SRC_SOURCES CONFIGURE_DEPENDS src/*.cpp)
 list(FILTER VGR_SRC_SOURCES EXCLUDE REGEX "/src/app/")
 add_library(vgr STATIC ${VGR_HOST_SOURCES} ${VGR_SRC_SOURCES} ${VGR_EMBEDDED})
 target_include_directories(vgr PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/include ${CMAKE_SOURCE_DIR}/src)
-target_link_libraries(vgr PUBLIC OpenCL::OpenCL clblast Eigen3::Eigen nlohmann_json::nlohmann_json ${OpenCV_LIBS} PkgConfig::OIIO)
+target_link_libraries(vgr PUBLIC OpenCL::OpenCL clblast Eigen3::Eigen nlohmann_json::nlohmann_json ${OpenCV_LIBS} PkgConfig::OIIO ZLIB::ZLIB)
 target_compile_options(vgr PRIVATE -Wall -Wextra)
 
 # --- command-line tool -------------------------------------------------------------------------------

@@ -10,6 +10,7 @@ PKGS=(
   libclblast-dev
   libopencv-dev opencv-doc
   libeigen3-dev
+  zlib1g-dev
   libopenimageio-dev
   doctest-dev libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev
 )

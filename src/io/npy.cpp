@@ -1,9 +1,10 @@
-// Owns: the .npy parser and writer of npy.hpp.
+// Owns: the .npy parser and writer of npy.hpp (in memory, so that npz.cpp reads and writes members with them).
 #include "io/npy.hpp"
 
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 #include <unistd.h>
 
@@ -57,21 +58,11 @@ std::string field(const std::string& header, const std::string& key, const std::
 
 void write_raw(const std::string& path, const std::string& descr, const std::vector<size_t>& shape, const void* data,
                size_t bytes) {
-    std::string sh = "(";
-    for (size_t i = 0; i < shape.size(); ++i) sh += std::to_string(shape[i]) + (shape.size() == 1 ? "," : (i + 1 < shape.size() ? ", " : ""));
-    sh += ")";
-    std::string header = "{'descr': '" + descr + "', 'fortran_order': False, 'shape': " + sh + ", }";
-    const size_t total = 10 + header.size() + 1;
-    header += std::string((64 - total % 64) % 64, ' ') + "\n";
+    const std::string file = npy_bytes(descr, shape, data, bytes);
     const std::string tmp = path + ".tmp" + std::to_string(::getpid());
     {
         std::ofstream out(tmp, std::ios::binary);
-        const char magic[] = {'\x93', 'N', 'U', 'M', 'P', 'Y', 1, 0};
-        out.write(magic, 8);
-        const uint16_t hl = (uint16_t)header.size();
-        out.write(reinterpret_cast<const char*>(&hl), 2);
-        out << header;
-        out.write(static_cast<const char*>(data), (std::streamsize)bytes);
+        out.write(file.data(), (std::streamsize)file.size());
         out.close();
         if (!out) {
             std::filesystem::remove(tmp);
@@ -85,53 +76,76 @@ void write_raw(const std::string& path, const std::string& descr, const std::vec
 
 }  // namespace
 
-NpyArray read_npy(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw InputError("cannot open " + path);
-    char magic[8];
-    if (!in.read(magic, 8) || std::memcmp(magic, "\x93NUMPY", 6) != 0) throw InputError(path + ": not a .npy file");
-    const int major = (unsigned char)magic[6];
+std::string npy_bytes(const std::string& descr, const std::vector<size_t>& shape, const void* data, size_t bytes) {
+    std::string sh = "(";
+    for (size_t i = 0; i < shape.size(); ++i) sh += std::to_string(shape[i]) + (shape.size() == 1 ? "," : (i + 1 < shape.size() ? ", " : ""));
+    sh += ")";
+    std::string header = "{'descr': '" + descr + "', 'fortran_order': False, 'shape': " + sh + ", }";
+    const size_t total = 10 + header.size() + 1;
+    header += std::string((64 - total % 64) % 64, ' ') + "\n";
+    std::string out;
+    out.reserve(10 + header.size() + bytes);
+    out.append("\x93NUMPY\x01\x00", 8);
+    const uint16_t hl = (uint16_t)header.size();
+    out.push_back((char)(hl & 0xff));
+    out.push_back((char)(hl >> 8));
+    out += header;
+    if (bytes) out.append(static_cast<const char*>(data), bytes);
+    return out;
+}
+
+NpyArray parse_npy(const void* bytes, size_t size, const std::string& path) {
+    const auto* p = static_cast<const unsigned char*>(bytes);
+    if (size < 8 || std::memcmp(p, "\x93NUMPY", 6) != 0) throw InputError(path + ": not a .npy file");
+    const int major = p[6];
     uint32_t hlen = 0;
+    size_t pos = 8;
     if (major == 1) {
-        uint16_t h = 0;
-        if (!in.read(reinterpret_cast<char*>(&h), 2)) throw InputError(path + ": truncated .npy header");
-        hlen = h;
+        if (size < 10) throw InputError(path + ": truncated .npy header");
+        hlen = (uint32_t)p[8] | ((uint32_t)p[9] << 8);
+        pos = 10;
     } else if (major == 2 || major == 3) {
-        if (!in.read(reinterpret_cast<char*>(&hlen), 4)) throw InputError(path + ": truncated .npy header");
+        if (size < 12) throw InputError(path + ": truncated .npy header");
+        hlen = (uint32_t)p[8] | ((uint32_t)p[9] << 8) | ((uint32_t)p[10] << 16) | ((uint32_t)p[11] << 24);
+        pos = 12;
     } else {
         throw InputError(path + ": unsupported .npy version " + std::to_string(major));
     }
     if (hlen > (1u << 20)) throw InputError(path + ": .npy header too large");
-    std::string header(hlen, '\0');
-    if (!in.read(header.data(), hlen)) throw InputError(path + ": truncated .npy header");
+    if (size - pos < hlen) throw InputError(path + ": truncated .npy header");
+    const std::string header(reinterpret_cast<const char*>(p + pos), hlen);
+    pos += hlen;
     const std::string descr = field(header, "descr", path);
     const std::string fortran = field(header, "fortran_order", path);
     if (fortran.find("True") != std::string::npos) throw InputError(path + ": Fortran-order .npy arrays are not supported");
     NpyArray a;
     std::stringstream ss(field(header, "shape", path));
     std::string tok;
+    size_t n = 1;
     while (std::getline(ss, tok, ',')) {
-        const auto p = tok.find_first_not_of(" ");
-        if (p == std::string::npos) continue;
+        const auto q = tok.find_first_not_of(" ");
+        if (q == std::string::npos) continue;
         char* end = nullptr;
-        const long long v = std::strtoll(tok.c_str() + p, &end, 10);
-        if (v < 0 || end == tok.c_str() + p) throw InputError(path + ": bad shape in .npy header");
+        const long long v = std::strtoll(tok.c_str() + q, &end, 10);
+        if (v < 0 || end == tok.c_str() + q) throw InputError(path + ": bad shape in .npy header");
         a.shape.push_back((size_t)v);
+        if (v > 0 && n > (size_t(1) << 34) / (size_t)v) throw InputError(path + ": array too large");
+        n *= (size_t)v;
     }
-    const size_t n = a.size();
     if (n > (size_t(1) << 34)) throw InputError(path + ": array too large");
     if (descr.size() < 3) throw InputError(path + ": unsupported dtype '" + descr + "'");
     const char order = descr[0], kind = descr[1];
     const int width = std::atoi(descr.c_str() + 2);
     if (order == '>' && width > 1) throw InputError(path + ": big-endian .npy arrays are not supported");
-    std::vector<char> raw(n * (size_t)width);
-    if (!in.read(raw.data(), (std::streamsize)raw.size())) throw InputError(path + ": truncated .npy data");
+    if (width <= 0 || width > 8) throw InputError(path + ": unsupported dtype '" + descr + "'");
+    if (size - pos < n * (size_t)width) throw InputError(path + ": truncated .npy data");
+    const unsigned char* raw = p + pos;
     a.data.resize(n);
     auto conv = [&](auto tag) {
         using T = decltype(tag);
         for (size_t i = 0; i < n; ++i) {
             T v;
-            std::memcpy(&v, raw.data() + i * sizeof(T), sizeof(T));
+            std::memcpy(&v, raw + i * sizeof(T), sizeof(T));
             a.data[i] = (float)v;
         }
     };
@@ -140,7 +154,7 @@ NpyArray read_npy(const std::string& path) {
     else if (kind == 'f' && width == 2) {
         for (size_t i = 0; i < n; ++i) {
             uint16_t h;
-            std::memcpy(&h, raw.data() + 2 * i, 2);
+            std::memcpy(&h, raw + 2 * i, 2);
             a.data[i] = half_to_float(h);
         }
     } else if (kind == 'u' && width == 1) conv(uint8_t{});
@@ -153,6 +167,14 @@ NpyArray read_npy(const std::string& path) {
     else if (kind == 'u' && width == 4) conv(uint32_t{});
     else throw InputError(path + ": unsupported dtype '" + descr + "'");
     return a;
+}
+
+NpyArray read_npy(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw InputError("cannot open " + path);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (in.bad()) throw InputError("cannot read " + path);
+    return parse_npy(bytes.data(), bytes.size(), path);
 }
 
 void write_npy(const std::string& path, const std::vector<size_t>& shape, const float* data) {

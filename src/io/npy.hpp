@@ -21,6 +21,11 @@ struct NpyArray {
 
 // Reads any numeric .npy as float32. Throws InputError on a malformed or truncated file.
 NpyArray read_npy(const std::string& path);
+// The same parser on an .npy held in memory (an .npz member); `source` begins every error message.
+NpyArray parse_npy(const void* bytes, size_t size, const std::string& source);
+// The bytes of an .npy file (format 1.0) of dtype `descr` ("<f4", "|u1", "|b1", "<i4") whose C-order data
+// is the `bytes` bytes at `data`.
+std::string npy_bytes(const std::string& descr, const std::vector<size_t>& shape, const void* data, size_t bytes);
 // Writes float32 (dtype '<f4') or uint8 ('|u1'); the file is written through a temporary and renamed.
 void write_npy(const std::string& path, const std::vector<size_t>& shape, const float* data);
 void write_npy_u8(const std::string& path, const std::vector<size_t>& shape, const uint8_t* data);
