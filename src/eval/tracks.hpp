@@ -32,8 +32,13 @@ void write_tracks_npz(const std::string& path, const TrackSet& s);
 // Queries CSV: header `t,x,y`, one row per query. Errors name the 1-based line. The set's size and frames are
 // left for the caller to fill and check (check_queries).
 TrackSet read_queries_csv(const std::string& path);
+void write_queries_csv(const std::string& path, const TrackSet& s);
 // Tracks CSV: header `query,t,x,y,occluded`, one row per query per frame.
 void write_tracks_csv(const std::string& path, const TrackSet& s);
+// Reads a tracks CSV for the given queries (their rows, size and frames are copied): every (query, t) with
+// query in [0, N) and t in [0, T) exactly once, in any order (T = queries.frames, or the largest t + 1 when
+// that is 0). Errors name the 1-based line.
+TrackSet read_tracks_csv(const std::string& path, const TrackSet& queries);
 // InputError naming the query row (0-based, as `query` in the tracks CSV) whose frame is outside [0, T) or
 // whose point is outside the image [-0.5, W - 0.5) x [-0.5, H - 0.5).
 void check_queries(const TrackSet& q, int T, int W, int H, const std::string& source);
