@@ -498,6 +498,13 @@ TEST_CASE("tapvid metrics: an offset of 3 px at 256x256 is within 4, 8 and 16 px
         CHECK(m.oa == 1.0);
         CHECK(m.median_error == doctest::Approx(axis == 0 ? 6.0 : 1.5));
     }
+    // Exactly on a threshold is not within it (tapnet: squared distance < threshold squared).
+    auto gt = tracks(1, 3, 512, 256);
+    auto pred = gt;
+    for (size_t k = 0; k < 3; ++k) pred.xy[2 * k] += 8.0f;  // 4 px at 256x256
+    const auto m = eval::tapvid_metrics(gt, pred, eval::QueryMode::First);
+    CHECK(m.within[2] == 0.0);
+    CHECK(m.within[3] == 1.0);
 }
 
 TEST_CASE("tapvid metrics: a hand-computed mix of misses, false positives and occlusion errors") {
