@@ -669,6 +669,16 @@ TEST_CASE("lk_track: a translating texture is tracked forward and backward; poin
     CHECK(r.occluded[16 * T + tq] == 0);
     CHECK(r.occluded[16 * T + tq - 1] == 0);
     for (int t = 5; t < T; ++t) CHECK(r.occluded[16 * T + (size_t)t] == 1);
+    // A forward-backward threshold no round trip meets: every point is lost after its query frame and held
+    // there.
+    const auto strict = eval::lk_track(frames, W, H, q, -1.0);
+    for (size_t i = 0; i < strict.size(); ++i)
+        for (int t = 0; t < T; ++t) {
+            const size_t k = i * T + (size_t)t;
+            CHECK(strict.occluded[k] == (t == tq ? 0 : 1));
+            CHECK(strict.xy[2 * k] == q.queries[3 * i + 1]);
+            CHECK(strict.xy[2 * k + 1] == q.queries[3 * i + 2]);
+        }
     // A query outside the image is refused, naming its row.
     q.queries[3 * 16 + 1] = W;
     expect_input_error([&] { eval::lk_track(frames, W, H, q); }, {"query 16"});
