@@ -36,7 +36,8 @@ TapVidMetrics tapvid_metrics(const TrackSet& gt, const TrackSet& pred, QueryMode
 
 // Of the (query, later frame) pairs where `pred` says visible and the query lies inside object k > 0 of
 // masks[t_query], the fraction whose position at that frame lies inside object k of masks[t]. masks: [T]
-// of [H,W] ids at pred's size. Returns -1 when no query lies inside an object.
+// of [H,W] ids at pred's size. Returns -1 when no pair counts (no query lies inside an object, or none of
+// their later frames is predicted visible).
 double mask_adherence(const TrackSet& pred, const std::vector<std::vector<uint8_t>>& masks, int W, int H);
 
 // The classical baseline: each query tracked forward and backward from its frame by pyramidal
