@@ -17,5 +17,6 @@ void add_devices_command(CLI::App& app, Action& action);
 void add_bench_command(CLI::App& app, Action& action);
 void add_prep_command(CLI::App& app, Action& action);
 void add_fit_command(CLI::App& app, Action& action);
+void add_synth_command(CLI::App& app, Action& action);
 
 }  // namespace vgr::app
