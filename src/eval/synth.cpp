@@ -67,7 +67,7 @@ SynthTexture make_texture(Rng& r, std::array<double, 3> base, int waves, double 
     for (int j = 0; j < waves; ++j) {
         SynthTexture::Wave w;
         const double lambda = lmin * std::pow(lmax / lmin, r.uni());
-        const double dir = r.uni(0, 2 * kPi);
+        const double dir = kPi * (j + r.uni(-0.3, 0.3)) / waves;  // orientations spread over the half circle
         w.k = {2 * kPi / lambda * std::cos(dir), 2 * kPi / lambda * std::sin(dir)};
         w.phase = r.uni(0, 2 * kPi);
         const double a = amp / waves * r.uni(0.7, 1.3);
@@ -595,10 +595,18 @@ TrackSet synth_tracks(const SynthScene& s, std::vector<int>* layer_of) {
         }
         return any;
     };
+    // Objects get their share (at least kMinObjectTracks), the background the rest (at least its share of
+    // what is left over).
+    std::vector<int> targets(s.layers.size(), 0);
+    int object_total = 0;
+    for (size_t l = 1; l < s.layers.size(); ++l) {
+        targets[l] = std::max(kMinObjectTracks, (int)std::lround(kTargetTracks * area[l] / std::max(total, 1.0)));
+        object_total += targets[l];
+    }
+    targets[0] = std::max(kMinObjectTracks, kTargetTracks - object_total);
     for (size_t l = 0; l < s.layers.size(); ++l) {
         const SynthLayer& L = s.layers[l];
-        const int target = std::max(l == 0 ? 1 : kMinObjectTracks,
-                                    (int)std::lround(kTargetTracks * area[l] / std::max(total, 1.0)));
+        const int target = targets[l];
         if (area[l] <= 0 && l == 0) continue;
         // Region of layer space to sample: the shape's bounding square, or for the plane every point the
         // image shows at some written frame.
@@ -638,7 +646,7 @@ TrackSet synth_tracks(const SynthScene& s, std::vector<int>* layer_of) {
             best = std::move(got);
             const int n = (int)best.size();
             const bool enough = l == 0 || n >= kMinObjectTracks;
-            if (enough && n >= 0.85 * target && n <= 1.2 * target) break;
+            if (enough && n >= 0.9 * target && n <= 1.1 * target) break;
             if (n == 0) {
                 cell *= 0.5;
             } else {
