@@ -326,7 +326,9 @@ bool valid(const SynthScene& s) {
     for (size_t l = 1; l < s.layers.size(); ++l) {
         int best = 0;
         for (const auto& c : counts) best = std::max(best, c[l]);
-        if (best < 0.4 * s.layers[l].area() * std::min(1.0, s.layers[l].motion.scale.start[0])) return false;
+        const auto& sc = s.layers[l].motion.scale;
+        const double smin = std::min(sc.start[0], sc.end[0]) - std::abs(sc.wobble[0]);
+        if (best < 0.4 * s.layers[l].area() * smin * smin) return false;
         if (s.layers[l].role == "enters" && counts.front()[l] != 0) return false;
         if (s.layers[l].role == "leaves" && counts.back()[l] != 0) return false;
     }
