@@ -180,7 +180,6 @@ SynthLayer background(Rng& r, int W, int H, double pan_min, double pan_max) {
         set_centre(r, L, {0, 0}, {len * std::cos(dir), len * std::sin(dir)}, 0.01 * std::min(W, H));
     else
         L.motion.centre = fixed(0, 0);
-    (void)H;
     return L;
 }
 
