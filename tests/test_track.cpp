@@ -157,17 +157,18 @@ TEST_CASE("track: a hand-made model is tracked exactly, and a point is occluded 
         CHECK(worst < 0.02);
         CHECK(r.support[0] > 0.9f);
         CHECK(r.depth_span > 0.4f);
-        // Occlusion: only B at frame 3, by the default (alpha) rule and by the background rule.
-        for (auto rule : {eval::OcclusionRule::Alpha, eval::OcclusionRule::Background}) {
-            auto rr = r;
-            eval::apply_occlusion(rr, rule, 0.05f);
-            INFO("rule " << eval::occlusion_rule_name(rule));
-            for (int n = 0; n < 4; ++n)
-                for (int t = 0; t < 5; ++t) {
-                    INFO("query " << n << " frame " << t);
-                    CHECK(rr.tracks.occluded[(size_t)n * 5 + t] == (n == 1 && t == 3 ? 1 : 0));
-                }
-        }
+        // Occlusion: only B at frame 3 by the default (alpha) rule. The background rule blends the background
+        // depth (1.0) into the rendered depth wherever alpha < 1, so B (z 1.5, behind the background depth)
+        // reads as hidden even where it is alone: it holds only where A covers B (docs/tracking.md).
+        for (int n = 0; n < 4; ++n)
+            for (int t = 0; t < 5; ++t) {
+                INFO("query " << n << " frame " << t);
+                CHECK(r.tracks.occluded[(size_t)n * 5 + t] == (n == 1 && t == 3 ? 1 : 0));
+            }
+        auto rb = r;
+        eval::apply_occlusion(rb, eval::OcclusionRule::Background, 0.05f);
+        CHECK(rb.tracks.occluded[1 * 5 + 3] == 1);
+        CHECK(rb.tracks.occluded[0 * 5 + 3] == 0);
         // Depth of the tracked point itself: B stays at 1.5, A at 0.8.
         CHECK(std::abs(r.z[1 * 5 + 3] - 1.5f) < 1e-3);
         CHECK(std::abs(r.z[0 * 5 + 2] - 0.8f) < 1e-3);

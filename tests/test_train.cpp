@@ -1779,7 +1779,10 @@ struct GflowCase {
     std::vector<int> cells;
     double bg = 1.0, min_alpha = 0.05, z_margin = 0.1, max_spread = 2.0;
 };
-GflowCase gflow_case(int n, uint32_t seed) {
+// piecewise_constant: the displacement is constant on each side of the boundary and the confidence is one
+// value, so the target does not change with a Gaussian's position away from the boundary (the gradient treats
+// the target as a constant, as the kernel does, and finite differences then see the same function).
+GflowCase gflow_case(int n, uint32_t seed, bool piecewise_constant = false) {
     GflowCase c;
     std::mt19937 rng(seed);
     c.means = random_vec((size_t)n * 3, seed + 1, -1, 1);
@@ -1794,13 +1797,14 @@ GflowCase gflow_case(int n, uint32_t seed) {
     for (int j = 0; j < c.npts; ++j) {
         const int cx = j % c.gx, cy = j / c.gx;
         // A smooth displacement field with a jump (a motion boundary) at cx = 5.
-        const double dx = 1.0 + 0.2 * cy + (cx >= 5 ? 4.0 : 0.0), dy = -0.5 + 0.1 * cx;
+        const double dx = 1.0 + (piecewise_constant ? 0.0 : 0.2 * cy) + (cx >= 5 ? 4.0 : 0.0);
+        const double dy = -0.5 + (piecewise_constant ? 0.0 : 0.1 * cx);
         for (int t = 0; t < c.T; ++t) {
             double* d = &c.tracks[((size_t)t * c.npts + j) * 4];
             d[0] = (cx + 0.5) * c.cell - 0.5 + dx * (t - c.t1) * 0.5;
             d[1] = (cy + 0.5) * c.cell - 0.5 + dy * (t - c.t1) * 0.5;
             d[2] = uni(rng) < 0.93 ? 1 : 0;
-            d[3] = uni(rng, 0.2, 1);
+            d[3] = piecewise_constant ? 0.8 : uni(rng, 0.2, 1);
         }
         if (uni(rng) < 0.95) c.cells[(size_t)cy * c.gx + cx] = j;
     }
@@ -1840,7 +1844,7 @@ ref::GaussFlowResult ref_gflow(const GflowCase& c, const std::vector<double>& co
 }  // namespace
 
 TEST_CASE("train: reference Gaussian motion term gradient matches central finite differences") {
-    const auto c = gflow_case(300, 11);
+    const auto c = gflow_case(300, 11, true);
     const auto r = ref_gflow(c, c.coefs, 2.0);
     REQUIRE(r.count > 30);
     REQUIRE(r.count < 250);  // hidden, undrawn, boundary and off-image Gaussians are left out
