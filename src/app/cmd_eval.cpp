@@ -1,6 +1,7 @@
 // Owns: `vgr eval MODEL --json OUT.json` — the command-line face of src/eval/evaluate.hpp.
 #include <cstdio>
 #include <filesystem>
+#include <sstream>
 
 #include "app/cli_util.hpp"
 #include "app/commands.hpp"
@@ -21,7 +22,7 @@ void add_eval_command(CLI::App& app, Action& action) {
     cmd->add_option("model", model, "Fit folder (MODEL_DIR) or its model/ folder")->required();
     cmd->add_option("--scene", scene, "Scene folder the model was fitted to (default: MODEL_DIR/scene or summary.json's)");
     cmd->add_option("--gt-tracks", gt, "Ground-truth tracks, TAP-Vid .npz (default: the scene source's gt_tracks.npz)");
-    cmd->add_option("--baseline", baseline, "Also score a classical baseline on the same queries: lk");
+    cmd->add_option("--baseline", baseline, "Also score baselines on the same queries: lk (OpenCV Lucas-Kanade), prior (the scene's own motion prior), or lk,prior");
     cmd->add_option("--json", json, "Write the results here (docs/formats.md)")->required();
     cmd->add_option("--occlusion", occlusion, "Occlusion rule of the read-out: alpha or background")->capture_default_str();
     cmd->add_option("--margin", margin, "Occlusion margin, fraction of the depth span")->capture_default_str();
@@ -34,8 +35,15 @@ void add_eval_command(CLI::App& app, Action& action) {
             o.quiet = quiet;
             o.track.rule = parse_occlusion_rule(occlusion);
             o.track.margin = margin;
-            if (!baseline.empty() && baseline != "lk") throw InputError("--baseline '" + baseline + "': the baseline is lk");
-            o.baseline_lk = baseline == "lk";
+            {
+                std::stringstream ss(baseline);
+                std::string b;
+                while (std::getline(ss, b, ',')) {
+                    if (b == "lk") o.baseline_lk = true;
+                    else if (b == "prior") o.baseline_prior = true;
+                    else if (!b.empty()) throw InputError("--baseline '" + b + "': the baselines are lk and prior (comma-separated)");
+                }
+            }
             if (!gt.empty() && !std::filesystem::is_regular_file(gt)) throw InputError("--gt-tracks " + gt + " does not exist");
             const std::string mdir = model_folder(model);
             const HostModel m = load_model(mdir);

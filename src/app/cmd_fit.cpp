@@ -15,7 +15,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("fit", "Fit a Video Gaussian Representation to a scene (or a video)");
     static FitOptions o;
     static std::string input, config_file, size, frames;
-    static bool no_depth = false, no_flow = false, no_arap = false, no_labels = false, no_features = false;
+    static bool no_depth = false, no_flow = false, no_arap = false, no_labels = false, no_features = false, no_gflow = false;
     static TrainConfig& c = o.config;
     static CLI::App* cmd_ptr = cmd;
     cmd->add_option("scene", input, "Scene folder from vgr prep, or a video / frame folder")->required();
@@ -32,11 +32,13 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_option("--w-depth", c.w_depth, "Depth loss weight")->capture_default_str();
     cmd->add_option("--w-flow", c.w_flow, "Flow / track loss weight")->capture_default_str();
     cmd->add_option("--w-arap", c.w_arap, "ARAP neighbour term weight")->capture_default_str();
+    cmd->add_option("--w-gflow", c.w_gflow, "Per-Gaussian motion term weight")->capture_default_str();
     cmd->add_option("--w-label", c.w_label, "Label (mask) loss weight")->capture_default_str();
     cmd->add_option("--w-feature", c.w_feature, "Feature loss weight")->capture_default_str();
     cmd->add_flag("--no-depth", no_depth, "Switch the depth loss off");
     cmd->add_flag("--no-flow", no_flow, "Switch the flow / track loss off");
     cmd->add_flag("--no-arap", no_arap, "Switch the ARAP neighbour term off");
+    cmd->add_flag("--no-gflow", no_gflow, "Switch the per-Gaussian motion term off");
     cmd->add_flag("--no-labels", no_labels, "Switch the label loss off");
     cmd->add_flag("--no-features", no_features, "Switch the feature loss off");
     cmd->add_flag("--resume", o.resume, "Continue from MODEL_DIR's last checkpoint");
@@ -73,6 +75,7 @@ void add_fit_command(CLI::App& app, Action& action) {
                 keep("--w-depth", &TrainConfig::w_depth);
                 keep("--w-flow", &TrainConfig::w_flow);
                 keep("--w-arap", &TrainConfig::w_arap);
+                keep("--w-gflow", &TrainConfig::w_gflow);
                 keep("--w-label", &TrainConfig::w_label);
                 keep("--w-feature", &TrainConfig::w_feature);
                 keep("--checkpoint-every", &TrainConfig::checkpoint_every);
@@ -80,6 +83,7 @@ void add_fit_command(CLI::App& app, Action& action) {
             if (no_depth) c.use_depth = false;
             if (no_flow) c.use_flow = false;
             if (no_arap) c.use_arap = false;
+            if (no_gflow) c.use_gflow = false;
             if (no_labels) c.use_labels = false;
             if (no_features) c.use_features = false;
             if (prep::is_scene_dir(input)) {

@@ -28,6 +28,53 @@ std::string scene_gt_tracks(const std::string& scene_dir) {
     return {};
 }
 
+TrackSet prior_track(const Scene& s, const TrackSet& q) {
+    if (!s.has_tracks()) throw InputError("--baseline prior: the scene has no motion prior (tracks)");
+    const int T = s.frames, np = s.track_points;
+    TrackSet out = q;
+    out.frames = T;
+    out.resize(q.size(), T);
+    out.queries = q.queries;
+    for (size_t n = 0; n < q.size(); ++n) {
+        const int tq = (int)q.queries[3 * n];
+        const float x = q.queries[3 * n + 1], y = q.queries[3 * n + 2];
+        auto it = s.tracks.lower_bound(tq);
+        if (it == s.tracks.end() || (it != s.tracks.begin() && it->first - tq > tq - std::prev(it)->first)) it = std::prev(it);
+        const int qf = it->first;
+        const auto& tr = it->second;
+        auto at = [&](int t, int j) { return &tr[((size_t)t * np + j) * 4]; };
+        int vis = 0;
+        for (int j = 0; j < np; ++j) vis += at(qf, j)[2] > 0.5f;
+        const float spacing = std::sqrt((float)s.width * s.height / std::max(vis, 1));
+        std::vector<std::pair<float, int>> near;
+        for (int j = 0; j < np; ++j) {
+            const float* d = at(qf, j);
+            if (d[2] <= 0.5f) continue;
+            const float dist = std::hypot(d[0] - x, d[1] - y);
+            if (dist <= 2 * spacing) near.emplace_back(dist, j);
+        }
+        std::sort(near.begin(), near.end());
+        if (near.size() > 4) near.resize(4);
+        for (int t = 0; t < T; ++t) {
+            const size_t k = n * T + t;
+            double wx = 0, wy = 0, ws = 0, wo = 0;
+            for (auto [dist, j] : near) {
+                const double w = 1.0 / (dist + 0.5);
+                wx += w * (at(t, j)[0] - at(qf, j)[0]);
+                wy += w * (at(t, j)[1] - at(qf, j)[1]);
+                wo += w * (at(t, j)[2] > 0.5f ? 0.0 : 1.0);
+                ws += w;
+            }
+            out.xy[2 * k] = x + (ws > 0 ? (float)(wx / ws) : 0.f);
+            out.xy[2 * k + 1] = y + (ws > 0 ? (float)(wy / ws) : 0.f);
+            const float px = out.xy[2 * k], py = out.xy[2 * k + 1];
+            const bool outside = !(px >= -0.5f && py >= -0.5f && px < s.width - 0.5f && py < s.height - 0.5f);
+            out.occluded[k] = t != tq && (outside || (ws > 0 && wo > 0.5 * ws)) ? 1 : 0;
+        }
+    }
+    return out;
+}
+
 namespace {
 
 nlohmann::json metrics_json(const TapVidMetrics& m) {
@@ -146,8 +193,8 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
         }
         if (gt.width != W || gt.height != H) gt = gt.scaled(W, H);
         nlohmann::json tj = {{"ground_truth", fs::absolute(gt_path).string()}, {"tracks", gt.size()}};
+        if ((o.baseline_lk || o.baseline_prior) && !scene) throw InputError("--baseline needs the scene (--scene)");
         if (o.baseline_lk) {
-            if (!scene) throw InputError("--baseline lk needs the scene's frames (--scene)");
             grey = grey_frames(*scene);
         }
         for (QueryMode mode : {QueryMode::First, QueryMode::Strided}) {
@@ -184,6 +231,12 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
                 say(std::string(query_mode_name(mode)) + ": LK    AJ " + std::to_string(lm.aj) + " delta_avg " +
                     std::to_string(lm.delta_avg) + " OA " + std::to_string(lm.oa));
             }
+            if (o.baseline_prior) {
+                const auto pm = tapvid_metrics(q, prior_track(*scene, qonly), mode);
+                mj["prior"] = metrics_json(pm);
+                say(std::string(query_mode_name(mode)) + ": prior AJ " + std::to_string(pm.aj) + " delta_avg " +
+                    std::to_string(pm.delta_avg) + " OA " + std::to_string(pm.oa));
+            }
             tj[query_mode_name(mode)] = mj;
         }
         out["tracking"] = tj;
@@ -211,6 +264,7 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
                 if (grey.empty()) grey = grey_frames(*scene);
                 aj["lk"] = mask_adherence(lk_track(grey, W, H, q), ids, W, H);
             }
+            if (o.baseline_prior && scene->has_tracks()) aj["prior"] = mask_adherence(prior_track(*scene, q), ids, W, H);
             out["mask_adherence"] = aj;
         }
     }

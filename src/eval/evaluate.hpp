@@ -18,12 +18,19 @@ namespace vgr::eval {
 struct EvalOptions {
     std::string gt_tracks;   // TAP-Vid .npz; empty: none (or the scene source's gt_tracks.npz when found)
     bool baseline_lk = false;
+    bool baseline_prior = false;  // the scene's own motion prior (its tracks), read at the queries
     TrackOptions track;      // the read-out's occlusion rule and margin
     bool quiet = false;
 };
 
 // scene may be null (then only what needs no scene is reported). Throws InputError on mismatched inputs.
 nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scene, const EvalOptions& o);
+
+// Tracks from a scene's motion prior at arbitrary queries: the prior's points visible at the query frame
+// nearest the query (up to 4 within twice their spacing), their displacements averaged with inverse-distance
+// weights; occluded where most of that weight is. Queries whose frame holds no prior tracks use the nearest
+// query frame's.
+TrackSet prior_track(const Scene& s, const TrackSet& queries);
 
 // The ground-truth tracks file of a scene prepared from a `vgr synth` folder (its source's gt_tracks.npz),
 // or empty.

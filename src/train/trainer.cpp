@@ -106,6 +106,9 @@ ModelConfig model_config(const Scene& s, const TrainConfig& cfg) {
     c.labels = cfg.use_labels ? s.objects : 0;
     c.features = cfg.use_features ? s.feature_channels : 0;
     for (int k = 0; k < 3; ++k) c.background[k] = cfg.background[k];
+    // The background lies behind everything: the far end of the lifted depths ([0.5, 2], DepthMap), so
+    // that where alpha < 1 the rendered depth is pulled back, not into the middle of the scene.
+    c.background_depth = s.has_depth() ? 2.0f : 1.0f;
     return c;
 }
 
