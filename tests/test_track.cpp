@@ -182,6 +182,26 @@ TEST_CASE("track: a hand-made model is tracked exactly, and a point is occluded 
     });
 }
 
+TEST_CASE("track: the displacement read-out follows a point off a Gaussian's centre; the centre read-out does not") {
+    const HostModel m = crossing_model();
+    for_each_device([&](Runtime& rt) {
+        // 1.5 px right of A's centre at frame 0: the point moves with A, so it stays 1.5 px right of A's centre.
+        auto q = queries_at(m, {{0, 0}});
+        q.queries[1] += 1.5f;
+        const auto d = eval::track_model(rt, m, q, {});
+        eval::TrackOptions centre;
+        centre.displacement = false;
+        const auto c = eval::track_model(rt, m, q, centre);
+        for (int t = 1; t < 5; ++t) {
+            const auto p = pixel_of(m, 0, t);
+            CHECK(std::abs(d.tracks.xy[2 * t] - (p[0] + 1.5f)) < 0.02f);
+            CHECK(std::abs(c.tracks.xy[2 * t] - p[0]) < 0.02f);  // the blended centre: 1.5 px off the point
+            CHECK(std::abs(d.tracks.xy[2 * t + 1] - p[1]) < 0.02f);
+        }
+        CHECK(d.tracks.xy[0] == q.queries[1]);  // the query frame holds the query
+    });
+}
+
 TEST_CASE("track: chunked read-outs agree with one render per frame; bad queries are refused") {
     const HostModel m = crossing_model();
     for_each_device([&](Runtime& rt) {

@@ -149,9 +149,16 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
                     }
                 }
             }
-            // The query frame itself holds the query exactly.
+            // The query frame itself holds the query exactly; with `displacement`, every frame is shifted by
+            // the offset between the query and the blended centre there.
             for (size_t n : rows) {
                 const size_t e = n * T + tq;
+                const float ox = o.displacement ? q.queries[3 * n + 1] - r.tracks.xy[2 * e] : 0.f;
+                const float oy = o.displacement ? q.queries[3 * n + 2] - r.tracks.xy[2 * e + 1] : 0.f;
+                for (int t = 0; t < T; ++t) {
+                    r.tracks.xy[2 * (n * T + t)] += ox;
+                    r.tracks.xy[2 * (n * T + t) + 1] += oy;
+                }
                 r.tracks.xy[2 * e] = q.queries[3 * n + 1];
                 r.tracks.xy[2 * e + 1] = q.queries[3 * n + 2];
             }

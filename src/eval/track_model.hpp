@@ -30,6 +30,10 @@ struct TrackOptions {
     OcclusionRule rule = OcclusionRule::Alpha;
     float margin = 0.05f;  // occluded when z > d + margin * depth_span (docs/tracking.md)
     int chunk = 16;        // target frames per render (3 channels each)
+    // The blended centre of the Gaussians drawn at a query pixel is not the query point itself (it is off by
+    // up to their size): with displacement on, the track is the query plus the blended motion from the query
+    // frame, x(t) = q + P(t) - P(t_q), which removes that offset; off, x(t) = P(t), the paper's read-out.
+    bool displacement = true;
 };
 
 // Tracks every query of `q` (working-size pixels; frames in [0, T)) through every frame of the model.
