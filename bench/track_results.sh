@@ -19,6 +19,8 @@ flags_of() {
     no-flow) echo "--no-flow --no-gflow" ;;
     no-arap) echo "--no-arap" ;;
     no-depth) echo "--no-depth" ;;
+    mask-depth) echo "" ;;  # fitted to the scene without its depth prior: the layered depth from the masks
+    no-order) echo "--no-mask-depth" ;;  # the scene without its depth prior, and no layered depth either
     motion-only) echo "--no-depth --no-labels" ;;  # only the computed motion prior
     no-densify) echo "--config $OUT/no-densify.json" ;;
     *) echo "unknown variant $1" >&2; exit 2 ;;
@@ -32,14 +34,21 @@ for scene in $SCENES; do
     base="$OUT/$scene-$seed"
     [ -d "$base-synth" ] || "$VGR" synth "$scene" -o "$base-synth" --seed "$seed" -q
     [ -d "$base-scene" ] || "$VGR" prep "$base-synth" -o "$base-scene" -q
+    if [ ! -d "$base-scene-nodepth" ]; then  # the same scene without its depth prior
+      cp -r "$base-scene" "$base-scene-nodepth.tmp" && rm -rf "$base-scene-nodepth.tmp/depth"
+      python3 -c "import json,sys; p=sys.argv[1]+'/scene.json'; j=json.load(open(p)); j['priors'].pop('depth',None); json.dump(j,open(p,'w'),indent=2)" "$base-scene-nodepth.tmp"
+      mv "$base-scene-nodepth.tmp" "$base-scene-nodepth"
+    fi
     for v in $VARIANTS; do
       fit="$base-$v"
-      if [ ! -f "$fit/eval.json" ]; then
+      if [ ! -f "$fit/summary.json" ]; then  # fits are kept; delete eval.json to score again
         rm -rf "$fit"
         # shellcheck disable=SC2046
-        "$VGR" fit "$base-scene" -o "$fit" --device "$DEV" -q $(flags_of "$v") > /dev/null
-        "$VGR" eval "$fit" --device "$DEV" --baseline lk,prior --json "$fit/eval.json" -q
+        scene_dir="$base-scene"
+        case $v in mask-depth|no-order) scene_dir="$base-scene-nodepth" ;; esac
+        "$VGR" fit "$scene_dir" -o "$fit" --device "$DEV" -q $(flags_of "$v") > /dev/null
       fi
+      [ -f "$fit/eval.json" ] || "$VGR" eval "$fit" --device "$DEV" --baseline lk,prior --json "$fit/eval.json" -q
       python3 - "$fit" "$scene" "$seed" "$v" <<'PY'
 import json, sys
 d, scene, seed, v = sys.argv[1:]

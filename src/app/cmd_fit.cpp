@@ -15,7 +15,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("fit", "Fit a Video Gaussian Representation to a scene (or a video)");
     static FitOptions o;
     static std::string input, config_file, size, frames;
-    static bool no_depth = false, no_flow = false, no_arap = false, no_labels = false, no_features = false, no_gflow = false;
+    static bool no_depth = false, no_flow = false, no_arap = false, no_labels = false, no_features = false, no_gflow = false, no_mask_depth = false;
     static TrainConfig& c = o.config;
     static CLI::App* cmd_ptr = cmd;
     cmd->add_option("scene", input, "Scene folder from vgr prep, or a video / frame folder")->required();
@@ -39,6 +39,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_flag("--no-flow", no_flow, "Switch the flow / track loss off");
     cmd->add_flag("--no-arap", no_arap, "Switch the ARAP neighbour term off");
     cmd->add_flag("--no-gflow", no_gflow, "Switch the per-Gaussian motion term off");
+    cmd->add_flag("--no-mask-depth", no_mask_depth, "Without a depth prior, do not derive a layered one from the masks");
     cmd->add_flag("--no-labels", no_labels, "Switch the label loss off");
     cmd->add_flag("--no-features", no_features, "Switch the feature loss off");
     cmd->add_flag("--resume", o.resume, "Continue from MODEL_DIR's last checkpoint");
@@ -84,6 +85,7 @@ void add_fit_command(CLI::App& app, Action& action) {
             if (no_flow) c.use_flow = false;
             if (no_arap) c.use_arap = false;
             if (no_gflow) c.use_gflow = false;
+            if (no_mask_depth) c.depth_from_masks = false;
             if (no_labels) c.use_labels = false;
             if (no_features) c.use_features = false;
             if (prep::is_scene_dir(input)) {

@@ -106,4 +106,16 @@ Scene load_scene(const std::string& dir) {
     return s;
 }
 
+bool layered_depth_from_masks(Scene& s) {
+    if (s.has_depth() || s.objects == 0) return false;
+    const size_t hw = (size_t)s.width * s.height;
+    s.depth.assign(s.frames, std::vector<float>(hw, 1.0f));
+    for (int t = 0; t < s.frames; ++t)
+        for (int k = 0; k < s.objects; ++k)
+            for (size_t p = 0; p < hw; ++p)
+                if (s.labels[t][(size_t)k * hw + p] > 0.5f) s.depth[t][p] = 0.5f;
+    s.depth_source = "masks";
+    return true;
+}
+
 }  // namespace vgr

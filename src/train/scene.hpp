@@ -20,11 +20,17 @@ struct Scene {
     std::vector<std::vector<float>> features;  // [T] of [D,H,W]
     int track_points = 0;
     std::map<int, std::vector<float>> tracks;  // query frame -> [T,N,4]
+    std::string depth_source = "prior";        // "prior", or "masks" (layered_depth_from_masks)
     bool has_depth() const { return !depth.empty(); }
     bool has_tracks() const { return !tracks.empty(); }
 };
 
 // Throws InputError naming the file on anything missing or inconsistent.
 Scene load_scene(const std::string& dir);
+
+// A layered relative depth from the masks, for scenes without a depth prior: every object in front of the
+// background (objects 0.5, background 1.0; larger = farther, as depth priors are). Objects are not ordered
+// among themselves. Returns false (and changes nothing) when the scene has a depth prior or no masks.
+bool layered_depth_from_masks(Scene& s);
 
 }  // namespace vgr

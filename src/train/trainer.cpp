@@ -32,7 +32,7 @@ namespace fs = std::filesystem;
 // Configuration as JSON: one table of fields, used by --config, the checkpoint and summary.json.
 #define VGR_TRAIN_FIELDS(X)                                                                              \
     X(iters) X(seed) X(P) X(L) X(w_render) X(w_depth) X(w_flow) X(w_arap) X(w_label) X(w_feature)       \
-    X(use_depth) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
+    X(use_depth) X(depth_from_masks) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
     X(arap_radius) X(flow_min_alpha) X(w_gflow) X(use_gflow) X(gflow_margin) X(gflow_max_spread) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
     X(lr_opacity) X(lr_attr) X(lr_poly0) X(lr_poly1) X(lr_fourier0) X(lr_fourier1) X(densify_from)      \
     X(densify_every) X(densify_until) X(opacity_reset_every) X(grad_threshold) X(min_opacity)           \
@@ -904,12 +904,17 @@ FitSummary fit(const FitOptions& o) {
     if (ec) throw InputError("cannot create " + out.string() + ": " + ec.message());
 
     Runtime rt(o.device);
-    const Scene scene = load_scene(o.scene_dir);
+    Scene scene = load_scene(o.scene_dir);
     auto say = [&](const std::string& s) {
         if (!o.quiet) std::fprintf(stderr, "fit: %s\n", s.c_str());
     };
     say("scene " + o.scene_dir + ": " + std::to_string(scene.frames) + " frames at " + std::to_string(scene.width) + "x" +
         std::to_string(scene.height) + " on " + rt.device().label());
+    if (cfg.use_depth && cfg.depth_from_masks && layered_depth_from_masks(scene))
+        say("no depth prior: a layered depth from the masks (objects in front of the background)");
+    else if (!scene.has_depth() || !cfg.use_depth)
+        say("warning: no depth term (no depth prior and no masks, or --no-depth): which surface is in front is learned "
+            "from the frames alone");
 
     std::mt19937 rng(cfg.seed);
     std::vector<int> order;
@@ -1072,7 +1077,7 @@ FitSummary fit(const FitOptions& o) {
                          {"platform", rt.device().platform_name}, {"scene", fs::absolute(o.scene_dir).string()},
                          {"frames", scene.frames}, {"width", scene.width}, {"height", scene.height},
                          {"init", how}, {"per_frame_psnr", per_frame}, {"config", cfg.to_json()},
-                         {"priors", {{"depth", scene.has_depth()}, {"tracks", scene.has_tracks()},
+                         {"priors", {{"depth", scene.has_depth()}, {"depth_source", scene.has_depth() ? scene.depth_source : "none"}, {"tracks", scene.has_tracks()},
                                      {"masks", scene.objects > 0}, {"features", scene.feature_channels > 0}}}};
     write_json_atomic(out / "summary.json", sj);
     say("PSNR " + fmt("%.2f", psnr) + " dB, SSIM " + fmt("%.4f", ssim) + ", " + std::to_string(sum.gaussians) +

@@ -20,6 +20,8 @@ struct TrainConfig {
     // Loss weights (the paper's) and switches.
     float w_render = 5.f, w_depth = 1.f, w_flow = 2.f, w_arap = 0.1f, w_label = 1.f, w_feature = 1.f;
     bool use_depth = true, use_flow = true, use_arap = true, use_labels = true, use_features = true;
+    // Without a depth prior, masks give a layered one (objects in front of the background; scene.hpp).
+    bool depth_from_masks = true;
     // ARAP neighbour term: sampled nodes, K = 5 neighbours (fixed in the kernel), rebuilt every N steps,
     // neighbours beyond the radius (NDC units) dropped except the first 3.
     int arap_nodes = 512, arap_every = 100;
