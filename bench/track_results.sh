@@ -19,6 +19,7 @@ flags_of() {
     no-flow) echo "--no-flow --no-gflow" ;;
     no-arap) echo "--no-arap" ;;
     no-depth) echo "--no-depth" ;;
+    no-labels) echo "--no-labels" ;;
     mask-depth) echo "" ;;  # fitted to the scene without its depth prior: the layered depth from the masks
     no-order) echo "--no-mask-depth" ;;  # the scene without its depth prior, and no layered depth either
     motion-only) echo "--no-depth --no-labels" ;;  # only the computed motion prior

@@ -76,47 +76,65 @@ std::string run(const std::string& args, int* code) {
 
 }  // namespace
 
-TEST_CASE("track: track_positions and track_sample match CPU references on every device") {
+TEST_CASE("track: track_blend and track_sample match CPU references on every device") {
     for_each_device([&](Runtime& rt) {
-        const int n = 37, K = 3, W = 23, H = 17, P = 2, L = 1, NB = P + 2 * L;
+        const int n = 37, Q = 5, K = 4, T = 3, W = 23, H = 17, P = 2, L = 1, NB = P + 2 * L;
         std::mt19937 rng(3);
         std::uniform_real_distribution<float> u(-1, 1);
-        std::vector<float> means(3 * n), coefs((size_t)n * NB * 3), basis((size_t)K * NB);
+        std::vector<float> means(3 * n), coefs((size_t)n * NB * 3), basis((size_t)T * NB), w((size_t)Q * K);
+        std::vector<uint32_t> ids((size_t)Q * K);
         for (auto& v : means) v = u(rng);
         for (auto& v : coefs) v = 0.3f * u(rng);
-        for (int k = 0; k < K; ++k) {
-            const auto b = trajectory_basis(P, L, 0.2 + 0.3 * k);
-            for (int j = 0; j < NB; ++j) basis[(size_t)k * NB + j] = (float)b[j];
+        for (int t = 0; t < T; ++t) {
+            const auto b = trajectory_basis(P, L, 0.2 + 0.3 * t);
+            for (int j = 0; j < NB; ++j) basis[(size_t)t * NB + j] = (float)b[j];
         }
-        auto k_pos = rt.kernel("track/track.cl", "track_positions", "-DTRAJ_P=2 -DTRAJ_L=1");
-        auto dm = rt.upload(means, "m"), dc = rt.upload(coefs, "c"), db = rt.upload(basis, "b");
-        auto ex = rt.alloc<float>((size_t)n * 3 * K, "ex");
-        k_pos.args((uint32_t)n, K, W, H, dm, dc, db, ex);
-        rt.launch(k_pos, Range(64), Range(64));
-        const auto got = rt.read(ex);
+        for (size_t k = 0; k < ids.size(); ++k) {
+            ids[k] = rng() % n;
+            w[k] = k % 3 == 2 ? 0.f : 0.5f + 0.5f * u(rng);  // some left out by the gate
+        }
+        for (int k = 0; k < K; ++k) w[(size_t)(Q - 1) * K + k] = 0.f;  // a query with nothing left
+        auto k_blend = rt.kernel("track/track.cl", "track_blend", "-DTRAJ_P=2 -DTRAJ_L=1");
+        auto dm = rt.upload(means, "m"), dc = rt.upload(coefs, "c"), db = rt.upload(basis, "b"), dw = rt.upload(w, "w");
+        auto di = rt.upload(ids, "ids");
+        auto out = rt.alloc<float>((size_t)Q * T * 4, "out");
+        k_blend.args((uint32_t)Q, K, T, W, H, di, dw, dm, dc, db, out);
+        rt.launch(k_blend, Range(64, (size_t)T), Range(64, 1));
+        const auto got = rt.read(out);
         double worst = 0;
-        for (int i = 0; i < n; ++i)
-            for (int k = 0; k < K; ++k) {
-                double mu[3] = {means[3 * i], means[3 * i + 1], means[3 * i + 2]};
-                for (int j = 0; j < NB; ++j)
-                    for (int c = 0; c < 3; ++c) mu[c] += (double)basis[(size_t)k * NB + j] * coefs[((size_t)i * NB + j) * 3 + c];
-                const double want[3] = {(mu[0] + 1) * 0.5 * W - 0.5, (mu[1] + 1) * 0.5 * H - 0.5, mu[2]};
-                for (int c = 0; c < 3; ++c) worst = std::max(worst, std::abs(want[c] - got[(size_t)i * 3 * K + 3 * k + c]));
+        for (int q = 0; q < Q; ++q)
+            for (int t = 0; t < T; ++t) {
+                double acc[3] = {0, 0, 0}, ws = 0;
+                for (int k = 0; k < K; ++k) {
+                    const double wk = w[(size_t)q * K + k];
+                    if (wk <= 0) continue;
+                    const uint32_t i = ids[(size_t)q * K + k];
+                    double mu[3] = {means[3 * i], means[3 * i + 1], means[3 * i + 2]};
+                    for (int j = 0; j < NB; ++j)
+                        for (int c = 0; c < 3; ++c) mu[c] += (double)basis[(size_t)t * NB + j] * coefs[((size_t)i * NB + j) * 3 + c];
+                    acc[0] += wk * ((mu[0] + 1) * 0.5 * W - 0.5);
+                    acc[1] += wk * ((mu[1] + 1) * 0.5 * H - 0.5);
+                    acc[2] += wk * mu[2];
+                    ws += wk;
+                }
+                const float* v = &got[((size_t)q * T + t) * 4];
+                for (int c = 0; c < 3; ++c) worst = std::max(worst, std::abs((ws > 0 ? acc[c] / ws : 0.0) - v[c]));
+                worst = std::max(worst, std::abs(ws - v[3]));
             }
-        CHECK(worst < 1e-5);
+        CHECK(worst < 1e-4);
 
         // Bilinear samples, clamped at the borders.
         std::vector<float> maps((size_t)2 * W * H), last((size_t)W * H), pts = {0.f, 0.f, 3.25f, 4.5f, 22.f, 16.f, -3.f, 20.f, 10.7f, 0.1f};
         for (auto& v : maps) v = u(rng);
         for (auto& v : last) v = u(rng);
-        const int Q = (int)pts.size() / 2;
+        const int NQ = (int)pts.size() / 2;
         auto k_s = rt.kernel("track/track.cl", "track_sample");
         auto dp = rt.upload(pts, "p"), dmap = rt.upload(maps, "maps"), dl = rt.upload(last, "last");
-        auto out = rt.alloc<float>((size_t)Q * 3, "out");
-        k_s.args((uint32_t)Q, 2, W, H, dp, dmap, dl, out);
+        auto out2 = rt.alloc<float>((size_t)NQ * 3, "out2");
+        k_s.args((uint32_t)NQ, 2, W, H, dp, dmap, dl, out2);
         rt.launch(k_s, Range(64), Range(64));
-        const auto s = rt.read(out);
-        for (int q = 0; q < Q; ++q) {
+        const auto s = rt.read(out2);
+        for (int q = 0; q < NQ; ++q) {
             const double x = std::clamp((double)pts[2 * q], 0.0, W - 1.0), y = std::clamp((double)pts[2 * q + 1], 0.0, H - 1.0);
             const int x0 = std::min((int)std::floor(x), W - 1), y0 = std::min((int)std::floor(y), H - 1);
             const int x1 = std::min(x0 + 1, W - 1), y1 = std::min(y0 + 1, H - 1);
@@ -202,21 +220,92 @@ TEST_CASE("track: the displacement read-out follows a point off a Gaussian's cen
     });
 }
 
-TEST_CASE("track: chunked read-outs agree with one render per frame; bad queries are refused") {
+TEST_CASE("track: the weights pass gives the forward's weights (sum w colour + T bg = the rendered colour)") {
+    for_each_device([&](Runtime& rt) {
+        for (auto variant : {RasterVariant::Tile, RasterVariant::Pixel}) {
+            if (!raster_variant_supported(rt.device(), variant, 0)) continue;
+            const int W = 45, H = 37, n = 300;
+            SplatConfig sc;
+            sc.width = W, sc.height = H, sc.P = 1, sc.L = 0, sc.C = 0, sc.raster = variant;
+            HostModel m;
+            m.config.width = W, m.config.height = H, m.config.frames = 2, m.config.P = 1, m.config.L = 0;
+            m.resize(n);
+            std::mt19937 rng(9);
+            std::uniform_real_distribution<float> u(0, 1);
+            for (int i = 0; i < n; ++i) {
+                m.means[3 * i] = 2 * u(rng) - 1, m.means[3 * i + 1] = 2 * u(rng) - 1, m.means[3 * i + 2] = 0.5f + u(rng);
+                m.quats[4 * i] = 1, m.quats[4 * i + 1] = 0.3f * u(rng);
+                for (int c = 0; c < 3; ++c) m.log_scales[3 * i + c] = std::log(0.03f + 0.08f * u(rng)), m.colors[3 * i + c] = u(rng);
+                m.opacity_logits[i] = 4 * u(rng) - 1;
+            }
+            auto g = upload_model(rt, m, n);
+            SplatEngine e(rt, sc);
+            SplatCamera cam;
+            cam.bg = {0.2f, 0.4f, 0.6f};
+            e.forward(g, cam, 0.f);
+            std::vector<float> pts;
+            for (int y = 0; y < H; y += 3)
+                for (int x = 0; x < W; x += 2) pts.insert(pts.end(), {(float)x + 0.3f, (float)y - 0.2f});
+            const size_t Q = pts.size() / 2;
+            const int K = 128;
+            auto dp = rt.upload(pts, "pts");
+            auto ids = rt.alloc<uint32_t>(Q * K, "ids");
+            auto w = rt.alloc<float>(Q * K, "w");
+            auto cnt = rt.alloc<uint32_t>(Q, "cnt");
+            e.point_weights(dp, Q, K, ids, w, cnt);
+            const auto hid = rt.read(ids), hc = rt.read(cnt);
+            const auto hw = rt.read(w), col = rt.read(e.color()), al = rt.read(e.alpha());
+            double worst = 0;
+            uint32_t most = 0;
+            for (size_t q = 0; q < Q; ++q) {
+                const int px = (int)std::lround(pts[2 * q]), py = std::clamp((int)std::lround(pts[2 * q + 1]), 0, H - 1);
+                const size_t pix = (size_t)py * W + px;
+                double acc[3] = {0, 0, 0}, ws = 0;
+                most = std::max(most, hc[q]);
+                for (uint32_t k = 0; k < hc[q]; ++k) {
+                    const uint32_t i = hid[q * K + k];
+                    for (int c = 0; c < 3; ++c) acc[c] += hw[q * K + k] * m.colors[3 * i + c];
+                    ws += hw[q * K + k];
+                }
+                for (int c = 0; c < 3; ++c)
+                    worst = std::max(worst, std::abs(acc[c] + (1 - ws) * cam.bg[c] - col[(size_t)c * W * H + pix]));
+                worst = std::max(worst, std::abs(ws - al[pix]));
+                if (hc[q] < (uint32_t)K) CHECK(hid[q * K + hc[q]] == 0xffffffffu);
+            }
+            MESSAGE(std::string(variant == RasterVariant::Tile ? "tile" : "pixel") << " rasterizer: max |sum w c + T bg - colour| " << worst
+                                                                   << ", up to " << most << " Gaussians per pixel");
+            CHECK(most > 3);
+            CHECK(most < (uint32_t)K);
+            CHECK(worst < 1e-4);
+        }
+    });
+}
+
+TEST_CASE("track: at an edge the depth gate follows the surface the pixel shows; bad queries are refused") {
     const HostModel m = crossing_model();
     for_each_device([&](Runtime& rt) {
-        const auto q = queries_at(m, {{0, 1}, {1, 2}});
-        eval::TrackOptions one, two;
-        one.chunk = 1;
-        two.chunk = 2;  // 5 frames: chunks of 2, the last one partly past the clip
-        const auto a = eval::track_model(rt, m, q, one), b = eval::track_model(rt, m, q, two);
-        for (size_t i = 0; i < a.tracks.xy.size(); ++i) CHECK(std::abs(a.tracks.xy[i] - b.tracks.xy[i]) < 1e-4);
-        CHECK(a.tracks.occluded == b.tracks.occluded);
+        // 2.5 px left of B's centre at frame 2, where A (in front) has come within 4 px: both are drawn there, A
+        // with the larger share of the weight once A's Gaussian covers the pixel.
+        HostModel edge = m;
+        edge.means[3 * 0] = 0.25f - 0.75f - 4.0f / 32;  // A reaches 4 px left of B at frame 3 (tau 0.75)
+        auto q = queries_at(edge, {{1, 3}});
+        q.queries[1] -= 2.0f;
+        eval::TrackOptions all;
+        all.gate = -1.f;
+        const auto gated = eval::track_model(rt, edge, q, {}), mixed = eval::track_model(rt, edge, q, all);
+        // A moves 8 px a frame; B is still. The gated read-out follows one surface (the front one, A, which holds
+        // most of the weight), so from frame 3 to 4 it moves by A's 8 px; the mixture moves by less.
+        const float gated_step = gated.tracks.xy[2 * 4] - gated.tracks.xy[2 * 3];
+        const float mixed_step = mixed.tracks.xy[2 * 4] - mixed.tracks.xy[2 * 3];
+        MESSAGE("edge query: gated step " << gated_step << " px, mixed " << mixed_step << " px");
+        CHECK(std::abs(gated_step - 8.f) < 0.05f);
+        CHECK(mixed_step < 7.5f);
+        CHECK(mixed_step > 0.5f);
         auto bad = q;
-        bad.queries[3] = 5;  // frame outside the clip
+        bad.queries[0] = 5;  // frame outside the clip
         CHECK_THROWS_AS(eval::track_model(rt, m, bad, {}), InputError);
         bad = q;
-        bad.queries[4] = 64.f;  // x outside the image
+        bad.queries[1] = 64.f;  // x outside the image
         CHECK_THROWS_AS(eval::track_model(rt, m, bad, {}), InputError);
     });
 }

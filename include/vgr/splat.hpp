@@ -110,6 +110,11 @@ public:
     // The rasterizer variant in use (never Auto).
     RasterVariant raster_variant() const { return raster_; }
     GradReduce grad_reduce() const { return reduce_; }
+    // The weights pass (kernels/splat/weights.cl): for each of nq points [Q,2] (pixels; the pixel each rounds to),
+    // up to K (Gaussian index, compositing weight) pairs of the last forward in compositing order, ids ~0 past
+    // the end; counts [Q] the pairs written. Same weights as the forward's, so sum w colour + T bg = colour.
+    void point_weights(const Buffer<float>& points, size_t nq, int K, Buffer<uint32_t>& ids, Buffer<float>& weights,
+                       Buffer<uint32_t>& counts);
     // Every tile's Gaussian list in compositing order (reads back; for tests and debugging).
     std::vector<std::vector<uint32_t>> tile_lists();
     // Device bytes the engine holds now (scratch and outputs, not the parameters).
@@ -128,7 +133,7 @@ private:
     RasterVariant raster_ = RasterVariant::Pixel;
     GradReduce reduce_ = GradReduce::Records;
     size_t small_wg_ = 64;   // work-group of the per-Gaussian kernels
-    Kernel k_project_, k_project_bwd_, k_gather_counts_, k_emit_, k_ranges_, k_fwd_, k_bwd_;
+    Kernel k_project_, k_project_bwd_, k_gather_counts_, k_emit_, k_ranges_, k_fwd_, k_bwd_, k_weights_;
     DeviceSort sort_;
 
     // Last forward.

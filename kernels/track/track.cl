@@ -1,29 +1,9 @@
 // Owns: the dense-tracking read-out of a fitted model (METHOD.md, "dense tracking"; docs/tracking.md). The
-// Gaussians' projected positions at K target times become K x 3 render channels (u, v in pixels, z), so
-// one render at a query frame blends, at every pixel, the trajectories of the Gaussians composited there
-// with their blending weights (weights sum to the pixel's alpha); track_sample reads those blended sums and
-// the alpha at the query points (bilinear), and the host divides by alpha.
+// rasterizer's weights pass (splat/weights.cl) gives, at each query pixel, the Gaussians composited there
+// and their weights; track_blend averages their projected trajectories (u, v in pixels, z) with those
+// weights at every frame; track_sample reads rendered maps (depth, alpha) at tracked positions.
 // Defines: TRAJ_P, TRAJ_L.
 #include "common/camera.h"
-
-// extras[i, 3k + (0, 1, 2)] = (u, v, z) of Gaussian i at target time k.
-__kernel void track_positions(const uint n, const int K, const int width, const int height,
-                              __global const float* means,      // [N,3]
-                              __global const float* pos_coefs,  // [N,NB,3]
-                              __global const float* basis,      // [K,NB] basis at each target time
-                              __global float* extras) {         // [N,3K]
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const float3 mu0 = vload3(i, means);
-    for (int k = 0; k < K; ++k) {
-        float3 mu = mu0;
-        for (int j = 0; j < TRAJ_NB; ++j) mu += basis[k * TRAJ_NB + j] * vload3(i * TRAJ_NB + j, pos_coefs);
-        const size_t o = (size_t)i * 3 * K + 3 * k;
-        extras[o + 0] = (mu.x + 1.f) * 0.5f * (float)width - 0.5f;
-        extras[o + 1] = (mu.y + 1.f) * 0.5f * (float)height - 0.5f;
-        extras[o + 2] = mu.z;
-    }
-}
 
 // Bilinear samples of C planes and one more plane (alpha, or depth) at Q points; positions are clamped to
 // the image. out[q, c] for c < C from maps, out[q, C] from last.
@@ -47,4 +27,32 @@ __kernel void track_sample(const uint nq, const int C, const int width, const in
         __global const float* m = c < C ? maps + (size_t)c * hw : last;
         out[(size_t)q * (C + 1) + c] = w00 * m[p00] + w10 * m[p10] + w01 * m[p01] + w11 * m[p11];
     }
+}
+
+// The weighted mean trajectory of each query's Gaussians (weights from the weights pass, gated on the host;
+// 0 = left out): out[q, t] = sum_k w_k (u, v, z)_k(t) / sum_k w_k, or (0, 0, 0, 0) when no weight is left.
+// out's 4th value is sum_k w_k. One work-item per (query, target time).
+__kernel void track_blend(const uint nq, const int K, const int T, const int width, const int height,
+                          __global const uint* ids,         // [Q,K]
+                          __global const float* weights,    // [Q,K]
+                          __global const float* means,      // [N,3]
+                          __global const float* pos_coefs,  // [N,NB,3]
+                          __global const float* basis,      // [T,NB]
+                          __global float* out) {            // [Q,T,4]
+    const uint q = get_global_id(0);
+    const int t = get_global_id(1);
+    if (q >= nq || t >= T) return;
+    float3 acc = (float3)(0.f, 0.f, 0.f);
+    float ws = 0.f;
+    for (int k = 0; k < K; ++k) {
+        const float w = weights[(size_t)q * K + k];
+        if (w <= 0.f) continue;
+        const uint i = ids[(size_t)q * K + k];
+        float3 mu = vload3(i, means);
+        for (int j = 0; j < TRAJ_NB; ++j) mu += basis[t * TRAJ_NB + j] * vload3(i * TRAJ_NB + j, pos_coefs);
+        acc += w * (float3)((mu.x + 1.f) * 0.5f * (float)width - 0.5f, (mu.y + 1.f) * 0.5f * (float)height - 0.5f, mu.z);
+        ws += w;
+    }
+    const float inv = ws > 0.f ? 1.f / ws : 0.f;
+    vstore4((float4)(acc * inv, ws), (size_t)q * T + t, out);
 }

@@ -17,7 +17,7 @@ eval::OcclusionRule parse_occlusion_rule(const std::string& s);  // cmd_track.cp
 void add_eval_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("eval", "Image quality, tracking (TAP-Vid metrics), labels and mask adherence of a fitted model");
     static std::string model, scene, gt, json, baseline, device, occlusion = "alpha";
-    static float margin = eval::TrackOptions{}.margin;
+    static float margin = eval::TrackOptions{}.margin, gate = eval::TrackOptions{}.gate;
     static bool quiet = false;
     cmd->add_option("model", model, "Fit folder (MODEL_DIR) or its model/ folder")->required();
     cmd->add_option("--scene", scene, "Scene folder the model was fitted to (default: MODEL_DIR/scene or summary.json's)");
@@ -26,6 +26,8 @@ void add_eval_command(CLI::App& app, Action& action) {
     cmd->add_option("--json", json, "Write the results here (docs/formats.md)")->required();
     cmd->add_option("--occlusion", occlusion, "Occlusion rule of the read-out: alpha or background")->capture_default_str();
     cmd->add_option("--margin", margin, "Occlusion margin, fraction of the depth span")->capture_default_str();
+    cmd->add_option("--gate", gate, "Average only the Gaussians within this fraction of the depth span of the surface a query pixel shows (< 0: all)")
+        ->capture_default_str();
     cmd->add_flag("-q,--quiet", quiet, "No progress output");
     add_device_option(cmd, device);
     cmd->callback([&action] {
@@ -35,6 +37,7 @@ void add_eval_command(CLI::App& app, Action& action) {
             o.quiet = quiet;
             o.track.rule = parse_occlusion_rule(occlusion);
             o.track.margin = margin;
+            o.track.gate = gate;
             {
                 std::stringstream ss(baseline);
                 std::string b;

@@ -32,7 +32,7 @@ void add_track_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("track", "Dense point tracks read out of a fitted model");
     static std::string model, queries, output, size, viz, device, occlusion = "alpha";
     static int grid = 0, grid_frame = 0;
-    static float margin = eval::TrackOptions{}.margin;
+    static float margin = eval::TrackOptions{}.margin, gate = eval::TrackOptions{}.gate;
     static bool quiet = false;
     cmd->add_option("model", model, "Fit folder (MODEL_DIR) or its model/ folder")->required();
     cmd->add_option("--queries", queries, "Queries: CSV with header t,x,y, or a TAP-Vid .npz (query_points t,y,x)");
@@ -44,6 +44,8 @@ void add_track_command(CLI::App& app, Action& action) {
     cmd->add_option("--occlusion", occlusion, "Occlusion rule: alpha (depth of what is drawn) or background")->capture_default_str();
     cmd->add_option("--margin", margin, "Occluded when behind the rendered depth by more than this fraction of the depth span")
         ->capture_default_str();
+    cmd->add_option("--gate", gate, "Average only the Gaussians within this fraction of the depth span of the surface a query pixel shows (< 0: all)")
+        ->capture_default_str();
     cmd->add_flag("-q,--quiet", quiet, "No progress output");
     add_device_option(cmd, device);
     cmd->callback([&action] {
@@ -54,6 +56,7 @@ void add_track_command(CLI::App& app, Action& action) {
             eval::TrackOptions to;
             to.rule = parse_occlusion_rule(occlusion);
             to.margin = margin;
+            to.gate = gate;
             if (!(margin >= 0)) throw InputError("--margin must be >= 0");
             const HostModel m = load_model(model_folder(model));
             const int W = m.config.width, H = m.config.height, T = m.config.frames;

@@ -74,7 +74,7 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
     const int T = c.frames, W = c.width, H = c.height, NB = c.nb();
     if (m.count == 0) throw InputError("the model holds no Gaussian to track");
     check_queries(q, T, W, H, "queries");
-    const int K = std::max(1, std::min(o.chunk, T));
+    const int K = std::max(1, o.max_gaussians);
     const size_t N = q.size();
     TrackReadout r;
     r.tracks = q;
@@ -90,92 +90,105 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
 
     const GaussianBuffers g = upload_model(rt, m, m.count);
     const std::string traj = "-DTRAJ_P=" + std::to_string(c.P) + " -DTRAJ_L=" + std::to_string(c.L);
-    Kernel k_pos = rt.kernel("track/track.cl", "track_positions", traj);
+    Kernel k_blend = rt.kernel("track/track.cl", "track_blend", traj);
     Kernel k_sample = rt.kernel("track/track.cl", "track_sample");
     const size_t wg = std::min<size_t>(64, rt.device().max_work_group_size);
     SplatCamera cam;
     cam.bg = {c.background[0], c.background[1], c.background[2]};
     cam.bg_depth = c.background_depth;
+    SplatConfig sc;
+    sc.width = W;
+    sc.height = H;
+    sc.P = c.P;
+    sc.L = c.L;
+    sc.C = 0;
+    SplatEngine engine(rt, sc);
+    auto none = rt.alloc<float>(1, "track.no_extras");
+    const GaussianBuffers view = view_with_extras(g, none);
 
-    // 1. Read-out renders: for each query frame and each chunk of K target frames.
+    // 1. The weights pass at each query frame, then the depth gate on the host.
+    std::vector<uint32_t> ids(N * K, 0xffffffffu);
+    std::vector<float> wts(N * K, 0.f);
     {
-        SplatConfig sc;
-        sc.width = W;
-        sc.height = H;
-        sc.P = c.P;
-        sc.L = c.L;
-        sc.C = 3 * K;
-        SplatEngine engine(rt, sc);
-        auto extras = rt.alloc<float>(m.count * 3 * K, "track.positions");
-        const GaussianBuffers view = view_with_extras(g, extras);
-        auto basis = rt.alloc<float>((size_t)K * std::max(NB, 1), "track.basis");
         std::map<int, std::vector<size_t>> by_frame;
         for (size_t n = 0; n < N; ++n) by_frame[(int)q.queries[3 * n]].push_back(n);
         for (const auto& [tq, rows] : by_frame) {
             std::vector<float> pts;
             for (size_t n : rows) pts.insert(pts.end(), {q.queries[3 * n + 1], q.queries[3 * n + 2]});
             auto dpts = rt.upload(pts, "track.queries");
-            auto samples = rt.alloc<float>(rows.size() * (3 * K + 1), "track.samples");
-            for (int t0 = 0; t0 < T; t0 += K) {
-                std::vector<float> b((size_t)K * std::max(NB, 1), 0.f);
-                for (int k = 0; k < K; ++k) {
-                    const auto bk = trajectory_basis(c.P, c.L, c.tau(std::min(t0 + k, T - 1)));
-                    for (int j = 0; j < NB; ++j) b[(size_t)k * NB + j] = (float)bk[j];
-                }
-                rt.write(basis, b);
-                k_pos.args((uint32_t)m.count, K, W, H, g.means, g.pos_coefs, basis, extras);
-                rt.launch(k_pos, Range(round_up(m.count, wg)), Range(wg));
-                engine.forward(view, cam, (float)c.tau(tq));
-                k_sample.args((uint32_t)rows.size(), 3 * K, W, H, dpts, engine.extras(), engine.alpha(), samples);
-                rt.launch(k_sample, Range(round_up(rows.size(), wg)), Range(wg));
-                const auto s = rt.read(samples);
-                for (size_t i = 0; i < rows.size(); ++i) {
-                    const size_t n = rows[i];
-                    const float* v = &s[i * (3 * K + 1)];
-                    const float a = v[3 * K];
-                    r.support[n] = a;
-                    const float inv = a > 1e-6f ? 1.f / a : 0.f;
-                    for (int k = 0; k < K && t0 + k < T; ++k) {
-                        const size_t e = n * T + t0 + k;
-                        if (inv > 0) {
-                            r.tracks.xy[2 * e] = v[3 * k] * inv;
-                            r.tracks.xy[2 * e + 1] = v[3 * k + 1] * inv;
-                            r.z[e] = v[3 * k + 2] * inv;
-                        } else {  // nothing drawn at the query: the point stays where it was queried
-                            r.tracks.xy[2 * e] = q.queries[3 * n + 1];
-                            r.tracks.xy[2 * e + 1] = q.queries[3 * n + 2];
-                            r.z[e] = c.background_depth;
-                        }
+            auto dids = rt.alloc<uint32_t>(rows.size() * K, "track.ids");
+            auto dw = rt.alloc<float>(rows.size() * K, "track.weights");
+            auto dcount = rt.alloc<uint32_t>(rows.size(), "track.counts");
+            engine.forward(view, cam, (float)c.tau(tq));
+            engine.point_weights(dpts, rows.size(), K, dids, dw, dcount);
+            const auto hid = rt.read(dids);
+            const auto hw = rt.read(dw);
+            const auto basis = trajectory_basis(c.P, c.L, c.tau(tq));
+            auto z_of = [&](uint32_t i) {
+                double z = m.means[3 * (size_t)i + 2];
+                for (int j = 0; j < NB; ++j) z += basis[j] * m.pos_coefs[((size_t)i * NB + j) * 3 + 2];
+                return (float)z;
+            };
+            for (size_t k = 0; k < rows.size(); ++k) {
+                const size_t n = rows[k];
+                float total = 0.f;
+                for (int e = 0; e < K; ++e) total += hw[k * K + e];
+                r.support[n] = total;
+                float zstar = 0.f, cum = 0.f;
+                for (int e = 0; e < K && hid[k * K + e] != 0xffffffffu; ++e) {
+                    cum += hw[k * K + e];
+                    if (cum >= 0.5f * total) {
+                        zstar = z_of(hid[k * K + e]);
+                        break;
                     }
                 }
-            }
-            // The query frame itself holds the query exactly; with `displacement`, every frame is shifted by
-            // the offset between the query and the blended centre there.
-            for (size_t n : rows) {
-                const size_t e = n * T + tq;
-                const float ox = o.displacement ? q.queries[3 * n + 1] - r.tracks.xy[2 * e] : 0.f;
-                const float oy = o.displacement ? q.queries[3 * n + 2] - r.tracks.xy[2 * e + 1] : 0.f;
-                for (int t = 0; t < T; ++t) {
-                    r.tracks.xy[2 * (n * T + t)] += ox;
-                    r.tracks.xy[2 * (n * T + t) + 1] += oy;
+                const float gate = o.gate >= 0 ? o.gate * std::max(r.depth_span, 1e-6f) : -1.f;
+                for (int e = 0; e < K && hid[k * K + e] != 0xffffffffu; ++e) {
+                    const uint32_t i = hid[k * K + e];
+                    if (gate >= 0 && std::abs(z_of(i) - zstar) > gate) continue;
+                    ids[n * K + e] = i;
+                    wts[n * K + e] = hw[k * K + e];
                 }
-                r.tracks.xy[2 * e] = q.queries[3 * n + 1];
-                r.tracks.xy[2 * e + 1] = q.queries[3 * n + 2];
             }
         }
     }
 
-    // 2. Depth at every frame, sampled at every tracked position.
+    // 2. The gated mean trajectory of every query at every frame, on the device.
+    if (N > 0) {
+        std::vector<float> basis((size_t)T * std::max(NB, 1), 0.f);
+        for (int t = 0; t < T; ++t) {
+            const auto b = trajectory_basis(c.P, c.L, c.tau(t));
+            for (int j = 0; j < NB; ++j) basis[(size_t)t * NB + j] = (float)b[j];
+        }
+        auto dbasis = rt.upload(basis, "track.basis");
+        auto dids = rt.upload(ids, "track.ids");
+        auto dw = rt.upload(wts, "track.gated_weights");
+        auto dout = rt.alloc<float>(N * T * 4, "track.blended");
+        k_blend.args((uint32_t)N, K, T, W, H, dids, dw, g.means, g.pos_coefs, dbasis, dout);
+        rt.launch(k_blend, Range(round_up(N, wg), (size_t)T), Range(wg, 1));
+        const auto out = rt.read(dout);
+        for (size_t n = 0; n < N; ++n) {
+            const int tq = (int)q.queries[3 * n];
+            const float qx = q.queries[3 * n + 1], qy = q.queries[3 * n + 2];
+            const float* at_q = &out[(n * T + tq) * 4];
+            const bool drawn = at_q[3] > 1e-6f;
+            // With `displacement`, the query plus the blended motion from the query frame; nothing drawn at the
+            // query: the point stays where it was queried.
+            const float ox = drawn && o.displacement ? qx - at_q[0] : 0.f, oy = drawn && o.displacement ? qy - at_q[1] : 0.f;
+            for (int t = 0; t < T; ++t) {
+                const size_t e = n * T + t;
+                const float* v = &out[e * 4];
+                r.tracks.xy[2 * e] = drawn ? v[0] + ox : qx;
+                r.tracks.xy[2 * e + 1] = drawn ? v[1] + oy : qy;
+                r.z[e] = drawn ? v[2] : c.background_depth;
+            }
+            r.tracks.xy[2 * (n * T + tq)] = qx;
+            r.tracks.xy[2 * (n * T + tq) + 1] = qy;
+        }
+    }
+
+    // 3. Depth at every frame, sampled at every tracked position.
     {
-        SplatConfig sc;
-        sc.width = W;
-        sc.height = H;
-        sc.P = c.P;
-        sc.L = c.L;
-        sc.C = 0;
-        SplatEngine engine(rt, sc);
-        auto none = rt.alloc<float>(1, "track.no_extras");
-        const GaussianBuffers view = view_with_extras(g, none);
         auto pts = rt.alloc<float>(std::max<size_t>(N, 1) * 2, "track.points");
         auto s_depth = rt.alloc<float>(std::max<size_t>(N, 1) * 2, "track.depth_samples");
         for (int t = 0; t < T; ++t) {

@@ -1,7 +1,8 @@
 // Owns: reading dense point tracks out of a fitted model (docs/tracking.md): for a query pixel at its frame,
-// the trajectories of the Gaussians composited there, averaged with their blending weights (normalised by
-// the pixel's alpha), give the point at every frame; the point is occluded at frame t when it lies behind
-// the depth rendered at t at its position (or outside the image). All rendering on the device.
+// the trajectories of the Gaussians composited there (the rasterizer's weights pass), averaged with their
+// blending weights over the surface the pixel shows (a depth gate around the depth where half the weight is
+// reached), give the point at every frame; the point is occluded at frame t when it lies behind the depth
+// rendered at t at its position (or outside the image). Renders and trajectories on the device.
 #pragma once
 
 #include <vector>
@@ -29,7 +30,10 @@ struct TrackReadout {
 struct TrackOptions {
     OcclusionRule rule = OcclusionRule::Alpha;
     float margin = 0.05f;  // occluded when z > d + margin * depth_span (docs/tracking.md)
-    int chunk = 16;        // target frames per render (3 channels each)
+    // Depth gate: only the Gaussians within gate x span of the depth where the pixel's weight reaches half
+    // are averaged (an edge pixel blends two surfaces moving apart); < 0 averages every Gaussian drawn there.
+    float gate = 0.05f;
+    int max_gaussians = 64;  // per query pixel, in compositing order (the weights pass's K)
     // The blended centre of the Gaussians drawn at a query pixel is not the query point itself (it is off by
     // up to their size): with displacement on, the track is the query plus the blended motion from the query
     // frame, x(t) = q + P(t) - P(t_q), which removes that offset; off, x(t) = P(t), the paper's read-out.

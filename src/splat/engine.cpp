@@ -300,6 +300,25 @@ void SplatEngine::forward(const GaussianBuffers& g, const SplatCamera& cam, floa
     launch_raster(k_fwd_);
 }
 
+void SplatEngine::point_weights(const Buffer<float>& points, size_t nq, int K, Buffer<uint32_t>& ids,
+                                Buffer<float>& weights, Buffer<uint32_t>& counts) {
+    if (K < 1) throw LaunchError("point_weights: K must be >= 1");
+    auto need = [&](const std::string& name, size_t have, size_t want) {
+        if (have < want)
+            throw LaunchError("point_weights: '" + name + "' holds " + std::to_string(have) + " values, " +
+                              std::to_string(want) + " needed");
+    };
+    need(points.name(), points.size(), 2 * nq);
+    need(ids.name(), ids.size(), nq * (size_t)K);
+    need(weights.name(), weights.size(), nq * (size_t)K);
+    need(counts.name(), counts.size(), nq);
+    if (nq == 0) return;
+    if (!k_weights_.get()) k_weights_ = rt_.kernel("splat/weights.cl", "point_weights");
+    k_weights_.args((uint32_t)nq, cfg_.width, cfg_.height, tiles_x_, K, points, ranges_, isect_k_, isect_gid_, uv_, conic_,
+                    opacity_, ids, weights, counts);
+    rt_.launch(k_weights_, Range(round_up(nq, small_wg_)), Range(small_wg_));
+}
+
 void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, GaussianBuffers& grads,
                            Buffer<float>& grad2d_norm, bool accumulate) {
     const size_t n = n_, nb = (size_t)cfg_.nb(), hw = (size_t)cfg_.width * cfg_.height;
