@@ -1238,8 +1238,8 @@ HostModel random_model(int P, int L, int labels, int features, size_t n, uint32_
     m.config.background_depth = 1.75f;
     m.resize(n);
     std::mt19937 rng(seed);
-    for (int g = 0; g < (int)param_groups(m.config).size(); ++g)
-        for (auto& v : group_vector(m, g)) {
+    for (const auto& g : param_groups(m.config))
+        for (auto& v : group_vector(m, g.group)) {
             // awkward float values: exact bits must survive
             const uint32_t r = rng() % 8;
             v = r == 0 ? -0.0f : r == 1 ? 1e-40f : r == 2 ? 3.4e38f : (float)uni(rng, -5, 5) * 1.0000001f;
@@ -1284,9 +1284,9 @@ TEST_CASE("train: model folder round trip is bit-exact; a bad array names its fi
         CHECK(back.config.features == m.config.features);
         for (int k = 0; k < 3; ++k) CHECK(back.config.background[k] == m.config.background[k]);
         CHECK(back.config.background_depth == m.config.background_depth);
-        for (int g = 0; g < (int)param_groups(m.config).size(); ++g) {
-            INFO("group " << param_groups(m.config)[g].name);
-            CHECK(same_bits(group_vector(const_cast<HostModel&>(m), g), group_vector(const_cast<HostModel&>(back), g)));
+        for (const auto& g : param_groups(m.config)) {
+            INFO("group " << g.name);
+            CHECK(same_bits(group_vector(m, g.group), group_vector(back, g.group)));
         }
         std::ifstream in(fs::path(dir) / "model.json");
         CHECK(nlohmann::json::parse(in)["fit"]["iterations"] == 12);
@@ -1297,8 +1297,7 @@ TEST_CASE("train: model folder round trip is bit-exact; a bad array names its fi
         const auto g = upload_model(rt, m, 50);
         const auto back = download_model(rt, g, m.config);
         CHECK(back.count == 33);
-        for (int k = 0; k < (int)param_groups(m.config).size(); ++k)
-            CHECK(same_bits(group_vector(const_cast<HostModel&>(m), k), group_vector(const_cast<HostModel&>(back), k)));
+        for (const auto& g : param_groups(m.config)) CHECK(same_bits(group_vector(m, g.group), group_vector(back, g.group)));
     });
 
     const auto good = random_model(2, 1, 1, 3, 20, 5);
@@ -1574,8 +1573,8 @@ double model_diff(const fs::path& a, const fs::path& b) {
     auto ma = load_model(a.string()), mb = load_model(b.string());
     if (ma.count != mb.count) return -1;
     double m = 0;
-    for (int g = 0; g < (int)param_groups(ma.config).size(); ++g) {
-        const auto &va = group_vector(ma, g), &vb = group_vector(mb, g);
+    for (const auto& g : param_groups(ma.config)) {
+        const auto &va = group_vector(ma, g.group), &vb = group_vector(mb, g.group);
         for (size_t i = 0; i < va.size(); ++i) m = std::max(m, (double)std::abs(va[i] - vb[i]));
     }
     return m;

@@ -14,42 +14,50 @@ namespace fs = std::filesystem;
 
 void HostModel::resize(size_t n) {
     count = n;
-    int i = 0;
-    for (const auto& g : param_groups(config)) group_vector(*this, i++).resize(n * (size_t)g.width);
+    for (const auto& g : param_groups(config)) group_vector(*this, g.group).resize(n * (size_t)g.width);
 }
 
 std::vector<ParamGroup> param_groups(const ModelConfig& c) {
-    return {{"means", 3},           {"quats", 4},  {"log_scales", 3},          {"opacity_logits", 1},
-            {"colors", 3},          {"pos_coefs", 3 * c.nb()}, {"rot_coefs", 4 * c.nb()}, {"attributes", c.attributes()}};
+    return {{Group::Means, "means", 3},
+            {Group::Quats, "quats", 4},
+            {Group::LogScales, "log_scales", 3},
+            {Group::Opacity, "opacity_logits", 1},
+            {Group::Colors, "colors", 3},
+            {Group::PosCoefs, "pos_coefs", 3 * c.nb()},
+            {Group::RotCoefs, "rot_coefs", 4 * c.nb()},
+            {Group::Attributes, "attributes", c.attributes()}};
 }
-
-Buffer<float>& group_buffer(GaussianBuffers& g, int i) {
-    switch (i) {
-        case 0: return g.means;
-        case 1: return g.quats;
-        case 2: return g.log_scales;
-        case 3: return g.opacity_logits;
-        case 4: return g.colors;
-        case 5: return g.pos_coefs;
-        case 6: return g.rot_coefs;
-        default: return g.extras;
+Buffer<float>& group_buffer(GaussianBuffers& g, Group group) {
+    switch (group) {
+        case Group::Means: return g.means;
+        case Group::Quats: return g.quats;
+        case Group::LogScales: return g.log_scales;
+        case Group::Opacity: return g.opacity_logits;
+        case Group::Colors: return g.colors;
+        case Group::PosCoefs: return g.pos_coefs;
+        case Group::RotCoefs: return g.rot_coefs;
+        case Group::Attributes: return g.extras;
     }
+    return g.extras;
 }
-const Buffer<float>& group_buffer(const GaussianBuffers& g, int i) {
-    return group_buffer(const_cast<GaussianBuffers&>(g), i);
+const Buffer<float>& group_buffer(const GaussianBuffers& g, Group group) {
+    return group_buffer(const_cast<GaussianBuffers&>(g), group);
 }
-
-std::vector<float>& group_vector(HostModel& m, int i) {
-    switch (i) {
-        case 0: return m.means;
-        case 1: return m.quats;
-        case 2: return m.log_scales;
-        case 3: return m.opacity_logits;
-        case 4: return m.colors;
-        case 5: return m.pos_coefs;
-        case 6: return m.rot_coefs;
-        default: return m.attributes;
+std::vector<float>& group_vector(HostModel& m, Group group) {
+    switch (group) {
+        case Group::Means: return m.means;
+        case Group::Quats: return m.quats;
+        case Group::LogScales: return m.log_scales;
+        case Group::Opacity: return m.opacity_logits;
+        case Group::Colors: return m.colors;
+        case Group::PosCoefs: return m.pos_coefs;
+        case Group::RotCoefs: return m.rot_coefs;
+        case Group::Attributes: return m.attributes;
     }
+    return m.attributes;
+}
+const std::vector<float>& group_vector(const HostModel& m, Group group) {
+    return group_vector(const_cast<HostModel&>(m), group);
 }
 
 void save_model(const std::string& dir, const HostModel& m, const nlohmann::json* extra) {
@@ -71,9 +79,8 @@ void save_model(const std::string& dir, const HostModel& m, const nlohmann::json
     j["background_depth"] = c.background_depth;
     j["gaussians"] = m.count;
     j["arrays"] = nlohmann::json::object();
-    int i = 0;
     for (const auto& g : param_groups(c)) {
-        auto& v = group_vector(const_cast<HostModel&>(m), i++);
+        const auto& v = group_vector(m, g.group);
         const std::string file = std::string(g.name) + ".npy";
         io::write_npy((fs::path(dir) / file).string(), {m.count, (size_t)g.width}, v.data());
         j["arrays"][g.name] = {{"file", file}, {"shape", {m.count, g.width}}};
@@ -116,7 +123,6 @@ HostModel load_model(const std::string& dir) {
     } catch (const std::exception& e) {
         throw InputError(mj.string() + ": missing or malformed field (" + std::string(e.what()) + ")");
     }
-    int i = 0;
     for (const auto& g : param_groups(c)) {
         const fs::path f = fs::path(dir) / (std::string(g.name) + ".npy");
         auto a = io::read_npy(f.string());
@@ -124,7 +130,7 @@ HostModel load_model(const std::string& dir) {
             throw InputError(f.string() + ": expected [" + std::to_string(m.count) + "," + std::to_string(g.width) + "]");
         for (float v : a.data)
             if (!std::isfinite(v)) throw InputError(f.string() + ": holds NaN or Inf");
-        group_vector(m, i++) = std::move(a.data);
+        group_vector(m, g.group) = std::move(a.data);
     }
     return m;
 }
@@ -136,9 +142,9 @@ GaussianBuffers upload_model(Runtime& rt, const HostModel& m, size_t capacity) {
     sc.C = m.config.attributes();
     auto g = GaussianBuffers::allocate(rt, sc, std::max(capacity, m.count), "model");
     g.count = m.count;
-    for (int i = 0; i < (int)param_groups(m.config).size(); ++i) {
-        auto& v = group_vector(const_cast<HostModel&>(m), i);
-        if (!v.empty()) rt.write(group_buffer(g, i), v);
+    for (const auto& grp : param_groups(m.config)) {
+        const auto& v = group_vector(m, grp.group);
+        if (!v.empty()) rt.write(group_buffer(g, grp.group), v);
     }
     return g;
 }
@@ -147,11 +153,8 @@ HostModel download_model(Runtime& rt, const GaussianBuffers& g, const ModelConfi
     HostModel m;
     m.config = c;
     m.count = g.count;
-    int i = 0;
-    for (const auto& grp : param_groups(c)) {
-        group_vector(m, i) = rt.read(group_buffer(g, i), g.count * (size_t)grp.width);
-        ++i;
-    }
+    for (const auto& grp : param_groups(c))
+        group_vector(m, grp.group) = rt.read(group_buffer(g, grp.group), g.count * (size_t)grp.width);
     return m;
 }
 

@@ -3,6 +3,7 @@
 // .npy per parameter array. Reading and writing go through the host (checkpoints, not training steps).
 #pragma once
 
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -34,16 +35,25 @@ struct HostModel {
     void resize(size_t n);
 };
 
-// The names and row widths of the parameter groups, in a fixed order (also Adam's and the optimiser's).
+// The parameter groups, in a fixed order: the order of param_groups(), of the model folder's arrays, of
+// Adam's moments and of the optimiser. Use the names, not positions.
+enum class Group { Means, Quats, LogScales, Opacity, Colors, PosCoefs, RotCoefs, Attributes };
+constexpr int kGroupCount = 8;
+// The names and row widths of the parameter groups, in Group order.
 struct ParamGroup {
+    Group group;
     const char* name;
     int width;  // floats per Gaussian
 };
 std::vector<ParamGroup> param_groups(const ModelConfig& c);
 // The group's buffer inside a GaussianBuffers (attributes live in `extras`).
-Buffer<float>& group_buffer(GaussianBuffers& g, int index);
-const Buffer<float>& group_buffer(const GaussianBuffers& g, int index);
-std::vector<float>& group_vector(HostModel& m, int index);
+Buffer<float>& group_buffer(GaussianBuffers& g, Group group);
+const Buffer<float>& group_buffer(const GaussianBuffers& g, Group group);
+std::vector<float>& group_vector(HostModel& m, Group group);
+const std::vector<float>& group_vector(const HostModel& m, Group group);
+
+// The opacity logit of an opacity p in (0, 1): log(p / (1 - p)).
+inline float opacity_logit(float p) { return std::log(p / (1.f - p)); }
 
 // Writes model.json and the .npy arrays into `dir` (created; files replaced atomically one by one).
 void save_model(const std::string& dir, const HostModel& m, const nlohmann::json* extra = nullptr);

@@ -12,6 +12,11 @@ struct AdamParams {
     float eps = 1e-15f;  // METHOD.md
 };
 
+// Adam's first and second moments of one parameter array (the shape of the parameters).
+struct AdamMoments {
+    Buffer<float> m, v;
+};
+
 // Holds the kernel; step() is what the trainer calls for each parameter group every step.
 class Adam {
 public:

@@ -1,0 +1,56 @@
+// Owns: the as-rigid-as-possible neighbour term as device work (kernels/train/arap.cl): the sampled nodes
+// and their K nearest neighbours at a frame t1 (rebuilt every arap_every steps and after densification),
+// the energy between t1 and t2 (weighted; energy()) and its gradient on means and pos_coefs.
+#pragma once
+
+#include <cstdint>
+#include <random>
+#include <vector>
+
+#include "host/runtime.hpp"
+#include "model/model.hpp"
+#include "train/config.hpp"
+#include "vgr/splat.hpp"
+
+namespace vgr {
+
+class ArapTerm {
+public:
+    static constexpr int kK = 5;  // neighbours per node (ARAP_K of the kernels)
+    ArapTerm(Runtime& rt, const ModelConfig& mc, const TrainConfig& cfg);
+    // True when a step `it` rebuilds the neighbours first (every arap_every steps, or after stale()).
+    bool due(int it) const { return stale_ || it % every_ == 0; }
+    // The neighbour indices refer to arrays that changed (densification): rebuild on the next step.
+    void mark_stale() { stale_ = true; }
+    // New nodes (min(arap_nodes, count) drawn from rng) and their neighbours by position at t1 (basis1
+    // [NB]) among the first `count` Gaussians of params (capacity `capacity`).
+    void rebuild(const GaussianBuffers& params, size_t count, size_t capacity, const Buffer<float>& basis1,
+                 std::mt19937& rng);
+    // energy() <- weight / (M K) sum ||e(t2) - R e(t1)||^2 over the current neighbours; gradient added to
+    // grads.means and grads.pos_coefs.
+    void compute(const GaussianBuffers& params, const Buffer<float>& basis1, const Buffer<float>& basis2,
+                 GaussianBuffers& grads);
+    const Buffer<float>& energy() const { return total_; }  // [1], weight included
+
+    // The current nodes and neighbours for a checkpoint (empty when stale).
+    bool has_neighbours() const { return !stale_ && m_ > 0; }
+    std::vector<uint32_t> nodes() const;
+    std::vector<int32_t> neighbours() const;
+    // Takes saved nodes and neighbours when they fit `count` Gaussians and arap_nodes; false (nothing
+    // changed) otherwise.
+    bool restore(const std::vector<uint32_t>& nodes, const std::vector<int32_t>& nbr, size_t count);
+
+private:
+    Runtime& rt_;
+    size_t wg_;
+    int nodes_max_, every_;
+    float radius_, weight_;
+    bool stale_ = true;
+    uint32_t m_ = 0;
+    Kernel k_positions_, k_knn_, k_energy_, k_scatter_;
+    Buffer<float> energy_, rec_, pos_, total_;  // [M], [M,K+1,6], [N,3], [1]
+    Buffer<uint32_t> nodes_;                    // [M]
+    Buffer<int32_t> nbr_;                       // [M,K]
+};
+
+}  // namespace vgr

@@ -1,0 +1,72 @@
+// Owns: TrainConfig's JSON form (one table of fields, VGR_TRAIN_FIELDS) and its validation (config.hpp).
+#include "train/config.hpp"
+
+#include <cmath>
+
+#include "host/errors.hpp"
+
+namespace vgr {
+
+// Configuration as JSON: one table of fields, used by --config, the checkpoint and summary.json.
+#define VGR_TRAIN_FIELDS(X)                                                                              \
+    X(iters) X(seed) X(P) X(L) X(w_render) X(w_depth) X(w_flow) X(w_arap) X(w_label) X(w_feature)       \
+    X(use_depth) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
+    X(arap_radius) X(flow_min_alpha) X(w_gflow) X(use_gflow) X(gflow_margin) X(gflow_max_spread) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
+    X(lr_opacity) X(lr_attr) X(lr_poly0) X(lr_poly1) X(lr_fourier0) X(lr_fourier1) X(densify_from)      \
+    X(densify_every) X(densify_until) X(opacity_reset_every) X(grad_threshold) X(min_opacity)           \
+    X(percent_dense) X(max_scale) X(opacity_grace) X(max_gaussians) X(init_gaussians) X(init_opacity) X(log_every)       \
+    X(checkpoint_every) X(progress_every)
+
+nlohmann::json TrainConfig::to_json() const {
+    nlohmann::json j;
+#define X(f) j[#f] = f;
+    VGR_TRAIN_FIELDS(X)
+#undef X
+    j["background"] = {background[0], background[1], background[2]};
+    return j;
+}
+
+void TrainConfig::apply_json(const nlohmann::json& j, const std::string& source) {
+    if (!j.is_object()) throw InputError(source + ": expected a JSON object of fit options");
+    for (auto it = j.begin(); it != j.end(); ++it) {
+        const std::string& k = it.key();
+        try {
+            bool known = false;
+#define X(f)                                     \
+    if (k == #f) {                               \
+        f = it.value().get<decltype(f)>();       \
+        known = true;                            \
+    }
+            VGR_TRAIN_FIELDS(X)
+#undef X
+            if (k == "background") {
+                for (int c = 0; c < 3; ++c) background[c] = it.value().at(c).get<float>();
+                known = true;
+            }
+            if (!known) throw InputError(source + ": unknown option '" + k + "'");
+        } catch (const InputError&) {
+            throw;
+        } catch (const std::exception&) {
+            throw InputError(source + ": option '" + k + "' has a value of the wrong type");
+        }
+    }
+}
+
+void TrainConfig::validate() const {
+    auto bad = [](const std::string& m) { throw InputError(m); };
+    if (iters < 0) bad("--iters must be >= 0");
+    if (P < 0 || L < 0 || P + 2 * L > 64) bad("trajectory degrees need P, L >= 0 and P + 2L <= 64");
+    if (arap_nodes < 1 || arap_every < 1 || !(arap_radius > 0)) bad("ARAP needs arap_nodes, arap_every >= 1 and arap_radius > 0");
+    if (!(gflow_margin >= 0) || !(gflow_max_spread >= 0)) bad("gflow_margin and gflow_max_spread must be >= 0");
+    for (float w : {w_render, w_depth, w_flow, w_arap, w_label, w_feature, w_gflow})
+        if (!(w >= 0) || !std::isfinite(w)) bad("loss weights must be finite and >= 0");
+    for (float lr : {lr_pos0, lr_pos1, lr_color, lr_scale, lr_rot, lr_opacity, lr_attr, lr_poly0, lr_poly1,
+                     lr_fourier0, lr_fourier1})
+        if (!(lr >= 0) || !std::isfinite(lr)) bad("learning rates must be finite and >= 0");
+    if (densify_every < 1) bad("densify_every must be >= 1");
+    if (init_gaussians < 1 || init_gaussians > max_gaussians) bad("init_gaussians must be in 1..max_gaussians");
+    if (!(init_opacity > 0 && init_opacity < 1)) bad("init_opacity must be in (0, 1)");
+    if (log_every < 1 || progress_every < 1 || checkpoint_every < 1) bad("log/progress/checkpoint intervals must be >= 1");
+}
+
+}  // namespace vgr

@@ -1,0 +1,58 @@
+// Owns: the trainer's configuration — every fit option and its default (docs/training.md), its JSON form
+// (--config, the checkpoint, summary.json) and its validation.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace vgr {
+
+struct TrainConfig {
+    int iters = 3000;
+    uint32_t seed = 1;
+    int P = 8, L = 8;
+    // Loss weights (the paper's) and switches.
+    float w_render = 5.f, w_depth = 1.f, w_flow = 2.f, w_arap = 0.1f, w_label = 1.f, w_feature = 1.f;
+    bool use_depth = true, use_flow = true, use_arap = true, use_labels = true, use_features = true;
+    // ARAP neighbour term: sampled nodes, K = 5 neighbours (fixed in the kernel), rebuilt every N steps,
+    // neighbours beyond the radius (NDC units) dropped except the first 3.
+    int arap_nodes = 512, arap_every = 100;
+    float arap_radius = 0.1f;
+    // Flow / track term: the rendered position channels are divided by the pixel's alpha (they blend with
+    // weights summing to alpha); pixels with less alpha than this hold no flow residual.
+    float flow_min_alpha = 0.05f;
+    // Per-Gaussian motion term (kernels/loss/gauss_flow.cl): every Gaussian on the visible surface at t1
+    // follows the prior's displacement interpolated at its pixel. margin: fraction of the lifted depth range
+    // (1.5) a Gaussian may lie behind the rendered depth and still count (no depth test without a depth
+    // prior); max_spread: px of disagreement between neighbouring tracks beyond which a cell is a motion
+    // boundary and holds no target.
+    float w_gflow = 2.f;
+    bool use_gflow = true;
+    float gflow_margin = 0.05f, gflow_max_spread = 2.f;
+    // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
+    float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
+    float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;
+    float lr_poly0 = 1e-3f, lr_poly1 = 1e-5f, lr_fourier0 = 6e-5f, lr_fourier1 = 1.6e-6f;
+    // Densification.
+    int densify_from = 500, densify_every = 100, densify_until = -1;  // -1: iters * 3 / 4
+    int opacity_reset_every = 3000;
+    int opacity_grace = 500;  // steps after a reset without opacity pruning
+    float grad_threshold = 2e-4f, min_opacity = 0.05f, percent_dense = 0.01f, max_scale = 0.5f;
+    size_t max_gaussians = 100000;  // docs/training.md: keeps a 427x240 fit under 10 minutes on 2 cores
+    // Initialisation.
+    size_t init_gaussians = 20000;
+    float init_opacity = 0.1f;
+    // Output cadence.
+    int log_every = 10, checkpoint_every = 1000, progress_every = 25;
+    float background[3] = {0, 0, 0};
+
+    nlohmann::json to_json() const;
+    // Sets fields from a JSON object of the same names; InputError on an unknown key or a bad value.
+    void apply_json(const nlohmann::json& j, const std::string& source);
+    void validate() const;
+};
+
+}  // namespace vgr

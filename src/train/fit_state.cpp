@@ -1,0 +1,305 @@
+// Owns: FitState (fit_state.hpp): the device state of a fit, the launch order of one training step and its
+// test entry points, the optimiser's learning rates by parameter group, evaluation and previews.
+#include "train/fit_state.hpp"
+
+#include <algorithm>
+#include <numeric>
+
+namespace vgr {
+
+namespace {
+
+cl_float16 identity_view() {
+    cl_float16 v{};
+    v.s[0] = v.s[4] = v.s[8] = 1.f;
+    return v;
+}
+
+}  // namespace
+
+FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const HostModel& init)
+    : rt_(rt), s_(s), cfg_(cfg), mc_(init.config), adam_(rt), image_loss_(rt, s.width, s.height),
+      depth_loss_(rt, s.width, s.height), attr_loss_(rt, (size_t)s.width * s.height), densifier_(rt, cfg, init.config),
+      sums_(rt, 64) {
+    const int W = s.width, H = s.height;
+    hw_ = (size_t)W * H;
+    const bool flow = cfg.use_flow && cfg.w_flow > 0 && s.has_tracks() && s.frames > 1;
+    F_ = flow ? 2 : 0;
+    A_ = mc_.attributes();
+    C_ = F_ + A_;
+    SplatConfig sc;
+    sc.width = W;
+    sc.height = H;
+    sc.P = mc_.P;
+    sc.L = mc_.L;
+    sc.C = C_;
+    engine_ = std::make_unique<SplatEngine>(rt, sc);
+    cam_.bg = {mc_.background[0], mc_.background[1], mc_.background[2]};
+    cam_.bg_depth = mc_.background_depth;
+    const std::string traj = "-DTRAJ_P=" + std::to_string(mc_.P) + " -DTRAJ_L=" + std::to_string(mc_.L);
+    k_build_ = rt.kernel("train/extras.cl", "build_extras", traj);
+    k_extras_bwd_ = rt.kernel("train/extras.cl", "extras_backward", traj);
+    if (cfg.use_arap && cfg.w_arap > 0 && s.frames > 1) arap_.emplace(rt, mc_, cfg);
+    basis1_ = rt.alloc<float>((size_t)std::max(mc_.nb(), 1), "basis1");
+    basis2_ = rt.alloc<float>((size_t)std::max(mc_.nb(), 1), "basis2");
+    zeros_ = rt.alloc<float>(2, "zeros");
+    rt.fill(zeros_, 0.f);
+    wg_ = std::min<size_t>(64, rt.device().max_work_group_size);
+
+    for (int t = 0; t < s.frames; ++t) frames_.push_back(rt.upload(s.images[t], "frame"));
+    use_depth_ = cfg.use_depth && cfg.w_depth > 0 && s.has_depth();
+    if (use_depth_)
+        for (int t = 0; t < s.frames; ++t) {
+            auto raw = rt.upload(s.depth[t], "depth.prior");
+            auto nd = rt.alloc<float>(hw_, "depth.prior_n");
+            depth_loss_.normalize(raw, nullptr, nd);
+            depth_n_.push_back(std::move(nd));
+        }
+    if (mc_.labels > 0)
+        for (int t = 0; t < s.frames; ++t) labels_.push_back(rt.upload(s.labels[t], "labels"));
+    if (mc_.features > 0)
+        for (int t = 0; t < s.frames; ++t) feats_.push_back(rt.upload(s.features[t], "features"));
+    if (flow) {
+        for (const auto& [q, tr] : s.tracks) tracks_[q] = rt.upload(tr, "tracks");
+        flow_.emplace(rt, W, H, s.frames, (size_t)s.track_points, cfg.flow_min_alpha);
+        if (cfg.use_gflow && cfg.w_gflow > 0) {
+            // The lifted depths span [0.5, 2] (initialise_model); without a depth prior every z starts at 1
+            // and nothing tells front from back: no depth test then.
+            const float z_margin = s.has_depth() ? cfg.gflow_margin * 1.5f : 1e30f;
+            gflow_.emplace(rt, s, mc_, cfg.flow_min_alpha, z_margin, cfg.gflow_max_spread);
+        }
+    }
+    up_ = RenderGrads::allocate(rt, sc);
+    set_model(init);
+}
+
+void FitState::set_model(const HostModel& m) {
+    count_ = m.count;
+    cap_ = std::max<size_t>(m.count, 1);
+    params_ = upload_model(rt_, m, cap_);
+    allocate_step_arrays(cap_);
+    densifier_.reserve(cap_);
+    moments_.clear();
+    for (const auto& g : param_groups(mc_)) {
+        AdamMoments mo;
+        mo.m = rt_.alloc<float>(cap_ * (size_t)g.width, std::string("adam.m.") + g.name);
+        mo.v = rt_.alloc<float>(cap_ * (size_t)g.width, std::string("adam.v.") + g.name);
+        rt_.fill(mo.m, 0.f);
+        rt_.fill(mo.v, 0.f);
+        moments_.push_back(std::move(mo));
+    }
+    rebuild_views();
+}
+
+// The arrays a step needs per Gaussian besides the parameters and moments.
+void FitState::allocate_step_arrays(size_t cap) {
+    SplatConfig sc;
+    sc.P = mc_.P;
+    sc.L = mc_.L;
+    sc.C = A_;
+    grads_ = GaussianBuffers::allocate(rt_, sc, cap, "grad");
+    extras_ = rt_.alloc<float>(cap * (size_t)C_, "extras");
+    v_extras_ = rt_.alloc<float>(cap * (size_t)C_, "v_extras");
+    grad2d_ = rt_.alloc<float>(cap, "grad2d");
+    if (gflow_) gflow_->reserve(cap);
+}
+
+// The engine's argument sets: the model's arrays with the assembled extra channels.
+void FitState::rebuild_views() {
+    auto view_of = [&](GaussianBuffers& src, Buffer<float>& extras) {
+        GaussianBuffers v;
+        v.count = count_;
+        v.means = src.means.share();
+        v.quats = src.quats.share();
+        v.log_scales = src.log_scales.share();
+        v.opacity_logits = src.opacity_logits.share();
+        v.colors = src.colors.share();
+        v.pos_coefs = src.pos_coefs.share();
+        v.rot_coefs = src.rot_coefs.share();
+        v.extras = extras.share();
+        return v;
+    };
+    grads_.count = count_;
+    params_.count = count_;
+    render_in_ = view_of(params_, extras_);
+    render_grad_ = view_of(grads_, v_extras_);
+}
+
+void FitState::write_bases(int t1, int t2) {
+    // basis2: the position channels (flow) and ARAP; basis1: the Gaussian motion term and ARAP.
+    if (F_ > 0 || arap_) {
+        const auto b = trajectory_basis(mc_.P, mc_.L, mc_.tau(t2));
+        if (!b.empty()) rt_.write(basis2_, std::vector<float>(b.begin(), b.end()));
+    }
+    if (gflow_ || arap_) {
+        const auto b = trajectory_basis(mc_.P, mc_.L, mc_.tau(t1));
+        if (!b.empty()) rt_.write(basis1_, std::vector<float>(b.begin(), b.end()));
+    }
+}
+
+FitState::Ran FitState::pass(int t1, int t2, bool backward) {
+    Ran ran;
+    const cl_float16 view = identity_view();
+    const uint32_t n = (uint32_t)count_;
+    if (C_ > 0) {
+        k_build_.args(n, s_.width, s_.height, view, F_, A_, params_.means, params_.pos_coefs, basis2_, params_.extras,
+                      extras_);
+        rt_.launch(k_build_, Range(round_up(std::max<size_t>(n, 1), wg_)), Range(wg_));
+    }
+    engine_->forward(render_in_, cam_, (float)mc_.tau(t1));
+
+    image_loss_.compute(engine_->color(), frames_[t1], cfg_.w_render, up_.color, false);
+    if (use_depth_) depth_loss_.compute(engine_->depth(), depth_n_[t1], nullptr, cfg_.w_depth, up_.depth, false);
+    else rt_.fill(up_.depth, 0.f);
+    rt_.fill(up_.alpha, 0.f);
+    if (C_ > 0) rt_.fill(up_.extras, 0.f);
+    const bool tracks = tracks_.count(t1) > 0;
+    if (flow_ && tracks) {
+        flow_->compute(t1, t2, tracks_.at(t1), engine_->extras(), engine_->alpha(), cfg_.w_flow, up_.extras);
+        ran.flow = true;
+    }
+    if (mc_.labels > 0 && cfg_.w_label > 0)
+        attr_loss_.compute(engine_->extras(), F_, mc_.labels, labels_[t1], cfg_.w_label, AttributeLoss::Labels, up_.extras);
+    if (mc_.features > 0 && cfg_.w_feature > 0)
+        attr_loss_.compute(engine_->extras(), F_ + mc_.labels, mc_.features, feats_[t1], cfg_.w_feature,
+                           AttributeLoss::Features, up_.extras);
+
+    if (backward) {
+        engine_->backward(render_in_, up_, render_grad_, grad2d_);
+        if (C_ > 0) {
+            k_extras_bwd_.args(n, s_.width, s_.height, view, F_, A_, basis2_, v_extras_, grads_.means, grads_.pos_coefs,
+                               grads_.extras);
+            rt_.launch(k_extras_bwd_, Range(round_up(std::max<size_t>(n, 1), wg_)), Range(wg_));
+        }
+    }
+    if (gflow_ && tracks) {
+        gflow_->compute(t1, t2, tracks_.at(t1), params_, count_, basis1_, basis2_, engine_->depth(), engine_->alpha(),
+                        cfg_.w_gflow, grads_.pos_coefs);
+        ran.gflow = count_ > 0;
+    }
+    if (arap_runs()) {
+        arap_->compute(params_, basis1_, basis2_, grads_);
+        ran.arap = true;
+    }
+    return ran;
+}
+
+void FitState::step(int it, std::mt19937& rng, std::vector<int>& order) {
+    const int T = s_.frames;
+    if (it % T == 0 || order.empty()) {
+        order.resize(T);
+        std::iota(order.begin(), order.end(), 0);
+        std::shuffle(order.begin(), order.end(), rng);
+    }
+    const int t1 = order[it % T];
+    // t2 is drawn on every step: the flow term runs where t1 has query points, ARAP on every step (it
+    // compares the neighbourhoods at t1 and t2, so a step with t2 = t1 would hold no ARAP term at all).
+    const int t2 = T > 1 ? (int)(rng() % (uint32_t)T) : t1;
+    write_bases(t1, t2);
+    // Neighbours rebuilt every arap_every steps (and after densification) at the step's t1.
+    if (arap_runs() && arap_->due(it)) arap_->rebuild(params_, count_, cap_, basis1_, rng);
+    pass(t1, t2, true);
+    densifier_.accumulate(grad2d_, count_);
+    optimise(it + 1);
+}
+
+void FitState::gradient(int t1, int t2) {
+    write_bases(t1, t2);
+    pass(t1, t2, true);
+}
+
+void FitState::rebuild_arap(int t1, std::mt19937& rng) {
+    if (!arap_runs()) return;
+    write_bases(t1, t1);
+    arap_->rebuild(params_, count_, cap_, basis1_, rng);
+}
+
+StepLoss FitState::loss(int t1, int t2) {
+    write_bases(t1, t2);
+    const Ran ran = pass(t1, t2, false);
+    StepLoss l;
+    const auto img = rt_.read(image_loss_.terms());
+    l.render = cfg_.w_render * ImageLoss::loss(img[0], img[1]);
+    if (use_depth_) l.depth = cfg_.w_depth * (double)rt_.read(depth_loss_.terms(), 1)[0];
+    if (ran.flow) l.flow = cfg_.w_flow * (double)rt_.read(flow_->stats(), 1)[0];
+    if (ran.gflow) l.gflow = cfg_.w_gflow * (double)rt_.read(gflow_->stats(), 1)[0];
+    const auto attr = rt_.read(attr_loss_.values());
+    if (mc_.labels > 0 && cfg_.w_label > 0) l.label = cfg_.w_label * (double)attr[0];
+    if (mc_.features > 0 && cfg_.w_feature > 0) l.feature = cfg_.w_feature * (double)attr[1];
+    if (ran.arap) l.arap = rt_.read(arap_->energy())[0];
+    return l;
+}
+
+void FitState::optimise(int t) {
+    const float lr_pos = (float)exponential_lr(cfg_.lr_pos0, cfg_.lr_pos1, t, cfg_.iters);
+    const float lr_poly = (float)exponential_lr(cfg_.lr_poly0, cfg_.lr_poly1, t, cfg_.iters);
+    const float lr_four = (float)exponential_lr(cfg_.lr_fourier0, cfg_.lr_fourier1, t, cfg_.iters);
+    for (const auto& g : param_groups(mc_)) {
+        const size_t len = count_ * (size_t)g.width;
+        if (len == 0) continue;
+        auto& p = group_buffer(params_, g.group);
+        const auto& gr = group_buffer(grads_, g.group);
+        AdamMoments& mo = moments(g.group);
+        switch (g.group) {
+            // Trajectory coefficients: polynomial columns (P rows of 3 or 4 components), then Fourier.
+            case Group::PosCoefs: adam_.step_rows(p, gr, mo.m, mo.v, len, g.width, mc_.P * 3, lr_poly, lr_four, t); break;
+            case Group::RotCoefs: adam_.step_rows(p, gr, mo.m, mo.v, len, g.width, mc_.P * 4, lr_poly, lr_four, t); break;
+            case Group::Means: adam_.step(p, gr, mo.m, mo.v, len, lr_pos, t); break;
+            case Group::Quats: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_rot, t); break;
+            case Group::LogScales: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_scale, t); break;
+            case Group::Opacity: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_opacity, t); break;
+            case Group::Colors: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_color, t); break;
+            case Group::Attributes: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_attr, t); break;
+        }
+    }
+}
+
+void FitState::request_losses() {
+    sums_.gather(image_loss_.terms(), 3);
+    sums_.gather(depth_loss_.terms(), 1);
+    if (flow_) sums_.gather(flow_->stats(), 1);
+    sums_.gather(attr_loss_.values(), 2);
+    sums_.gather(arap_ ? arap_->energy() : zeros_, 1);
+    sums_.gather(gflow_ ? gflow_->stats() : zeros_, 1);
+    sums_.start_read();
+}
+
+std::vector<float> FitState::losses() {
+    auto v = sums_.wait();
+    if (!flow_ && !v.empty()) v.insert(v.begin() + 4, 0.f);
+    if (!use_depth_ && v.size() > 3) v[3] = 0.f;
+    return v;
+}
+
+void FitState::densify(int it) {
+    const size_t old_cap = cap_;
+    if (!densifier_.densify(it, params_, moments_, count_, cap_)) return;
+    if (cap_ != old_cap) allocate_step_arrays(cap_);
+    rebuild_views();
+    if (arap_) arap_->mark_stale();  // node and neighbour indices refer to the old arrays
+}
+
+void FitState::reset_opacity(int it) { densifier_.reset_opacity(it, params_, moments(Group::Opacity), count_); }
+
+std::pair<double, double> FitState::evaluate(std::vector<double>* per_frame_psnr) {
+    double psnr = 0, ssim = 0;
+    if (C_ > 0) rt_.fill(extras_, 0.f);
+    for (int t = 0; t < s_.frames; ++t) {
+        engine_->forward(render_in_, cam_, (float)mc_.tau(t));
+        image_loss_.evaluate(engine_->color(), frames_[t]);
+        const auto terms = rt_.read(image_loss_.terms());
+        const double p = psnr_from_mse(terms[2]);
+        psnr += p;
+        ssim += terms[1];
+        if (per_frame_psnr) per_frame_psnr->push_back(p);
+    }
+    return {psnr / s_.frames, ssim / s_.frames};
+}
+
+std::vector<float> FitState::render(int t) {
+    if (C_ > 0) rt_.fill(extras_, 0.f);
+    engine_->forward(render_in_, cam_, (float)mc_.tau(t));
+    return rt_.read(engine_->color());
+}
+
+}  // namespace vgr

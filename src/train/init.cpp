@@ -1,0 +1,183 @@
+// Owns: the initial model of a fit (init.hpp): the model configuration a scene and the options give, and
+// the Gaussians lifted from the scene's priors — tracks fitted by least squares (CLBlast), else
+// depth-lifted pixels, else the paper's random box.
+#include "train/init.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <Eigen/Dense>
+
+#include "host/blas.hpp"
+#include "host/errors.hpp"
+
+namespace vgr {
+
+ModelConfig model_config(const Scene& s, const TrainConfig& cfg) {
+    ModelConfig c;
+    c.width = s.width;
+    c.height = s.height;
+    c.frames = s.frames;
+    c.P = cfg.P;
+    c.L = cfg.L;
+    c.labels = cfg.use_labels ? s.objects : 0;
+    c.features = cfg.use_features ? s.feature_channels : 0;
+    for (int k = 0; k < 3; ++k) c.background[k] = cfg.background[k];
+    // The background lies behind everything: the far end of the lifted depths ([0.5, 2], DepthMap), so
+    // that where alpha < 1 the rendered depth is pulled back, not into the middle of the scene.
+    c.background_depth = s.has_depth() ? 2.0f : 1.0f;
+    return c;
+}
+
+namespace {
+
+// Depth prior -> z in [0.5, 2] by the clip's 2nd and 98th percentiles.
+struct DepthMap {
+    double lo = 0, hi = 1;
+    bool on = false;
+    float z(const Scene& s, int t, float x, float y) const {
+        if (!on) return 1.0f;
+        const int xi = std::clamp((int)std::lround(x), 0, s.width - 1), yi = std::clamp((int)std::lround(y), 0, s.height - 1);
+        const double d = s.depth[t][(size_t)yi * s.width + xi];
+        return (float)(0.5 + 1.5 * std::clamp((d - lo) / std::max(hi - lo, 1e-12), 0.0, 1.0));
+    }
+};
+
+DepthMap depth_map(const Scene& s) {
+    DepthMap m;
+    if (!s.has_depth()) return m;
+    std::vector<float> sample;
+    for (const auto& d : s.depth)
+        for (size_t i = 0; i < d.size(); i += 7) sample.push_back(d[i]);
+    std::sort(sample.begin(), sample.end());
+    m.lo = sample[(size_t)(0.02 * (sample.size() - 1))];
+    m.hi = sample[(size_t)(0.98 * (sample.size() - 1))];
+    m.on = m.hi > m.lo;
+    return m;
+}
+
+}  // namespace
+
+HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, std::string* how) {
+    HostModel m;
+    m.config = model_config(s, cfg);
+    const int T = s.frames, W = s.width, H = s.height, NB = m.config.nb(), A = m.config.attributes();
+    const size_t hw = (size_t)W * H;
+    std::mt19937 rng(cfg.seed);
+    auto uni = [&](double lo, double hi) { return lo + (hi - lo) * (rng() / 4294967296.0); };
+    const DepthMap dm = depth_map(s);
+    auto ndc_x = [&](double x) { return (x + 0.5) / (0.5 * W) - 1.0; };
+    auto ndc_y = [&](double y) { return (y + 0.5) / (0.5 * H) - 1.0; };
+    auto colour = [&](int t, float x, float y, int c) {
+        const int xi = std::clamp((int)std::lround(x), 0, W - 1), yi = std::clamp((int)std::lround(y), 0, H - 1);
+        return s.images[t][(size_t)c * hw + (size_t)yi * W + xi];
+    };
+    size_t n = cfg.init_gaussians;
+    struct Seed {
+        int t;
+        int point;  // track index, or -1
+        float x, y;
+    };
+    std::vector<Seed> seeds;
+    std::string method;
+    if (s.has_tracks()) {
+        std::vector<std::pair<int, int>> cand;  // (query frame, point) visible at its query frame
+        for (const auto& [q, tr] : s.tracks)
+            for (int p = 0; p < s.track_points; ++p)
+                if (tr[((size_t)q * s.track_points + p) * 4 + 2] > 0.5f) cand.emplace_back(q, p);
+        std::shuffle(cand.begin(), cand.end(), rng);
+        n = std::min(n, cand.size());
+        for (size_t i = 0; i < n; ++i) {
+            const auto& tr = s.tracks.at(cand[i].first);
+            const float* d = &tr[((size_t)cand[i].first * s.track_points + cand[i].second) * 4];
+            seeds.push_back({cand[i].first, cand[i].second, d[0], d[1]});
+        }
+        method = "tracks lifted with " + std::string(dm.on ? "the depth prior" : "constant depth") +
+                 ", trajectories fitted by least squares";
+    } else if (dm.on) {
+        for (size_t i = 0; i < n; ++i) seeds.push_back({(int)(rng() % T), -1, (float)uni(0, W - 1), (float)uni(0, H - 1)});
+        method = "depth-lifted pixels";
+    } else {
+        method = "random box";
+    }
+    if (n == 0) throw InputError("the scene gives no point to initialise from");
+    m.resize(n);
+    const double spacing_px = std::sqrt((double)hw / (double)n);
+    const double sigma_px = 0.6 * spacing_px;
+    for (size_t i = 0; i < n; ++i) {
+        m.quats[4 * i] = 1.f;
+        m.log_scales[3 * i + 0] = (float)std::log(sigma_px / (0.5 * W));
+        m.log_scales[3 * i + 1] = (float)std::log(sigma_px / (0.5 * H));
+        m.log_scales[3 * i + 2] = (float)std::log(sigma_px / (0.5 * W));
+        m.opacity_logits[i] = opacity_logit(cfg.init_opacity);
+    }
+    if (method == "random box") {
+        for (size_t i = 0; i < n; ++i) {
+            m.means[3 * i + 0] = (float)uni(-1, 1);
+            m.means[3 * i + 1] = (float)uni(-1, 1);
+            m.means[3 * i + 2] = (float)uni(0.5, 1.5);  // the paper's z in [0, 1] would sit on the near plane
+            for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = (float)uni(0, 1);
+        }
+    } else if (seeds[0].point < 0) {
+        for (size_t i = 0; i < n; ++i) {
+            const auto& sd = seeds[i];
+            m.means[3 * i + 0] = (float)ndc_x(sd.x);
+            m.means[3 * i + 1] = (float)ndc_y(sd.y);
+            m.means[3 * i + 2] = dm.z(s, sd.t, sd.x, sd.y);
+            for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = colour(sd.t, sd.x, sd.y, c);
+        }
+    } else {
+        // Positions of every seed track at every frame (held at the nearest visible frame outside its
+        // visible span), X [T, 3n]; trajectory [mean, coefs] = M X with M = (A^T A + lambda D)^-1 A^T.
+        std::vector<float> X((size_t)T * 3 * n);
+        for (size_t i = 0; i < n; ++i) {
+            const auto& sd = seeds[i];
+            const auto& tr = s.tracks.at(sd.t);
+            auto at = [&](int t) { return &tr[((size_t)t * s.track_points + sd.point) * 4]; };
+            for (int t = 0; t < T; ++t) {
+                int u = t;
+                if (at(u)[2] <= 0.5f) {  // nearest visible frame
+                    int best = sd.t;
+                    for (int dd = 1; dd < T; ++dd) {
+                        if (t - dd >= 0 && at(t - dd)[2] > 0.5f) { best = t - dd; break; }
+                        if (t + dd < T && at(t + dd)[2] > 0.5f) { best = t + dd; break; }
+                    }
+                    u = best;
+                }
+                const float* d = at(u);
+                X[(size_t)t * 3 * n + 3 * i + 0] = (float)ndc_x(d[0]);
+                X[(size_t)t * 3 * n + 3 * i + 1] = (float)ndc_y(d[1]);
+                X[(size_t)t * 3 * n + 3 * i + 2] = dm.z(s, u, d[0], d[1]);
+            }
+            for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = colour(sd.t, sd.x, sd.y, c);
+        }
+        const int K = 1 + NB;
+        Eigen::MatrixXd Am(T, K);
+        for (int t = 0; t < T; ++t) {
+            const auto b = trajectory_basis(m.config.P, m.config.L, m.config.tau(t));
+            Am(t, 0) = 1.0;
+            for (int j = 0; j < NB; ++j) Am(t, 1 + j) = b[j];
+        }
+        Eigen::MatrixXd N = Am.transpose() * Am;
+        for (int j = 1; j < K; ++j) N(j, j) += 1e-2 * T;  // ridge on the coefficients, not the mean
+        const Eigen::MatrixXd M = N.ldlt().solve(Am.transpose());  // [K, T]
+        std::vector<float> Mf((size_t)K * T);
+        for (int r = 0; r < K; ++r)
+            for (int t = 0; t < T; ++t) Mf[(size_t)r * T + t] = (float)M(r, t);
+        auto dM = rt.upload(Mf, "init.M");
+        auto dX = rt.upload(X, "init.X");
+        auto dC = rt.alloc<float>((size_t)K * 3 * n, "init.C");
+        blas::gemm(rt, false, false, (size_t)K, 3 * n, (size_t)T, 1.0f, dM, (size_t)T, dX, 3 * n, 0.0f, dC, 3 * n);
+        const auto C = rt.read(dC);
+        for (size_t i = 0; i < n; ++i)
+            for (int c = 0; c < 3; ++c) {
+                m.means[3 * i + c] = C[3 * i + c];
+                for (int j = 0; j < NB; ++j) m.pos_coefs[(i * NB + j) * 3 + c] = C[(size_t)(1 + j) * 3 * n + 3 * i + c];
+            }
+    }
+    for (size_t i = 0; i < n * (size_t)A; ++i) m.attributes[i] = 0.f;
+    if (how) *how = method + " (" + std::to_string(n) + " Gaussians)";
+    return m;
+}
+
+}  // namespace vgr
