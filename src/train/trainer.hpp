@@ -1,6 +1,6 @@
-// Owns: the fit — the trainer's configuration (every option and its default, docs/training.md), the
-// initialisation of a model from a scene's priors, and the optimisation loop with every per-step
-// computation on the device: render, losses and their gradients, Adam, densification.
+// Owns: the public face of the fit — fit() with its options and summary, and the output-folder check. It
+// includes what callers need beside them: the configuration (train/config.hpp) and the initialisation
+// (train/init.hpp). The step itself is train/fit_state.hpp.
 #pragma once
 
 #include <functional>
