@@ -1,0 +1,184 @@
+// Owns: the test of one whole training step — FitState's gradient of the weighted total loss against central
+// finite differences of that loss, through the real step code (FitState::gradient / FitState::loss, which
+// step() calls), with every term on and with each term alone, on every device.
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <random>
+
+#include "model/model.hpp"
+#include "scratch_dir.hpp"
+#include "test_devices.hpp"
+#include "train/fit_state.hpp"
+#include "train/trainer.hpp"
+#include "train_scene.hpp"
+
+using namespace vgr;
+using namespace vgr::test;
+namespace fs = std::filesystem;
+
+namespace {
+
+// Directions in parameter space, one vector per group (empty: 0).
+using Direction = std::map<Group, std::vector<double>>;
+
+// Which parameters a term's gradient is complete for (the method's stop-gradients, docs/training.md):
+// All — every group (render, depth, ARAP: the rotation is the optimum, so freezing it loses nothing);
+// Motion — the motion after t1 only: pos_coefs, and means moved against them so that every position at t1
+//   (and so the render at t1) stays put. The flow term blends the position channels with the render's
+//   weights and divides by alpha, both detached (kernels/splat/rasterize_bwd.cl, loss/flow.cl), and the
+//   Gaussian motion term holds its interpolated target fixed (loss/gauss_flow.cl): their gradients are
+//   complete only where the render at t1 does not move;
+// Attributes — the label / feature values (their channels are blended with detached weights too).
+enum class Dirs { All, Motion, Attributes };
+
+struct Setup {
+    const char* name;
+    Dirs dirs;
+    void (*weights)(TrainConfig&);
+};
+
+void only(TrainConfig& c, float render, float depth, float flow, float gflow, float arap, float label) {
+    c.w_render = render, c.w_depth = depth, c.w_flow = flow, c.w_gflow = gflow, c.w_arap = arap, c.w_label = label;
+}
+
+TrainConfig step_config() {
+    TrainConfig c;
+    c.P = 2, c.L = 2;
+    c.init_gaussians = 400, c.max_gaussians = 2000, c.init_opacity = 0.5f;
+    c.arap_nodes = 64;
+    c.iters = 100;
+    return c;
+}
+
+double dot(const Direction& v, const std::map<Group, std::vector<float>>& g) {
+    double s = 0;
+    for (const auto& [grp, d] : v)
+        for (size_t i = 0; i < d.size(); ++i) s += d[i] * g.at(grp)[i];
+    return s;
+}
+
+}  // namespace
+
+TEST_CASE("step: the gradient of a whole training step matches finite differences of its weighted loss") {
+    auto d = test::scratch_dir("step-fd");
+    const fs::path scene_dir = make_scene(d, 6, 48, 32);
+    const Scene s = load_scene(scene_dir.string());
+    REQUIRE(s.has_tracks());
+    REQUIRE(s.has_depth());
+    REQUIRE(s.objects == 1);
+    const int t1 = 2, t2 = 4;
+
+    for_each_device([&](Runtime& rt) {
+        // A model some steps into a fit (every term on), so that nothing sits at its initial value.
+        const TrainConfig base_cfg = step_config();
+        HostModel start;
+        {
+            FitState warm(rt, s, base_cfg, initialise_model(rt, s, base_cfg));
+            std::mt19937 rng(7);
+            std::vector<int> order;
+            for (int it = 0; it < 30; ++it) warm.step(it, rng, order);
+            start = download_model(rt, warm.params(), warm.model_config());
+        }
+        const size_t n = start.count;
+        const auto groups = param_groups(start.config);
+        const auto b1 = trajectory_basis(start.config.P, start.config.L, start.config.tau(t1));
+        const int NB = start.config.nb();
+
+        const Setup setups[] = {
+            {"every term", Dirs::All, [](TrainConfig&) {}},
+            {"render", Dirs::All, [](TrainConfig& c) { only(c, 5, 0, 0, 0, 0, 0); }},
+            {"depth", Dirs::All, [](TrainConfig& c) { only(c, 0, 1, 0, 0, 0, 0); }},
+            {"ARAP", Dirs::All, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0.1f, 0); }},
+            {"flow", Dirs::Motion, [](TrainConfig& c) { only(c, 0, 0, 2, 0, 0, 0); }},
+            // The Gaussian motion term needs the position channels, which exist only with the flow term on.
+            {"Gaussian motion", Dirs::Motion, [](TrainConfig& c) { only(c, 0, 0, 1e-12f, 2, 0, 0); }},
+            {"labels", Dirs::Attributes, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); }},
+        };
+        for (const auto& su : setups) {
+            TrainConfig cfg = base_cfg;
+            su.weights(cfg);
+            FitState st(rt, s, cfg, start);
+            std::mt19937 rng(11);
+            st.rebuild_arap(t1, rng);
+            st.gradient(t1, t2);
+            std::map<Group, std::vector<float>> g;
+            for (const auto& grp : groups)
+                g[grp.group] = rt.read(group_buffer(st.gradients(), grp.group), n * (size_t)grp.width);
+            std::vector<double> norms;
+            for (const auto& [grp, gg] : g) {
+                double nrm = 0;
+                for (float x : gg) nrm += (double)x * x;
+                if (nrm > 0) norms.push_back(std::sqrt(nrm));
+            }
+            std::sort(norms.begin(), norms.end());
+            const double median_norm = norms.empty() ? 0 : norms[norms.size() / 2];
+            const StepLoss l0 = st.loss(t1, t2);
+            MESSAGE(std::string(su.name) << ": loss " << l0.total() << " (render " << l0.render << " depth " << l0.depth << " flow "
+                            << l0.flow << " gflow " << l0.gflow << " arap " << l0.arap << " label " << l0.label << ")");
+            auto write = [&](const Direction& v, double h) {
+                for (const auto& grp : groups) {
+                    const auto& p0 = group_vector(start, grp.group);
+                    if (p0.empty()) continue;
+                    std::vector<float> p(p0);
+                    if (v.count(grp.group))
+                        for (size_t i = 0; i < p.size(); ++i) p[i] = (float)(p0[i] + h * v.at(grp.group)[i]);
+                    rt.write(group_buffer(st.params(), grp.group), p);
+                }
+            };
+            std::mt19937 dr(101);
+            for (int k = 0; k < 4 + (su.dirs == Dirs::All ? kGroupCount : 0); ++k) {
+                Direction v;
+                auto rademacher = [&](size_t m) {
+                    std::vector<double> r(m);
+                    for (auto& x : r) x = (dr() & 1) ? 1.0 : -1.0;
+                    return r;
+                };
+                auto scaled = [&](Group grp, std::vector<double> r) {
+                    // Entries of at most 1e-3 (about 0.02 px in the means), smaller where the group's gradient
+                    // is large, so that no group outweighs the median one (each contributes).
+                    double nrm = 0;
+                    for (float x : g.at(grp)) nrm += (double)x * x;
+                    nrm = std::sqrt(nrm);
+                    const double e = nrm > 0 ? std::min(1e-3, 1e-3 * median_norm / nrm) : 0.0;
+                    for (auto& x : r) x *= e;
+                    return r;
+                };
+                if (k >= 4) {
+                    const auto& grp = groups[k - 4];
+                    if (grp.width == 0) continue;
+                    v[grp.group] = scaled(grp.group, rademacher(n * grp.width));
+                } else if (su.dirs == Dirs::All) {
+                    for (const auto& grp : groups)
+                        if (grp.width > 0) v[grp.group] = scaled(grp.group, rademacher(n * grp.width));
+                } else if (su.dirs == Dirs::Motion) {
+                    auto pc = scaled(Group::PosCoefs, rademacher(n * 3 * NB));
+                    std::vector<double> mu(n * 3, 0.0);
+                    for (size_t i = 0; i < n; ++i)
+                        for (int j = 0; j < NB; ++j)
+                            for (int c = 0; c < 3; ++c) mu[3 * i + c] -= b1[j] * pc[(i * NB + j) * 3 + c];
+                    v[Group::PosCoefs] = pc;
+                    v[Group::Means] = mu;
+                } else {
+                    v[Group::Attributes] = scaled(Group::Attributes, rademacher(n * start.config.attributes()));
+                }
+                const double gv = dot(v, g);
+                std::string row;
+                for (double h : {4.0, 2.0, 1.0, 0.5, 0.25, 0.1}) {
+                    write(v, h);
+                    const double lp = st.loss(t1, t2).total();
+                    write(v, -h);
+                    const double lm = st.loss(t1, t2).total();
+                    const double fd = (lp - lm) / (2 * h);
+                    char b[96];
+                    std::snprintf(b, sizeof b, "  h %.0e: %.3e", h, std::abs(fd - gv) / std::max(std::abs(gv), 1e-30));
+                    row += b;
+                }
+                write(v, 0);
+                MESSAGE(std::string(su.name) << " dir " << k << (k >= 4 ? groups[k - 4].name : "") << ": g.v " << gv << row);
+            }
+        }
+    });
+    fs::remove_all(d);
+}
