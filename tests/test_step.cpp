@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <map>
+#include <cstdlib>
 #include <random>
 
 #include "model/model.hpp"
@@ -31,11 +32,15 @@ using Direction = std::map<Group, std::vector<double>>;
 //   Gaussian motion term holds its interpolated target fixed (loss/gauss_flow.cl): their gradients are
 //   complete only where the render at t1 does not move;
 // Attributes — the label / feature values (their channels are blended with detached weights too).
-enum class Dirs { All, Motion, Attributes };
+// Colors — the colours alone (the render term: its geometric derivatives are swamped, at any step size
+//   tried, by the rasterizer's jumps — the 1/255 alpha cut, the 3-sigma extents — and the L1 kinks);
+// Total — Motion + Colors + Attributes together, for the sum of every term.
+enum class Dirs { All, Motion, Attributes, Colors, Total };
 
 struct Setup {
     const char* name;
     Dirs dirs;
+    double h;  // step along the direction (entries of the direction are at most 1e-4)
     void (*weights)(TrainConfig&);
 };
 
@@ -52,11 +57,17 @@ TrainConfig step_config() {
     return c;
 }
 
-double dot(const Direction& v, const std::map<Group, std::vector<float>>& g) {
-    double s = 0;
-    for (const auto& [grp, d] : v)
-        for (size_t i = 0; i < d.size(); ++i) s += d[i] * g.at(grp)[i];
-    return s;
+// g . v, and the sum over groups of |g_group . v_group| (the scale errors are measured against: random
+// directions can make g . v itself cancel to almost nothing).
+std::pair<double, double> dot(const Direction& v, const std::map<Group, std::vector<float>>& g) {
+    double s = 0, scale = 0;
+    for (const auto& [grp, d] : v) {
+        double sg = 0;
+        for (size_t i = 0; i < d.size(); ++i) sg += d[i] * g.at(grp)[i];
+        s += sg;
+        scale += std::abs(sg);
+    }
+    return {s, scale};
 }
 
 }  // namespace
@@ -81,20 +92,25 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             for (int it = 0; it < 30; ++it) warm.step(it, rng, order);
             start = download_model(rt, warm.params(), warm.model_config());
         }
+        {  // Lifted depths tie (the depth prior is piecewise constant) and Adam moves tied values alike: with
+           // equal depths an arbitrarily small step reorders the blending, a jump no gradient sees. Break them.
+            std::mt19937 jr(5);
+            for (size_t i = 0; i < start.count; ++i) start.means[3 * i + 2] += (float)(0.04 * (jr() / 4294967296.0 - 0.5));
+        }
         const size_t n = start.count;
         const auto groups = param_groups(start.config);
         const auto b1 = trajectory_basis(start.config.P, start.config.L, start.config.tau(t1));
         const int NB = start.config.nb();
 
         const Setup setups[] = {
-            {"every term", Dirs::All, [](TrainConfig&) {}},
-            {"render", Dirs::All, [](TrainConfig& c) { only(c, 5, 0, 0, 0, 0, 0); }},
-            {"depth", Dirs::All, [](TrainConfig& c) { only(c, 0, 1, 0, 0, 0, 0); }},
-            {"ARAP", Dirs::All, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0.1f, 0); }},
-            {"flow", Dirs::Motion, [](TrainConfig& c) { only(c, 0, 0, 2, 0, 0, 0); }},
+            {"every term", Dirs::Total, 1.0, [](TrainConfig&) {}},
+            {"render", Dirs::Colors, 3.0, [](TrainConfig& c) { only(c, 5, 0, 0, 0, 0, 0); }},
+            {"depth", Dirs::All, 0.3, [](TrainConfig& c) { only(c, 0, 1, 0, 0, 0, 0); }},
+            {"ARAP", Dirs::All, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0.1f, 0); }},
+            {"flow", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 2, 0, 0, 0); }},
             // The Gaussian motion term needs the position channels, which exist only with the flow term on.
-            {"Gaussian motion", Dirs::Motion, [](TrainConfig& c) { only(c, 0, 0, 1e-12f, 2, 0, 0); }},
-            {"labels", Dirs::Attributes, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); }},
+            {"Gaussian motion", Dirs::Motion, 0.1, [](TrainConfig& c) { only(c, 0, 0, 1e-12f, 2, 0, 0); }},
+            {"labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); }},
         };
         for (const auto& su : setups) {
             TrainConfig cfg = base_cfg;
@@ -106,17 +122,6 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             std::map<Group, std::vector<float>> g;
             for (const auto& grp : groups)
                 g[grp.group] = rt.read(group_buffer(st.gradients(), grp.group), n * (size_t)grp.width);
-            std::vector<double> norms;
-            for (const auto& [grp, gg] : g) {
-                double nrm = 0;
-                for (float x : gg) nrm += (double)x * x;
-                if (nrm > 0) norms.push_back(std::sqrt(nrm));
-            }
-            std::sort(norms.begin(), norms.end());
-            const double median_norm = norms.empty() ? 0 : norms[norms.size() / 2];
-            const StepLoss l0 = st.loss(t1, t2);
-            MESSAGE(std::string(su.name) << ": loss " << l0.total() << " (render " << l0.render << " depth " << l0.depth << " flow "
-                            << l0.flow << " gflow " << l0.gflow << " arap " << l0.arap << " label " << l0.label << ")");
             auto write = [&](const Direction& v, double h) {
                 for (const auto& grp : groups) {
                     const auto& p0 = group_vector(start, grp.group);
@@ -127,8 +132,22 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
                     rt.write(group_buffer(st.params(), grp.group), p);
                 }
             };
+            std::vector<double> norms;
+            for (const auto& [grp, gg] : g) {
+                double nrm = 0;
+                for (float x : gg) nrm += (double)x * x;
+                if (nrm > 0) norms.push_back(std::sqrt(nrm));
+            }
+            std::sort(norms.begin(), norms.end());
+            const double median_norm = norms.empty() ? 0 : norms[norms.size() / 2];
+            const StepLoss l0 = st.loss(t1, t2);
+            CHECK(l0.total() > 0);                          // the term ran
+            CHECK(st.loss(t1, t2).total() == l0.total());  // no state changed
+            MESSAGE(std::string(su.name) << ": loss " << l0.total() << " (render " << l0.render << " depth " << l0.depth << " flow "
+                            << l0.flow << " gflow " << l0.gflow << " arap " << l0.arap << " label " << l0.label << ")");
             std::mt19937 dr(101);
-            for (int k = 0; k < 4 + (su.dirs == Dirs::All ? kGroupCount : 0); ++k) {
+            std::vector<double> errors;
+            for (int k = 0; k < 4; ++k) {
                 Direction v;
                 auto rademacher = [&](size_t m) {
                     std::vector<double> r(m);
@@ -136,23 +155,23 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
                     return r;
                 };
                 auto scaled = [&](Group grp, std::vector<double> r) {
-                    // Entries of at most 1e-3 (about 0.02 px in the means), smaller where the group's gradient
-                    // is large, so that no group outweighs the median one (each contributes).
+                    // Entries of at most 1e-4 (about 0.002 px in the means), smaller where the group's gradient
+                    // is large, so that no group outweighs the median one (each contributes). Half random, half
+                    // along the gradient's signs: with random signs alone g . v cancels to where the L1 kinks
+                    // and the rasterizer's jumps are as large as it.
+                    const auto& gg = g.at(grp);
                     double nrm = 0;
-                    for (float x : g.at(grp)) nrm += (double)x * x;
+                    for (float x : gg) nrm += (double)x * x;
                     nrm = std::sqrt(nrm);
-                    const double e = nrm > 0 ? std::min(1e-3, 1e-3 * median_norm / nrm) : 0.0;
-                    for (auto& x : r) x *= e;
+                    const double e = nrm > 0 ? std::min(1e-4, 1e-4 * median_norm / nrm) : 1e-4;
+                    for (size_t i = 0; i < r.size(); ++i) r[i] = e * 0.5 * (r[i] + (gg[i] > 0 ? 1.0 : gg[i] < 0 ? -1.0 : 0.0));
                     return r;
                 };
-                if (k >= 4) {
-                    const auto& grp = groups[k - 4];
-                    if (grp.width == 0) continue;
-                    v[grp.group] = scaled(grp.group, rademacher(n * grp.width));
-                } else if (su.dirs == Dirs::All) {
+                if (su.dirs == Dirs::All) {
                     for (const auto& grp : groups)
                         if (grp.width > 0) v[grp.group] = scaled(grp.group, rademacher(n * grp.width));
-                } else if (su.dirs == Dirs::Motion) {
+                }
+                if (su.dirs == Dirs::Motion || su.dirs == Dirs::Total) {
                     auto pc = scaled(Group::PosCoefs, rademacher(n * 3 * NB));
                     std::vector<double> mu(n * 3, 0.0);
                     for (size_t i = 0; i < n; ++i)
@@ -160,24 +179,31 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
                             for (int c = 0; c < 3; ++c) mu[3 * i + c] -= b1[j] * pc[(i * NB + j) * 3 + c];
                     v[Group::PosCoefs] = pc;
                     v[Group::Means] = mu;
-                } else {
+                }
+                if (su.dirs == Dirs::Colors || su.dirs == Dirs::Total)
+                    v[Group::Colors] = scaled(Group::Colors, rademacher(n * 3));
+                if (su.dirs == Dirs::Attributes || su.dirs == Dirs::Total)
                     v[Group::Attributes] = scaled(Group::Attributes, rademacher(n * start.config.attributes()));
-                }
-                const double gv = dot(v, g);
-                std::string row;
-                for (double h : {4.0, 2.0, 1.0, 0.5, 0.25, 0.1}) {
-                    write(v, h);
-                    const double lp = st.loss(t1, t2).total();
-                    write(v, -h);
-                    const double lm = st.loss(t1, t2).total();
-                    const double fd = (lp - lm) / (2 * h);
-                    char b[96];
-                    std::snprintf(b, sizeof b, "  h %.0e: %.3e", h, std::abs(fd - gv) / std::max(std::abs(gv), 1e-30));
-                    row += b;
-                }
+                const auto [gv, scale] = dot(v, g);
+                write(v, su.h);
+                const double lp = st.loss(t1, t2).total();
+                write(v, -su.h);
+                const double lm = st.loss(t1, t2).total();
                 write(v, 0);
-                MESSAGE(std::string(su.name) << " dir " << k << (k >= 4 ? groups[k - 4].name : "") << ": g.v " << gv << row);
+                const double fd = (lp - lm) / (2 * su.h);
+                const double err = std::abs(fd - gv) / std::max(scale, 1e-30);
+                errors.push_back(err);
+                MESSAGE(std::string(su.name) << " direction " << k << ": g.v " << gv << ", central difference " << fd
+                                             << ", relative error " << err);
+                CHECK(scale > 0);
             }
+            // Kinks (L1, the sign subgradients, the 2% residual drop, pixels changing) leave some directions a
+            // few percent off: the median of the four within 2%, each within 5% (measured: at most 0.9% of
+            // the scale). A term whose gradient is not added is off by about 100%.
+            std::sort(errors.begin(), errors.end());
+            INFO(su.name << ": relative errors " << errors[0] << " " << errors[1] << " " << errors[2] << " " << errors[3]);
+            CHECK(0.5 * (errors[1] + errors[2]) < 0.02);
+            CHECK(errors[3] < 0.05);
         }
     });
     fs::remove_all(d);
