@@ -29,7 +29,7 @@ struct TrackReadout {
 
 struct TrackOptions {
     OcclusionRule rule = OcclusionRule::Alpha;
-    float margin = 0.05f;  // occluded when z > d + margin * depth_span (docs/tracking.md)
+    float margin = 0.2f;  // occluded when z > d + margin * depth_span (docs/tracking.md; measured in RESULTS.md)
     // Depth gate: only the Gaussians within gate x span of the depth where the pixel's weight reaches half
     // are averaged (an edge pixel blends two surfaces moving apart); < 0 averages every Gaussian drawn there.
     float gate = 0.05f;
