@@ -108,8 +108,7 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             {"depth", Dirs::All, 0.3, [](TrainConfig& c) { only(c, 0, 1, 0, 0, 0, 0); }},
             {"ARAP", Dirs::All, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0.1f, 0); }},
             {"flow", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 2, 0, 0, 0); }},
-            // The Gaussian motion term needs the position channels, which exist only with the flow term on.
-            {"Gaussian motion", Dirs::Motion, 0.1, [](TrainConfig& c) { only(c, 0, 0, 1e-12f, 2, 0, 0); }},
+            {"Gaussian motion", Dirs::Motion, 0.1, [](TrainConfig& c) { only(c, 0, 0, 0, 2, 0, 0); }},
             {"labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); }},
         };
         for (const auto& su : setups) {

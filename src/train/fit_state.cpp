@@ -59,15 +59,17 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
         for (int t = 0; t < s.frames; ++t) labels_.push_back(rt.upload(s.labels[t], "labels"));
     if (mc_.features > 0)
         for (int t = 0; t < s.frames; ++t) feats_.push_back(rt.upload(s.features[t], "features"));
-    if (flow) {
+    // The two track terms are independent: the pixel flow term (--no-flow) and the per-Gaussian motion term
+    // (--no-gflow) each need only the tracks.
+    const bool gflow = cfg.use_gflow && cfg.w_gflow > 0 && s.has_tracks() && s.frames > 1;
+    if (flow || gflow)
         for (const auto& [q, tr] : s.tracks) tracks_[q] = rt.upload(tr, "tracks");
-        flow_.emplace(rt, W, H, s.frames, (size_t)s.track_points, cfg.flow_min_alpha);
-        if (cfg.use_gflow && cfg.w_gflow > 0) {
-            // The lifted depths span [0.5, 2] (initialise_model); without a depth prior every z starts at 1
-            // and nothing tells front from back: no depth test then.
-            const float z_margin = s.has_depth() ? cfg.gflow_margin * 1.5f : 1e30f;
-            gflow_.emplace(rt, s, mc_, cfg.flow_min_alpha, z_margin, cfg.gflow_max_spread);
-        }
+    if (flow) flow_.emplace(rt, W, H, s.frames, (size_t)s.track_points, cfg.flow_min_alpha);
+    if (gflow) {
+        // The lifted depths span [0.5, 2] (initialise_model); without a depth prior every z starts at 1
+        // and nothing tells front from back: no depth test then.
+        const float z_margin = s.has_depth() ? cfg.gflow_margin * 1.5f : 1e30f;
+        gflow_.emplace(rt, s, mc_, cfg.flow_min_alpha, z_margin, cfg.gflow_max_spread);
     }
     up_ = RenderGrads::allocate(rt, sc);
     set_model(init);
@@ -126,8 +128,9 @@ void FitState::rebuild_views() {
 }
 
 void FitState::write_bases(int t1, int t2) {
-    // basis2: the position channels (flow) and ARAP; basis1: the Gaussian motion term and ARAP.
-    if (F_ > 0 || arap_) {
+    // basis2: the position channels (flow), the Gaussian motion term and ARAP; basis1: the Gaussian motion term
+    // and ARAP.
+    if (F_ > 0 || gflow_ || arap_) {
         const auto b = trajectory_basis(mc_.P, mc_.L, mc_.tau(t2));
         if (!b.empty()) rt_.write(basis2_, std::vector<float>(b.begin(), b.end()));
     }
