@@ -67,6 +67,8 @@ struct GaussianBuffers {
 
     // Allocates zeroed arrays for `capacity` Gaussians.
     static GaussianBuffers allocate(Runtime& rt, const SplatConfig& cfg, size_t capacity, const std::string& tag);
+    // The same arrays (shared, no copy) with another extras buffer and count: an engine argument set.
+    GaussianBuffers view(const Buffer<float>& other_extras, size_t n) const;
 };
 
 // Upstream gradients on the rendered maps.

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include "host/errors.hpp"
+#include "io/atomic_file.hpp"
 
 namespace vgr::app {
 
@@ -16,26 +17,6 @@ void parse_size(const std::string& text, const std::string& option, int& w, int&
         throw InputError(option + " '" + text + "' is not a size WxH with 1 <= W, H <= 16384");
 }
 
-void write_file_atomic(const std::string& path, const std::string& text) {
-    namespace fs = std::filesystem;
-    const fs::path p(path);
-    std::error_code ec;
-    if (p.has_parent_path()) fs::create_directories(p.parent_path(), ec);
-    const std::string tmp = path + ".tmp" + std::to_string(::getpid());
-    {
-        std::ofstream out(tmp, std::ios::binary);
-        out << text;
-        out.close();
-        if (!out) {
-            fs::remove(tmp, ec);
-            throw InputError("cannot write " + path);
-        }
-    }
-    fs::rename(tmp, p, ec);
-    if (ec) {
-        fs::remove(tmp, ec);
-        throw InputError("cannot write " + path + ": " + ec.message());
-    }
-}
+void write_file_atomic(const std::string& path, const std::string& text) { io::write_file_atomic(path, text); }
 
 }  // namespace vgr::app

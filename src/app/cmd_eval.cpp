@@ -12,22 +12,21 @@
 
 namespace vgr::app {
 
-eval::OcclusionRule parse_occlusion_rule(const std::string& s);  // cmd_track.cpp
+// cmd_track.cpp
+eval::OcclusionRule parse_occlusion_rule(const std::string& s);
+void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occlusion);
 
 void add_eval_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("eval", "Image quality, tracking (TAP-Vid metrics), labels and mask adherence of a fitted model");
-    static std::string model, scene, gt, json, baseline, device, occlusion = "alpha";
-    static float margin = eval::TrackOptions{}.margin, gate = eval::TrackOptions{}.gate;
+    static std::string model, scene, gt, json, baseline, device, occlusion;
+    static eval::TrackOptions to;
     static bool quiet = false;
     cmd->add_option("model", model, "Fit folder (MODEL_DIR) or its model/ folder")->required();
     cmd->add_option("--scene", scene, "Scene folder the model was fitted to (default: MODEL_DIR/scene or summary.json's)");
     cmd->add_option("--gt-tracks", gt, "Ground-truth tracks, TAP-Vid .npz (default: the scene source's gt_tracks.npz)");
     cmd->add_option("--baseline", baseline, "Also score baselines on the same queries: lk (OpenCV Lucas-Kanade), prior (the scene's own motion prior), or lk,prior");
     cmd->add_option("--json", json, "Write the results here (docs/formats.md)")->required();
-    cmd->add_option("--occlusion", occlusion, "Occlusion rule of the read-out: alpha or background")->capture_default_str();
-    cmd->add_option("--margin", margin, "Occlusion margin, fraction of the depth span")->capture_default_str();
-    cmd->add_option("--gate", gate, "Average only the Gaussians within this fraction of the depth span of the surface a query pixel shows (< 0: all)")
-        ->capture_default_str();
+    add_readout_options(cmd, to, occlusion);
     cmd->add_flag("-q,--quiet", quiet, "No progress output");
     add_device_option(cmd, device);
     cmd->callback([&action] {
@@ -35,9 +34,9 @@ void add_eval_command(CLI::App& app, Action& action) {
             eval::EvalOptions o;
             o.gt_tracks = gt;
             o.quiet = quiet;
+            o.track = to;
             o.track.rule = parse_occlusion_rule(occlusion);
-            o.track.margin = margin;
-            o.track.gate = gate;
+            if (!(to.margin >= 0)) throw InputError("--margin must be >= 0");
             {
                 std::stringstream ss(baseline);
                 std::string b;

@@ -28,11 +28,21 @@ eval::OcclusionRule parse_occlusion_rule(const std::string& s) {
     throw InputError("--occlusion '" + s + "': use alpha or background");
 }
 
+void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occlusion) {
+    occlusion = eval::occlusion_rule_name(o.rule);
+    cmd->add_option("--occlusion", occlusion, "Occlusion rule: alpha (depth of what is drawn) or background")->capture_default_str();
+    cmd->add_option("--margin", o.margin, "Occluded when behind the rendered depth by more than this fraction of the depth span")
+        ->capture_default_str();
+    cmd->add_option("--gate", o.gate,
+                    "Average only the Gaussians within this fraction of the depth span of the surface a query pixel shows (< 0: all)")
+        ->capture_default_str();
+}
+
 void add_track_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("track", "Dense point tracks read out of a fitted model");
-    static std::string model, queries, output, size, viz, device, occlusion = "alpha";
+    static std::string model, queries, output, size, viz, device, occlusion;
+    static eval::TrackOptions to;
     static int grid = 0, grid_frame = 0;
-    static float margin = eval::TrackOptions{}.margin, gate = eval::TrackOptions{}.gate;
     static bool quiet = false;
     cmd->add_option("model", model, "Fit folder (MODEL_DIR) or its model/ folder")->required();
     cmd->add_option("--queries", queries, "Queries: CSV with header t,x,y, or a TAP-Vid .npz (query_points t,y,x)");
@@ -41,11 +51,7 @@ void add_track_command(CLI::App& app, Action& action) {
     cmd->add_option("-o,--output", output, "Tracks to write: .csv (query,t,x,y,occluded) or .npz (TAP-Vid)")->required();
     cmd->add_option("--size", size, "Queries and tracks in this pixel size WxH instead of the model's working size");
     cmd->add_option("--viz", viz, "Also write a video of the tracks (.mp4, .avi, .mkv)");
-    cmd->add_option("--occlusion", occlusion, "Occlusion rule: alpha (depth of what is drawn) or background")->capture_default_str();
-    cmd->add_option("--margin", margin, "Occluded when behind the rendered depth by more than this fraction of the depth span")
-        ->capture_default_str();
-    cmd->add_option("--gate", gate, "Average only the Gaussians within this fraction of the depth span of the surface a query pixel shows (< 0: all)")
-        ->capture_default_str();
+    add_readout_options(cmd, to, occlusion);
     cmd->add_flag("-q,--quiet", quiet, "No progress output");
     add_device_option(cmd, device);
     cmd->callback([&action] {
@@ -53,11 +59,8 @@ void add_track_command(CLI::App& app, Action& action) {
             const std::string oext = ext_of(output);
             if (oext != ".csv" && oext != ".npz") throw InputError("-o " + output + ": use a .csv or .npz file name");
             if (queries.empty() == (grid <= 0)) throw InputError("give exactly one of --queries FILE and --grid N");
-            eval::TrackOptions to;
             to.rule = parse_occlusion_rule(occlusion);
-            to.margin = margin;
-            to.gate = gate;
-            if (!(margin >= 0)) throw InputError("--margin must be >= 0");
+            if (!(to.margin >= 0)) throw InputError("--margin must be >= 0");
             const HostModel m = load_model(model_folder(model));
             const int W = m.config.width, H = m.config.height, T = m.config.frames;
             int qw = W, qh = H;

@@ -16,21 +16,6 @@ const char* occlusion_rule_name(OcclusionRule r) { return r == OcclusionRule::Al
 
 namespace {
 
-// A render view of the model's arrays with another extras buffer.
-GaussianBuffers view_with_extras(const GaussianBuffers& g, Buffer<float>& extras) {
-    GaussianBuffers v;
-    v.count = g.count;
-    v.means = g.means.share();
-    v.quats = g.quats.share();
-    v.log_scales = g.log_scales.share();
-    v.opacity_logits = g.opacity_logits.share();
-    v.colors = g.colors.share();
-    v.pos_coefs = g.pos_coefs.share();
-    v.rot_coefs = g.rot_coefs.share();
-    v.extras = extras.share();
-    return v;
-}
-
 // 98th minus 2nd percentile of the Gaussians' depths over the clip (a sample of Gaussians and frames).
 float depth_span(const HostModel& m) {
     const ModelConfig& c = m.config;
@@ -104,7 +89,7 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
     sc.C = 0;
     SplatEngine engine(rt, sc);
     auto none = rt.alloc<float>(1, "track.no_extras");
-    const GaussianBuffers view = view_with_extras(g, none);
+    const GaussianBuffers view = g.view(none, g.count);
 
     // 1. The weights pass at each query frame, then the depth gate on the host.
     std::vector<uint32_t> ids(N * K, 0xffffffffu);

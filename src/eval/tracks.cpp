@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "host/errors.hpp"
+#include "io/atomic_file.hpp"
 #include "io/npz.hpp"
 
 namespace vgr::eval {
@@ -83,25 +84,7 @@ void expect_header(const std::vector<std::pair<size_t, std::string>>& lines, con
                          trim(lines[0].second) + "'");
 }
 
-void write_text(const std::string& path, const std::string& text) {
-    const std::string tmp = path + ".tmp" + std::to_string(::getpid());
-    {
-        std::ofstream out(tmp, std::ios::binary);
-        out << text;
-        out.close();
-        if (!out) {
-            std::error_code ec;
-            std::filesystem::remove(tmp, ec);
-            throw InputError("cannot write " + path);
-        }
-    }
-    std::error_code ec;
-    std::filesystem::rename(tmp, path, ec);
-    if (ec) {
-        std::filesystem::remove(tmp, ec);
-        throw InputError("cannot write " + path + ": " + ec.message());
-    }
-}
+void write_text(const std::string& path, const std::string& text) { io::write_file_atomic(path, text); }
 
 void check_consistent(const TrackSet& s, const std::string& what) {
     if (s.queries.size() % 3) throw InputError(what + ": queries are not [N,3]");

@@ -3,6 +3,8 @@
 // member's CRC-32; the members themselves are parsed and serialised by npy.cpp.
 #include "io/npz.hpp"
 
+#include "io/atomic_file.hpp"
+
 #include <zlib.h>
 
 #include <cmath>
@@ -262,23 +264,7 @@ void write_npz(const std::string& path, const std::vector<NpzMember>& members) {
     put32(zip, cd_offset);
     put16(zip, 0);
 
-    const std::string tmp = path + ".tmp" + std::to_string(::getpid());
-    {
-        std::ofstream out(tmp, std::ios::binary);
-        out.write(zip.data(), (std::streamsize)zip.size());
-        out.close();
-        if (!out) {
-            std::error_code ec;
-            std::filesystem::remove(tmp, ec);
-            throw InputError("cannot write " + path);
-        }
-    }
-    std::error_code ec;
-    std::filesystem::rename(tmp, path, ec);
-    if (ec) {
-        std::filesystem::remove(tmp, ec);
-        throw InputError("cannot write " + path + ": " + ec.message());
-    }
+    write_file_atomic(path, zip);
 }
 
 }  // namespace vgr::io

@@ -114,6 +114,20 @@ GaussianBuffers GaussianBuffers::allocate(Runtime& rt, const SplatConfig& cfg, s
     return g;
 }
 
+GaussianBuffers GaussianBuffers::view(const Buffer<float>& other_extras, size_t n) const {
+    GaussianBuffers v;
+    v.count = n;
+    v.means = means.share();
+    v.quats = quats.share();
+    v.log_scales = log_scales.share();
+    v.opacity_logits = opacity_logits.share();
+    v.colors = colors.share();
+    v.pos_coefs = pos_coefs.share();
+    v.rot_coefs = rot_coefs.share();
+    v.extras = other_extras.share();
+    return v;
+}
+
 RenderGrads RenderGrads::allocate(Runtime& rt, const SplatConfig& cfg) {
     const size_t hw = (size_t)cfg.width * cfg.height;
     RenderGrads r;

@@ -108,23 +108,10 @@ void FitState::allocate_step_arrays(size_t cap) {
 
 // The engine's argument sets: the model's arrays with the assembled extra channels.
 void FitState::rebuild_views() {
-    auto view_of = [&](GaussianBuffers& src, Buffer<float>& extras) {
-        GaussianBuffers v;
-        v.count = count_;
-        v.means = src.means.share();
-        v.quats = src.quats.share();
-        v.log_scales = src.log_scales.share();
-        v.opacity_logits = src.opacity_logits.share();
-        v.colors = src.colors.share();
-        v.pos_coefs = src.pos_coefs.share();
-        v.rot_coefs = src.rot_coefs.share();
-        v.extras = extras.share();
-        return v;
-    };
     grads_.count = count_;
     params_.count = count_;
-    render_in_ = view_of(params_, extras_);
-    render_grad_ = view_of(grads_, v_extras_);
+    render_in_ = params_.view(extras_, count_);
+    render_grad_ = grads_.view(v_extras_, count_);
 }
 
 void FitState::write_bases(int t1, int t2) {

@@ -1,0 +1,34 @@
+// Owns: the implementation of atomic_file.hpp.
+#include "io/atomic_file.hpp"
+
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+#include "host/errors.hpp"
+
+namespace vgr::io {
+
+void write_file_atomic(const std::string& path, const std::string& bytes) {
+    namespace fs = std::filesystem;
+    const fs::path p(path);
+    std::error_code ec;
+    if (p.has_parent_path()) fs::create_directories(p.parent_path(), ec);
+    const std::string tmp = path + ".tmp" + std::to_string(::getpid());
+    {
+        std::ofstream out(tmp, std::ios::binary);
+        out.write(bytes.data(), (std::streamsize)bytes.size());
+        out.close();
+        if (!out) {
+            fs::remove(tmp, ec);
+            throw InputError("cannot write " + path);
+        }
+    }
+    fs::rename(tmp, p, ec);
+    if (ec) {
+        fs::remove(tmp, ec);
+        throw InputError("cannot write " + path + ": " + ec.message());
+    }
+}
+
+}  // namespace vgr::io
