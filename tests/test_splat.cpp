@@ -13,6 +13,7 @@ struct Case {
     std::string name;
     ref::SceneSpec spec;
     ref::Camera cam;
+    bool depth_detached = false;
 };
 
 Case make_case(const char* name, int n, int W, int H, int P, int L, int C, uint32_t seed, bool view, double tau) {
@@ -55,7 +56,7 @@ Expected expected(const Case& cs) {
     e.g = ref::random_scene(cs.spec, cs.cam);
     e.fr = ref::render(e.g, cs.cam, cs.spec.tau);
     e.up = random_upstream(cs.spec.width, cs.spec.height, cs.spec.C, cs.spec.seed + 101);
-    e.rg = ref::vjp(e.g, cs.cam, cs.spec.tau, e.up);
+    e.rg = ref::vjp(e.g, cs.cam, cs.spec.tau, e.up, cs.depth_detached);
     return e;
 }
 
@@ -70,6 +71,7 @@ void check_case(Runtime& rt, const Case& cs, const Expected& ex, RasterVariant v
     const double tau = cs.spec.tau;
 
     SplatConfig cfg{cs.spec.width, cs.spec.height, cs.spec.P, cs.spec.L, cs.spec.C, variant, reduce};
+    cfg.depth_detached = cs.depth_detached;
     SplatEngine eng(rt, cfg);
     auto params = upload_scene(rt, g, cfg);
     const auto cam = to_device_camera(cs.cam);
@@ -171,6 +173,39 @@ TEST_CASE("splat: device forward, tile lists and gradients match the reference (
 TEST_CASE("splat: non-square image, no extra channels, full P=L=8 trajectories, moved camera") {
     const auto c = make_case("200x72, 3000 Gaussians, P=8 L=8 C=0, view", 3000, 200, 72, 8, 8, 0, 23, true, 0.81);
     const auto ex = expected(c);
+    for_each_device([&](Runtime& rt) { check_case(rt, c, ex); });
+}
+
+TEST_CASE("splat: depth detached — the depth map's gradient reaches each Gaussian's depth only") {
+    auto c = make_case("96x64, 1500 Gaussians, P=2 L=2 C=2, depth detached", 1500, 96, 64, 2, 2, 2, 23, false, 0.61);
+    c.depth_detached = true;
+    const auto ex = expected(c);
+    // Against the reference's full derivative, with an upstream on the depth map only: every array but the
+    // depth (z) columns gets nothing, and the z columns get exactly the full derivative (z moves the blended
+    // depth values, not the weights).
+    ref::Upstream only_depth = ex.up;
+    std::fill(only_depth.color.begin(), only_depth.color.end(), 0.0);
+    std::fill(only_depth.alpha.begin(), only_depth.alpha.end(), 0.0);
+    std::fill(only_depth.extras.begin(), only_depth.extras.end(), 0.0);
+    const auto full = ref::vjp(ex.g, c.cam, c.spec.tau, only_depth, false);
+    const auto det = ref::vjp(ex.g, c.cam, c.spec.tau, only_depth, true);
+    double zmax = 0, other = 0, full_other = 0;
+    for (size_t i = 0; i < det.means.size(); ++i) {
+        if (i % 3 == 2) {
+            CHECK(det.means[i] == doctest::Approx(full.means[i]).epsilon(1e-12));
+            zmax = std::max(zmax, std::abs(det.means[i]));
+        } else {
+            other = std::max(other, std::abs(det.means[i]));
+            full_other = std::max(full_other, std::abs(full.means[i]));
+        }
+    }
+    for (double v : det.opacity_logits) other = std::max(other, std::abs(v));
+    for (double v : det.log_scales) other = std::max(other, std::abs(v));
+    MESSAGE("depth-only upstream: max |v_z| " << zmax << ", detached max |v_xy, v_opacity, v_scale| " << other
+                                              << " (full: max |v_xy| " << full_other << ")");
+    CHECK(zmax > 0);
+    CHECK(other == 0.0);
+    CHECK(full_other > 0);
     for_each_device([&](Runtime& rt) { check_case(rt, c, ex); });
 }
 

@@ -35,7 +35,7 @@ using Direction = std::map<Group, std::vector<double>>;
 // Colors — the colours alone (the render term: its geometric derivatives are swamped, at any step size
 //   tried, by the rasterizer's jumps — the 1/255 alpha cut, the 3-sigma extents — and the L1 kinks);
 // Total — Motion + Colors + Attributes together, for the sum of every term.
-enum class Dirs { All, Motion, Attributes, Colors, Total };
+enum class Dirs { All, Depth, Motion, Attributes, Colors, Total };
 
 struct Setup {
     const char* name;
@@ -105,7 +105,9 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
         const Setup setups[] = {
             {"every term", Dirs::Total, 1.0, [](TrainConfig&) {}},
             {"render", Dirs::Colors, 3.0, [](TrainConfig& c) { only(c, 5, 0, 0, 0, 0, 0); }},
-            {"depth", Dirs::All, 0.3, [](TrainConfig& c) { only(c, 0, 1, 0, 0, 0, 0); }},
+            // The depth map is blended with opacity detached (SplatConfig::depth_detached): its gradient is
+            // complete along the depths (z of the means and of the trajectory coefficients) only.
+            {"depth", Dirs::Depth, 0.05, [](TrainConfig& c) { only(c, 0, 1, 0, 0, 0, 0); }},
             {"ARAP", Dirs::All, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0.1f, 0); }},
             {"flow", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 2, 0, 0, 0); }},
             {"Gaussian motion", Dirs::Motion, 0.1, [](TrainConfig& c) { only(c, 0, 0, 0, 2, 0, 0); }},
@@ -169,6 +171,15 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
                 if (su.dirs == Dirs::All) {
                     for (const auto& grp : groups)
                         if (grp.width > 0) v[grp.group] = scaled(grp.group, rademacher(n * grp.width));
+                }
+                if (su.dirs == Dirs::Depth) {
+                    for (Group grp : {Group::Means, Group::PosCoefs}) {
+                        const size_t w = grp == Group::Means ? 3 : 3 * (size_t)NB;
+                        auto d = scaled(grp, rademacher(n * w));
+                        for (size_t i = 0; i < d.size(); ++i)
+                            if (i % 3 != 2) d[i] = 0.0;  // z only
+                        v[grp] = d;
+                    }
                 }
                 if (su.dirs == Dirs::Motion || su.dirs == Dirs::Total) {
                     auto pc = scaled(Group::PosCoefs, rademacher(n * 3 * NB));

@@ -35,6 +35,10 @@ struct SplatConfig {
     int C = 0;  // extra channels (labels, features, positions at a second time)
     RasterVariant raster = RasterVariant::Auto;
     GradReduce grad_reduce = GradReduce::Auto;
+    // The depth map blended with opacity detached, like the extra channels: its gradient reaches each
+    // Gaussian's depth (z) only, not its weights (opacity, position, shape). The trainer's setting: a depth
+    // loss that moved weights fought the render loss (docs/training.md).
+    bool depth_detached = false;
     int nb() const { return P + 2 * L; }
 };
 

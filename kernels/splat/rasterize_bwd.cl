@@ -14,7 +14,12 @@
 // sums each Gaussian's records in a fixed order, so gradients are deterministic on every device. With
 // GRAD_ATOMIC=1 the records are added into per-Gaussian accumulators instead (atomics.h), which needs no
 // [M,REC] buffer; the host picks that where the device has native float atomics.
-// Defines: CHANNELS (C), BWD_BATCH (B, a power of two dividing 256; chosen from the device's local memory).
+// Defines: CHANNELS (C), BWD_BATCH (B, a power of two dividing 256; chosen from the device's local memory),
+// DEPTH_DETACHED (1: the depth map's gradient reaches each Gaussian's depth only, not its weights — depth
+// blended with opacity detached, like the extra channels; docs/conventions.md).
+#ifndef DEPTH_DETACHED
+#define DEPTH_DETACHED 0
+#endif
 #include "splat/grad_record.h"
 
 #define NCOMP (10 + CHANNELS)
@@ -121,8 +126,13 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
                         const float inv = 1.f / (1.f - alpha);
                         const float3 R = S - A + T_final * background.xyz;
                         const float R_d = S_d - A_d + T_final * background.w;
+#if DEPTH_DETACHED
+                        (void)R_d;
+                        const float v_al = dot(vC, cz.xyz * T - R * inv) + vA * T_final * inv;
+#else
                         const float v_al = dot(vC, cz.xyz * T - R * inv) + vD * (cz.w * T - R_d * inv) +
                                            vA * T_final * inv;
+#endif
                         vs = a0 < VGR_MAX_ALPHA ? -v_al * alpha : 0.f;
                         T *= (1.f - alpha);
                     }

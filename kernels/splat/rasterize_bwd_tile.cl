@@ -3,7 +3,10 @@
 // float16 (lane = column), and sums each entry's gradient components over the tile in SIMD registers; it
 // then writes the entry's record (kernels/common/splat_constants.h) at its emission index. Same records
 // as rasterize_backward (rasterize_bwd.cl), no barriers, no local memory; GRAD_ATOMIC as there.
-// Defines: CHANNELS.
+// Defines: CHANNELS, DEPTH_DETACHED (as rasterize_bwd.cl).
+#ifndef DEPTH_DETACHED
+#define DEPTH_DETACHED 0
+#endif
 #include "splat/grad_record.h"
 
 #define TS VGR_TILE_SIZE
@@ -128,9 +131,15 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
             const float16 Rg = Sg[r] - Ag[r] + Tf[r] * background.y;
             const float16 Rb = Sb[r] - Ab[r] + Tf[r] * background.z;
             const float16 Rd = Sd[r] - Ad[r] + Tf[r] * background.w;
+#if DEPTH_DETACHED
+            (void)Rd;
+            const float16 v_al = vCr[r] * (col.x * T[r] - Rr * inv) + vCg[r] * (col.y * T[r] - Rg * inv) +
+                                 vCb[r] * (col.z * T[r] - Rb * inv) + vA[r] * Tf[r] * inv;
+#else
             const float16 v_al = vCr[r] * (col.x * T[r] - Rr * inv) + vCg[r] * (col.y * T[r] - Rg * inv) +
                                  vCb[r] * (col.z * T[r] - Rb * inv) + vD[r] * (z * T[r] - Rd * inv) +
                                  vA[r] * Tf[r] * inv;
+#endif
             const float16 vs = select((float16)(0.f), -v_al * alpha, ok & (a0 < VGR_MAX_ALPHA));
             T[r] = select(T[r], T[r] * (1.f - alpha), ok);
             s_r += w * vCr[r];

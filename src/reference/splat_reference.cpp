@@ -307,7 +307,7 @@ Forward render(const Gaussians& g, const Camera& cam, double tau) {
     return fw;
 }
 
-Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up) {
+Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up, bool depth_detached) {
     const Forward fw = render(g, cam, tau);
     const Projected& pr = fw.proj;
     const int n = g.n, nb = g.nb(), W = cam.width, H = cam.height, C = g.C;
@@ -335,8 +335,10 @@ Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up)
 
             // L_pixel = sum_i alpha_i T_i f_i + T_final f_bg + (extras, opacity detached), with
             // f_i = upC . color_i + upD depth_i and f_bg = upC . bg + upD bg_depth - upA (alpha_out = 1 - T).
+            // With depth detached the depth map's weights are constants: upD enters only through v_depth.
+            const double upDw = depth_detached ? 0.0 : upD;
             const double f_bg = upC[0] * cam.bg[0] + upC[1] * cam.bg[1] + upC[2] * cam.bg[2] +
-                                upD * cam.bg_depth - upA;
+                                upDw * cam.bg_depth - upA;
             // Suffix sum of everything behind Gaussian i: sum_{j>i} w_j f_j + T_final f_bg. All of it is
             // proportional to (1 - alpha_i), hence its derivative wrt alpha_i is -suffix / (1 - alpha_i).
             double suffix = T_final * f_bg;
@@ -349,7 +351,7 @@ Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up)
                 for (int c = 0; c < C; ++c) out.extras[static_cast<size_t>(gi) * C + c] += w * up.extras[c * plane + pix];
 
                 const double f = upC[0] * g.colors[3 * gi] + upC[1] * g.colors[3 * gi + 1] +
-                                 upC[2] * g.colors[3 * gi + 2] + upD * pr.depth[gi];
+                                 upC[2] * g.colors[3 * gi + 2] + upDw * pr.depth[gi];
                 const double dL_dalpha = h.T * f - suffix / (1 - h.alpha);
                 suffix += w * f;
 

@@ -75,7 +75,8 @@ struct Grads {
 
 Projected project(const Gaussians& g, const Camera& cam, double tau);
 Forward render(const Gaussians& g, const Camera& cam, double tau);
-Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up);
+// depth_detached: the depth map's upstream reaches each Gaussian's depth only (SplatConfig::depth_detached).
+Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up, bool depth_detached = false);
 
 // sum over every map of up * render(g) — the scalar whose gradient vjp() returns; used by the
 // finite-difference self-check.

@@ -162,7 +162,8 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
                          " extra channels (docs/devices.md)");
     const std::string traj = "-DTRAJ_P=" + std::to_string(cfg.P) + " -DTRAJ_L=" + std::to_string(cfg.L);
     const std::string ch = " -DCHANNELS=" + std::to_string(cfg.C);
-    const std::string red = std::string(" -DGRAD_ATOMIC=") + (reduce_ == GradReduce::Atomic ? "1" : "0");
+    const std::string red = std::string(" -DGRAD_ATOMIC=") + (reduce_ == GradReduce::Atomic ? "1" : "0") +
+                            (cfg.depth_detached ? " -DDEPTH_DETACHED=1" : "");
     k_project_ = rt.kernel("splat/project.cl", "project_forward", traj);
     k_project_bwd_ = rt.kernel("splat/project_bwd.cl", "project_backward", traj + ch + red);
     k_gather_counts_ = rt.kernel("splat/intersect.cl", "gather_tile_counts");

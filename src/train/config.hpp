@@ -19,6 +19,9 @@ struct TrainConfig {
     bool use_depth = true, use_flow = true, use_arap = true, use_labels = true, use_features = true;
     // Without a depth prior, masks give a layered one (objects in front of the background; scene.hpp).
     bool depth_from_masks = true;
+    // The depth loss moves each Gaussian's depth only, not its opacity, position or shape (the rendered depth
+    // blended with opacity detached, SplatConfig::depth_detached; docs/training.md has the measurement).
+    bool depth_detached = true;
     // ARAP neighbour term: sampled nodes, K = 5 neighbours (fixed in the kernel), rebuilt every N steps,
     // neighbours beyond the radius (NDC units) dropped except the first 3.
     int arap_nodes = 512, arap_every = 100;
