@@ -183,6 +183,15 @@ TEST_CASE("track: a hand-made model is tracked exactly, and a point is occluded 
                 INFO("query " << n << " frame " << t);
                 CHECK(r.tracks.occluded[(size_t)n * 5 + t] == (n == 1 && t == 3 ? 1 : 0));
             }
+        // The share of the weight drawn at the tracked position that is the query's own Gaussians: B's own
+        // Gaussian holds about 2% where A covers it (frame 3), all of it elsewhere.
+        CHECK(r.share[1 * 5 + 3] < 0.1f);
+        for (int t : {0, 1, 2, 4}) CHECK(r.share[1 * 5 + t] > 0.9f);
+        for (int t = 0; t < 5; ++t) CHECK(r.share[0 * 5 + t] > 0.9f);
+        auto rs = r;
+        eval::apply_occlusion(rs, eval::OcclusionRule::Alpha, 1e30f, 0.1f);  // the share test alone
+        for (int n = 0; n < 4; ++n)
+            for (int t = 0; t < 5; ++t) CHECK(rs.tracks.occluded[(size_t)n * 5 + t] == (n == 1 && t == 3 ? 1 : 0));
         auto rb = r;
         eval::apply_occlusion(rb, eval::OcclusionRule::Background, 0.05f);
         CHECK(rb.tracks.occluded[1 * 5 + 3] == 1);

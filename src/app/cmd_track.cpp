@@ -33,6 +33,10 @@ void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occl
     cmd->add_option("--occlusion", occlusion, "Occlusion rule: alpha (depth of what is drawn) or background")->capture_default_str();
     cmd->add_option("--margin", o.margin, "Occluded when behind the rendered depth by more than this fraction of the depth span")
         ->capture_default_str();
+    cmd->add_option("--min-share", o.min_share,
+                    "Also occluded where less than this share of the weight drawn at the tracked position is the query's own "
+                    "Gaussians (0: off)")
+        ->capture_default_str();
     cmd->add_option("--gate", o.gate,
                     "Average only the Gaussians within this fraction of the depth span of the surface a query pixel shows (< 0: all)")
         ->capture_default_str();
@@ -61,6 +65,7 @@ void add_track_command(CLI::App& app, Action& action) {
             if (queries.empty() == (grid <= 0)) throw InputError("give exactly one of --queries FILE and --grid N");
             to.rule = parse_occlusion_rule(occlusion);
             if (!(to.margin >= 0)) throw InputError("--margin must be >= 0");
+            if (!(to.min_share >= 0 && to.min_share <= 1)) throw InputError("--min-share must be in [0, 1]");
             const HostModel m = load_model(model_folder(model));
             const int W = m.config.width, H = m.config.height, T = m.config.frames;
             int qw = W, qh = H;

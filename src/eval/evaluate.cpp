@@ -214,6 +214,14 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
                 const auto mm = tapvid_metrics(q, rr.tracks, mode);
                 rules[occlusion_rule_name(rule)] = {{"aj", mm.aj}, {"oa", mm.oa}};
             }
+            for (float ms : {0.02f, 0.05f, 0.1f, 0.2f}) {
+                TrackReadout rr = r;
+                apply_occlusion(rr, o.track.rule, o.track.margin, ms);
+                const auto mm = tapvid_metrics(q, rr.tracks, mode);
+                char name[32];
+                std::snprintf(name, sizeof name, "share_%.2f", ms);
+                rules[name] = {{"aj", mm.aj}, {"oa", mm.oa}};
+            }
             TrackReadout never = r;
             apply_occlusion(never, o.track.rule, 1e30f);
             {
@@ -259,6 +267,13 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
             TrackReadout r = track_model(rt, m, q, o.track);
             const double ma = mask_adherence(r.tracks, ids, W, H);
             nlohmann::json aj = {{"queries", q.size()}, {"model", ma}};
+            for (float ms : {0.05f, 0.1f, 0.2f}) {
+                TrackReadout rr = r;
+                apply_occlusion(rr, o.track.rule, o.track.margin, ms);
+                char name[32];
+                std::snprintf(name, sizeof name, "model_share_%.2f", ms);
+                aj[name] = mask_adherence(rr.tracks, ids, W, H);
+            }
             say("mask adherence " + std::to_string(ma) + " (" + std::to_string(q.size()) + " queries)");
             if (o.baseline_lk) {
                 if (grey.empty()) grey = grey_frames(*scene);

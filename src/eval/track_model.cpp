@@ -38,7 +38,7 @@ float depth_span(const HostModel& m) {
 
 }  // namespace
 
-void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin) {
+void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float min_share) {
     TrackSet& s = r.tracks;
     const int T = s.frames;
     const float eps = margin * std::max(r.depth_span, 1e-6f);
@@ -49,7 +49,8 @@ void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin) {
             const float x = s.xy[2 * k], y = s.xy[2 * k + 1];
             const bool outside = !(x >= -0.5f && y >= -0.5f && x < s.width - 0.5f && y < s.height - 0.5f);
             const bool behind = r.z[k] > d[k] + eps;
-            s.occluded[k] = (outside || behind) && t != (int)s.queries[3 * n] ? 1 : 0;
+            const bool other = min_share > 0 && !r.share.empty() && r.share[k] < min_share;
+            s.occluded[k] = (outside || behind || other) && t != (int)s.queries[3 * n] ? 1 : 0;
         }
 }
 
@@ -71,6 +72,7 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
     r.d_alpha.assign(N * T, 0.f);
     r.d_background.assign(N * T, 0.f);
     r.support.assign(N, 0.f);
+    r.share.assign(N * T, 1.f);
     r.depth_span = depth_span(m);
 
     const GaussianBuffers g = upload_model(rt, m, m.count);
@@ -172,10 +174,22 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
         }
     }
 
-    // 3. Depth at every frame, sampled at every tracked position.
+    // Each query's own Gaussians, sorted, for the share test.
+    std::vector<std::vector<uint32_t>> own(N);
+    for (size_t n = 0; n < N; ++n) {
+        for (int e = 0; e < K; ++e)
+            if (wts[n * K + e] > 0) own[n].push_back(ids[n * K + e]);
+        std::sort(own[n].begin(), own[n].end());
+    }
+
+    // 3. Depth at every frame, sampled at every tracked position, and the share of the weight drawn there that
+    // belongs to the query's own Gaussians (the weights pass at the tracked positions).
     {
         auto pts = rt.alloc<float>(std::max<size_t>(N, 1) * 2, "track.points");
         auto s_depth = rt.alloc<float>(std::max<size_t>(N, 1) * 2, "track.depth_samples");
+        auto tids = rt.alloc<uint32_t>(std::max<size_t>(N, 1) * K, "track.ids_at_t");
+        auto tw = rt.alloc<float>(std::max<size_t>(N, 1) * K, "track.weights_at_t");
+        auto tcount = rt.alloc<uint32_t>(std::max<size_t>(N, 1), "track.counts_at_t");
         for (int t = 0; t < T; ++t) {
             engine.forward(view, cam, (float)c.tau(t));
             if (frames_out) frames_out->push_back(rt.read(engine.color()));
@@ -195,9 +209,20 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
                 r.d_background[n * T + t] = db;
                 r.d_alpha[n * T + t] = a > 1e-6f ? (db - (1.f - a) * c.background_depth) / a : c.background_depth;
             }
+            engine.point_weights(pts, N, K, tids, tw, tcount);
+            const auto hid = rt.read(tids);
+            const auto hw = rt.read(tw);
+            for (size_t n = 0; n < N; ++n) {
+                double mine = 0, all = 0;
+                for (int e = 0; e < K && hid[n * K + e] != 0xffffffffu; ++e) {
+                    all += hw[n * K + e];
+                    if (std::binary_search(own[n].begin(), own[n].end(), hid[n * K + e])) mine += hw[n * K + e];
+                }
+                r.share[n * T + t] = all > 0 ? (float)(mine / all) : 0.f;
+            }
         }
     }
-    apply_occlusion(r, o.rule, o.margin);
+    apply_occlusion(r, o.rule, o.margin, o.min_share);
     return r;
 }
 

@@ -24,6 +24,10 @@ struct TrackReadout {
     std::vector<float> z;     // [N,T] the tracked point's depth
     std::vector<float> d_alpha, d_background;  // [N,T] depth rendered at its position, by each rule
     std::vector<float> support;                // [N] alpha at the query pixel (how much the read-out saw)
+    // [N,T] of the weight drawn at the tracked position at frame t, the share that belongs to the query's own
+    // (gated) Gaussians: near 1 where the tracked surface is what is drawn there, near 0 where something
+    // else is (an occluder, or the point has left its surface).
+    std::vector<float> share;
     float depth_span = 0;     // robust spread of the Gaussians' depths (98th - 2nd percentile)
 };
 
@@ -34,6 +38,9 @@ struct TrackOptions {
     // are averaged (an edge pixel blends two surfaces moving apart); < 0 averages every Gaussian drawn there.
     float gate = 0.05f;
     int max_gaussians = 64;  // per query pixel, in compositing order (the weights pass's K)
+    // Also occluded where less than this share of what is drawn at the tracked position is the query's own
+    // Gaussians (0: off; the depth rule alone).
+    float min_share = 0.f;
     // The blended centre of the Gaussians drawn at a query pixel is not the query point itself (it is off by
     // up to their size): with displacement on, the track is the query plus the blended motion from the query
     // frame, x(t) = q + P(t) - P(t_q), which removes that offset; off, x(t) = P(t), the paper's read-out.
@@ -46,6 +53,6 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
                          std::vector<std::vector<float>>* frames_out = nullptr);
 
 // Re-decides the occlusion flags of a read-out with another rule or margin (no rendering).
-void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin);
+void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float min_share = 0.f);
 
 }  // namespace vgr::eval
