@@ -40,15 +40,15 @@ TrackSet prior_track(const Scene& s, const TrackSet& q) {
         const float x = q.queries[3 * n + 1], y = q.queries[3 * n + 2];
         auto it = s.tracks.lower_bound(tq);
         if (it == s.tracks.end() || (it != s.tracks.begin() && it->first - tq > tq - std::prev(it)->first)) it = std::prev(it);
-        const int qf = it->first;
         const auto& tr = it->second;
         auto at = [&](int t, int j) { return &tr[((size_t)t * np + j) * 4]; };
         int vis = 0;
-        for (int j = 0; j < np; ++j) vis += at(qf, j)[2] > 0.5f;
+        // The prior's points as they are at the query's own frame (their tracks come from query frame qf).
+        for (int j = 0; j < np; ++j) vis += at(tq, j)[2] > 0.5f;
         const float spacing = std::sqrt((float)s.width * s.height / std::max(vis, 1));
         std::vector<std::pair<float, int>> near;
         for (int j = 0; j < np; ++j) {
-            const float* d = at(qf, j);
+            const float* d = at(tq, j);
             if (d[2] <= 0.5f) continue;
             const float dist = std::hypot(d[0] - x, d[1] - y);
             if (dist <= 2 * spacing) near.emplace_back(dist, j);
@@ -60,8 +60,8 @@ TrackSet prior_track(const Scene& s, const TrackSet& q) {
             double wx = 0, wy = 0, ws = 0, wo = 0;
             for (auto [dist, j] : near) {
                 const double w = 1.0 / (dist + 0.5);
-                wx += w * (at(t, j)[0] - at(qf, j)[0]);
-                wy += w * (at(t, j)[1] - at(qf, j)[1]);
+                wx += w * (at(t, j)[0] - at(tq, j)[0]);
+                wy += w * (at(t, j)[1] - at(tq, j)[1]);
                 wo += w * (at(t, j)[2] > 0.5f ? 0.0 : 1.0);
                 ws += w;
             }

@@ -26,10 +26,10 @@ struct EvalOptions {
 // scene may be null (then only what needs no scene is reported). Throws InputError on mismatched inputs.
 nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scene, const EvalOptions& o);
 
-// Tracks from a scene's motion prior at arbitrary queries: the prior's points visible at the query frame
-// nearest the query (up to 4 within twice their spacing), their displacements averaged with inverse-distance
-// weights; occluded where most of that weight is. Queries whose frame holds no prior tracks use the nearest
-// query frame's.
+// Tracks from a scene's motion prior at arbitrary queries: the prior's points (the tracks of the prior's
+// query frame nearest the query's) visible at the query's frame near the query (up to 4 within twice their
+// spacing), their displacements from that frame averaged with inverse-distance weights; occluded where most
+// of that weight is, or outside the image.
 TrackSet prior_track(const Scene& s, const TrackSet& queries);
 
 // The ground-truth tracks file of a scene prepared from a `vgr synth` folder (its source's gt_tracks.npz),
