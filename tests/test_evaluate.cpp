@@ -14,24 +14,12 @@
 #include "eval/tapvid.hpp"
 #include "host/errors.hpp"
 #include "prep/prep.hpp"
+#include "run_cli.hpp"
 #include "scratch_dir.hpp"
 #include "train/trainer.hpp"
 
 using namespace vgr;
 namespace fs = std::filesystem;
-
-namespace {
-std::string run(const std::string& args, int* code) {
-    const std::string cmd = std::string(VGR_CLI_PATH) + " " + args + " 2>&1";
-    FILE* p = popen(cmd.c_str(), "r");
-    std::string out;
-    char buf[512];
-    while (p && fgets(buf, sizeof buf, p)) out += buf;
-    const int st = p ? pclose(p) : -1;
-    *code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-    return out;
-}
-}  // namespace
 
 TEST_CASE("eval: the prior baseline reads the scene's tracks at queries off their grid") {
     // Prior tracks on a 4 px grid moving by (1.5 t, -0.5 t); a query anywhere between them moves the same way.
@@ -92,7 +80,7 @@ TEST_CASE("eval: a small fitted synthetic clip is scored end to end; bad input g
     fit(fo);
 
     int code = 0;
-    const std::string out = run("eval " + (d / "fit").string() + " --baseline lk,prior --json " + (d / "e.json").string() + " -q", &code);
+    const std::string out = test::run_cli("eval " + (d / "fit").string() + " --baseline lk,prior --json " + (d / "e.json").string() + " -q", &code);
     INFO(out);
     REQUIRE(code == 0);
     std::ifstream in(d / "e.json");
@@ -130,7 +118,7 @@ TEST_CASE("eval: a small fitted synthetic clip is scored end to end; bad input g
     CHECK(j.at("mask_adherence").at("model").get<double>() > 0.5);
 
     auto refused = [&](const std::string& args, const std::string& needle) {
-        const std::string o = run(args, &code);
+        const std::string o = test::run_cli(args, &code);
         INFO(args << " -> " << o);
         CHECK(code != 0);
         CHECK(o.find(needle) != std::string::npos);

@@ -12,6 +12,7 @@
 #include "eval/tracks.hpp"
 #include "host/errors.hpp"
 #include "model/model.hpp"
+#include "run_cli.hpp"
 #include "scratch_dir.hpp"
 #include "test_devices.hpp"
 #include "vgr/splat.hpp"
@@ -63,16 +64,6 @@ eval::TrackSet queries_at(const HostModel& m, const std::vector<std::array<int, 
     return q;
 }
 
-std::string run(const std::string& args, int* code) {
-    const std::string cmd = std::string(VGR_CLI_PATH) + " " + args + " 2>&1";
-    FILE* p = popen(cmd.c_str(), "r");
-    std::string out;
-    char buf[512];
-    while (p && fgets(buf, sizeof buf, p)) out += buf;
-    const int st = p ? pclose(p) : -1;
-    *code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-    return out;
-}
 
 }  // namespace
 
@@ -329,7 +320,7 @@ TEST_CASE("track: vgr track writes CSV, npz and a video; bad input gets one line
         q << "t,x,y\n0," << a[0] << "," << a[1] << "\n0," << b[0] << "," << b[1] << "\n";
     }
     int code = 0;
-    std::string out = run("track " + (d / "fit").string() + " --queries " + (d / "q.csv").string() + " -o " +
+    std::string out = test::run_cli("track " + (d / "fit").string() + " --queries " + (d / "q.csv").string() + " -o " +
                               (d / "t.csv").string() + " --viz " + (d / "t.avi").string() + " -q",
                           &code);
     INFO(out);
@@ -348,7 +339,7 @@ TEST_CASE("track: vgr track writes CSV, npz and a video; bad input gets one line
     CHECK(fs::file_size(d / "t.avi") > 1000);
 
     // A grid at another size, to npz.
-    out = run("track " + (d / "fit" / "model").string() + " --grid 16 --grid-frame 1 --size 128x96 -o " + (d / "g.npz").string() + " -q",
+    out = test::run_cli("track " + (d / "fit" / "model").string() + " --grid 16 --grid-frame 1 --size 128x96 -o " + (d / "g.npz").string() + " -q",
               &code);
     REQUIRE(code == 0);
     const auto g = eval::read_tracks_npz((d / "g.npz").string());
@@ -359,7 +350,7 @@ TEST_CASE("track: vgr track writes CSV, npz and a video; bad input gets one line
 
     // Bad input: one line naming the problem, exit 1, no output file.
     auto refused = [&](const std::string& args, const std::string& needle) {
-        const std::string o = run(args, &code);
+        const std::string o = test::run_cli(args, &code);
         INFO(args << " -> " << o);
         CHECK(code != 0);
         CHECK(o.find(needle) != std::string::npos);
