@@ -117,14 +117,7 @@ TEST_CASE("eval: a small fitted synthetic clip is scored end to end; bad input g
     }
     CHECK(j.at("mask_adherence").at("model").get<double>() > 0.5);
 
-    auto refused = [&](const std::string& args, const std::string& needle) {
-        const std::string o = test::run_cli(args, &code);
-        INFO(args << " -> " << o);
-        CHECK(code != 0);
-        CHECK(o.find(needle) != std::string::npos);
-        CHECK(std::count(o.begin(), o.end(), '\n') == 1);
-        CHECK(!fs::exists(d / "bad.json"));
-    };
+    auto refused = [&](const std::string& args, const std::string& needle) { test::check_refused(args, needle, d / "bad.json"); };
     const std::string fitdir = (d / "fit").string(), js = " --json " + (d / "bad.json").string();
     refused("eval " + fitdir + " --baseline sift" + js, "sift");
     refused("eval " + fitdir + " --gt-tracks " + (d / "none.npz").string() + js, "none.npz");

@@ -349,14 +349,7 @@ TEST_CASE("track: vgr track writes CSV, npz and a video; bad input gets one line
     CHECK(g.queries[0] == 1.f);
 
     // Bad input: one line naming the problem, exit 1, no output file.
-    auto refused = [&](const std::string& args, const std::string& needle) {
-        const std::string o = test::run_cli(args, &code);
-        INFO(args << " -> " << o);
-        CHECK(code != 0);
-        CHECK(o.find(needle) != std::string::npos);
-        CHECK(std::count(o.begin(), o.end(), '\n') == 1);
-        CHECK(!fs::exists(d / "bad.csv"));
-    };
+    auto refused = [&](const std::string& args, const std::string& needle) { test::check_refused(args, needle, d / "bad.csv"); };
     {
         std::ofstream q(d / "far.csv");
         q << "t,x,y\n0,1,1\n0,500,3\n";

@@ -10,17 +10,11 @@
 #include "eval/track_viz.hpp"
 #include "host/errors.hpp"
 #include "host/runtime.hpp"
+#include "io/paths.hpp"
 #include "model/model.hpp"
 
 namespace vgr::app {
 
-namespace {
-std::string ext_of(const std::string& p) {
-    std::string e = std::filesystem::path(p).extension().string();
-    for (auto& ch : e) ch = (char)std::tolower((unsigned char)ch);
-    return e;
-}
-}  // namespace
 
 eval::OcclusionRule parse_occlusion_rule(const std::string& s) {
     if (s == "alpha") return eval::OcclusionRule::Alpha;
@@ -60,7 +54,7 @@ void add_track_command(CLI::App& app, Action& action) {
     add_device_option(cmd, device);
     cmd->callback([&action] {
         action = [] {
-            const std::string oext = ext_of(output);
+            const std::string oext = io::lower_extension(output);
             if (oext != ".csv" && oext != ".npz") throw InputError("-o " + output + ": use a .csv or .npz file name");
             if (queries.empty() == (grid <= 0)) throw InputError("give exactly one of --queries FILE and --grid N");
             to.rule = parse_occlusion_rule(occlusion);
@@ -72,7 +66,7 @@ void add_track_command(CLI::App& app, Action& action) {
             if (!size.empty()) parse_size(size, "--size", qw, qh);
             eval::TrackSet q;
             if (!queries.empty()) {
-                const std::string qext = ext_of(queries);
+                const std::string qext = io::lower_extension(queries);
                 if (qext == ".csv") q = eval::read_queries_csv(queries);
                 else if (qext == ".npz") q = eval::read_tracks_npz(queries, T);
                 else throw InputError("--queries " + queries + ": use a .csv or .npz file");

@@ -151,7 +151,6 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
             per.push_back({{"t", t}, {"psnr", p}, {"ssim", terms[1]}});
             if (labels) {
                 const auto ex = rt.read(engine.extras());
-                const auto a = rt.read(engine.alpha());
                 for (int k = 0; k < K; ++k)
                     for (size_t px = 0; px < hw; ++px) {
                         // Attribute channels blend with background 0; a label is on where it passes 0.5 (METHOD.md).
@@ -159,7 +158,6 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
                         const bool gt = scene->labels[t][(size_t)k * hw + px] > 0.5f;
                         inter[k] += pr && gt;
                         uni[k] += pr || gt;
-                        (void)a;
                     }
             }
         }

@@ -13,6 +13,7 @@
 #include "host/errors.hpp"
 #include "io/image_io.hpp"
 #include "io/npy.hpp"
+#include "io/paths.hpp"
 
 namespace vgr::eval {
 namespace fs = std::filesystem;
@@ -388,11 +389,6 @@ nlohmann::json layer_json(const SynthLayer& L, int tracks) {
     return j;
 }
 
-std::string frame_name(int i, const char* ext) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%05d%s", i, ext);
-    return b;
-}
 
 }  // namespace
 
@@ -701,9 +697,9 @@ void write_synth(const SynthOptions& o, const std::string& output) {
     const int W = o.width, H = o.height, T = s.output_frames();
     for (int i = 0; i < T; ++i) {
         const SynthFrame f = render_synth_frame(s, i);
-        io::write_png_u8((tmp / "images" / frame_name(i, ".png")).string(), W, H, 3, f.rgb.data());
-        io::write_png_u8((tmp / "masks" / frame_name(i, ".png")).string(), W, H, 1, f.mask.data());
-        io::write_npy((tmp / "marigold" / "depth_npy" / frame_name(i, ".npy")).string(), {(size_t)H, (size_t)W},
+        io::write_png_u8((tmp / "images" / io::frame_file_name(i, ".png")).string(), W, H, 3, f.rgb.data());
+        io::write_png_u8((tmp / "masks" / io::frame_file_name(i, ".png")).string(), W, H, 1, f.mask.data());
+        io::write_npy((tmp / "marigold" / "depth_npy" / io::frame_file_name(i, ".npy")).string(), {(size_t)H, (size_t)W},
                       f.depth.data());
     }
     std::vector<int> layer_of;

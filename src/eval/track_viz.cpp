@@ -9,21 +9,15 @@
 #include <unistd.h>
 
 #include "host/errors.hpp"
+#include "io/paths.hpp"
 
 namespace vgr::eval {
 
-namespace {
-std::string lower_ext(const std::string& path) {
-    std::string e = std::filesystem::path(path).extension().string();
-    for (auto& ch : e) ch = (char)std::tolower((unsigned char)ch);
-    return e;
-}
-}  // namespace
 
 void write_track_video(const std::string& path, const std::vector<std::vector<float>>& frames, int W, int H,
                        const TrackSet& s, double fps, int trail) {
     namespace fs = std::filesystem;
-    const std::string ext = lower_ext(path);
+    const std::string ext = io::lower_extension(path);
     int fourcc = 0;
     if (ext == ".mp4" || ext == ".mov" || ext == ".m4v") fourcc = cv::VideoWriter::fourcc('m', 'p', '4', 'v');
     else if (ext == ".avi" || ext == ".mkv") fourcc = cv::VideoWriter::fourcc('M', 'J', 'P', 'G');

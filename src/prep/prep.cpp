@@ -18,6 +18,7 @@
 #include "host/errors.hpp"
 #include "io/image_io.hpp"
 #include "io/npy.hpp"
+#include "io/paths.hpp"
 #include "io/video.hpp"
 #include "prep/flow.hpp"
 
@@ -26,11 +27,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::string lower_ext(const fs::path& p) {
-    std::string e = p.extension().string();
-    for (auto& c : e) c = (char)std::tolower((unsigned char)c);
-    return e;
-}
 
 bool is_image_ext(const std::string& e) {
     static const std::set<std::string> ok = {".png", ".jpg", ".jpeg", ".exr", ".tif", ".tiff", ".bmp", ".webp"};
@@ -107,7 +103,7 @@ std::vector<fs::path> match_priors(const std::vector<fs::path>& files, const std
 }
 
 io::Image load_depth(const fs::path& p) {
-    const std::string e = lower_ext(p);
+    const std::string e = io::lower_extension(p);
     io::Image img;
     if (e == ".npy") {
         auto a = io::read_npy(p.string());
@@ -173,7 +169,7 @@ SourceFrames load_frames(const fs::path& input, const Range& r) {
         dir = input / "images";
         s.kind = "vgr-layout";
     }
-    const auto files = sorted_files(dir, [](const fs::path& p) { return is_image_ext(lower_ext(p)); });
+    const auto files = sorted_files(dir, [](const fs::path& p) { return is_image_ext(io::lower_extension(p)); });
     if (files.empty()) throw InputError("folder " + dir.string() + " holds no images (png, jpg, exr, tif)");
     s.source_count = (int)files.size();
     const auto sel = select_indices(r, s.source_count, dir.string());
@@ -225,7 +221,7 @@ cv::Mat to_rgb8(const io::Image& img) {
 std::vector<QueryTracks> import_bootstapir(const fs::path& dir, const std::vector<int>& sel, int source_count,
                                            double sx, double sy) {
     std::map<int, std::map<int, fs::path>> pairs;
-    for (const auto& p : sorted_files(dir, [](const fs::path& f) { return lower_ext(f) == ".npy"; })) {
+    for (const auto& p : sorted_files(dir, [](const fs::path& f) { return io::lower_extension(f) == ".npy"; })) {
         int q = -1, t = -1;
         char tail = 0;
         if (std::sscanf(p.stem().string().c_str(), "%d_%d%c", &q, &t, &tail) != 2)
@@ -279,11 +275,6 @@ std::vector<QueryTracks> import_bootstapir(const fs::path& dir, const std::vecto
     return out;
 }
 
-std::string frame_name(int i, const char* ext) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%05d%s", i, ext);
-    return b;
-}
 
 }  // namespace
 
@@ -369,7 +360,7 @@ void run_prep(const PrepOptions& o) {
     std::vector<io::Image> frames;
     for (int i = 0; i < T; ++i) {
         frames.push_back(io::resize(src.frames[i], W, H));
-        io::write_png((tmp / "frames" / frame_name(i, ".png")).string(), frames.back());
+        io::write_png((tmp / "frames" / io::frame_file_name(i, ".png")).string(), frames.back());
     }
     src.frames.clear();
     const double sx = (double)W / sw, sy = (double)H / sh;
@@ -381,7 +372,7 @@ void run_prep(const PrepOptions& o) {
     if (!depth_dir.empty()) {
         const auto files = match_priors(
             sorted_files(depth_dir, [](const fs::path& p) {
-                const auto e = lower_ext(p);
+                const auto e = io::lower_extension(p);
                 return e == ".npy" || e == ".exr" || e == ".png" || e == ".tif" || e == ".tiff";
             }),
             sel, src.source_count, "depth", depth_dir);
@@ -392,7 +383,7 @@ void run_prep(const PrepOptions& o) {
             auto d = io::resize(raw, W, H);
             if (o.depth_is_disparity)
                 for (auto& v : d.data) v = -v;  // larger = farther, as rendered depth
-            io::write_npy((tmp / "depth" / frame_name(i, ".npy")).string(), {(size_t)H, (size_t)W}, d.data.data());
+            io::write_npy((tmp / "depth" / io::frame_file_name(i, ".npy")).string(), {(size_t)H, (size_t)W}, d.data.data());
         }
         priors["depth"] = {{"path", "depth"}, {"format", "npy float32 [H,W], larger = farther, affine-invariant"},
                            {"source", fs::absolute(depth_dir).string()}, {"negated_disparity", o.depth_is_disparity}};
@@ -404,7 +395,7 @@ void run_prep(const PrepOptions& o) {
         masks_dir = (fs::path(o.input) / "masks").string();
     if (!masks_dir.empty()) {
         const auto files = match_priors(
-            sorted_files(masks_dir, [](const fs::path& p) { return lower_ext(p) == ".png"; }), sel,
+            sorted_files(masks_dir, [](const fs::path& p) { return io::lower_extension(p) == ".png"; }), sel,
             src.source_count, "masks", masks_dir);
         fs::create_directories(tmp / "masks", ec);
         std::vector<io::Image> ms;
@@ -427,7 +418,7 @@ void run_prep(const PrepOptions& o) {
         for (int i = 0; i < T; ++i) {
             std::vector<uint8_t> ids(ms[i].data.size());
             for (size_t k = 0; k < ids.size(); ++k) ids[k] = (uint8_t)(binary ? (ms[i].data[k] > 127.f ? 1 : 0) : (int)ms[i].data[k]);
-            io::write_png_u8((tmp / "masks" / frame_name(i, ".png")).string(), W, H, 1, ids.data());
+            io::write_png_u8((tmp / "masks" / io::frame_file_name(i, ".png")).string(), W, H, 1, ids.data());
         }
         priors["masks"] = {{"path", "masks"}, {"format", "png uint8 [H,W], 0 = background, k = object k"},
                            {"objects", max_id}, {"binary_source", binary}, {"source", fs::absolute(masks_dir).string()}};
@@ -436,7 +427,7 @@ void run_prep(const PrepOptions& o) {
     // --- features ---
     if (!o.features_dir.empty()) {
         const auto files = match_priors(
-            sorted_files(o.features_dir, [](const fs::path& p) { return lower_ext(p) == ".npy"; }), sel,
+            sorted_files(o.features_dir, [](const fs::path& p) { return io::lower_extension(p) == ".npy"; }), sel,
             src.source_count, "features", o.features_dir);
         fs::create_directories(tmp / "features", ec);
         size_t D = 0;
@@ -454,7 +445,7 @@ void run_prep(const PrepOptions& o) {
             f.data = std::move(a.data);
             check_aspect(f.width, f.height, W, H, files[i].string());
             f = io::resize(f, W, H);
-            io::write_npy((tmp / "features" / frame_name(i, ".npy")).string(), {(size_t)H, (size_t)W, D}, f.data.data());
+            io::write_npy((tmp / "features" / io::frame_file_name(i, ".npy")).string(), {(size_t)H, (size_t)W, D}, f.data.data());
         }
         priors["features"] = {{"path", "features"}, {"format", "npy float32 [H,W,D]"}, {"channels", D},
                               {"source", fs::absolute(o.features_dir).string()}};
@@ -495,7 +486,7 @@ void run_prep(const PrepOptions& o) {
         fs::create_directories(tmp / "tracks", ec);
         std::vector<int> qs;
         for (const auto& tr : tracks) {
-            io::write_npy((tmp / "tracks" / ("q" + frame_name(tr.query_frame, ".npy"))).string(),
+            io::write_npy((tmp / "tracks" / ("q" + io::frame_file_name(tr.query_frame, ".npy"))).string(),
                           {(size_t)tr.frames, (size_t)tr.points, 4}, tr.data.data());
             qs.push_back(tr.query_frame);
         }
