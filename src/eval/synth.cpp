@@ -12,6 +12,7 @@
 
 #include "host/errors.hpp"
 #include "io/image_io.hpp"
+#include "io/atomic_file.hpp"
 #include "io/npy.hpp"
 #include "io/paths.hpp"
 
@@ -680,16 +681,8 @@ void write_synth(const SynthOptions& o, const std::string& output) {
         if (!fs::is_directory(out, ec)) throw InputError("output " + out.string() + " exists and is not a folder");
         if (!fs::is_empty(out, ec)) throw InputError("output folder " + out.string() + " exists and is not empty");
     }
-    const fs::path tmp = out.parent_path() / ("." + out.filename().string() + ".tmp-" + std::to_string(::getpid()));
-    fs::remove_all(tmp, ec);
-    struct Cleanup {
-        fs::path p;
-        bool armed = true;
-        ~Cleanup() {
-            std::error_code e;
-            if (armed) fs::remove_all(p, e);
-        }
-    } cleanup{tmp};
+    io::StagedFolder staged(out);
+    const fs::path& tmp = staged.path();
     for (const char* sub : {"images", "masks", "marigold/depth_npy"}) {
         fs::create_directories(tmp / sub, ec);
         if (ec) throw InputError("cannot create " + (tmp / sub).string() + ": " + ec.message());
@@ -725,18 +718,8 @@ void write_synth(const SynthOptions& o, const std::string& output) {
         layers.push_back(layer_json(s.layers[l], (int)std::count(layer_of.begin(), layer_of.end(), (int)l)));
     j["layers"] = layers;
     j["tracks"] = tracks.size();
-    {
-        const fs::path p = tmp / "synth.json";
-        std::FILE* f = std::fopen(p.c_str(), "wb");
-        if (!f) throw InputError("cannot write " + p.string());
-        const std::string text = j.dump(2) + "\n";
-        const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
-        if (std::fclose(f) != 0 || !ok) throw InputError("cannot write " + p.string());
-    }
-    if (fs::exists(out, ec)) fs::remove(out, ec);  // an empty folder, checked above
-    fs::rename(tmp, out, ec);
-    if (ec) throw InputError("cannot move the clip into " + out.string() + ": " + ec.message());
-    cleanup.armed = false;
+    io::write_file_atomic((tmp / "synth.json").string(), j.dump(2) + "\n");
+    staged.commit("clip");
 }
 
 }  // namespace vgr::eval

@@ -31,4 +31,23 @@ void write_file_atomic(const std::string& path, const std::string& bytes) {
     }
 }
 
+StagedFolder::StagedFolder(const std::filesystem::path& final_dir) : final_(final_dir) {
+    tmp_ = final_.parent_path() / ("." + final_.filename().string() + ".tmp-" + std::to_string(::getpid()));
+    std::error_code ec;
+    std::filesystem::remove_all(tmp_, ec);
+}
+
+StagedFolder::~StagedFolder() {
+    std::error_code ec;
+    if (!committed_) std::filesystem::remove_all(tmp_, ec);
+}
+
+void StagedFolder::commit(const std::string& what) {
+    std::error_code ec;
+    if (std::filesystem::exists(final_, ec)) std::filesystem::remove(final_, ec);  // an empty folder at most
+    std::filesystem::rename(tmp_, final_, ec);
+    if (ec) throw InputError("cannot move the " + what + " into " + final_.string() + ": " + ec.message());
+    committed_ = true;
+}
+
 }  // namespace vgr::io

@@ -17,6 +17,7 @@
 
 #include "host/errors.hpp"
 #include "io/image_io.hpp"
+#include "io/atomic_file.hpp"
 #include "io/npy.hpp"
 #include "io/paths.hpp"
 #include "io/video.hpp"
@@ -333,16 +334,8 @@ void run_prep(const PrepOptions& o) {
         std::to_string(W) + "x" + std::to_string(H));
 
     // Everything goes into a temporary sibling folder first.
-    const fs::path tmp = out.parent_path() / ("." + out.filename().string() + ".tmp-" + std::to_string(::getpid()));
-    fs::remove_all(tmp, ec);
-    struct Cleanup {
-        fs::path p;
-        bool armed = true;
-        ~Cleanup() {
-            std::error_code e;
-            if (armed) fs::remove_all(p, e);
-        }
-    } cleanup{tmp};
+    io::StagedFolder staged(out);
+    const fs::path& tmp = staged.path();
     fs::create_directories(tmp / "frames", ec);
     if (ec) throw InputError("cannot create " + tmp.string() + ": " + ec.message());
 
@@ -498,17 +491,8 @@ void run_prep(const PrepOptions& o) {
     }
     manifest["priors"] = priors;
     manifest["prep_seconds"] = std::chrono::duration<double>(clock::now() - t0).count();
-    {
-        std::FILE* f = std::fopen((tmp / "scene.json").c_str(), "wb");
-        if (!f) throw InputError("cannot write " + (tmp / "scene.json").string());
-        const std::string text = manifest.dump(2) + "\n";
-        const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
-        if (std::fclose(f) != 0 || !ok) throw InputError("cannot write " + (tmp / "scene.json").string());
-    }
-    if (fs::exists(out, ec)) fs::remove(out, ec);  // an empty folder, checked above
-    fs::rename(tmp, out, ec);
-    if (ec) throw InputError("cannot move the scene into " + out.string() + ": " + ec.message());
-    cleanup.armed = false;
+    io::write_file_atomic((tmp / "scene.json").string(), manifest.dump(2) + "\n");
+    staged.commit("scene");
     say("wrote " + out.string());
 }
 
