@@ -60,6 +60,31 @@ const std::vector<float>& group_vector(const HostModel& m, Group group) {
     return group_vector(const_cast<HostModel&>(m), group);
 }
 
+void position_at(const HostModel& m, size_t i, const std::vector<double>& basis, double mu[3]) {
+    const int NB = m.config.nb();
+    for (int k = 0; k < 3; ++k) {
+        double v = m.means[3 * i + k];
+        for (int j = 0; j < NB; ++j) v += basis[j] * m.pos_coefs[(i * NB + j) * 3 + k];
+        mu[k] = v;
+    }
+}
+
+GaussianPose pose_at(const HostModel& m, size_t i, const std::vector<double>& basis) {
+    GaussianPose p;
+    position_at(m, i, basis, p.mu);
+    const int NB = m.config.nb();
+    double n2 = 0;
+    for (int k = 0; k < 4; ++k) {
+        double v = m.quats[4 * i + k];
+        for (int j = 0; j < NB; ++j) v += basis[j] * m.rot_coefs[(i * NB + j) * 4 + k];
+        p.q[k] = v;
+        n2 += v * v;
+    }
+    const double n = std::sqrt(n2);
+    for (int k = 0; k < 4; ++k) p.q[k] = n > 0 ? p.q[k] / n : (k == 0 ? 1.0 : 0.0);
+    return p;
+}
+
 void save_model(const std::string& dir, const HostModel& m, const nlohmann::json* extra) {
     std::error_code ec;
     fs::create_directories(dir, ec);

@@ -66,6 +66,16 @@ std::string model_folder(const std::string& path);
 // summary.json); empty when none is found.
 std::string fitted_scene_folder(const std::string& path, const std::string& explicit_scene = {});
 
+// Where Gaussian i is at normalised time tau, on the host: position mu(tau) [3] and the normalised rotation
+// quaternion q(tau) (w, x, y, z) (docs/conventions.md). `basis` is trajectory_basis(P, L, tau).
+struct GaussianPose {
+    double mu[3];
+    double q[4];
+};
+GaussianPose pose_at(const HostModel& m, size_t i, const std::vector<double>& basis);
+// The colour-independent part of a pose: position only (cheaper; for depths and centres).
+void position_at(const HostModel& m, size_t i, const std::vector<double>& basis, double mu[3]);
+
 // Device <-> host.
 GaussianBuffers upload_model(Runtime& rt, const HostModel& m, size_t capacity);
 HostModel download_model(Runtime& rt, const GaussianBuffers& g, const ModelConfig& c);
