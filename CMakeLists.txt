@@ -50,14 +50,16 @@ add_custom_command(
 # --- library -------------------------------------------------------------------------------------
 file(GLOB VGR_HOST_SOURCES CONFIGURE_DEPENDS host/*.cpp)
 file(GLOB_RECURSE VGR_SRC_SOURCES CONFIGURE_DEPENDS src/*.cpp)
-list(FILTER VGR_SRC_SOURCES EXCLUDE REGEX "/src/app/")
+# The command line's own files stay out; its text parsers (app/cli_util) are library code the serving
+# commands' library halves use too.
+list(FILTER VGR_SRC_SOURCES EXCLUDE REGEX "/src/app/(cmd_|main)[^/]*$")
 add_library(vgr STATIC ${VGR_HOST_SOURCES} ${VGR_SRC_SOURCES} ${VGR_EMBEDDED})
 target_include_directories(vgr PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/include ${CMAKE_SOURCE_DIR}/src)
 target_link_libraries(vgr PUBLIC OpenCL::OpenCL clblast Eigen3::Eigen nlohmann_json::nlohmann_json ${OpenCV_LIBS} PkgConfig::OIIO ZLIB::ZLIB)
 target_compile_options(vgr PRIVATE -Wall -Wextra)
 
 # --- command-line tool -------------------------------------------------------------------------------
-file(GLOB VGR_APP_SOURCES CONFIGURE_DEPENDS src/app/*.cpp)
+file(GLOB VGR_APP_SOURCES CONFIGURE_DEPENDS src/app/cmd_*.cpp src/app/main.cpp)
 add_executable(vgr_cli ${VGR_APP_SOURCES})
 set_target_properties(vgr_cli PROPERTIES OUTPUT_NAME vgr)
 target_link_libraries(vgr_cli PRIVATE vgr CLI11::CLI11)

@@ -3,35 +3,21 @@
 
 #include <algorithm>
 #include <cmath>
-#include <filesystem>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/videoio.hpp>
-#include <unistd.h>
 
 #include "host/errors.hpp"
-#include "io/paths.hpp"
+#include "io/video_writer.hpp"
 
 namespace vgr::eval {
 
 
 void write_track_video(const std::string& path, const std::vector<std::vector<float>>& frames, int W, int H,
                        const TrackSet& s, double fps, int trail) {
-    namespace fs = std::filesystem;
-    const std::string ext = io::lower_extension(path);
-    int fourcc = 0;
-    if (ext == ".mp4" || ext == ".mov" || ext == ".m4v") fourcc = cv::VideoWriter::fourcc('m', 'p', '4', 'v');
-    else if (ext == ".avi" || ext == ".mkv") fourcc = cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
-    else throw InputError("--viz " + path + ": use a .mp4, .mov, .avi or .mkv file name");
     const int T = (int)frames.size();
     if (T == 0 || s.frames != T) throw InputError("--viz: the tracks do not match the clip's frames");
     const int scale = std::max(1, (int)std::lround(480.0 / std::max(H, 1)));
     const int VW = W * scale, VH = H * scale;
-    const fs::path final_path(path);
-    std::error_code ec;
-    if (final_path.has_parent_path()) fs::create_directories(final_path.parent_path(), ec);
-    const std::string tmp = (final_path.parent_path() / (".viz-" + std::to_string(::getpid()) + ext)).string();
-    cv::VideoWriter vw(tmp, cv::CAP_FFMPEG, fourcc, fps > 0 ? fps : 10.0, cv::Size(VW, VH));
-    if (!vw.isOpened()) throw InputError("--viz: cannot write a video to " + path);
+    io::VideoWriter vw(path, VW, VH, fps, "--viz " + path);
     const size_t N = s.size();
     // Colour per track from its query position (hue along x, value along y), as tracking papers draw them.
     std::vector<cv::Scalar> col(N);
@@ -68,14 +54,11 @@ void write_track_video(const std::string& path, const std::vector<std::vector<fl
             const bool occ = s.occluded[n * T + t];
             cv::circle(big, pt(n, t), radius, col[n], occ ? 1 : cv::FILLED, cv::LINE_AA);
         }
-        vw.write(big);
+        cv::Mat rgb;
+        cv::cvtColor(big, rgb, cv::COLOR_BGR2RGB);
+        vw.write_rgb(rgb.ptr<uint8_t>());
     }
-    vw.release();
-    fs::rename(tmp, final_path, ec);
-    if (ec) {
-        fs::remove(tmp, ec);
-        throw InputError("--viz: cannot write " + path);
-    }
+    vw.commit();
 }
 
 }  // namespace vgr::eval

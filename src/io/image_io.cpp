@@ -49,19 +49,36 @@ int image_bits(const std::string& path) {
     return (int)in->spec().format.size() * 8;
 }
 
-void write_png_u8(const std::string& path, int width, int height, int channels, const uint8_t* data) {
+namespace {
+
+// Writes through OpenImageIO into `path`.tmpPID.EXT (the format from the extension) and renames it.
+void write_through_oiio(const std::string& path, const std::string& ext, int width, int height, int channels,
+                        OIIO::TypeDesc type, const void* data) {
     namespace fs = std::filesystem;
-    const std::string tmp = path + ".tmp" + std::to_string(::getpid()) + ".png";
+    const std::string tmp = path + ".tmp" + std::to_string(::getpid()) + ext;
     auto out = OIIO::ImageOutput::create(tmp);
-    OIIO::ImageSpec spec(width, height, channels, OIIO::TypeDesc::UINT8);
-    if (!out || !out->open(tmp, spec) || !out->write_image(OIIO::TypeDesc::UINT8, data) || !out->close()) {
+    OIIO::ImageSpec spec(width, height, channels, type);
+    if (!out || !out->open(tmp, spec) || !out->write_image(type, data) || !out->close()) {
         std::error_code ec;
         fs::remove(tmp, ec);
         throw InputError("cannot write " + path);
     }
     std::error_code ec;
     fs::rename(tmp, path, ec);
-    if (ec) throw InputError("cannot write " + path + ": " + ec.message());
+    if (ec) {
+        fs::remove(tmp, ec);
+        throw InputError("cannot write " + path + ": " + ec.message());
+    }
+}
+
+}  // namespace
+
+void write_png_u8(const std::string& path, int width, int height, int channels, const uint8_t* data) {
+    write_through_oiio(path, ".png", width, height, channels, OIIO::TypeDesc::UINT8, data);
+}
+
+void write_exr(const std::string& path, int width, int height, int channels, const float* data) {
+    write_through_oiio(path, ".exr", width, height, channels, OIIO::TypeDesc::FLOAT, data);
 }
 
 void write_png(const std::string& path, const Image& img) {

@@ -24,6 +24,8 @@ void write_png(const std::string& path, const Image& img);
 // Same, from 8-bit data [H,W,C].
 void write_png_u8(const std::string& path, int width, int height, int channels, const uint8_t* data);
 
+// 32-bit float OpenEXR, interleaved [H,W,C], written the same way.
+void write_exr(const std::string& path, int width, int height, int channels, const float* data);
 // Resampled copy: area averaging when shrinking, bilinear otherwise; nearest for label images.
 Image resize(const Image& img, int width, int height, bool nearest = false);
 
