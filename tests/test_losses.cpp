@@ -13,6 +13,7 @@
 #include "train/depth_loss.hpp"
 #include "train/image_loss.hpp"
 #include "train/loss_sums.hpp"
+#include "train/smooth_term.hpp"
 
 using namespace vgr;
 using namespace vgr::test;
@@ -489,5 +490,67 @@ TEST_CASE("loss: LossSums reads every scalar buffer in one read, also asynchrono
         CHECK(sums.read() == rt.read(dl.terms()));
         auto big = rt.alloc<float>(20, "big");
         CHECK_THROWS_AS(sums.gather(big), LaunchError);
+    });
+}
+
+TEST_CASE("loss: the acceleration Gram matrix integrates the basis' second derivatives (finite differences)") {
+    const int P = 3, L = 2, NB = P + 2 * L;
+    const auto G = acceleration_gram(P, L);
+    // Second derivatives of trajectory_basis by central differences, integrated by the midpoint rule.
+    const int n = 2000;
+    const double h = 1e-3;
+    std::vector<double> ref((size_t)NB * NB, 0.0);
+    for (int s = 0; s < n; ++s) {
+        const double tau = (s + 0.5) / n;
+        const auto bm = trajectory_basis(P, L, tau - h), b0 = trajectory_basis(P, L, tau), bp = trajectory_basis(P, L, tau + h);
+        std::vector<double> d(NB);
+        for (int j = 0; j < NB; ++j) d[j] = (bp[j] - 2 * b0[j] + bm[j]) / (h * h);
+        for (int j = 0; j < NB; ++j)
+            for (int k = 0; k < NB; ++k) ref[(size_t)j * NB + k] += d[j] * d[k] / n;
+    }
+    for (size_t k = 0; k < G.size(); ++k) {
+        INFO("entry " << k);
+        CHECK(G[k] == doctest::Approx(ref[k]).epsilon(1e-3).scale(1.0));
+    }
+    // Linear motion costs nothing; tau^2 costs 4 (its acceleration is 2 throughout).
+    CHECK(G[0] == 0.0);
+    CHECK(G[(size_t)1 * NB + 1] == doctest::Approx(4.0));
+}
+
+TEST_CASE("loss: the smoothness term and its gradient match a CPU reference on every device") {
+    const int P = 2, L = 3, NB = P + 2 * L;
+    const size_t N = 333;
+    ModelConfig mc;
+    mc.P = P, mc.L = L, mc.frames = 10;
+    std::mt19937 rng(17);
+    std::vector<float> coefs(N * NB * 3), v0(N * NB * 3);
+    for (auto& c : coefs) c = (float)(uni(rng) - 0.5) * 0.2f;
+    for (auto& v : v0) v = (float)(uni(rng) - 0.5);
+    const auto G = acceleration_gram(P, L);
+    const float w = 0.7f;
+    double e_ref = 0;
+    std::vector<double> g_ref(v0.begin(), v0.end());
+    for (size_t i = 0; i < N; ++i)
+        for (int d = 0; d < 3; ++d)
+            for (int j = 0; j < NB; ++j) {
+                double gc = 0;
+                for (int k = 0; k < NB; ++k) gc += (double)(float)G[(size_t)j * NB + k] * coefs[(i * NB + k) * 3 + d];
+                e_ref += coefs[(i * NB + j) * 3 + d] * gc;
+                g_ref[(i * NB + j) * 3 + d] += 2.0 * w / N * gc;
+            }
+    e_ref *= w / N;
+    for_each_device([&](Runtime& rt) {
+        SplatConfig sc;
+        sc.P = P, sc.L = L;
+        GaussianBuffers params = GaussianBuffers::allocate(rt, sc, N, "p");
+        rt.write(params.pos_coefs, coefs);
+        auto v = rt.upload(v0, "v");
+        SmoothTerm term(rt, mc);
+        term.compute(params, N, w, v);
+        CHECK(rt.read(term.energy())[0] == doctest::Approx(e_ref).epsilon(1e-4));
+        const auto got = rt.read(v);
+        double worst = 0;
+        for (size_t k = 0; k < got.size(); ++k) worst = std::max(worst, std::abs(got[k] - g_ref[k]));
+        CHECK(worst < 1e-5);
     });
 }

@@ -2,6 +2,7 @@
 // the displacement kernel against a CPU reference, known answers on hand-made models (an in-between time, the
 // flow of a moving Gaussian, a moved camera, stereo disparity by depth), frame interpolation on a fitted clip
 // rendered at twice its frame rate, and the command's outputs and bad input.
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -14,6 +15,7 @@
 #include "eval/synth.hpp"
 #include "io/image_io.hpp"
 #include "io/npy.hpp"
+#include "io/paths.hpp"
 #include "io/video.hpp"
 #include "model/model.hpp"
 #include "prep/prep.hpp"
@@ -203,4 +205,176 @@ TEST_CASE("render: the flow colour wheel, depth colours and the feature projecti
     CHECK(std::abs(std::abs(fb.axes[0]) - std::sqrt(0.5f)) < 1e-3);
     CHECK(std::abs(fb.axes[0] + fb.axes[1]) < 1e-3);
     CHECK(fb.spread[0] > 10 * fb.spread[1]);
+}
+
+TEST_CASE("render: vgr render writes videos and PNG, EXR, npy and flo folders; bad input gets one line and leaves nothing") {
+    auto d = scratch_dir("render-cli");
+    const HostModel m = blob_model({{-0.3f, 0.f, 0.8f, 0.4f, 0.f, {1, 0, 0}, 1}, {0.5f, 0.5f, 1.5f, 0, 0, {0, 1, 0}, 0}});
+    save_model((d / "model").string(), m);
+    const std::string model = (d / "model").string();
+    auto ok = [&](const std::string& args) {
+        int code = 0;
+        const std::string out = run_cli("render " + model + " " + args, &code);
+        INFO(args << " -> " << out);
+        REQUIRE(code == 0);
+        return out;
+    };
+    // A video at twice the frame count (0:4:0.5 = 9 frames).
+    const std::string msg = ok("-o " + (d / "rgb.avi").string() + " --times 0:4:0.5");
+    CHECK(msg.find("frames/s rendering") != std::string::npos);
+    io::VideoInfo vi;
+    const auto frames = io::decode_video((d / "rgb.avi").string(), 0, 1000, 1, &vi);
+    CHECK(frames.size() == 9);
+    CHECK(frames[0].width == 64);
+    // Stereo side by side doubles the width.
+    ok("-o " + (d / "sbs.avi").string() + " --stereo sbs --times 0:1 -q");
+    CHECK(io::decode_video((d / "sbs.avi").string(), 0, 10, 1)[0].width == 128);
+    // Labels as PNG overlays and per-object masks; the red blob is object 1.
+    ok("-o " + (d / "labels").string() + " --what label --times 2 -q");
+    CHECK(fs::exists(d / "labels" / "00000.png"));
+    const auto mask = io::read_image((d / "labels" / "label_1" / "00000.png").string(), true);
+    const int bx = (int)std::lround(pixel_x(m, -0.3 + 0.4 * 0.5));
+    CHECK(mask.at(bx, 24, 0) == 255);
+    CHECK(mask.at(bx, 5, 0) == 0);
+    // Raw depth as EXR: the blob's depth at its centre (blended over the background depth where alpha < 1).
+    ok("-o " + (d / "depth").string() + " --what depth --format exr --times 0:4:2 -q");
+    const auto exr = io::read_image((d / "depth" / "00001.exr").string());
+    CHECK(exr.channels == 1);
+    CHECK(exr.at(bx, 24, 0) == doctest::Approx(0.8).epsilon(0.05));
+    std::ifstream tj(d / "depth" / "times.json");
+    const auto times = nlohmann::json::parse(tj);
+    CHECK(times.at("times").size() == 3);
+    CHECK(times.at("times")[1].get<double>() == 2.0);
+    // Raw flow as .npy [H,W,2] and .flo: 0.1 NDC = 3.2 px per frame at the blob.
+    ok("-o " + (d / "flow").string() + " --what flow --format npy --times 1:3 -q");
+    const auto flow = io::read_npy((d / "flow" / "00000.npy").string());
+    REQUIRE(flow.shape == std::vector<size_t>{48, 64, 2});
+    const int fx = (int)std::lround(pixel_x(m, -0.3 + 0.4 * 0.25));
+    CHECK(flow.data[((size_t)24 * 64 + fx) * 2] == doctest::Approx(3.2).epsilon(1e-3));
+    ok("-o " + (d / "flo").string() + " --what flow --format flo --times 1 -q");
+    {
+        std::ifstream in(d / "flo" / "00000.flo", std::ios::binary);
+        float magic = 0;
+        int32_t w = 0, h = 0;
+        in.read((char*)&magic, 4).read((char*)&w, 4).read((char*)&h, 4);
+        CHECK(magic == 202021.25f);
+        CHECK((w == 64 && h == 48));
+        std::vector<float> uv((size_t)w * h * 2);
+        in.read((char*)uv.data(), (std::streamsize)(uv.size() * 4));
+        CHECK(in.gcount() == (std::streamsize)(uv.size() * 4));
+        CHECK(uv[((size_t)24 * 64 + fx) * 2] == doctest::Approx(3.2).epsilon(1e-3));
+    }
+    // Features (PCA), alpha, a novel view, a camera path, another size.
+    ok("-o " + (d / "feat").string() + " --what feature --times 0 -q");
+    ok("-o " + (d / "alpha.mp4").string() + " --what alpha --times 0:2 --view 5,2,0,0.1,0,0 --size 96x72 -q");
+    {
+        std::ofstream p(d / "path.csv");
+        p << "t,yaw,pitch,roll,tx,ty,tz\n0,0,0,0,0,0,0\n4,10,0,0,0.2,0,0\n";
+    }
+    ok("-o " + (d / "path").string() + " --view-path " + (d / "path.csv").string() + " -q");
+    CHECK(fs::exists(d / "path" / "00004.png"));
+    // Nothing replaced without --force; with it, the folder is replaced.
+    check_refused("render " + model + " -o " + (d / "path").string() + " --times 0", "--force", d / "path" / "nothing");
+    ok("-o " + (d / "path").string() + " --times 0 --force -q");
+    CHECK(!fs::exists(d / "path" / "00001.png"));
+
+    auto refused = [&](const std::string& args, const std::string& needle) {
+        check_refused("render " + model + " -o " + (d / "bad").string() + " " + args, needle, d / "bad");
+    };
+    refused("--what normals", "normals");
+    refused("--times 0:9", "0..4");
+    refused("--times 3:1", "ends before");
+    refused("--times 0:4:0", "step");
+    refused("--format tiff", "tiff");
+    refused("--format flo", "--what flow");
+    refused("--format npy --stereo sbs", "--stereo");
+    refused("--stereo 3d", "3d");
+    refused("--baseline 0 --stereo sbs", "--baseline");
+    refused("--view 1,2,3", "six numbers");
+    refused("--view 0,0,0,0,0,0 --view-path " + (d / "path.csv").string(), "not both");
+    refused("--view-path " + (d / "nopath.csv").string(), "nopath.csv");
+    refused("--size 0x10", "--size");
+    refused("--fps -3", "--fps");
+    check_refused("render " + model + " -o " + (d / "bad.txt").string(), "video file name", d / "bad.txt");
+    check_refused("render " + (d / "nomodel").string() + " -o " + (d / "bad").string(), "nomodel", d / "bad");
+    HostModel bare = m;
+    bare.config.labels = 0, bare.config.features = 0;
+    bare.attributes.clear();
+    save_model((d / "bare").string(), bare);
+    check_refused("render " + (d / "bare").string() + " -o " + (d / "bad").string() + " --what label", "no label", d / "bad");
+    check_refused("render " + (d / "bare").string() + " -o " + (d / "bad").string() + " --what feature", "no feature", d / "bad");
+    // No temporary is left beside the outputs.
+    for (const auto& e : fs::directory_iterator(d)) CHECK(e.path().filename().string().find("tmp") == std::string::npos);
+}
+
+TEST_CASE("render: an interpolated frame of a fitted clip lies between its neighbours and beats their blend") {
+    // The clip rendered at twice its frame rate; the model fitted to every other frame. A camera pan over
+    // layers at different depths (parallax, things entering and leaving): docs/RESULTS.md has the scenes with
+    // independently moving objects too, where the in-between frames are weaker.
+    auto d = scratch_dir("render-interp");
+    eval::SynthOptions so;
+    so.name = "pan", so.width = 80, so.height = 60, so.frames = 8, so.substeps = 2, so.seed = 4;
+    eval::write_synth(so, (d / "syn").string());
+    prep::PrepOptions po;
+    po.input = (d / "syn").string();
+    po.output = (d / "scene").string();
+    po.frames = "0:14:2";
+    po.quiet = true;
+    prep::run_prep(po);
+    FitOptions fo;
+    fo.scene_dir = (d / "scene").string();
+    fo.output_dir = (d / "fit").string();
+    fo.quiet = true;
+    TrainConfig& c = fo.config;
+    c.iters = 600, c.P = 2, c.L = 2, c.init_gaussians = 4000, c.max_gaussians = 10000, c.densify_from = 100;
+    c.densify_every = 50, c.arap_nodes = 128, c.checkpoint_every = 1000;
+    fit(fo);
+    const HostModel m = load_model(model_folder((d / "fit").string()));
+    const int T = m.config.frames;
+    REQUIRE(T == 8);
+    auto truth = [&](int i) {  // written frame i of the double-rate clip, planar [3,H,W]
+        return io::to_planar(io::read_image((d / "syn" / "images" / io::frame_file_name(i, ".png")).string()));
+    };
+    // PSNR over the pixels `where` holds (every channel of them).
+    auto psnr = [](const std::vector<float>& a, const std::vector<float>& b, const std::vector<char>& where) {
+        const size_t hw = where.size();
+        double e = 0, n = 0;
+        for (size_t k = 0; k < a.size(); ++k)
+            if (where[k % hw]) e += (a[k] - b[k]) * (a[k] - b[k]), n += 1;
+        return 10 * std::log10(std::max(n, 1.0) / std::max(e, 1e-12));
+    };
+    Runtime rt("pocl");
+    serve::ModelRenderer r(rt, m, serve::Channels::None);
+    const SplatCamera cam = serve::view_camera(m.config, {}, serve::scene_centre_depth(m));
+    // Scored where the true neighbours differ (what moves between them: where interpolation matters) and on
+    // whole frames.
+    double model_db = 0, blend_db = 0, near_db = 0, model_all = 0, blend_all = 0;
+    size_t moving = 0;
+    for (int t = 0; t + 1 < T; ++t) {
+        serve::RenderMaps a, mid, b;
+        r.render(t, cam, a);
+        r.render(t + 0.5, cam, mid);
+        r.render(t + 1, cam, b);
+        std::vector<float> blend(a.color.size());
+        for (size_t k = 0; k < blend.size(); ++k) blend[k] = 0.5f * (a.color[k] + b.color[k]);
+        const auto gt = truth(2 * t + 1), g0 = truth(2 * t), g1 = truth(2 * t + 2);
+        const size_t hw = (size_t)m.config.width * m.config.height;
+        std::vector<char> where(hw, 0), all(hw, 1);
+        for (size_t p = 0; p < hw; ++p)
+            for (int ch = 0; ch < 3; ++ch) where[p] |= std::abs(g0[ch * hw + p] - g1[ch * hw + p]) > 0.1f;
+        moving += (size_t)std::count(where.begin(), where.end(), 1);
+        model_db += psnr(mid.color, gt, where) / (T - 1);
+        blend_db += psnr(blend, gt, where) / (T - 1);
+        near_db += std::max(psnr(mid.color, g0, where), psnr(mid.color, g1, where)) / (T - 1);
+        model_all += psnr(mid.color, gt, all) / (T - 1);
+        blend_all += psnr(blend, gt, all) / (T - 1);
+    }
+    MESSAGE("in-between frames where the clip moves (" << moving / (T - 1) << " px a frame): the model at t + 0.5 " << model_db
+                                                       << " dB, the blend of its neighbours " << blend_db
+                                                       << " dB, the model's in-between against the nearer true neighbour " << near_db
+                                                       << " dB; whole frames: model " << model_all << " dB, blend " << blend_all << " dB");
+    CHECK(moving > 200);
+    CHECK(model_db > blend_db + 1.0);
+    CHECK(model_db > near_db + 1.0);
+    CHECK(model_all > blend_all);
 }

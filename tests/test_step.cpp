@@ -44,8 +44,9 @@ struct Setup {
     void (*weights)(TrainConfig&);
 };
 
-void only(TrainConfig& c, float render, float depth, float flow, float gflow, float arap, float label) {
+void only(TrainConfig& c, float render, float depth, float flow, float gflow, float arap, float label, float smooth = 0) {
     c.w_render = render, c.w_depth = depth, c.w_flow = flow, c.w_gflow = gflow, c.w_arap = arap, c.w_label = label;
+    c.w_smooth = smooth;
 }
 
 TrainConfig step_config() {
@@ -112,6 +113,7 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             {"flow", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 2, 0, 0, 0); }},
             {"Gaussian motion", Dirs::Motion, 0.1, [](TrainConfig& c) { only(c, 0, 0, 0, 2, 0, 0); }},
             {"labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); }},
+            {"smooth trajectories", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 0, 1.f); }},
         };
         for (const auto& su : setups) {
             TrainConfig cfg = base_cfg;
@@ -145,7 +147,7 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             CHECK(l0.total() > 0);                          // the term ran
             CHECK(st.loss(t1, t2).total() == l0.total());  // no state changed
             MESSAGE(std::string(su.name) << ": loss " << l0.total() << " (render " << l0.render << " depth " << l0.depth << " flow "
-                            << l0.flow << " gflow " << l0.gflow << " arap " << l0.arap << " label " << l0.label << ")");
+                            << l0.flow << " gflow " << l0.gflow << " arap " << l0.arap << " label " << l0.label << " smooth " << l0.smooth << ")");
             std::mt19937 dr(101);
             std::vector<double> errors;
             for (int k = 0; k < 4; ++k) {

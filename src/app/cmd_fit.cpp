@@ -33,6 +33,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_option("--w-flow", c.w_flow, "Flow / track loss weight")->capture_default_str();
     cmd->add_option("--w-arap", c.w_arap, "ARAP neighbour term weight")->capture_default_str();
     cmd->add_option("--w-gflow", c.w_gflow, "Per-Gaussian motion term weight")->capture_default_str();
+    cmd->add_option("--w-smooth", c.w_smooth, "Smooth-trajectory term weight (squared acceleration over the clip)")->capture_default_str();
     cmd->add_option("--w-label", c.w_label, "Label (mask) loss weight")->capture_default_str();
     cmd->add_option("--w-feature", c.w_feature, "Feature loss weight")->capture_default_str();
     cmd->add_flag("--no-depth", no_depth, "Switch the depth loss off");
@@ -77,6 +78,7 @@ void add_fit_command(CLI::App& app, Action& action) {
                 keep("--w-flow", &TrainConfig::w_flow);
                 keep("--w-arap", &TrainConfig::w_arap);
                 keep("--w-gflow", &TrainConfig::w_gflow);
+                keep("--w-smooth", &TrainConfig::w_smooth);
                 keep("--w-label", &TrainConfig::w_label);
                 keep("--w-feature", &TrainConfig::w_feature);
                 keep("--checkpoint-every", &TrainConfig::checkpoint_every);

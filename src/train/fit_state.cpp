@@ -72,6 +72,7 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
         const float z_margin = s.has_depth() ? cfg.gflow_margin * 1.5f : 1e30f;
         gflow_.emplace(rt, s, mc_, cfg.flow_min_alpha, z_margin, cfg.gflow_max_spread);
     }
+    if (cfg.w_smooth > 0 && s.frames > 1 && mc_.nb() > 0) smooth_.emplace(rt, mc_);
     up_ = RenderGrads::allocate(rt, sc);
     set_model(init);
 }
@@ -172,6 +173,10 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
         arap_->compute(params_, basis1_, basis2_, grads_);
         ran.arap = true;
     }
+    if (smooth_ && count_ > 0) {
+        smooth_->compute(params_, count_, cfg_.w_smooth, grads_.pos_coefs);
+        ran.smooth = true;
+    }
     return ran;
 }
 
@@ -218,6 +223,7 @@ StepLoss FitState::loss(int t1, int t2) {
     if (mc_.labels > 0 && cfg_.w_label > 0) l.label = cfg_.w_label * (double)attr[0];
     if (mc_.features > 0 && cfg_.w_feature > 0) l.feature = cfg_.w_feature * (double)attr[1];
     if (ran.arap) l.arap = rt_.read(arap_->energy())[0];
+    if (ran.smooth) l.smooth = rt_.read(smooth_->energy())[0];
     return l;
 }
 
@@ -252,6 +258,7 @@ void FitState::request_losses() {
     sums_.gather(attr_loss_.values(), 2);
     sums_.gather(arap_ ? arap_->energy() : zeros_, 1);
     sums_.gather(gflow_ ? gflow_->stats() : zeros_, 1);
+    sums_.gather(smooth_ ? smooth_->energy() : zeros_, 1);
     sums_.start_read();
 }
 

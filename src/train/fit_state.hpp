@@ -23,6 +23,7 @@
 #include "train/gauss_flow_loss.hpp"
 #include "train/image_loss.hpp"
 #include "train/loss_sums.hpp"
+#include "train/smooth_term.hpp"
 #include "train/scene.hpp"
 #include "vgr/splat.hpp"
 
@@ -31,8 +32,8 @@ namespace vgr {
 // The weighted loss terms of one step (each term times its weight; ARAP's weight is inside its energy).
 // A term that does not run on the step (switched off, no query points at t1, too few Gaussians) is 0.
 struct StepLoss {
-    double render = 0, depth = 0, flow = 0, gflow = 0, label = 0, feature = 0, arap = 0;
-    double total() const { return render + depth + flow + gflow + label + feature + arap; }
+    double render = 0, depth = 0, flow = 0, gflow = 0, label = 0, feature = 0, arap = 0, smooth = 0;
+    double total() const { return render + depth + flow + gflow + label + feature + arap + smooth; }
 };
 
 class FitState {
@@ -60,7 +61,7 @@ public:
 
     // Enqueues the copy of this step's loss terms and one non-blocking read.
     void request_losses();
-    // [l1, ssim, mse, depth, flow, label, feature, arap, gflow] of the last request (before the weights).
+    // [l1, ssim, mse, depth, flow, label, feature, arap, gflow, smooth] of the last request (before the weights).
     std::vector<float> losses();
 
     void densify(int it);
@@ -82,7 +83,7 @@ public:
 private:
     // Which terms ran in the last pass().
     struct Ran {
-        bool flow = false, gflow = false, arap = false;
+        bool flow = false, gflow = false, arap = false, smooth = false;
     };
     void write_bases(int t1, int t2);
     // The forward render, every loss and (with backward) the gradient of the step at t1, t2 into grads_.
@@ -103,6 +104,7 @@ private:
     std::optional<FlowLoss> flow_;
     std::optional<GaussFlowLoss> gflow_;
     std::optional<ArapTerm> arap_;
+    std::optional<SmoothTerm> smooth_;
     Densifier densifier_;
     LossSums sums_;
     std::unique_ptr<SplatEngine> engine_;
