@@ -20,5 +20,6 @@ void add_fit_command(CLI::App& app, Action& action);
 void add_track_command(CLI::App& app, Action& action);
 void add_eval_command(CLI::App& app, Action& action);
 void add_synth_command(CLI::App& app, Action& action);
+void add_edit_command(CLI::App& app, Action& action);
 
 }  // namespace vgr::app

@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
     vgr::app::add_eval_command(app, action);
     vgr::app::add_bench_command(app, action);
     vgr::app::add_synth_command(app, action);
+    vgr::app::add_edit_command(app, action);
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {

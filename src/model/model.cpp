@@ -191,6 +191,19 @@ std::string model_folder(const std::string& path) {
     throw InputError(path + " holds no model (expected a fit folder with model/model.json, or a model folder)");
 }
 
+namespace {
+// The scene a model.json records as fit.scene (an edited model, docs/formats.md), or "".
+std::string recorded_scene(const fs::path& model_json) {
+    std::ifstream in(model_json);
+    try {
+        const auto j = nlohmann::json::parse(in);
+        if (j.contains("fit") && j["fit"].is_object()) return j["fit"].value("scene", std::string());
+    } catch (const std::exception&) {
+    }
+    return {};
+}
+}  // namespace
+
 std::string fitted_scene_folder(const std::string& path, const std::string& explicit_scene) {
     std::error_code ec;
     auto is_scene = [&](const fs::path& p) { return fs::is_regular_file(p / "scene.json", ec); };
@@ -199,6 +212,10 @@ std::string fitted_scene_folder(const std::string& path, const std::string& expl
         return explicit_scene;
     }
     fs::path root = path;
+    if (fs::is_regular_file(root / "model.json", ec)) {
+        const std::string recorded = recorded_scene(root / "model.json");
+        if (!recorded.empty() && is_scene(recorded)) return recorded;
+    }
     if (fs::is_regular_file(root / "model.json", ec) && root.has_parent_path()) root = root.parent_path();
     if (is_scene(root / "scene")) return (root / "scene").string();
     std::ifstream in(root / "summary.json");

@@ -62,8 +62,8 @@ HostModel load_model(const std::string& dir);
 // The model folder a user names: a fit folder (MODEL_DIR, holding model/) or the model folder itself.
 // Throws InputError when neither holds a model.json.
 std::string model_folder(const std::string& path);
-// The scene a fit folder was fitted to (explicit, else MODEL_DIR/scene, else the `scene` of its
-// summary.json); empty when none is found.
+// The scene a fit folder was fitted to (explicit, else the `fit.scene` a model folder's model.json records,
+// as `vgr edit` writes it, else MODEL_DIR/scene, else the `scene` of its summary.json); empty when none is found.
 std::string fitted_scene_folder(const std::string& path, const std::string& explicit_scene = {});
 
 // Where Gaussian i is at normalised time tau, on the host: position mu(tau) [3] and the normalised rotation
