@@ -543,6 +543,16 @@ void check_chains(const Fitted& f) {
     CHECK(eb[2].at("op") == "scale");
     CHECK(eb[3].at("offset") == nlohmann::json({-0.1, 0.05, 0.0}));
     CHECK(fs::equivalent(fitted_scene_folder(b.string()), f.d / "scene"));
+    // Repeated options keep their places among the others.
+    const fs::path c = f.d / "chain_c";
+    run_ok("edit " + f.fit + " -o " + c.string() + " --move 2 0.25,0,0 --remove 3 --move 2 0,-0.125,0 --scale 1 0.5 --move 1 0,0,0.1 -q");
+    const auto ec = read_json(c / "model.json").at("fit").at("edits");
+    REQUIRE(ec.size() == 5);
+    const char* ops[] = {"move", "remove", "move", "scale", "move"};
+    for (size_t k = 0; k < 5; ++k) CHECK(ec[k].at("op") == ops[k]);
+    CHECK(ec[2].at("offset") == nlohmann::json({0.0, -0.125, 0.0}));
+    CHECK(ec[4].at("label") == 1);
+    CHECK(load_model(c.string()).count == f.original.count - serve::select_label(f.original, 3).size());
     // --force replaces an existing model folder.
     run_ok("edit " + f.fit + " -o " + b.string() + " --keep 3 --force -q");
     CHECK(load_model(b.string()).count == serve::select_label(f.original, 3).size());
@@ -568,6 +578,9 @@ void check_bad_input(const Fitted& f) {
     refused("--scale 1 0", "> 0");
     refused("--scale 1 -2", "> 0");
     refused("--scale 1 nan", "not a scale factor");
+    // A missing value at the end of the line (CLI11 takes a required value even when it looks like an option).
+    test::check_refused("edit " + f.fit + " -o " + bad.string() + " --move 1", "required", bad);
+    test::check_refused("edit " + f.fit + " -o " + bad.string() + " --appearance 1", "required", bad);
     refused("--remove 1 --duplicate 1 0,0,0", "no Gaussian carries label 1 after the edits before it");
     refused("--appearance 99 " + img, "outside the clip");
     refused(fr + (f.d / "none.png").string(), "none.png");

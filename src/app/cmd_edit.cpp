@@ -102,16 +102,20 @@ serve::Edit& last_appearance(std::vector<serve::Edit>& edits, const std::string&
     return edits.back();
 }
 
+// The values of one occurrence of an option: every option here takes a fixed number of values per
+// occurrence (CLI11 refuses fewer), and CLI11's parse order lists the option once per value.
+size_t values_per_occurrence(const CLI::Option* o) { return (size_t)std::max(1, o->get_type_size_max()); }
+
 // The edits in command-line order.
 std::vector<serve::Edit> edits_in_order(const CLI::App* cmd, const EditArgs& a) {
     std::vector<serve::Edit> edits;
-    std::map<const CLI::Option*, size_t> seen;
+    std::map<const CLI::Option*, size_t> taken;  // values of each option seen so far in the parse order
     for (const CLI::Option* o : cmd->parse_order()) {
-        const size_t per = (size_t)std::max(1, o->get_expected_min());
-        const size_t k = seen[o]++;
+        const size_t per = values_per_occurrence(o), at = taken[o]++;
+        if (at % per != 0) continue;  // a later value of an occurrence already read
         const auto& r = o->results();
-        if ((k + 1) * per > r.size()) continue;
-        const std::vector<std::string> values(r.begin() + k * per, r.begin() + (k + 1) * per);
+        if (at + per > r.size()) throw InputError(o->get_name() + " takes " + std::to_string(per) + " values");
+        const std::vector<std::string> values(r.begin() + at, r.begin() + at + per);
         if (o == a.mask_opt) {
             serve::Edit& e = last_appearance(edits, "--mask " + values[0]);
             if (!e.mask.empty()) throw InputError("--mask " + values[0] + ": this --appearance already has a mask");
@@ -190,10 +194,11 @@ nlohmann::json apply_edits(HostModel& m, const std::vector<serve::Edit>& edits,
             r.update(appearance_record(serve::edit_appearance(*rt, m, inputs[k], o), !e.mask.empty()));
         }
         r["gaussians_after"] = m.count;
-        if (!a.quiet)
-            std::fprintf(stderr, "edit: %s %s: %zu Gaussians (%zu in the model)\n", serve::edit_name(e.kind),
-                         e.is_geometry() ? std::to_string(e.label).c_str() : ("frame " + std::to_string(e.frame)).c_str(),
+        if (!a.quiet) {
+            const std::string what = e.is_geometry() ? "label " + std::to_string(e.label) : "frame " + std::to_string(e.frame);
+            std::fprintf(stderr, "edit: %s %s: %zu Gaussians (%zu in the model)\n", serve::edit_name(e.kind), what.c_str(),
                          r["gaussians"].get<size_t>(), m.count);
+        }
         records.push_back(r);
     }
     return records;
@@ -235,8 +240,9 @@ int run_edit(const CLI::App* cmd, const EditArgs& a) {
 
 CLI::Option* add_edit_option(CLI::App* cmd, EditArgs& a, serve::EditKind kind, std::vector<std::string>& values,
                              int count, const std::string& type, const std::string& help) {
-    CLI::Option* o = cmd->add_option(std::string("--") + serve::edit_name(kind), values, help)->expected(count)->take_all();
-    o->type_name(type);
+    // `count` strings per occurrence, all required; any number of occurrences.
+    CLI::Option* o = cmd->add_option(std::string("--") + serve::edit_name(kind), values, help)->type_size(count)->expected(1);
+    o->take_all()->type_name(type);
     a.kind_of[o] = kind;
     return o;
 }
@@ -252,11 +258,11 @@ void add_edit_command(CLI::App& app, Action& action) {
     cmd->add_option("-o,--output", a.output, "The edited model folder to write")->required();
     add_edit_option(cmd, a, EditKind::Remove, a.remove, 1, "L", "Remove object L's Gaussians (L: mask id 1..K)");
     add_edit_option(cmd, a, EditKind::Keep, a.keep, 1, "L", "Keep only object L's Gaussians");
-    add_edit_option(cmd, a, EditKind::Move, a.move, 2, "ARG", "L DX,DY,DZ: move object L by DX,DY,DZ (NDC x, y; depth z) at every time");
-    add_edit_option(cmd, a, EditKind::Scale, a.scale, 2, "ARG", "L S: scale object L by S > 0 about its centroid at every time");
-    add_edit_option(cmd, a, EditKind::Duplicate, a.duplicate, 2, "ARG", "L DX,DY,DZ: append a copy of object L moved by DX,DY,DZ");
-    add_edit_option(cmd, a, EditKind::Appearance, a.appearance, 2, "ARG",
-                    "FRAME EDITED.png: frame FRAME as repainted (working size); re-fits the colours drawn where it changed");
+    add_edit_option(cmd, a, EditKind::Move, a.move, 2, "L DX,DY,DZ", "Move object L by DX,DY,DZ (NDC x, y; depth z) at every time");
+    add_edit_option(cmd, a, EditKind::Scale, a.scale, 2, "L S", "Scale object L by S > 0 about its centroid at every time");
+    add_edit_option(cmd, a, EditKind::Duplicate, a.duplicate, 2, "L DX,DY,DZ", "Append a copy of object L moved by DX,DY,DZ");
+    add_edit_option(cmd, a, EditKind::Appearance, a.appearance, 2, "FRAME EDITED.png",
+                    "Frame FRAME as repainted (working size); re-fits the colours drawn where it changed");
     a.mask_opt = cmd->add_option("--mask", a.mask, "The edited region of the --appearance before it (non-zero pixels)")
                      ->expected(1)
                      ->take_all()
