@@ -54,30 +54,6 @@ std::vector<float> region_points(const std::vector<uint8_t>& region, int width) 
     return pts;
 }
 
-// selected [N]: 1 for each Gaussian with a weight >= min_weight at some region pixel of the last forward.
-std::vector<uint8_t> drawn_in_region(Runtime& rt, SplatEngine& engine, const std::vector<uint8_t>& region, size_t n,
-                                     const AppearanceOptions& o) {
-    const std::vector<float> pts = region_points(region, engine.config().width);
-    const size_t total = pts.size() / 2, K = (size_t)std::max(1, o.max_pairs);
-    const size_t chunk = std::min(total, kPointsPerPass);
-    std::vector<uint8_t> selected(n, 0);
-    if (chunk == 0) return selected;
-    auto dpts = rt.alloc<float>(2 * chunk, "edit.region_points");
-    auto ids = rt.alloc<uint32_t>(chunk * K, "edit.region_ids");
-    auto wts = rt.alloc<float>(chunk * K, "edit.region_weights");
-    auto counts = rt.alloc<uint32_t>(chunk, "edit.region_counts");
-    for (size_t at = 0; at < total; at += chunk) {
-        const size_t q = std::min(chunk, total - at);
-        rt.write(dpts, std::vector<float>(pts.begin() + 2 * at, pts.begin() + 2 * (at + q)));
-        engine.point_weights(dpts, q, (int)K, ids, wts, counts);
-        const auto hid = rt.read(ids, q * K);
-        const auto hw = rt.read(wts, q * K);
-        for (size_t e = 0; e < q * K; ++e)
-            if (hid[e] != kNoGaussian && hid[e] < n && hw[e] >= o.min_weight) selected[hid[e]] = 1;
-    }
-    return selected;
-}
-
 // The re-fit's target: the repainted frame inside the region, the original render outside it.
 std::vector<float> refit_target(const std::vector<float>& edited, const std::vector<float>& render,
                                 const std::vector<uint8_t>& region) {
@@ -121,6 +97,103 @@ void check_input(const HostModel& m, const AppearanceInput& in) {
         throw InputError("appearance edit: the scene's frame is not " + size_text(c.width, c.height));
     if (m.count == 0) throw InputError("appearance edit: the model holds no Gaussian");
 }
+
+// The device side of one appearance edit: the model's arrays, an engine rendering the edited frame, and the
+// loss kernels and Adam of the colour re-fit.
+class FrameRefit {
+public:
+    FrameRefit(Runtime& rt, const HostModel& m, int frame)
+        : rt_(rt),
+          n_(m.count),
+          hw_((size_t)m.config.width * m.config.height),
+          tau_((float)m.config.tau(frame)),
+          sc_(colour_engine_config(m.config)),
+          cam_(model_camera(m.config)),
+          g_(upload_model(rt, m, m.count)),
+          none_(rt.alloc<float>(1, "edit.no_extras")),
+          params_(g_.view(none_, n_)),
+          engine_(rt, sc_),
+          loss_(rt, m.config.width, m.config.height) {}
+
+    // The frame's colour [3,H,W]; the weights pass reads this render.
+    std::vector<float> render() {
+        engine_.forward(params_, cam_, tau_);
+        return rt_.read(engine_.color(), 3 * hw_);
+    }
+
+    // selected [N]: 1 for each Gaussian whose weight reaches min_weight at some region pixel of the last render.
+    std::vector<uint8_t> drawn_in(const std::vector<uint8_t>& region, const AppearanceOptions& o) {
+        const std::vector<float> pts = region_points(region, sc_.width);
+        const size_t total = pts.size() / 2, K = (size_t)std::max(1, o.max_pairs);
+        const size_t chunk = std::min(total, kPointsPerPass);
+        std::vector<uint8_t> selected(n_, 0);
+        if (chunk == 0) return selected;
+        auto dpts = rt_.alloc<float>(2 * chunk, "edit.region_points");
+        auto ids = rt_.alloc<uint32_t>(chunk * K, "edit.region_ids");
+        auto wts = rt_.alloc<float>(chunk * K, "edit.region_weights");
+        auto counts = rt_.alloc<uint32_t>(chunk, "edit.region_counts");
+        for (size_t at = 0; at < total; at += chunk) {
+            const size_t q = std::min(chunk, total - at);
+            rt_.write(dpts, pts.data() + 2 * at, 2 * q);
+            engine_.point_weights(dpts, q, (int)K, ids, wts, counts);
+            const auto hid = rt_.read(ids, q * K);
+            const auto hw = rt_.read(wts, q * K);
+            for (size_t e = 0; e < q * K; ++e)
+                if (hid[e] != kNoGaussian && hid[e] < n_ && hw[e] >= o.min_weight) selected[hid[e]] = 1;
+        }
+        return selected;
+    }
+
+    // Per-pixel squared error [H,W] against the target before the first step and after the last.
+    struct Errors {
+        std::vector<float> before, after;
+    };
+    // o.steps Adam steps on the colours of the selected Gaussians toward `target` [3,H,W] at the frame.
+    Errors refit(const std::vector<float>& target, const std::vector<uint8_t>& selected, const AppearanceOptions& o) {
+        auto y = rt_.upload(target, "edit.target");
+        auto sel = rt_.upload(selected, "edit.selected");
+        RenderGrads up = RenderGrads::allocate(rt_, sc_);
+        GaussianBuffers grads = GaussianBuffers::allocate(rt_, sc_, n_, "edit.grad");
+        auto grad2d = rt_.alloc<float>(n_, "edit.grad2d");
+        auto err = rt_.alloc<float>(hw_, "edit.error");
+        AdamMoments mo{rt_.alloc<float>(3 * n_, "edit.adam_m"), rt_.alloc<float>(3 * n_, "edit.adam_v")};
+        rt_.fill(mo.m, 0.f);
+        rt_.fill(mo.v, 0.f);
+        Adam adam(rt_);
+        const float scale = 1.f / (3.f * (float)hw_);
+        Errors out;
+        for (int step = 1; step <= o.steps; ++step) {
+            engine_.forward(params_, cam_, tau_);
+            if (step == 1) {
+                loss_.error(engine_.color(), y, err);
+                out.before = rt_.read(err);
+            }
+            loss_.error_bwd(engine_.color(), y, scale, up.color);
+            engine_.backward(params_, up, grads, grad2d);
+            loss_.mask_rows(sel, n_, 3, grads.colors);
+            const float lr = (float)exponential_lr(o.lr0, o.lr1, step - 1, o.steps - 1);
+            adam.step(g_.colors, grads.colors, mo.m, mo.v, 3 * n_, lr, step);
+        }
+        engine_.forward(params_, cam_, tau_);
+        loss_.error(engine_.color(), y, err);
+        out.after = rt_.read(err);
+        return out;
+    }
+
+    std::vector<float> colours() { return rt_.read(g_.colors, 3 * n_); }  // [N,3]
+
+private:
+    Runtime& rt_;
+    size_t n_, hw_;
+    float tau_;
+    SplatConfig sc_;
+    SplatCamera cam_;
+    GaussianBuffers g_;
+    Buffer<float> none_;
+    GaussianBuffers params_;
+    SplatEngine engine_;
+    RecolorKernels loss_;
+};
 
 }  // namespace
 
@@ -196,63 +269,25 @@ std::vector<uint8_t> dilate_region(const std::vector<uint8_t>& region, int width
 AppearanceReport edit_appearance(Runtime& rt, HostModel& m, const AppearanceInput& in, const AppearanceOptions& o) {
     check_input(m, in);
     if (o.steps < 1) throw InputError("appearance edit: steps must be >= 1");
-    const ModelConfig& c = m.config;
-    const size_t n = m.count, hw = (size_t)c.width * c.height;
-    const float tau = (float)c.tau(in.frame);
-
-    GaussianBuffers g = upload_model(rt, m, n);
-    auto none = rt.alloc<float>(1, "edit.no_extras");
-    const GaussianBuffers params = g.view(none, n);
-    const SplatConfig sc = colour_engine_config(c);
-    const SplatCamera cam = model_camera(c);
-    SplatEngine engine(rt, sc);
-    engine.forward(params, cam, tau);
-    const std::vector<float> render = rt.read(engine.color(), 3 * hw);
-
+    const std::string what = "appearance edit of frame " + std::to_string(in.frame);
+    FrameRefit dev(rt, m, in.frame);
+    const std::vector<float> render = dev.render();
     AppearanceReport rep;
     rep.used_scene = in.mask.empty() && !in.scene_frame.empty();
-    const std::vector<uint8_t> region = edit_region(in, render, c, o);
+    const std::vector<uint8_t> region = edit_region(in, render, m.config, o);
     rep.region_pixels = (size_t)std::count(region.begin(), region.end(), (uint8_t)1);
-    if (rep.region_pixels == 0)
-        throw InputError("appearance edit of frame " + std::to_string(in.frame) +
-                         ": the repainted frame differs from the render nowhere (give --mask)");
-    const std::vector<uint8_t> selected = drawn_in_region(rt, engine, region, n, o);
+    if (rep.region_pixels == 0) throw InputError(what + ": the repainted frame differs from the render nowhere (give --mask)");
+    const std::vector<uint8_t> selected = dev.drawn_in(region, o);
     rep.selected = (size_t)std::count(selected.begin(), selected.end(), (uint8_t)1);
-    if (rep.selected == 0)
-        throw InputError("appearance edit of frame " + std::to_string(in.frame) + ": no Gaussian is drawn in the edited region");
-    auto target = rt.upload(refit_target(in.edited, render, region), "edit.target");
-    auto dsel = rt.upload(selected, "edit.selected");
-    RecolorKernels loss(rt, c.width, c.height);
-    RenderGrads up = RenderGrads::allocate(rt, sc);
-    GaussianBuffers grads = GaussianBuffers::allocate(rt, sc, n, "edit.grad");
-    auto grad2d = rt.alloc<float>(n, "edit.grad2d");
-    auto err = rt.alloc<float>(hw, "edit.error");
-    AdamMoments mo{rt.alloc<float>(3 * n, "edit.adam_m"), rt.alloc<float>(3 * n, "edit.adam_v")};
-    rt.fill(mo.m, 0.f);
-    rt.fill(mo.v, 0.f);
-    Adam adam(rt);
-    const float scale = 1.f / (3.f * (float)hw);
-    for (int step = 1; step <= o.steps; ++step) {
-        if (step > 1) engine.forward(params, cam, tau);
-        if (step == 1) {
-            loss.error(engine.color(), target, err);
-            rep.region_rmse_before = rmse_where(rt.read(err), region, true);
-        }
-        loss.error_bwd(engine.color(), target, scale, up.color);
-        engine.backward(params, up, grads, grad2d);
-        loss.mask_rows(dsel, n, 3, grads.colors);
-        const float lr = (float)exponential_lr(o.lr0, o.lr1, step - 1, o.steps - 1);
-        adam.step(g.colors, grads.colors, mo.m, mo.v, 3 * n, lr, step);
-    }
-    engine.forward(params, cam, tau);
-    loss.error(engine.color(), target, err);
-    const std::vector<float> err_after = rt.read(err);
-    rep.region_rmse_after = rmse_where(err_after, region, true);
-    rep.outside_rmse_after = rmse_where(err_after, region, false);
+    if (rep.selected == 0) throw InputError(what + ": no Gaussian is drawn in the edited region");
 
+    const auto err = dev.refit(refit_target(in.edited, render, region), selected, o);
+    rep.region_rmse_before = rmse_where(err.before, region, true);
+    rep.region_rmse_after = rmse_where(err.after, region, true);
+    rep.outside_rmse_after = rmse_where(err.after, region, false);
     // Only the selected rows come back: every other value is the host's own, bit for bit.
-    const std::vector<float> colours = rt.read(g.colors, 3 * n);
-    for (size_t i = 0; i < n; ++i)
+    const std::vector<float> colours = dev.colours();
+    for (size_t i = 0; i < m.count; ++i)
         if (selected[i]) std::copy(colours.begin() + 3 * i, colours.begin() + 3 * i + 3, m.colors.begin() + 3 * i);
     return rep;
 }
