@@ -1,6 +1,6 @@
-// Plain double-precision CPU reference of the appearance re-fit's kernels (kernels/edit/recolor.cl): the
-// per-pixel squared error, its gradient and the row mask of the colour gradient.
-// Owns: nothing but the formulas, written independently of the kernels; used only by tests.
+// Owns: the plain double-precision CPU reference of the appearance re-fit's kernels (kernels/edit/recolor.cl):
+// the per-pixel squared error, its gradient and the row mask of the colour gradient. Nothing but the formulas,
+// written independently of the kernels; used only by tests.
 #pragma once
 
 #include <cstddef>
