@@ -22,5 +22,6 @@ void add_eval_command(CLI::App& app, Action& action);
 void add_synth_command(CLI::App& app, Action& action);
 void add_render_command(CLI::App& app, Action& action);
 void add_export_command(CLI::App& app, Action& action);
+void add_edit_command(CLI::App& app, Action& action);
 
 }  // namespace vgr::app
