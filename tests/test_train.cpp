@@ -1356,6 +1356,55 @@ TEST_CASE("train: model folder round trip is bit-exact; a bad array names its fi
 // ---------------------------------------------------------------------------------------------------
 // Initialisation and configuration
 
+TEST_CASE("train: a lifted track keeps its surface's depth where the depth prior jumps to an occluder") {
+    // 40x30, 6 frames, background depth 2; at frames 3 and 4 a near object (depth 1) covers the right half,
+    // but the prior's tracks there are flagged visible (a missed occlusion). A static track on the right
+    // half queried at frame 0 lifts the far depth at every frame; one on the object's edge that truly moves
+    // in depth by small steps keeps them.
+    Scene s;
+    s.width = 40, s.height = 30, s.frames = 6;
+    const size_t hw = (size_t)s.width * s.height;
+    for (int t = 0; t < s.frames; ++t) {
+        s.images.push_back(std::vector<float>(3 * hw, 0.5f));
+        std::vector<float> d(hw, 2.0f);
+        for (size_t p = 0; p < hw; ++p) {
+            if ((t == 3 || t == 4) && p % s.width >= 20) d[p] = 1.0f;
+            if (p % s.width < 5) d[p] = 1.0f + 0.05f * t;  // a slowly receding strip on the left
+        }
+        d[0] = 0.0f;  // the depth range spans [0, 2] (lifted to [0.5, 2])
+        s.depth.push_back(d);
+    }
+    const int N = 2;
+    s.track_points = N;
+    std::vector<float> tr((size_t)s.frames * N * 4);
+    for (int t = 0; t < s.frames; ++t) {
+        const float pts[2][2] = {{30.f, 15.f}, {2.f, 15.f}};
+        for (int n = 0; n < N; ++n) {
+            float* d = &tr[((size_t)t * N + n) * 4];
+            d[0] = pts[n][0], d[1] = pts[n][1], d[2] = 1.f, d[3] = 1.f;
+        }
+    }
+    s.tracks[0] = tr;
+    TrainConfig cfg;
+    cfg.P = 3, cfg.L = 2, cfg.init_gaussians = 10, cfg.use_labels = cfg.use_features = false;
+    for_each_device([&](Runtime& rt) {
+        const auto m = initialise_model(rt, s, cfg, nullptr);
+        REQUIRE(m.count == 2);
+        for (size_t i = 0; i < 2; ++i) {
+            const bool right = m.means[3 * i] > 0;
+            double zmin = 1e9, zmax = -1e9;
+            double mu[3];
+            for (int t = 0; t < s.frames; ++t) {
+                position_at(m, i, trajectory_basis(3, 2, m.config.tau(t)), mu);
+                zmin = std::min(zmin, mu[2]), zmax = std::max(zmax, mu[2]);
+            }
+            INFO((right ? "right" : "left") << " track: z " << zmin << ".." << zmax);
+            if (right) CHECK(zmax - zmin < 0.02);  // held at 2 over the jump to 1.25 (lifted)
+            else CHECK(zmax - zmin > 0.1);         // 0.05 a frame (0.0375 lifted) is followed
+        }
+    });
+}
+
 TEST_CASE("train: initialisation lifts the tracks and fits their trajectories on every device") {
     // 40x30, 5 frames, one query frame with 24 tracks 5 px apart: half static (some hidden at some frames:
     // held at the nearest visible frame), half moving linearly; depth grows to the right.

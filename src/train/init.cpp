@@ -56,6 +56,24 @@ DepthMap depth_map(const Scene& s) {
     return m;
 }
 
+// The largest change of a lifted depth from one frame to the next that is taken as the track's own surface
+// moving (lifted depths span [0.5, 2]); a larger jump is the depth of something else at the tracked position
+// (an occluder the prior missed, a boundary), and the depth before it is held instead.
+constexpr float kMaxDepthStep = 0.2f;
+
+// Walks seed i's lifted depths X[t, 3i + 2] out from its query frame q in both directions, holding the last
+// accepted depth over every jump larger than max_step.
+void hold_depth_jumps(std::vector<float>& X, int T, size_t n, size_t i, int q, float max_step) {
+    auto z = [&](int t) -> float& { return X[(size_t)t * 3 * n + 3 * i + 2]; };
+    for (int dir : {-1, 1}) {
+        float last = z(q);
+        for (int t = q + dir; t >= 0 && t < T; t += dir) {
+            if (std::abs(z(t) - last) > max_step) z(t) = last;
+            last = z(t);
+        }
+    }
+}
+
 }  // namespace
 
 HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, std::string* how) {
@@ -149,6 +167,7 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                 X[(size_t)t * 3 * n + 3 * i + 1] = (float)ndc_y(d[1]);
                 X[(size_t)t * 3 * n + 3 * i + 2] = dm.z(s, u, d[0], d[1]);
             }
+            hold_depth_jumps(X, T, n, i, sd.t, kMaxDepthStep);
             for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = colour(sd.t, sd.x, sd.y, c);
         }
         const int K = 1 + NB;
