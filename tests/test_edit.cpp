@@ -20,6 +20,7 @@
 #include "reference/edit_reference.hpp"
 #include "run_cli.hpp"
 #include "scratch_dir.hpp"
+#include "synth_fit.hpp"
 #include "serve/appearance.hpp"
 #include "serve/edit.hpp"
 #include "test_devices.hpp"
@@ -276,23 +277,11 @@ FittedClip fit_small_clip(const fs::path& d) {
     FittedClip c;
     c.dir = d;
     c.synth.name = "layers", c.synth.width = 64, c.synth.height = 48, c.synth.frames = 8, c.synth.seed = 4;
-    eval::write_synth(c.synth, (d / "syn").string());
     c.scene = eval::make_synth_scene(c.synth);
     for (int i = 0; i < c.synth.frames; ++i) c.truth.push_back(eval::render_synth_frame(c.scene, i));
-    prep::PrepOptions po;
-    po.input = (d / "syn").string();
-    po.output = (d / "scene").string();
-    po.quiet = true;
-    prep::run_prep(po);
-    FitOptions fo;
-    fo.scene_dir = (d / "scene").string();
-    fo.output_dir = (d / "fit").string();
-    fo.quiet = true;
-    TrainConfig& t = fo.config;
-    t.iters = 1000, t.P = 2, t.L = 2, t.init_gaussians = 3000, t.max_gaussians = 6000, t.densify_from = 100;
-    t.densify_every = 50, t.arap_nodes = 128, t.checkpoint_every = 1000;
+    TrainConfig t = test::small_fit_config(1000);
     t.lr_attr = 1e-2f;  // labels start at 0: at the default 1e-3, 300 steps cannot bring them past 0.5
-    fit(fo);
+    test::synth_prep_fit(d, c.synth, t);
     return c;
 }
 

@@ -16,6 +16,7 @@
 #include "prep/prep.hpp"
 #include "run_cli.hpp"
 #include "scratch_dir.hpp"
+#include "synth_fit.hpp"
 #include "train/trainer.hpp"
 
 using namespace vgr;
@@ -63,21 +64,9 @@ TEST_CASE("eval: a small fitted synthetic clip is scored end to end; bad input g
     auto d = test::scratch_dir("eval-e2e");
     eval::SynthOptions so;
     so.name = "layers", so.width = 64, so.height = 48, so.frames = 8, so.seed = 4;
-    eval::write_synth(so, (d / "syn").string());
-    prep::PrepOptions po;
-    po.input = (d / "syn").string();
-    po.output = (d / "scene").string();
-    po.quiet = true;
-    prep::run_prep(po);
-    FitOptions fo;
-    fo.scene_dir = (d / "scene").string();
-    fo.output_dir = (d / "fit").string();
-    fo.quiet = true;
-    TrainConfig& c = fo.config;
-    c.iters = 300, c.P = 2, c.L = 2, c.init_gaussians = 3000, c.max_gaussians = 6000, c.densify_from = 100;
-    c.densify_every = 50, c.arap_nodes = 128, c.checkpoint_every = 1000;
+    TrainConfig c = test::small_fit_config(300);
     c.lr_attr = 1e-2f;  // labels start at 0: at the default 1e-3, 300 steps cannot bring them past 0.5
-    fit(fo);
+    test::synth_prep_fit(d, so, c);
 
     int code = 0;
     const std::string out = test::run_cli("eval " + (d / "fit").string() + " --baseline lk,prior --json " + (d / "e.json").string() + " -q", &code);

@@ -21,6 +21,7 @@
 #include "prep/prep.hpp"
 #include "run_cli.hpp"
 #include "scratch_dir.hpp"
+#include "synth_fit.hpp"
 #include "serve/model_render.hpp"
 #include "serve/visualize.hpp"
 #include "test_devices.hpp"
@@ -314,21 +315,9 @@ TEST_CASE("render: an interpolated frame of a fitted clip lies between its neigh
     auto d = scratch_dir("render-interp");
     eval::SynthOptions so;
     so.name = "pan", so.width = 80, so.height = 60, so.frames = 8, so.substeps = 2, so.seed = 4;
-    eval::write_synth(so, (d / "syn").string());
-    prep::PrepOptions po;
-    po.input = (d / "syn").string();
-    po.output = (d / "scene").string();
-    po.frames = "0:14:2";
-    po.quiet = true;
-    prep::run_prep(po);
-    FitOptions fo;
-    fo.scene_dir = (d / "scene").string();
-    fo.output_dir = (d / "fit").string();
-    fo.quiet = true;
-    TrainConfig& c = fo.config;
-    c.iters = 600, c.P = 2, c.L = 2, c.init_gaussians = 4000, c.max_gaussians = 10000, c.densify_from = 100;
-    c.densify_every = 50, c.arap_nodes = 128, c.checkpoint_every = 1000;
-    fit(fo);
+    TrainConfig c = small_fit_config(600);
+    c.init_gaussians = 4000, c.max_gaussians = 10000;
+    synth_prep_fit(d, so, c, "0:14:2");
     const HostModel m = load_model(model_folder((d / "fit").string()));
     const int T = m.config.frames;
     REQUIRE(T == 8);
