@@ -25,7 +25,7 @@ for scene in $SCENES; do
     fit="$base-fit-$w"
     rm -rf "$fit" "$fit-render"
     start=$(date +%s.%N)
-    "$VGR" fit "$base-scene" -o "$fit" --iters "$ITERS" --w-smooth "$w" -q
+    "$VGR" fit "$base-scene" -o "$fit" --iters "$ITERS" --w-smooth "$w" -q >/dev/null
     secs=$(echo "$(date +%s.%N) - $start" | bc)
     "$VGR" render "$fit" -o "$fit-render" --format npy --times "0:$((T - 1)):0.5" -q
     python3 - "$base-synth/images" "$fit-render" "$T" "$scene" "$w" "$secs" <<'PY'

@@ -16,7 +16,7 @@ flags_of() {
   case $1 in
     defaults) echo "" ;;
     no-gflow) echo "--no-gflow" ;;
-    no-smooth) echo "--w-smooth 0" ;;  # no smooth-trajectory term (before issue 9)
+    smooth) echo "--w-smooth 1e-3" ;;  # the smooth-trajectory term on (off by default)
     no-flow) echo "--no-flow --no-gflow" ;;
     no-arap) echo "--no-arap" ;;
     no-depth) echo "--no-depth" ;;

@@ -38,8 +38,9 @@ struct TrainConfig {
     bool use_gflow = true;
     float gflow_margin = 0.05f, gflow_max_spread = 2.f;
     // Smooth trajectories (kernels/loss/smooth.cl): weight of each Gaussian's squared acceleration integrated
-    // over the clip (mean over Gaussians); what holds the trajectories between frames.
-    float w_smooth = 1e-3f;
+    // over the clip (mean over Gaussians). Off by default: at 1e-3 it cost 0.03-0.045 AJ (first) on the
+    // synthetic clips for +0.1 to +1 dB between frames (docs/training.md).
+    float w_smooth = 0.f;
     // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
     float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
     float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;
