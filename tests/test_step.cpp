@@ -94,11 +94,10 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             start = download_model(rt, warm.params(), warm.model_config());
         }
         {  // Lifted depths tie (the depth prior is piecewise constant) and Adam moves tied values alike: with
-           // equal depths an arbitrarily small step reorders the blending, a jump no gradient sees. Break them, by
-           // enough (0.2) that the background's hundreds of Gaussians, lifted to the same depth since the depth
-           // hold of issue 9, lie farther apart than a step moves them.
+           // equal depths an arbitrarily small step reorders the blending, a jump no gradient sees.  Break them
+           // (with init_depth_hold on, hundreds of background Gaussians keep one lifted depth: 0.2 is needed then).
             std::mt19937 jr(5);
-            for (size_t i = 0; i < start.count; ++i) start.means[3 * i + 2] += (float)(0.2 * (jr() / 4294967296.0 - 0.5));
+            for (size_t i = 0; i < start.count; ++i) start.means[3 * i + 2] += (float)(0.04 * (jr() / 4294967296.0 - 0.5));
         }
         const size_t n = start.count;
         const auto groups = param_groups(start.config);

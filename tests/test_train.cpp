@@ -1356,7 +1356,7 @@ TEST_CASE("train: model folder round trip is bit-exact; a bad array names its fi
 // ---------------------------------------------------------------------------------------------------
 // Initialisation and configuration
 
-TEST_CASE("train: a lifted track keeps its surface's depth where the depth prior jumps to an occluder") {
+TEST_CASE("train: with init_depth_hold a lifted track keeps its surface's depth where the prior jumps to an occluder") {
     // 40x30, 6 frames, background depth 2; at frames 3 and 4 a near object (depth 1) covers the right half,
     // but the prior's tracks there are flagged visible (a missed occlusion). A static track on the right
     // half queried at frame 0 lifts the far depth at every frame; one on the object's edge that truly moves
@@ -1387,6 +1387,7 @@ TEST_CASE("train: a lifted track keeps its surface's depth where the depth prior
     s.tracks[0] = tr;
     TrainConfig cfg;
     cfg.P = 3, cfg.L = 2, cfg.init_gaussians = 10, cfg.use_labels = cfg.use_features = false;
+    cfg.init_depth_hold = true;
     for_each_device([&](Runtime& rt) {
         const auto m = initialise_model(rt, s, cfg, nullptr);
         REQUIRE(m.count == 2);

@@ -2,6 +2,10 @@
 // acceleration integrated over the clip, c^T G c per axis with G [NB,NB] the Gram matrix of the basis'
 // second derivatives over tau in [0, 1], and its gradient on the trajectory coefficients. It holds
 // trajectories between frames, where no data term looks. Defines: TRAJ_P, TRAJ_L, WG.
+#ifndef WG
+#define WG 64
+#endif
+
 #include "common/camera.h"
 #include "loss/group_sum.h"
 

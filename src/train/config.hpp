@@ -41,6 +41,10 @@ struct TrainConfig {
     // over the clip (mean over Gaussians). Off by default: at 1e-3 it cost 0.03-0.045 AJ (first) on the
     // synthetic clips for +0.1 to +1 dB between frames (docs/training.md).
     float w_smooth = 0.f;
+    // Initialisation: a lifted track holds its depth over jumps > 0.2 (an occluder the prior missed). Off by
+    // default: +2 dB between frames on clips with moving objects, but at short fits the moving objects are
+    // drawn worse and removing one no longer reveals the background it hid (docs/training.md).
+    bool init_depth_hold = false;
     // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
     float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
     float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;

@@ -167,7 +167,7 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                 X[(size_t)t * 3 * n + 3 * i + 1] = (float)ndc_y(d[1]);
                 X[(size_t)t * 3 * n + 3 * i + 2] = dm.z(s, u, d[0], d[1]);
             }
-            hold_depth_jumps(X, T, n, i, sd.t, kMaxDepthStep);
+            if (cfg.init_depth_hold) hold_depth_jumps(X, T, n, i, sd.t, kMaxDepthStep);
             for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = colour(sd.t, sd.x, sd.y, c);
         }
         const int K = 1 + NB;
