@@ -5,27 +5,39 @@
 # frames beside the blend of the model's two neighbouring frames, on whole frames and where the true
 # neighbours differ by more than 0.1 (what moves), and PSNR of the fitted frames. One table row per run
 # (docs/RESULTS.md "Frame interpolation"). Needs python3-numpy and python3-pil (Debian) for the scoring.
-# Usage: bench/interp_results.sh [VGR_BINARY] [OUT_DIR] [SCENES] [W_SMOOTH values] [SIZE] [FRAMES] [ITERS]
+# Variants: defaults, smooth (--w-smooth 1e-3), hold (init_depth_hold), smooth-hold (both).
+# Usage: bench/interp_results.sh [VGR_BINARY] [OUT_DIR] [SCENES] [VARIANTS] [SIZE] [FRAMES] [ITERS]
 set -euo pipefail
 VGR=${1:-build/vgr}
 OUT=${2:-out/interp-results}
 SCENES=${3:-"layers cross pan"}
-WEIGHTS=${4:-"0 1e-3 1e-2"}
+VARIANTS=${4:-"defaults smooth hold"}
 SIZE=${5:-96x72}
 T=${6:-12}
 ITERS=${7:-1500}
 mkdir -p "$OUT"
-echo "| scene | w_smooth | in-between, moving px | blend, moving px | in-between, whole | blend, whole | fitted frames | fit s |"
+echo '{"init_depth_hold": true}' > "$OUT/hold.json"
+flags_of() {
+  case $1 in
+    defaults) echo "" ;;
+    smooth) echo "--w-smooth 1e-3" ;;
+    hold) echo "--config $OUT/hold.json" ;;
+    smooth-hold) echo "--w-smooth 1e-3 --config $OUT/hold.json" ;;
+    *) echo "unknown variant $1" >&2; exit 2 ;;
+  esac
+}
+echo "| scene | variant | in-between, moving px | blend, moving px | in-between, whole | blend, whole | fitted frames | fit s |"
 echo "|---|---|---|---|---|---|---|---|"
 for scene in $SCENES; do
   base="$OUT/$scene"
   [ -d "$base-synth" ] || "$VGR" synth "$scene" -o "$base-synth" --size "$SIZE" --frames "$T" --substeps 2 --seed 4 -q
   [ -d "$base-scene" ] || "$VGR" prep "$base-synth" -o "$base-scene" --frames "0:$(( (T - 1) * 2 )):2" -q
-  for w in $WEIGHTS; do
+  for w in $VARIANTS; do
     fit="$base-fit-$w"
     rm -rf "$fit" "$fit-render"
     start=$(date +%s.%N)
-    "$VGR" fit "$base-scene" -o "$fit" --iters "$ITERS" --w-smooth "$w" -q >/dev/null
+    # shellcheck disable=SC2046
+    "$VGR" fit "$base-scene" -o "$fit" --iters "$ITERS" $(flags_of "$w") -q >/dev/null
     secs=$(echo "$(date +%s.%N) - $start" | bc)
     "$VGR" render "$fit" -o "$fit-render" --format npy --times "0:$((T - 1)):0.5" -q
     python3 - "$base-synth/images" "$fit-render" "$T" "$scene" "$w" "$secs" <<'PY'
