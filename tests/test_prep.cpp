@@ -16,6 +16,7 @@
 #include "io/image_io.hpp"
 #include "io/npy.hpp"
 #include "io/video.hpp"
+#include "prep/flow.hpp"
 #include "prep/prep.hpp"
 
 using namespace vgr;
@@ -413,4 +414,34 @@ TEST_CASE("prep: the vgr command turns bad input into one line on stderr and a n
     CHECK(std::count(all.begin(), all.end(), '\n') == 1);
     CHECK_FALSE(fs::exists(d / "out"));
     fs::remove_all(d);
+}
+
+TEST_CASE("prep: a chained track captured by an occluder ends where it lands inside the occluder's mask") {
+    // 20x10, 4 frames, every pixel flowing 3 px right (the forward-backward check passes everywhere): a
+    // background point carried into an object that covers x >= 6 from frame 1 on is not the background any
+    // more; a point of the object itself stays tracked.
+    const int W = 20, H = 10, T = 4;
+    std::vector<cv::Mat> fwd(T - 1, cv::Mat(H, W, CV_32FC2, cv::Scalar(3.f, 0.f))), bwd(T - 1, cv::Mat(H, W, CV_32FC2, cv::Scalar(-3.f, 0.f)));
+    std::vector<prep::Consistency> cf, cb;
+    for (int t = 0; t + 1 < T; ++t) {
+        cf.push_back(prep::forward_backward(fwd[t], bwd[t]));
+        cb.push_back(prep::forward_backward(bwd[t], fwd[t]));
+    }
+    std::vector<cv::Mat> ids;
+    for (int t = 0; t < T; ++t) {
+        cv::Mat m(H, W, CV_8U, cv::Scalar(0));
+        m.colRange(t == 0 ? 12 : 6, W).setTo(1);
+        ids.push_back(m);
+    }
+    auto visible = [&](const prep::QueryTracks& tr, int x, int y, int t) { return tr.data[((size_t)t * tr.points + y * W + x) * 4 + 2] > 0.5f; };
+    const auto plain = prep::chain_tracks(0, 1, fwd, bwd, cf, cb);
+    const auto masked = prep::chain_tracks(0, 1, fwd, bwd, cf, cb, &ids);
+    CHECK(visible(plain, 5, 5, 1));     // without masks the captured point goes on
+    CHECK(!visible(masked, 5, 5, 1));   // (8, 5) at frame 1 lies inside object 1
+    CHECK(!visible(masked, 5, 5, 2));
+    CHECK(visible(masked, 13, 5, 1));   // the object's own point: (16, 5) is object 1 too
+    CHECK(visible(masked, 13, 5, 2));   // (19, 5)
+    CHECK(visible(masked, 2, 5, 1));    // (5, 5): background beside the object's edge at 6
+    CHECK(visible(masked, 3, 5, 1));    // (6, 5): on the edge (its left neighbour is background): kept
+    CHECK(!visible(masked, 4, 5, 1));   // (7, 5): the pixel and all four beside it are object 1
 }

@@ -25,6 +25,8 @@ void add_prep_command(CLI::App& app, Action& action) {
     cmd->add_option("--query-every", o.query_every, "Computed tracks: query points in every k-th frame")
         ->capture_default_str();
     cmd->add_flag("--no-tracks", [](int64_t) { o.compute_tracks = false; }, "Do not compute a motion prior");
+    cmd->add_flag("--no-mask-occlusion", [](int64_t) { o.mask_occlusion = false; },
+                  "Computed tracks do not end where they land inside another object's mask");
     cmd->add_flag("-q,--quiet", o.quiet, "No progress lines");
     add_device_option(cmd, device);  // prep's steps run on the CPU today; accepted for a uniform CLI
     cmd->callback([&action] {

@@ -127,8 +127,23 @@ Consistency forward_backward(const cv::Mat& fwd, const cv::Mat& bwd, const Consi
     return c;
 }
 
+namespace {
+
+// True when (xi, yi) and its four neighbours (clamped) of id map m all hold another id than `own`.
+bool inside_other(const cv::Mat& m, int xi, int yi, uint8_t own) {
+    const int dx[5] = {0, 1, -1, 0, 0}, dy[5] = {0, 0, 0, 1, -1};
+    for (int k = 0; k < 5; ++k) {
+        const int x = std::min(std::max(xi + dx[k], 0), m.cols - 1), y = std::min(std::max(yi + dy[k], 0), m.rows - 1);
+        if (m.at<uint8_t>(y, x) == own) return false;
+    }
+    return true;
+}
+
+}  // namespace
+
 QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
-                         const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd) {
+                         const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd,
+                         const std::vector<cv::Mat>* ids) {
     const int T = (int)fwd.size() + 1;
     const int W = fwd.empty() ? 0 : fwd[0].cols, H = fwd.empty() ? 0 : fwd[0].rows;
     QueryTracks tr;
@@ -148,6 +163,7 @@ QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const
     };
     for (int i = 0; i < tr.points; ++i) {
         put(q, i, pts[i].x, pts[i].y, true, 1.f);
+        const uint8_t own = ids ? (*ids)[q].at<uint8_t>((int)pts[i].y, (int)pts[i].x) : 0;
         for (int dir = -1; dir <= 1; dir += 2) {
             float x = pts[i].x, y = pts[i].y, conf = 1.f;
             bool alive = true;
@@ -167,6 +183,9 @@ QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const
                         y += d[1];
                         conf = std::min(conf, sample1(c.confidence, (float)xi, (float)yi));
                         if (x < -0.5f || y < -0.5f || x > W - 0.5f || y > H - 0.5f) alive = false;
+                        else if (ids && inside_other((*ids)[t], std::min(std::max((int)std::lround(x), 0), W - 1),
+                                                     std::min(std::max((int)std::lround(y), 0), H - 1), own))
+                            alive = false;
                     }
                 }
                 put(t, i, x, y, alive, conf);

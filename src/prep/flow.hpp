@@ -46,7 +46,12 @@ struct QueryTracks {
     std::vector<float> data;
 };
 // fwd[t]: flow t->t+1 (T-1 of them), bwd[t]: flow t+1->t, cons_fwd[t] / cons_bwd[t] their checks.
+// ids (optional, [T] CV_8U object-id masks): a track also ends where it lands inside another object's
+// region — the id at its pixel and at the four pixels beside it all differ from the id at its query point —
+// the occlusion (or the occluder's capture of a chained track) that the forward-backward check misses where
+// the flow of the background is smoothed into the occluder's.
 QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
-                         const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd);
+                         const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd,
+                         const std::vector<cv::Mat>* ids = nullptr);
 
 }  // namespace vgr::prep

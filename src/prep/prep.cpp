@@ -383,6 +383,7 @@ void run_prep(const PrepOptions& o) {
     }
 
     // --- masks ---
+    std::vector<cv::Mat> mask_ids;  // [T] CV_8U, for the computed tracks
     std::string masks_dir = o.masks_dir;
     if (masks_dir.empty() && src.kind == "vgr-layout" && fs::is_directory(fs::path(o.input) / "masks", ec))
         masks_dir = (fs::path(o.input) / "masks").string();
@@ -412,6 +413,7 @@ void run_prep(const PrepOptions& o) {
             std::vector<uint8_t> ids(ms[i].data.size());
             for (size_t k = 0; k < ids.size(); ++k) ids[k] = (uint8_t)(binary ? (ms[i].data[k] > 127.f ? 1 : 0) : (int)ms[i].data[k]);
             io::write_png_u8((tmp / "masks" / io::frame_file_name(i, ".png")).string(), W, H, 1, ids.data());
+            mask_ids.push_back(cv::Mat(H, W, CV_8U, ids.data()).clone());
         }
         priors["masks"] = {{"path", "masks"}, {"format", "png uint8 [H,W], 0 = background, k = object k"},
                            {"objects", max_id}, {"binary_source", binary}, {"source", fs::absolute(masks_dir).string()}};
@@ -465,13 +467,16 @@ void run_prep(const PrepOptions& o) {
             cb[t] = forward_backward(bwd[t], fwd[t]);
         }
         const double flow_s = std::chrono::duration<double>(clock::now() - tf).count();
-        for (int q = 0; q < T; q += o.query_every) tracks.push_back(chain_tracks(q, o.grid, fwd, bwd, cf, cb));
+        const bool by_masks = o.mask_occlusion && (int)mask_ids.size() == T;
+        for (int q = 0; q < T; q += o.query_every)
+            tracks.push_back(chain_tracks(q, o.grid, fwd, bwd, cf, cb, by_masks ? &mask_ids : nullptr));
         double occl = 0;
         for (const auto& c : cf) occl += cv::mean(c.occluded)[0];
         track_info = {{"kind", "computed"}, {"flow_method", flow_method_name(method)}, {"grid", o.grid},
                       {"query_every", o.query_every}, {"flow_seconds", flow_s},
                       {"mean_occluded_fraction", T > 1 ? occl / (T - 1) : 0.0},
-                      {"consistency", {{"alpha", 0.01}, {"beta", 0.5}, {"sigma", 1.0}}}};
+                      {"consistency", {{"alpha", 0.01}, {"beta", 0.5}, {"sigma", 1.0}}},
+                      {"mask_occlusion", by_masks}};
         say("flow (" + flow_method_name(method) + ") for " + std::to_string(T - 1) + " frame pairs in " +
             std::to_string((int)std::lround(flow_s)) + " s");
     }

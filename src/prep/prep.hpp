@@ -20,6 +20,8 @@ struct PrepOptions {
     int grid = 8;             // computed tracks: a query point every `grid` pixels
     int query_every = 1;      // computed tracks: from every k-th frame
     bool compute_tracks = true;
+    // Computed tracks end where they land inside another object's mask (chain_tracks, docs/prep.md).
+    bool mask_occlusion = true;
     bool quiet = false;
 };
 
