@@ -412,7 +412,9 @@ void check_removal(Runtime& rt, const Fitted& f) {
                             << on_before.psnr() << " dB, edited " << on_after.psnr() << " dB; elsewhere " << off_before.psnr()
                             << " -> " << off_after.psnr() << " dB");
     CHECK(on_before.n / 3 > 300);
-    CHECK(on_after.psnr() > on_before.psnr() + 4.0);
+    // Measured +4.3 dB (+5.5 before the prior ended tracks inside other masks); a removal that reveals
+    // nothing gains under 1 dB (docs/RESULTS.md "Editing").
+    CHECK(on_after.psnr() > on_before.psnr() + 3.0);
     CHECK(off_after.psnr() > 30.0);
 }
 
