@@ -18,22 +18,9 @@ namespace {
 
 // 98th minus 2nd percentile of the Gaussians' depths over the clip (a sample of Gaussians and frames).
 float depth_span(const HostModel& m) {
-    const ModelConfig& c = m.config;
-    const int NB = c.nb();
-    std::vector<float> z;
-    const size_t step = std::max<size_t>(1, m.count / 4000);
-    const int tstep = std::max(1, c.frames / 8);
-    for (int t = 0; t < c.frames; t += tstep) {
-        const auto b = trajectory_basis(c.P, c.L, c.tau(t));
-        for (size_t i = 0; i < m.count; i += step) {
-            double v = m.means[3 * i + 2];
-            for (int j = 0; j < NB; ++j) v += b[j] * m.pos_coefs[(i * NB + j) * 3 + 2];
-            z.push_back((float)v);
-        }
-    }
+    const auto z = sampled_depths(m);
     if (z.empty()) return 0.f;
-    std::sort(z.begin(), z.end());
-    return z[(size_t)(0.98 * (z.size() - 1))] - z[(size_t)(0.02 * (z.size() - 1))];
+    return (float)(z[(size_t)(0.98 * (z.size() - 1))] - z[(size_t)(0.02 * (z.size() - 1))]);
 }
 
 }  // namespace

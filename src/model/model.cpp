@@ -1,6 +1,7 @@
 // Owns: the model folder format and the host/device copies of model.hpp.
 #include "model/model.hpp"
 
+#include <algorithm>
 #include <filesystem>
 #include <cmath>
 #include <fstream>
@@ -67,6 +68,23 @@ void position_at(const HostModel& m, size_t i, const std::vector<double>& basis,
         for (int j = 0; j < NB; ++j) v += basis[j] * m.pos_coefs[(i * NB + j) * 3 + k];
         mu[k] = v;
     }
+}
+
+std::vector<double> sampled_depths(const HostModel& m) {
+    const ModelConfig& c = m.config;
+    std::vector<double> z;
+    const size_t step = std::max<size_t>(1, m.count / 4000);
+    const int tstep = std::max(1, c.frames / 8);
+    double mu[3];
+    for (int t = 0; t < std::max(1, c.frames); t += tstep) {
+        const auto b = trajectory_basis(c.P, c.L, c.tau(t));
+        for (size_t i = 0; i < m.count; i += step) {
+            position_at(m, i, b, mu);
+            z.push_back(mu[2]);
+        }
+    }
+    std::sort(z.begin(), z.end());
+    return z;
 }
 
 GaussianPose pose_at(const HostModel& m, size_t i, const std::vector<double>& basis) {

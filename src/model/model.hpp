@@ -75,6 +75,10 @@ struct GaussianPose {
 GaussianPose pose_at(const HostModel& m, size_t i, const std::vector<double>& basis);
 // The colour-independent part of a pose: position only (cheaper; for depths and centres).
 void position_at(const HostModel& m, size_t i, const std::vector<double>& basis, double mu[3]);
+// The Gaussians' depths over the clip, sorted: every (count / 4000)-th Gaussian at every (frames / 8)-th
+// frame. For statistics fixed for a clip (the depth span of the tracking read-out, render's depth range and
+// scene centre).
+std::vector<double> sampled_depths(const HostModel& m);
 
 // Device <-> host.
 GaussianBuffers upload_model(Runtime& rt, const HostModel& m, size_t capacity);

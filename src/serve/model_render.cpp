@@ -35,24 +35,6 @@ bool parse_numbers(const std::string& text, size_t n, std::vector<double>& out) 
 
 View view_of(const std::vector<double>& v) { return View{v[0], v[1], v[2], v[3], v[4], v[5]}; }
 
-// The Gaussians' depths at a sample of times (every Gaussian up to 4000, 8 or fewer frames), sorted.
-std::vector<double> sampled_depths(const HostModel& m) {
-    const ModelConfig& c = m.config;
-    std::vector<double> z;
-    const size_t step = std::max<size_t>(1, m.count / 4000);
-    const int tstep = std::max(1, c.frames / 8);
-    double mu[3];
-    for (int t = 0; t < std::max(1, c.frames); t += tstep) {
-        const auto b = trajectory_basis(c.P, c.L, c.tau(t));
-        for (size_t i = 0; i < m.count; i += step) {
-            position_at(m, i, b, mu);
-            z.push_back(mu[2]);
-        }
-    }
-    std::sort(z.begin(), z.end());
-    return z;
-}
-
 // Row-major product of 3x3 matrices.
 std::array<double, 9> mul(const std::array<double, 9>& a, const std::array<double, 9>& b) {
     std::array<double, 9> r{};

@@ -87,6 +87,7 @@ struct Plan {
     View view;
     std::optional<ViewPath> path;
     int width = 0, height = 0;
+    bool raw() const { return kind == Kind::Exr || kind == Kind::Npy || kind == Kind::Flo; }
 };
 
 Plan make_plan(const RenderOptions& o, const HostModel& m) {
@@ -95,9 +96,8 @@ Plan make_plan(const RenderOptions& o, const HostModel& m) {
     p.what = parse_what(o.what);
     p.kind = output_kind(o.output, o.format);
     p.stereo = parse_stereo(o.stereo);
-    const bool raw = p.kind == Kind::Exr || p.kind == Kind::Npy || p.kind == Kind::Flo;
     if (p.kind == Kind::Flo && p.what != What::Flow) throw InputError("--format flo holds flow only: add --what flow");
-    if (p.stereo != Stereo::None && raw)
+    if (p.stereo != Stereo::None && p.raw())
         throw InputError("--stereo makes viewable frames: write a video or a PNG folder, not --format " + o.format);
     if (!(o.baseline > 0 && o.baseline <= 30)) throw InputError("--baseline must lie in (0, 30] degrees");
     if (p.what == What::Label && c.labels == 0) throw InputError("--what label: the model has no label channels");
@@ -173,7 +173,7 @@ public:
     }
     void frame(int i, const Rgb8& f) {
         if (video_) video_->write_rgb(f.data.data());
-        else io::write_png_u8(file(i, "").string(), f.width, f.height, 3, f.data.data());
+        else io::write_png_u8(file(i).string(), f.width, f.height, 3, f.data.data());
     }
     void mask(int i, int label, int W, int H, const std::vector<uint8_t>& m) {
         const fs::path dir = folder_->path() / ("label_" + std::to_string(label));
@@ -181,7 +181,7 @@ public:
         io::write_png_u8((dir / io::frame_file_name(i, ".png")).string(), W, H, 1, m.data());
     }
     void raw(int i, int W, int H, int C, const std::vector<float>& v) {
-        const std::string f = file(i, "").string();
+        const std::string f = file(i).string();
         if (p_.kind == Kind::Exr) io::write_exr(f, W, H, C, v.data());
         else if (p_.kind == Kind::Flo) io::write_file_atomic(f, flo_bytes(W, H, v));
         else if (C == 1) io::write_npy(f, {(size_t)H, (size_t)W}, v.data());
@@ -199,7 +199,7 @@ public:
     }
 
 private:
-    fs::path file(int i, const char*) const { return folder_->path() / io::frame_file_name(i, frame_ext(p_.kind)); }
+    fs::path file(int i) const { return folder_->path() / io::frame_file_name(i, frame_ext(p_.kind)); }
     const RenderOptions& o_;
     const Plan& p_;
     std::unique_ptr<io::VideoWriter> video_;
@@ -237,7 +237,6 @@ RenderSummary render_clip(const RenderOptions& o) {
     double near = 0, far = 1;
     depth_range(m, 0.02, near, far);
     const std::optional<FeatureBasis> fb = p.what == What::Feature ? std::optional<FeatureBasis>(feature_basis(m)) : std::nullopt;
-    const bool raw = p.kind == Kind::Exr || p.kind == Kind::Npy || p.kind == Kind::Flo;
     const int fw = p.stereo == Stereo::SideBySide ? 2 * p.width : p.width;
     Sink sink(o, p, fw, p.height);
     const bool progress = !o.quiet && ::isatty(2);
@@ -274,7 +273,7 @@ RenderSummary render_clip(const RenderOptions& o) {
         }
         s.render_seconds += std::chrono::duration<double>(clock::now() - t0).count();
         if (p.what == What::Flow && flow_max <= 0) flow_max = flow_scale(maps);
-        if (raw) {
+        if (p.raw()) {
             int C = 0;
             const auto v = raw_values(maps, p.what, c, C);
             sink.raw((int)i, p.width, p.height, C, v);

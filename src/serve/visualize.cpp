@@ -87,25 +87,19 @@ Rgb8 alpha_frame(const RenderMaps& m) {
 }
 
 std::array<uint8_t, 3> label_color(int k) {
-    // Hues spread by the golden angle, full saturation, bright.
-    const double h = std::fmod(0.08 + 0.618033988749895 * (k - 1), 1.0) * 6.0;
-    const int i = (int)h;
-    const double f = h - i, v = 1.0, s = 0.85, p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
-    double rgb[3];
-    switch (i % 6) {
-        case 0: rgb[0] = v, rgb[1] = t, rgb[2] = p; break;
-        case 1: rgb[0] = q, rgb[1] = v, rgb[2] = p; break;
-        case 2: rgb[0] = p, rgb[1] = v, rgb[2] = t; break;
-        case 3: rgb[0] = p, rgb[1] = q, rgb[2] = v; break;
-        case 4: rgb[0] = t, rgb[1] = p, rgb[2] = v; break;
-        default: rgb[0] = v, rgb[1] = p, rgb[2] = q; break;
-    }
-    return {to8(rgb[0]), to8(rgb[1]), to8(rgb[2])};
+    // Hues spread by the golden angle, saturation 0.85, full value (OpenCV's 8-bit HSV: hue in 0..179).
+    const double h = std::fmod(0.08 + 0.618033988749895 * (k - 1), 1.0);
+    cv::Mat hsv(1, 1, CV_8UC3, cv::Scalar(std::lround(h * 179), std::lround(0.85 * 255), 255)), rgb;
+    cv::cvtColor(hsv, rgb, cv::COLOR_HSV2RGB);
+    const auto p = rgb.at<cv::Vec3b>(0, 0);
+    return {p[0], p[1], p[2]};
 }
 
 Rgb8 label_frame(const RenderMaps& m, int labels) {
     Rgb8 r = color_frame(m);
     const size_t hw = (size_t)m.width * m.height;
+    std::vector<std::array<uint8_t, 3>> palette(labels + 1);
+    for (int k = 1; k <= labels; ++k) palette[k] = label_color(k);
     for (size_t p = 0; p < hw; ++p) {
         int best = 0;
         float v = 0.5f;
@@ -113,7 +107,7 @@ Rgb8 label_frame(const RenderMaps& m, int labels) {
             if (m.extras[k * hw + p] > v) v = m.extras[k * hw + p], best = k + 1;
         for (int c = 0; c < 3; ++c) {
             const double base = r.data[3 * p + c] / 255.0;
-            r.data[3 * p + c] = best ? to8(0.45 * base + 0.55 * label_color(best)[c] / 255.0) : to8(0.6 * base);
+            r.data[3 * p + c] = best ? to8(0.45 * base + 0.55 * palette[best][c] / 255.0) : to8(0.6 * base);
         }
     }
     return r;
