@@ -3,6 +3,7 @@
 #include "host/runtime.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cctype>
 #include <cstdio>
 #include <cstdlib>
@@ -290,12 +291,14 @@ void Runtime::check_size(const std::string& name, size_t have, size_t need) cons
 
 void Runtime::write_raw(cl_mem m, size_t off, size_t bytes, const void* src, const std::string& name) {
     if (!bytes) return;
+    ++host_waits_;
     check_cl(clEnqueueWriteBuffer(queue_.get(), m, CL_TRUE, off, bytes, src, 0, nullptr, nullptr),
              "clEnqueueWriteBuffer('" + name + "')", device_.label());
 }
 
 void Runtime::read_raw(cl_mem m, size_t off, size_t bytes, void* dst, const std::string& name) {
     if (!bytes) return;
+    ++host_waits_;
     check_cl(clEnqueueReadBuffer(queue_.get(), m, CL_TRUE, off, bytes, dst, 0, nullptr, nullptr),
              "clEnqueueReadBuffer('" + name + "')", device_.label());
 }
@@ -348,29 +351,58 @@ void Runtime::launch(const Kernel& k, const Range& global, const Range& local) {
                                         auto_local ? nullptr : local.v, 0, nullptr,
                                         options_.profiling ? &ev : nullptr);
     check_cl(err, "clEnqueueNDRangeKernel(" + k.name() + ")", device_.label());
-    if (ev) events_.emplace_back(k.name(), Handle<cl_event>(ev));
+    if (ev) events_.push_back(Recorded{stage_, k.name(), Handle<cl_event>(ev)});
     if (options_.sync_each_launch) check_cl(clFinish(queue_.get()), "kernel " + k.name() + " (clFinish)", device_.label());
 }
 
-void Runtime::finish() { check_cl(clFinish(queue_.get()), "clFinish", device_.label()); }
+namespace {
+double wall_ms() {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+}  // namespace
+
+void Runtime::finish() {
+    ++host_waits_;
+    check_cl(clFinish(queue_.get()), "clFinish", device_.label());
+}
 void Runtime::flush() { check_cl(clFlush(queue_.get()), "clFlush", device_.label()); }
 
 std::vector<KernelTiming> Runtime::kernel_timings() {
     finish();
     std::vector<KernelTiming> out;
-    for (auto& [name, ev] : events_) {
+    for (auto& r : events_) {
         cl_ulong t0 = 0, t1 = 0;
-        if (clGetEventProfilingInfo(ev.get(), CL_PROFILING_COMMAND_START, sizeof(t0), &t0, nullptr) != CL_SUCCESS ||
-            clGetEventProfilingInfo(ev.get(), CL_PROFILING_COMMAND_END, sizeof(t1), &t1, nullptr) != CL_SUCCESS)
+        if (clGetEventProfilingInfo(r.event.get(), CL_PROFILING_COMMAND_START, sizeof(t0), &t0, nullptr) != CL_SUCCESS ||
+            clGetEventProfilingInfo(r.event.get(), CL_PROFILING_COMMAND_END, sizeof(t1), &t1, nullptr) != CL_SUCCESS)
             continue;
-        auto it = std::find_if(out.begin(), out.end(), [&](const KernelTiming& t) { return t.name == name; });
-        if (it == out.end()) it = out.insert(out.end(), KernelTiming{name, 0, 0.0});
+        auto it = std::find_if(out.begin(), out.end(),
+                               [&](const KernelTiming& t) { return t.name == r.name && t.stage == r.stage; });
+        if (it == out.end()) it = out.insert(out.end(), KernelTiming{r.stage, r.name, 0, 0.0});
         it->launches++;
         it->total_ms += (t1 > t0 ? (double)(t1 - t0) : 0.0) * 1e-6;
     }
     return out;
 }
 
-void Runtime::reset_timings() { events_.clear(); }
+void Runtime::reset_timings() {
+    events_.clear();
+    stage_walls_.clear();
+    stage_started_ms_ = wall_ms();
+}
+
+void Runtime::set_stage(const std::string& stage) {
+    if (options_.stage_timing && stage != stage_) {
+        finish();
+        const double now = wall_ms();
+        auto it = std::find_if(stage_walls_.begin(), stage_walls_.end(), [&](const StageWall& w) { return w.stage == stage_; });
+        if (it == stage_walls_.end()) it = stage_walls_.insert(stage_walls_.end(), StageWall{stage_, 0, 0.0});
+        it->entries++;
+        it->total_ms += now - stage_started_ms_;
+        stage_started_ms_ = now;
+    }
+    stage_ = stage;
+}
+
+std::vector<Runtime::StageWall> Runtime::stage_walls() const { return stage_walls_; }
 
 }  // namespace vgr

@@ -23,6 +23,7 @@ struct RuntimeOptions {
     bool disk_cache = true;        // program binaries under cache_dir (also $VGR_NO_DISK_CACHE=1 turns off)
     std::string cache_dir;         // default: $VGR_CACHE_DIR, else $XDG_CACHE_HOME/vgr, else ~/.cache/vgr
     std::string extra_build_options;  // appended to every program's options (e.g. -cl-fast-relaxed-math)
+    bool stage_timing = false;     // set_stage() finishes the queue and adds the wall time of the stage it ends
 };
 
 // Quirks and limits detected at run time, passed to kernels as -D defines.
@@ -51,7 +52,9 @@ struct CacheStats {
 };
 
 // Kernel timing collected from profiling events.
+// Kernel timing collected from profiling events, per stage (set_stage) and kernel name.
 struct KernelTiming {
+    std::string stage;
     std::string name;
     int launches = 0;
     double total_ms = 0;
@@ -188,9 +191,26 @@ public:
     void finish();
     void flush();
 
-    // Profiling: per-kernel totals since the last reset (needs options.profiling).
+    // Profiling: per-(stage, kernel) totals since the last reset (needs options.profiling).
     std::vector<KernelTiming> kernel_timings();
     void reset_timings();
+    // The stage later launches are recorded under (a label for reports; "" by default). StageScope sets it
+    // for a block and puts the previous one back.
+    void set_stage(const std::string& stage);
+    const std::string& stage() const { return stage_; }
+    // With options.stage_timing: wall time per stage since the last reset (the queue finished at every
+    // stage change, so it includes launch overhead and host work; "" is time outside any stage).
+    struct StageWall {
+        std::string stage;
+        int entries = 0;
+        double total_ms = 0;
+    };
+    std::vector<StageWall> stage_walls() const;
+    // Calls since construction that made the host wait for everything queued before them: blocking reads
+    // and writes and finish(). (Waits on the event of an earlier non-blocking read, such as the loss values
+    // or the engine's intersection count of the previous render, are not counted: they keep the host at most
+    // a step ahead, they do not drain the queue.) A training step in steady state makes none.
+    long long host_waits() const { return host_waits_; }
 
 private:
     Handle<cl_mem> alloc_raw(size_t bytes, const std::string& name);
@@ -208,9 +228,30 @@ private:
     Handle<cl_context> context_;
     Handle<cl_command_queue> queue_;
     std::map<std::string, Handle<cl_program>> programs_;  // key: hash of device, source, options
-    std::vector<std::pair<std::string, Handle<cl_event>>> events_;
+    struct Recorded {
+        std::string stage, name;
+        Handle<cl_event> event;
+    };
+    std::vector<Recorded> events_;
+    std::string stage_;
+    std::vector<StageWall> stage_walls_;
+    double stage_started_ms_ = 0;
+    long long host_waits_ = 0;
     CacheStats stats_;
     std::shared_ptr<std::atomic<long long>> live_bytes_ = std::make_shared<std::atomic<long long>>(0);
+};
+
+// Sets the runtime's stage for the lifetime of the scope.
+class StageScope {
+public:
+    StageScope(Runtime& rt, const std::string& stage) : rt_(rt), previous_(rt.stage()) { rt.set_stage(stage); }
+    ~StageScope() { rt_.set_stage(previous_); }
+    StageScope(const StageScope&) = delete;
+    StageScope& operator=(const StageScope&) = delete;
+
+private:
+    Runtime& rt_;
+    std::string previous_;
 };
 
 // 128-bit FNV-1a-style hash as 32 hex digits (stable across platforms; used for cache keys).

@@ -91,6 +91,9 @@ public:
     // Renders params at normalised time tau. Outputs stay on the device (color(), depth(), ...); the
     // state the backward needs is kept until the next forward.
     void forward(const GaussianBuffers& params, const SplatCamera& cam, float tau);
+    // The same with the trajectory basis at tau already on the device ([P + 2L] floats, as
+    // trajectory_basis(P, L, tau) gives): copied on the device, so the render makes no blocking host write.
+    void forward(const GaussianBuffers& params, const SplatCamera& cam, float tau, const Buffer<float>& basis);
     // Gradients of the loss whose map gradients are `up` w.r.t. every parameter of the last forward.
     // With accumulate, adds to `grads` instead of overwriting. grad2d_norm [N] receives the densification
     // statistic (added when accumulating).
@@ -127,6 +130,8 @@ public:
     long long scratch_bytes() const;
 
 private:
+    // The forward with basis_ holding the basis at tau.
+    void render(const GaussianBuffers& params, const SplatCamera& cam, float tau);
     void ensure_gaussians(size_t n);
     void launch_raster(const Kernel& k);
     void collect_pending_count();

@@ -56,4 +56,21 @@ std::vector<double> parse_times(const std::string& text, const std::string& opti
 
 void write_file_atomic(const std::string& path, const std::string& text) { io::write_file_atomic(path, text); }
 
+long long parse_count(const std::string& text, const std::string& option) {
+    size_t used = 0;
+    double v = 0;
+    try {
+        v = std::stod(text, &used);
+    } catch (const std::exception&) {
+        used = 0;
+    }
+    double mult = 1;
+    if (used > 0 && used + 1 == text.size() && (text[used] == 'k' || text[used] == 'K')) mult = 1e3, ++used;
+    else if (used > 0 && used + 1 == text.size() && text[used] == 'M') mult = 1e6, ++used;
+    const double n = v * mult;
+    if (used == 0 || used != text.size() || !(n >= 1) || n > 1e10 || n != std::floor(n))
+        throw InputError(option + ": '" + text + "' is not a count (e.g. 10000, 250k, 1M)");
+    return (long long)n;
+}
+
 }  // namespace vgr::app

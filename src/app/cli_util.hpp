@@ -13,6 +13,8 @@ void parse_size(const std::string& text, const std::string& option, int& w, int&
 // naming the option on malformed text, an empty or reversed range, a step <= 0, a time outside the clip, or
 // more than 100000 times.
 std::vector<double> parse_times(const std::string& text, const std::string& option, int frames);
+// A count "250000", "250k" or "1M" (> 0, at most 1e10); throws InputError naming the option otherwise.
+long long parse_count(const std::string& text, const std::string& option);
 // Writes `text` to `path` through a temporary file and a rename, so no half-written file is left.
 void write_file_atomic(const std::string& path, const std::string& text);
 

@@ -10,10 +10,15 @@
 #include <cstdio>
 #include <iostream>
 #include <map>
+#include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 
 #include "app/cli_util.hpp"
 #include "app/commands.hpp"
+#include "bench/bench_util.hpp"
+#include "bench/step_bench.hpp"
+#include "bench/sweep.hpp"
 #include "io/image_io.hpp"
 #include "io/video.hpp"
 #include "prep/flow_eval.hpp"
@@ -33,22 +38,9 @@ struct SplatBenchOptions {
     std::string json;
 };
 
-struct Stats {
-    double min = 0, median = 0, max = 0;
-};
-
-Stats stats(std::vector<double> v) {
-    Stats s;
-    if (v.empty()) return s;
-    std::sort(v.begin(), v.end());
-    s.min = v.front();
-    s.max = v.back();
-    const size_t n = v.size();
-    s.median = n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-    return s;
-}
-
-nlohmann::json to_json(const Stats& s) { return {{"min", s.min}, {"median", s.median}, {"max", s.max}}; }
+using bench::Stats;
+using bench::stats;
+using bench::to_json;
 
 int run_splat_bench(const SplatBenchOptions& o) {
     SplatConfig cfg;
@@ -229,11 +221,147 @@ int run_flow_bench(const FlowBenchOptions& o) {
     return 0;
 }
 
+// --devices all|LIST: the selectors to run on ("" = the one --device chooses).
+std::vector<std::string> device_selectors(const std::string& devices, const std::string& device) {
+    if (devices.empty()) return {device.empty() ? default_device_selector() : device};
+    std::vector<std::string> out;
+    if (devices == "all") {
+        const auto all = enumerate_devices();
+        if (all.empty()) throw InputError("--devices all: no OpenCL device found");
+        for (const auto& d : all) out.push_back(std::to_string(d.platform_index) + ":" + std::to_string(d.device_index));
+        return out;
+    }
+    std::stringstream ss(devices);
+    std::string s;
+    while (std::getline(ss, s, ','))
+        if (!s.empty()) out.push_back(s);
+    if (out.empty()) throw InputError("--devices: give 'all' or a comma-separated list of devices");
+    for (const auto& sel : out) (void)select_device(sel);  // unknown devices fail before any work
+    return out;
+}
+
+struct WorkloadOptions {
+    std::string device, devices, size, json;
+    bench::StepWorkload w;
+};
+
+void add_workload_options(CLI::App* c, WorkloadOptions& o, bool training) {
+    add_device_option(c, o.device);
+    c->add_option("--devices", o.devices, "Run on each of these devices: all, or a comma-separated list (P:D, cpu, gpu, pocl, ...)");
+    c->add_option("--size", o.size, "Image size WxH")->capture_default_str();
+    c->add_option("--gaussians", o.w.gaussians, "Number of Gaussians")->capture_default_str();
+    c->add_option("--frames", o.w.frames, "Frames of the synthetic clip")->capture_default_str();
+    if (training) {
+        c->add_option("--features", o.w.features, "Feature channels D of the scene")->capture_default_str();
+        c->add_flag("!--no-depth", o.w.depth, "No depth prior");
+        c->add_option("--grid", o.w.grid, "Track query points every N pixels")->capture_default_str();
+        c->add_option("--query-every", o.w.query_every, "Tracks from every k-th frame")->capture_default_str();
+    }
+    c->add_option("--repeats", o.w.repeats, "Timed repetitions")->capture_default_str();
+    c->add_option("--warmup", o.w.warmup, "Untimed warm-up repetitions")->capture_default_str();
+    c->add_option("--seed", o.w.seed, "Scene seed")->capture_default_str();
+    c->add_option("--json", o.json, "Write the results as JSON to this file");
+}
+
+// Runs `one` on every selected device; one device: its JSON, several: {"benchmark", "results": [...]} and a
+// side-by-side table.
+int run_on_devices(const WorkloadOptions& o, const std::string& name,
+                   const std::function<nlohmann::json(const std::string&)>& one,
+                   const std::function<void(const nlohmann::json&)>& print) {
+    const auto selectors = device_selectors(o.devices, o.device);
+    std::vector<nlohmann::json> results;
+    std::vector<std::string> labels;
+    for (const auto& sel : selectors) {
+        results.push_back(one(sel));
+        labels.push_back(results.back()["device"].value("label", sel));
+        print(results.back());
+    }
+    nlohmann::json out = results.front();
+    if (results.size() > 1) {
+        out = {{"benchmark", name}, {"results", results}};
+        std::printf("\n%s", bench::side_by_side(results, labels, false).c_str());
+    }
+    if (!o.json.empty()) write_file_atomic(o.json, out.dump(2) + "\n");
+    return 0;
+}
+
+void print_step(const nlohmann::json& j) {
+    std::printf("step bench on %s: %dx%d, %zu Gaussians, %d frames, %d track points/frame, features %d\n",
+                j["device"]["label"].get<std::string>().c_str(), j["width"].get<int>(), j["height"].get<int>(),
+                j["gaussians"].get<size_t>(), j["frames"].get<int>(), j["track_points"].get<int>(), j["features"].get<int>());
+    const auto& s = j["step_wall_ms"];
+    std::printf("  step     %8.2f ms (min %.2f, max %.2f), %.1f steps/s; kernels %.2f ms; host waits per step %.1f\n",
+                j["step_ms"].get<double>(), s["min"].get<double>(), s["max"].get<double>(), j["steps_per_s"].get<double>(),
+                j["kernel_ms"].get<double>(), j["host_waits_per_step"].get<double>());
+    std::printf("  densify  %8.2f ms (%zu -> %zu Gaussians), setup %.0f ms (kernel builds: %d from source, %d from disk)\n",
+                j["densify_ms"].get<double>(), j["gaussians"].get<size_t>(), j["gaussians_after_densify"].get<size_t>(),
+                j["setup_ms"].get<double>(), j["kernel_builds"]["source"].get<int>(), j["kernel_builds"]["disk"].get<int>());
+    std::printf("  device memory %.1f MiB (%.0f bytes per Gaussian)\n", j["device_bytes"].get<double>() / 1048576.0,
+                j["device_bytes_per_gaussian"].get<double>());
+    if (!j["stages"].empty()) {
+        std::printf("  %-18s %10s %10s\n", "stage", "wall ms", "kernel ms");
+        for (const auto& st : j["stages"])
+            std::printf("  %-18s %10.3f %10.3f\n", st["stage"].get<std::string>().c_str(),
+                        st["wall_ms"]["median"].get<double>(), st["kernel_ms"].get<double>());
+    }
+    if (!j["kernel_timing_available"].get<bool>())
+        std::printf("  (this driver reports no profiling times; kernel breakdown unavailable)\n");
+    else
+        for (const auto& k : j["kernels"])
+            std::printf("    %-16s %-24s %8.3f ms x%d\n", k["stage"].get<std::string>().c_str(),
+                        k["name"].get<std::string>().c_str(), k["median_ms"].get<double>(), k["launches"].get<int>());
+}
+
+void print_fps(const nlohmann::json& j) {
+    std::printf("render bench on %s: %dx%d, %zu Gaussians, %zu intersections: %.1f frames/s (%.1f with read-back)\n",
+                j["device"]["label"].get<std::string>().c_str(), j["width"].get<int>(), j["height"].get<int>(),
+                j["gaussians"].get<size_t>(), j["intersections"].get<size_t>(), j["fps"].get<double>(),
+                j["fps_with_readback"].get<double>());
+}
+
+nlohmann::json read_result(const std::string& path) {
+    std::ifstream in(path);
+    if (!in) throw InputError("--compare: cannot open " + path);
+    try {
+        return nlohmann::json::parse(in);
+    } catch (const std::exception&) {
+        throw InputError("--compare: " + path + " is not JSON");
+    }
+}
+
+int run_compare(const std::vector<std::string>& files) {
+    if (files.size() < 2) throw InputError("--compare needs two result files (A.json B.json)");
+    std::vector<nlohmann::json> results;
+    std::vector<std::string> labels;
+    for (const auto& f : files) {
+        results.push_back(read_result(f));
+        if (!results.back().is_object() || !results.back().contains("benchmark"))
+            throw InputError("--compare: " + f + " is not a vgr bench result (no \"benchmark\" key)");
+        labels.push_back(std::filesystem::path(f).filename().string());
+    }
+    for (size_t i = 1; i < results.size(); ++i)
+        if (results[i]["benchmark"] != results[0]["benchmark"])
+            throw InputError("--compare: " + files[0] + " is a '" + results[0]["benchmark"].get<std::string>() +
+                             "' result, " + files[i] + " a '" + results[i]["benchmark"].get<std::string>() + "' one");
+    std::printf("%s", bench::side_by_side(results, labels, true).c_str());
+    return 0;
+}
+
 }  // namespace
 
 void add_bench_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("bench", "Benchmarks (JSON output for comparing devices)");
-    cmd->require_subcommand(1);
+    cmd->require_subcommand(0, 1);
+    static std::vector<std::string> compare;
+    cmd->add_option("--compare", compare, "Print two (or more) result files side by side with the ratio B/A")
+        ->expected(2, 16);
+    cmd->callback([&action, cmd] {
+        if (!compare.empty()) {
+            if (!cmd->get_subcommands().empty()) throw InputError("bench: --compare takes no benchmark name");
+            action = [] { return run_compare(compare); };
+        } else if (cmd->get_subcommands().empty())
+            throw InputError("bench: name a benchmark (step, fps, sweep, splat, flow) or --compare A.json B.json");
+    });
     static SplatBenchOptions o;
     auto* s = cmd->add_subcommand("splat", "Time the splatting engine's forward and backward passes");
     add_device_option(s, o.device);
@@ -247,6 +375,108 @@ void add_bench_command(CLI::App& app, Action& action) {
     s->add_option("--seed", o.seed, "Scene seed")->capture_default_str();
     s->add_option("--json", o.json, "Write the results as JSON to this file");
     s->callback([&action] { action = [] { return run_splat_bench(o); }; });
+
+    static WorkloadOptions so;
+    so.size = "256x256";
+    auto* st = cmd->add_subcommand("step", "Time one full training step (render, every loss, backward, ARAP, Adam)");
+    add_workload_options(st, so, true);
+    static bool no_stages = false;
+    st->add_flag("--no-stages", no_stages, "Skip the second run that times each stage");
+    st->callback([&action] {
+        action = [] {
+            parse_size(so.size, "--size", so.w.width, so.w.height);
+            bench::check_workload(so.w);
+            return run_on_devices(so, "step", [](const std::string& d) { return bench::bench_step(d, so.w, !no_stages); },
+                                  print_step);
+        };
+    });
+
+    static WorkloadOptions po;
+    po.size = "854x480";
+    po.w.gaussians = 100000;
+    po.w.repeats = 20;
+    auto* fp = cmd->add_subcommand("fps", "Rendering frames per second");
+    add_workload_options(fp, po, false);
+    fp->callback([&action] {
+        action = [] {
+            parse_size(po.size, "--size", po.w.width, po.w.height);
+            bench::check_workload(po.w);
+            return run_on_devices(po, "fps", [](const std::string& d) { return bench::bench_fps(d, po.w); }, print_fps);
+        };
+    });
+
+    static WorkloadOptions wo;
+    static bench::SweepOptions sw;
+    static std::string sw_gaussians, sw_sizes, sw_at, plot;
+    wo.w.repeats = 3;
+    wo.w.warmup = 1;
+    wo.w.frames = 4;
+    auto* sp = cmd->add_subcommand("sweep", "Full-step cost against Gaussians (10k-1M) and size (128x128-1920x1080), fitted exponents, a plot");
+    add_device_option(sp, wo.device);
+    sp->add_option("--devices", wo.devices, "Run on each of these devices: all, or a comma-separated list");
+    sp->add_option("--gaussians-list", sw_gaussians, "Gaussian counts of the first series (comma-separated)")
+        ->default_str("10000,30000,100000,300000,1000000");
+    sp->add_option("--gaussians-size", sw_at, "Image size of the first series")->default_str("256x256");
+    sp->add_option("--sizes", sw_sizes, "Sizes of the second series (comma-separated WxH)")
+        ->default_str("128x128,256x256,512x512,1280x720,1920x1080");
+    sp->add_option("--sizes-gaussians", sw.sizes_gaussians, "Gaussians of the second series")->capture_default_str();
+    sp->add_option("--frames", wo.w.frames, "Frames of the synthetic clip")->capture_default_str();
+    sp->add_option("--repeats", wo.w.repeats, "Timed steps per point")->capture_default_str();
+    sp->add_option("--warmup", wo.w.warmup, "Untimed steps per point")->capture_default_str();
+    sp->add_option("--plot", plot, "Write a PNG plot of both series");
+    sp->add_option("--json", wo.json, "Write the results as JSON to this file");
+    sp->callback([&action] {
+        action = [] {
+            if (!sw_gaussians.empty()) {
+                sw.gaussians.clear();
+                std::stringstream ss(sw_gaussians);
+                std::string v;
+                while (std::getline(ss, v, ',')) sw.gaussians.push_back((size_t)parse_count(v, "--gaussians-list"));
+            }
+            if (!sw_at.empty()) parse_size(sw_at, "--gaussians-size", sw.gaussians_width, sw.gaussians_height);
+            if (!sw_sizes.empty()) {
+                sw.sizes.clear();
+                std::stringstream ss(sw_sizes);
+                std::string v;
+                while (std::getline(ss, v, ',')) {
+                    int w = 0, h = 0;
+                    parse_size(v, "--sizes", w, h);
+                    sw.sizes.emplace_back(w, h);
+                }
+            }
+            sw.base = wo.w;
+            sw.base.gaussians = sw.sizes_gaussians;
+            bench::check_workload(sw.base);
+            const auto sels = device_selectors(wo.devices, wo.device);
+            std::vector<nlohmann::json> results;
+            std::vector<std::string> labels;
+            for (size_t i = 0; i < sels.size(); ++i) {
+                bench::SweepOptions one = sw;
+                if (!plot.empty())
+                    one.plot = sels.size() == 1 ? plot
+                                                : (std::filesystem::path(plot).replace_extension("").string() + "-" +
+                                                   std::to_string(i) + ".png");
+                results.push_back(bench::bench_sweep(sels[i], one));
+                const auto& j = results.back();
+                labels.push_back(j["device"].value("label", sels[i]));
+                std::printf("sweep on %s: step ~ Gaussians^%.2f at %dx%d, ~ pixels^%.2f at %zu Gaussians; device memory "
+                            "%.0f bytes per Gaussian, %.0f per pixel\n",
+                            labels.back().c_str(), j["exponent_gaussians"].get<double>(), sw.gaussians_width,
+                            sw.gaussians_height, j["exponent_pixels"].get<double>(), sw.sizes_gaussians,
+                            j["device_bytes_per_gaussian"].get<double>(), j["device_bytes_per_pixel"].get<double>());
+                for (const char* series : {"gaussians_series", "sizes_series"})
+                    for (const auto& r : j[series])
+                        std::printf("  %9zu Gaussians %5dx%-5d %10.2f ms %10.1f MiB\n", r["gaussians"].get<size_t>(),
+                                    r["width"].get<int>(), r["height"].get<int>(), r["step_ms"].get<double>(),
+                                    r["device_bytes"].get<double>() / 1048576.0);
+                if (j.contains("plot")) std::printf("  plot: %s\n", j["plot"].get<std::string>().c_str());
+            }
+            nlohmann::json out = results.front();
+            if (results.size() > 1) out = {{"benchmark", "sweep"}, {"results", results}};
+            if (!wo.json.empty()) write_file_atomic(wo.json, out.dump(2) + "\n");
+            return 0;
+        };
+    });
 
     static FlowBenchOptions fo;
     auto* f = cmd->add_subcommand("flow", "Accuracy and speed of the optical-flow methods on known motion");

@@ -233,6 +233,19 @@ void SplatEngine::ensure_intersections(size_t m) {
 }
 
 void SplatEngine::forward(const GaussianBuffers& g, const SplatCamera& cam, float tau) {
+    if (cfg_.nb() > 0) {
+        const auto b = trajectory_basis(cfg_.P, cfg_.L, tau);
+        rt_.write(basis_, std::vector<float>(b.begin(), b.end()));
+    }
+    render(g, cam, tau);
+}
+
+void SplatEngine::forward(const GaussianBuffers& g, const SplatCamera& cam, float tau, const Buffer<float>& basis) {
+    if (cfg_.nb() > 0) rt_.copy(basis, basis_, (size_t)cfg_.nb());
+    render(g, cam, tau);
+}
+
+void SplatEngine::render(const GaussianBuffers& g, const SplatCamera& cam, float tau) {
     const size_t n = g.count;
     const size_t nb = (size_t)cfg_.nb();
     auto need = [&](const Buffer<float>& b, size_t per) {
@@ -255,11 +268,6 @@ void SplatEngine::forward(const GaussianBuffers& g, const SplatCamera& cam, floa
     const uint32_t nn = (uint32_t)n;
     const cl_float16 view = view_arg(cam);
     const cl_float4 bg = bg_arg(cam);
-
-    if (cfg_.nb() > 0) {
-        const auto b = trajectory_basis(cfg_.P, cfg_.L, tau);
-        rt_.write(basis_, std::vector<float>(b.begin(), b.end()));
-    }
     k_project_.args(nn, cfg_.width, cfg_.height, view, g.means, g.quats, g.log_scales, g.opacity_logits,
                     g.pos_coefs, g.rot_coefs, basis_, uv_, pdepth_, conic_, opacity_, rect_, extent_, ntiles_, depth_key_, depth_order_);
     rt_.launch(k_project_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));

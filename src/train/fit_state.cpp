@@ -43,6 +43,15 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
     if (cfg.use_arap && cfg.w_arap > 0 && s.frames > 1) arap_.emplace(rt, mc_, cfg);
     basis1_ = rt.alloc<float>((size_t)std::max(mc_.nb(), 1), "basis1");
     basis2_ = rt.alloc<float>((size_t)std::max(mc_.nb(), 1), "basis2");
+    {  // The basis at every frame, uploaded once: a step copies its rows on the device (no host write).
+        const size_t nb = (size_t)mc_.nb();
+        std::vector<float> table(std::max<size_t>(nb * (size_t)s.frames, 1), 0.f);
+        for (int t = 0; t < s.frames; ++t) {
+            const auto b = trajectory_basis(mc_.P, mc_.L, mc_.tau(t));
+            std::copy(b.begin(), b.end(), table.begin() + (long)(nb * (size_t)t));
+        }
+        basis_table_ = rt.upload(table, "basis_table");
+    }
     zeros_ = rt.alloc<float>(2, "zeros");
     rt.fill(zeros_, 0.f);
     wg_ = std::min<size_t>(64, rt.device().max_work_group_size);
@@ -117,16 +126,12 @@ void FitState::rebuild_views() {
 }
 
 void FitState::write_bases(int t1, int t2) {
-    // basis2: the position channels (flow), the Gaussian motion term and ARAP; basis1: the Gaussian motion term
-    // and ARAP.
-    if (F_ > 0 || gflow_ || arap_) {
-        const auto b = trajectory_basis(mc_.P, mc_.L, mc_.tau(t2));
-        if (!b.empty()) rt_.write(basis2_, std::vector<float>(b.begin(), b.end()));
-    }
-    if (gflow_ || arap_) {
-        const auto b = trajectory_basis(mc_.P, mc_.L, mc_.tau(t1));
-        if (!b.empty()) rt_.write(basis1_, std::vector<float>(b.begin(), b.end()));
-    }
+    // basis1: the render, the Gaussian motion term and ARAP; basis2: the position channels (flow), the
+    // Gaussian motion term and ARAP. Rows of the table, copied on the device.
+    const size_t nb = (size_t)mc_.nb();
+    if (nb == 0) return;
+    rt_.copy(basis_table_, basis1_, nb, nb * (size_t)t1);
+    rt_.copy(basis_table_, basis2_, nb, nb * (size_t)t2);
 }
 
 FitState::Ran FitState::pass(int t1, int t2, bool backward) {
@@ -134,29 +139,44 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
     const cl_float16 view = identity_view();
     const uint32_t n = (uint32_t)count_;
     if (C_ > 0) {
+        StageScope stage(rt_, "extras");
         k_build_.args(n, s_.width, s_.height, view, F_, A_, params_.means, params_.pos_coefs, basis2_, params_.extras,
                       extras_);
         rt_.launch(k_build_, Range(round_up(std::max<size_t>(n, 1), wg_)), Range(wg_));
     }
-    engine_->forward(render_in_, cam_, (float)mc_.tau(t1));
-
-    image_loss_.compute(engine_->color(), frames_[t1], cfg_.w_render, up_.color, false);
-    if (use_depth_) depth_loss_.compute(engine_->depth(), depth_n_[t1], nullptr, cfg_.w_depth, up_.depth, false);
-    else rt_.fill(up_.depth, 0.f);
-    rt_.fill(up_.alpha, 0.f);
-    if (C_ > 0) rt_.fill(up_.extras, 0.f);
+    {
+        StageScope stage(rt_, "render");
+        engine_->forward(render_in_, cam_, (float)mc_.tau(t1), basis1_);
+    }
+    {
+        StageScope stage(rt_, "image_loss");
+        image_loss_.compute(engine_->color(), frames_[t1], cfg_.w_render, up_.color, false);
+    }
+    {
+        StageScope stage(rt_, "depth_loss");
+        if (use_depth_) depth_loss_.compute(engine_->depth(), depth_n_[t1], nullptr, cfg_.w_depth, up_.depth, false);
+        else rt_.fill(up_.depth, 0.f);
+        rt_.fill(up_.alpha, 0.f);
+        if (C_ > 0) rt_.fill(up_.extras, 0.f);
+    }
     const bool tracks = tracks_.count(t1) > 0;
     if (flow_ && tracks) {
+        StageScope stage(rt_, "flow_loss");
         flow_->compute(t1, t2, tracks_.at(t1), engine_->extras(), engine_->alpha(), cfg_.w_flow, up_.extras);
         ran.flow = true;
     }
-    if (mc_.labels > 0 && cfg_.w_label > 0)
-        attr_loss_.compute(engine_->extras(), F_, mc_.labels, labels_[t1], cfg_.w_label, AttributeLoss::Labels, up_.extras);
-    if (mc_.features > 0 && cfg_.w_feature > 0)
-        attr_loss_.compute(engine_->extras(), F_ + mc_.labels, mc_.features, feats_[t1], cfg_.w_feature,
-                           AttributeLoss::Features, up_.extras);
+    if (A_ > 0) {
+        StageScope stage(rt_, "attribute_loss");
+        if (mc_.labels > 0 && cfg_.w_label > 0)
+            attr_loss_.compute(engine_->extras(), F_, mc_.labels, labels_[t1], cfg_.w_label, AttributeLoss::Labels,
+                               up_.extras);
+        if (mc_.features > 0 && cfg_.w_feature > 0)
+            attr_loss_.compute(engine_->extras(), F_ + mc_.labels, mc_.features, feats_[t1], cfg_.w_feature,
+                               AttributeLoss::Features, up_.extras);
+    }
 
     if (backward) {
+        StageScope stage(rt_, "render_backward");
         engine_->backward(render_in_, up_, render_grad_, grad2d_);
         if (C_ > 0) {
             k_extras_bwd_.args(n, s_.width, s_.height, view, F_, A_, basis2_, v_extras_, grads_.means, grads_.pos_coefs,
@@ -165,15 +185,18 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
         }
     }
     if (gflow_ && tracks) {
+        StageScope stage(rt_, "gauss_flow_loss");
         gflow_->compute(t1, t2, tracks_.at(t1), params_, count_, basis1_, basis2_, engine_->depth(), engine_->alpha(),
                         cfg_.w_gflow, grads_.pos_coefs);
         ran.gflow = count_ > 0;
     }
     if (arap_runs()) {
+        StageScope stage(rt_, "arap");
         arap_->compute(params_, basis1_, basis2_, grads_);
         ran.arap = true;
     }
     if (smooth_ && count_ > 0) {
+        StageScope stage(rt_, "smooth");
         smooth_->compute(params_, count_, cfg_.w_smooth, grads_.pos_coefs);
         ran.smooth = true;
     }
@@ -191,11 +214,21 @@ void FitState::step(int it, std::mt19937& rng, std::vector<int>& order) {
     // t2 is drawn on every step: the flow term runs where t1 has query points, ARAP on every step (it
     // compares the neighbourhoods at t1 and t2, so a step with t2 = t1 would hold no ARAP term at all).
     const int t2 = T > 1 ? (int)(rng() % (uint32_t)T) : t1;
-    write_bases(t1, t2);
+    {
+        StageScope stage(rt_, "basis");
+        write_bases(t1, t2);
+    }
     // Neighbours rebuilt every arap_every steps (and after densification) at the step's t1.
-    if (arap_runs() && arap_->due(it)) arap_->rebuild(params_, count_, cap_, basis1_, rng);
+    if (arap_runs() && arap_->due(it)) {
+        StageScope stage(rt_, "arap_rebuild");
+        arap_->rebuild(params_, count_, cap_, basis1_, rng);
+    }
     pass(t1, t2, true);
-    densifier_.accumulate(grad2d_, count_);
+    {
+        StageScope stage(rt_, "densify_stats");
+        densifier_.accumulate(grad2d_, count_);
+    }
+    StageScope stage(rt_, "adam");
     optimise(it + 1);
 }
 

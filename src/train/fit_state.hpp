@@ -116,6 +116,7 @@ private:
     // Targets, uploaded once.
     std::vector<Buffer<float>> frames_, depth_n_, labels_, feats_;
     std::map<int, Buffer<float>> tracks_;
+    Buffer<float> basis_table_;               // [T, NB] the basis at every frame
     Buffer<float> basis1_, basis2_, zeros_;  // [NB] at t1 and t2; [2] the value of a term that is off
     GaussianBuffers params_, grads_, render_in_, render_grad_;
     std::vector<AdamMoments> moments_;  // one per parameter group, in Group order
