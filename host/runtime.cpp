@@ -296,6 +296,14 @@ void Runtime::write_raw(cl_mem m, size_t off, size_t bytes, const void* src, con
              "clEnqueueWriteBuffer('" + name + "')", device_.label());
 }
 
+Handle<cl_event> Runtime::write_async_raw(cl_mem m, size_t off, size_t bytes, const void* src, const std::string& name) {
+    if (!bytes) return Handle<cl_event>();
+    cl_event ev = nullptr;
+    check_cl(clEnqueueWriteBuffer(queue_.get(), m, CL_FALSE, off, bytes, src, 0, nullptr, &ev),
+             "clEnqueueWriteBuffer('" + name + "', non-blocking)", device_.label());
+    return Handle<cl_event>(ev);
+}
+
 void Runtime::read_raw(cl_mem m, size_t off, size_t bytes, void* dst, const std::string& name) {
     if (!bytes) return;
     ++host_waits_;

@@ -161,6 +161,12 @@ public:
         check_size(b.name(), b.size(), offset + count);
         write_raw(b.mem(), offset * sizeof(T), count * sizeof(T), host, b.name());
     }
+    // Non-blocking write: returns at once; `host` must stay unchanged until the returned event completes
+    // (wait on it before touching the memory again). Not counted as a host wait.
+    template <typename T> Handle<cl_event> write_async(Buffer<T>& b, const T* host, size_t count, size_t offset = 0) {
+        check_size(b.name(), b.size(), offset + count);
+        return write_async_raw(b.mem(), offset * sizeof(T), count * sizeof(T), host, b.name());
+    }
     template <typename T> std::vector<T> read(const Buffer<T>& b, size_t count = SIZE_MAX, size_t offset = 0) {
         if (count == SIZE_MAX) count = b.size() - offset;
         check_size(b.name(), b.size(), offset + count);
@@ -216,6 +222,7 @@ private:
     Handle<cl_mem> alloc_raw(size_t bytes, const std::string& name);
     void write_raw(cl_mem m, size_t off, size_t bytes, const void* src, const std::string& name);
     void read_raw(cl_mem m, size_t off, size_t bytes, void* dst, const std::string& name);
+    Handle<cl_event> write_async_raw(cl_mem m, size_t off, size_t bytes, const void* src, const std::string& name);
     void fill_raw(cl_mem m, const void* pattern, size_t psize, size_t off, size_t bytes, const std::string& name);
     void copy_raw(cl_mem s, cl_mem d, size_t so, size_t dof, size_t bytes, const std::string& name);
     void check_size(const std::string& name, size_t have, size_t need) const;

@@ -26,6 +26,8 @@
 #include "scratch_dir.hpp"
 #include "test_devices.hpp"
 #include "train_scene.hpp"
+#include "train/arap_term.hpp"
+#include "train/flow_loss.hpp"
 #include "train/image_loss.hpp"
 #include "train/trainer.hpp"
 
@@ -94,7 +96,7 @@ std::array<double, 3> mat_vec(const ref::Mat3& R, const double* v) {
 }
 
 // ---------------------------------------------------------------------------------------------------
-// Flow / track loss: the three kernels and the sort, launched as FitState::flow_loss does.
+// Flow / track loss: the FlowLoss the fit runs (residuals, sort, threshold, sums, per-pixel gradient).
 struct FlowOut {
     std::vector<float> stats;  // loss, kept, threshold, valid
     std::vector<float> resid, v_extras;
@@ -102,29 +104,14 @@ struct FlowOut {
 FlowOut device_flow(Runtime& rt, const std::vector<double>& tracks, int npts, const std::vector<double>& extras,
                     int C, int W, int H, int t1, int t2, int T, float weight, const std::vector<float>& v_pre,
                     const std::vector<double>* alpha = nullptr, float min_alpha = 0.f) {
-    const size_t wg = wg_of(rt);
-    auto k_res = rt.kernel("loss/flow.cl", "flow_residuals");
-    auto k_red = rt.kernel("loss/flow.cl", "flow_reduce");
-    auto k_grad = rt.kernel("loss/flow.cl", "flow_grad");
-    DeviceSort sort(rt);
-    const uint32_t np = (uint32_t)npts;
+    FlowLoss loss(rt, W, H, T, (size_t)npts, min_alpha);
     auto tr = rt.upload(to_f(tracks), "tracks");
     auto ex = rt.upload(to_f(extras), "extras");
-    auto resid = rt.alloc<float>(npts, "resid");
-    auto keys = rt.alloc<uint32_t>(npts, "keys"), idx = rt.alloc<uint32_t>(npts, "index");
-    auto keys_tmp = rt.alloc<uint32_t>(npts, "keys_tmp"), idx_tmp = rt.alloc<uint32_t>(npts, "index_tmp");
-    auto stats = rt.alloc<float>(4, "stats");
     auto vex = rt.upload(v_pre, "v_extras");
     REQUIRE(v_pre.size() == (size_t)C * W * H);
     auto al = rt.upload(alpha ? to_f(*alpha) : std::vector<float>((size_t)W * H, 1.f), "alpha");
-    k_res.args(np, W, H, t1, t2, tr, ex, al, min_alpha, resid, keys, idx);
-    rt.launch(k_res, Range(round_up(np, wg)), Range(wg));
-    sort.sort_pairs(keys, idx, keys_tmp, idx_tmp, npts, 32);
-    k_red.args(np, W, H, t1, t2, T, tr, keys, resid, stats);
-    rt.launch(k_red, Range(1), Range(1));
-    k_grad.args(np, W, H, t1, t2, T, weight, tr, ex, al, resid, stats, vex);
-    rt.launch(k_grad, Range(1), Range(1));
-    return {rt.read(stats), rt.read(resid), rt.read(vex)};
+    loss.compute(t1, t2, tr, ex, al, weight, vex);
+    return {rt.read(loss.stats()), rt.read(loss.residuals()), rt.read(vex)};
 }
 
 // Random tracks [T,N,4] and extras [C,H,W] on a 1/16 grid (exact in float, so residuals, their ties and the
@@ -371,7 +358,7 @@ TEST_CASE("train: attribute MSE value and gradient match the reference on every 
     for_each_device([&](Runtime& rt) {
         const size_t wg = wg_of(rt);
         auto k_mse = rt.kernel("loss/attributes.cl", "attr_mse");
-        auto k_red = rt.kernel("loss/attributes.cl", "attr_reduce");
+        auto k_red = rt.kernel("loss/attributes.cl", "attr_reduce", "-DATTR_WG=" + std::to_string(wg));
         for (const auto& c : cases) {
             INFO(c.W << "x" << c.H << " C " << c.C << " planes [" << c.c0 << ", " << c.c0 + c.K << ")");
             const size_t hw = (size_t)c.W * c.H, groups = (hw + wg - 1) / wg;
@@ -389,7 +376,7 @@ TEST_CASE("train: attribute MSE value and gradient match the reference on every 
             k_mse.args((uint32_t)hw, c.c0, c.K, (float)weight, dex, dtg, vex, partials, Local{wg * sizeof(float)});
             rt.launch(k_mse, Range(groups * wg), Range(wg));
             k_red.args((uint32_t)groups, 1u, partials, out);
-            rt.launch(k_red, Range(1), Range(1));
+            rt.launch(k_red, Range(wg), Range(wg));
             const auto o = rt.read(out);
             CHECK(o[0] == -7.f);  // the other slot untouched
             CHECK(std::abs(o[1] - r.loss) <= 1e-6 * r.loss);
@@ -694,47 +681,49 @@ struct ArapDev {
     std::vector<float> node_energy, v_means, v_coefs;
     float total = 0;
 };
-// eval_positions + arap_knn (unless nbr is given) + arap_energy + arap_scatter, as FitState::arap_step.
+// eval_positions + arap_knn (unless nbr is given), then the fit's ArapTerm with those nodes and neighbours
+// (energy, records sorted by Gaussian, scatter, total).
 ArapDev device_arap(Runtime& rt, int P, int L, const Traj& t, const std::vector<uint32_t>& nodes, float weight,
                     float radius2, const std::vector<int32_t>* nbr_given, const std::vector<double>& pre_m,
                     const std::vector<double>& pre_c) {
     const std::string defs = traj_defines(P, L);
     auto k_pos = rt.kernel("train/arap.cl", "eval_positions", defs);
     auto k_knn = rt.kernel("train/arap.cl", "arap_knn", defs);
-    auto k_en = rt.kernel("train/arap.cl", "arap_energy", defs);
-    auto k_sc = rt.kernel("train/arap.cl", "arap_scatter", defs);
     const size_t wg = wg_of(rt);
     const uint32_t n = (uint32_t)t.n, m = (uint32_t)nodes.size();
-    auto means = rt.upload(to_f(t.means), "means");
-    auto coefs = rt.upload(to_f(t.coefs), "pos_coefs");
+    GaussianBuffers params, grads;
+    params.means = rt.upload(to_f(t.means), "means");
+    params.pos_coefs = rt.upload(to_f(t.coefs), "pos_coefs");
     auto b1 = rt.upload(to_f(t.basis1), "basis1");
     auto b2 = rt.upload(to_f(t.basis2), "basis2");
     auto dnodes = rt.upload(nodes, "nodes");
     auto pos = rt.alloc<float>(3 * n, "positions");
     auto nbr = rt.alloc<int32_t>((size_t)m * kK, "nbr");
-    auto rec = rt.alloc<float>((size_t)m * (kK + 1) * 6, "records");
-    auto energy = rt.alloc<float>(m, "energy");
-    auto vm = rt.upload(to_f(pre_m), "v_means");
-    auto vc = rt.upload(to_f(pre_c), "v_pos_coefs");
-    auto total = rt.alloc<float>(1, "total");
-    k_pos.args(n, means, coefs, b1, pos);
+    grads.means = rt.upload(to_f(pre_m), "v_means");
+    grads.pos_coefs = rt.upload(to_f(pre_c), "v_pos_coefs");
+    k_pos.args(n, params.means, params.pos_coefs, b1, pos);
     rt.launch(k_pos, Range(round_up(n, wg)), Range(wg));
     if (nbr_given) rt.write(nbr, *nbr_given);
     else {
         k_knn.args(m, n, radius2, dnodes, pos, nbr);
         rt.launch(k_knn, Range(round_up(m, wg)), Range(wg));
     }
-    k_en.args(m, weight, dnodes, nbr, means, coefs, b1, b2, rec, energy);
-    rt.launch(k_en, Range(round_up(m, wg)), Range(wg));
-    k_sc.args(m, dnodes, nbr, b1, b2, rec, energy, vm, vc, total);
-    rt.launch(k_sc, Range(1), Range(1));
+    ModelConfig mc;
+    mc.P = P;
+    mc.L = L;
+    TrainConfig cfg;
+    cfg.arap_nodes = (int)m;
+    cfg.w_arap = weight;
+    ArapTerm term(rt, mc, cfg);
+    REQUIRE(term.restore(nodes, rt.read(nbr), n));
+    term.compute(params, b1, b2, grads);
     ArapDev d;
     d.pos1 = rt.read(pos);
     d.nbr = rt.read(nbr);
-    d.node_energy = rt.read(energy);
-    d.v_means = rt.read(vm);
-    d.v_coefs = rt.read(vc);
-    d.total = rt.read(total)[0];
+    d.node_energy = rt.read(term.node_energy());
+    d.v_means = rt.read(grads.means);
+    d.v_coefs = rt.read(grads.pos_coefs);
+    d.total = rt.read(term.energy())[0];
     return d;
 }
 
@@ -1842,7 +1831,7 @@ GflowOut device_gflow(Runtime& rt, const GflowCase& c, float weight) {
                (float)c.z_margin, (float)c.max_spread, means, coefs, b1, b2, tr, cells, depth, alpha, resid, w, partials);
     rt.launch(k_res, Range(groups * wg), Range(wg));
     k_red.args((uint32_t)groups, c.W, c.H, partials, stats);
-    rt.launch(k_red, Range(1), Range(1));
+    rt.launch(k_red, Range(wg), Range(wg));
     k_grad.args((uint32_t)n, c.W, c.H, weight, b1, b2, resid, w, stats, vc);
     rt.launch(k_grad, Range(round_up(n, wg)), Range(wg));
     return {rt.read(stats), rt.read(w), rt.read(vc)};

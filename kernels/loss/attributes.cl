@@ -29,11 +29,21 @@ __kernel void attr_mse(const uint hw, const int c0, const int K, const float wei
     if (lid == 0) partials[get_group_id(0)] = scratch[0];
 }
 
+// One work-group of ATTR_WG: strided slices, then work-item 0 sums the slices in order (repeatable).
+#ifndef ATTR_WG
+#define ATTR_WG 64
+#endif
 __kernel void attr_reduce(const uint groups, const uint slot,
                           __global const float* partials,  // [groups]
                           __global float* out) {           // [slots]
-    if (get_global_id(0) != 0) return;
+    __local float red[ATTR_WG];
+    const uint l = get_local_id(0);
     float s = 0.f;
-    for (uint g = 0; g < groups; ++g) s += partials[g];
+    for (uint g = l; g < groups; g += ATTR_WG) s += partials[g];
+    red[l] = s;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (l != 0) return;
+    s = 0.f;
+    for (int k = 0; k < ATTR_WG; ++k) s += red[k];
     out[slot] = s;
 }

@@ -5,9 +5,10 @@
 // attribute channels detach opacity), are compared with where the track is at t2: residual
 // r = (|du| + |dv|) / 2, only where alpha >= min_alpha, weight
 // w = confidence(t2) exp(-2 |t2 - t1| / T); only points visible at t1 and t2; the worst 2% of the valid
-// residuals are dropped; L = sum w r / (kept points) / max(H, W). Three launches: residuals (and sort
-// keys), the threshold and the sums (one work-item, fixed order), the gradient scatter (one work-item, in
-// point order: several query points can share a pixel, e.g. imported tracks at a smaller working size).
+// residuals are dropped; L = sum w r / (kept points) / max(H, W). Launches: residuals (and sort keys),
+// the sort, the threshold (a binary search), the sums (work-group partials and a one-work-group finish, fixed
+// order), the gradient (per pixel: several query points can share one, e.g. imported tracks at a smaller
+// working size; the points grouped by pixel once per query frame).
 
 __kernel void flow_residuals(const uint npts, const int width, const int height, const int t1, const int t2,
                              __global const float* tracks,    // [T,N,4] of query frame t1
@@ -36,65 +37,145 @@ __kernel void flow_residuals(const uint npts, const int width, const int height,
     keys[n] = r >= 0.f ? as_uint(r) : 0xffffffffu;
 }
 
-// One work-item: threshold at the 98% rank of the valid residuals (sorted keys), then sums in point order.
-// out: [0] loss (before the weight), [1] kept points, [2] threshold, [3] valid points.
-__kernel void flow_reduce(const uint npts, const int width, const int height, const int t1, const int t2,
-                          const int frames,
-                          __global const float* tracks,      // [T,N,4]
-                          __global const uint* sorted_keys,  // [N]
-                          __global const float* resid,       // [N]
-                          __global float* out) {             // [4]
+// One work-item, no loop over the points: the number of valid residuals by binary search of the sorted keys
+// (invalid keys ~0 sort last) and the threshold at the 98% rank of the valid ones.
+// out: [2] threshold, [3] valid points ([0], [1] come from flow_finish).
+__kernel void flow_threshold(const uint npts,
+                             __global const uint* sorted_keys,  // [N]
+                             __global float* out) {             // [4]
     if (get_global_id(0) != 0) return;
-    uint valid = 0;
-    while (valid < npts && sorted_keys[valid] != 0xffffffffu) ++valid;
+    uint lo = 0, hi = npts;  // first index holding ~0
+    while (lo < hi) {
+        const uint mid = lo + (hi - lo) / 2;
+        if (sorted_keys[mid] != 0xffffffffu) lo = mid + 1;
+        else hi = mid;
+    }
+    const uint valid = lo;
     float thr = -1.f;
     if (valid > 0) {
         uint k = (uint)floor(0.98f * (float)valid);
         if (k >= valid) k = valid - 1;
         thr = as_float(sorted_keys[k]);
     }
-    const float decay = exp(-2.f * fabs((float)(t2 - t1)) / (float)frames);
-    float sum = 0.f;
-    uint kept = 0;
-    for (uint n = 0; n < npts; ++n) {
-        const float r = resid[n];
-        if (r < 0.f || r > thr) continue;
-        const float w = tracks[((size_t)t2 * npts + n) * 4 + 3] * decay;
-        sum += w * r;
-        ++kept;
-    }
-    const float norm = kept > 0 ? 1.f / ((float)kept * (float)max(width, height)) : 0.f;
-    out[0] = sum * norm;
-    out[1] = (float)kept;
     out[2] = thr;
     out[3] = (float)valid;
 }
 
-// dL/d(extras planes 0, 1) at each kept query pixel (1/alpha times the sign), times `weight`, added to v_extras. One work-item, points
-// in order: points that share a pixel add up (no lost updates) and the result is bitwise repeatable.
+#ifndef FLOW_WG
+#define FLOW_WG 64
+#endif
+
+// Per work-group sums over the kept points (r valid and <= threshold) of w r and of 1, in a fixed tree.
+__kernel void flow_partials(const uint npts, const int t1, const int t2, const int frames,
+                            __global const float* tracks,   // [T,N,4]
+                            __global const float* resid,    // [N]
+                            __global const float* stats,    // [4] threshold in [2]
+                            __global float* partials) {     // [2,G]
+    __local float s_sum[FLOW_WG], s_cnt[FLOW_WG];
+    const uint n = get_global_id(0), l = get_local_id(0), G = get_num_groups(0);
+    const float thr = stats[2];
+    const float decay = exp(-2.f * fabs((float)(t2 - t1)) / (float)frames);
+    float v = 0.f, c = 0.f;
+    if (n < npts) {
+        const float r = resid[n];
+        if (r >= 0.f && r <= thr) {
+            v = tracks[((size_t)t2 * npts + n) * 4 + 3] * decay * r;
+            c = 1.f;
+        }
+    }
+    s_sum[l] = v;
+    s_cnt[l] = c;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (uint h = FLOW_WG / 2; h > 0; h >>= 1) {
+        if (l < h) {
+            s_sum[l] += s_sum[l + h];
+            s_cnt[l] += s_cnt[l + h];
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    if (l == 0) {
+        partials[get_group_id(0)] = s_sum[0];
+        partials[G + get_group_id(0)] = s_cnt[0];
+    }
+}
+
+// One work-group of FLOW_WG: the partial sums in a fixed order -> out[0] loss (before the weight), out[1]
+// kept points.
+__kernel void flow_finish(const uint groups, const int width, const int height,
+                          __global const float* partials,  // [2,G]
+                          __global float* out) {           // [4]
+    __local float s_sum[FLOW_WG], s_cnt[FLOW_WG];
+    const uint l = get_local_id(0);
+    float v = 0.f, c = 0.f;
+    for (uint g = l; g < groups; g += FLOW_WG) {
+        v += partials[g];
+        c += partials[groups + g];
+    }
+    s_sum[l] = v;
+    s_cnt[l] = c;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (uint h = FLOW_WG / 2; h > 0; h >>= 1) {
+        if (l < h) {
+            s_sum[l] += s_sum[l + h];
+            s_cnt[l] += s_cnt[l + h];
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    if (l == 0) {
+        const float kept = s_cnt[0];
+        out[0] = kept > 0.f ? s_sum[0] / (kept * (float)max(width, height)) : 0.f;
+        out[1] = kept;
+    }
+}
+
+// The query pixel of each point of query frame t1 as a sort key (~0 when not visible at t1 or outside), for
+// grouping the points that share a pixel (built once per query frame).
+__kernel void flow_pixel_keys(const uint npts, const int width, const int height, const int t1,
+                              __global const float* tracks,  // [T,N,4]
+                              __global uint* keys,           // [N]
+                              __global uint* index) {        // [N] identity
+    const uint n = get_global_id(0);
+    if (n >= npts) return;
+    index[n] = n;
+    const float4 a = vload4((size_t)t1 * npts + n, tracks);
+    const int px = (int)rint(a.x), py = (int)rint(a.y);
+    keys[n] = (a.z > 0.5f && px >= 0 && py >= 0 && px < width && py < height) ? (uint)(py * width + px) : 0xffffffffu;
+}
+
+// dL/d(extras planes 0, 1) at each kept query pixel (1/alpha times the sign), times `weight`, added to
+// v_extras. One work-item per position of the points sorted by pixel (stable, so in point order within a
+// pixel); the first of each pixel's run sums the run and writes once: no lost updates, bitwise repeatable.
 __kernel void flow_grad(const uint npts, const int width, const int height, const int t1, const int t2,
                         const int frames, const float weight,
-                        __global const float* tracks,   // [T,N,4]
-                        __global const float* extras,   // [C,H,W]
-                        __global const float* alpha,    // [H,W]
-                        __global const float* resid,    // [N]
-                        __global const float* stats,    // [4] from flow_reduce
-                        __global float* v_extras) {     // [C,H,W]
-    if (get_global_id(0) != 0) return;
+                        __global const float* tracks,      // [T,N,4]
+                        __global const uint* pixel_keys,   // [N] sorted query pixels (~0 last)
+                        __global const uint* pixel_points, // [N] the points in that order
+                        __global const float* extras,      // [C,H,W]
+                        __global const float* alpha,       // [H,W]
+                        __global const float* resid,       // [N]
+                        __global const float* stats,       // [4] from flow_finish / flow_threshold
+                        __global float* v_extras) {        // [C,H,W]
+    const uint i = get_global_id(0);
+    if (i >= npts) return;
+    const uint pix = pixel_keys[i];
+    if (pix == 0xffffffffu || (i > 0 && pixel_keys[i - 1] == pix)) return;
     const float kept = stats[1], thr = stats[2];
     if (kept <= 0.f) return;
     const float decay = exp(-2.f * fabs((float)(t2 - t1)) / (float)frames);
     const float norm = weight * decay * 0.5f / (kept * (float)max(width, height));
-    for (uint n = 0; n < npts; ++n) {
+    const float al = alpha[pix];
+    const int hw = width * height;
+    float gu = 0.f, gv = 0.f;
+    for (uint j = i; j < npts && pixel_keys[j] == pix; ++j) {
+        const uint n = pixel_points[j];
         const float r = resid[n];
         if (r < 0.f || r > thr) continue;
-        const float4 a = vload4((size_t)t1 * npts + n, tracks);
         const float4 b = vload4((size_t)t2 * npts + n, tracks);
-        const int pix = (int)rint(a.y) * width + (int)rint(a.x);
-        const float al = alpha[pix];
         const float g = b.w * norm / al;
-        const float du = extras[pix] / al - b.x, dv = extras[width * height + pix] / al - b.y;
-        v_extras[pix] += g * (du > 0.f ? 1.f : (du < 0.f ? -1.f : 0.f));
-        v_extras[width * height + pix] += g * (dv > 0.f ? 1.f : (dv < 0.f ? -1.f : 0.f));
+        const float du = extras[pix] / al - b.x, dv = extras[hw + pix] / al - b.y;
+        gu += g * (du > 0.f ? 1.f : (du < 0.f ? -1.f : 0.f));
+        gv += g * (dv > 0.f ? 1.f : (dv < 0.f ? -1.f : 0.f));
     }
+    v_extras[pix] += gu;
+    v_extras[hw + pix] += gv;
 }

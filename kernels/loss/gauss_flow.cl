@@ -106,15 +106,24 @@ __kernel void gflow_residuals(const uint n, const int width, const int height, c
 }
 
 // One work-item: out[0] = sum w r / (count max(W, H)), out[1] = count (fixed order over the groups).
+// One work-group of WG: each work-item sums a strided slice of the partials, work-item 0 the WG slices in
+// order (fixed order: repeatable).
 __kernel void gflow_reduce(const uint groups, const int width, const int height,
                            __global const float* partials,  // [3,G]
                            __global float* out) {           // [2]
-    if (get_global_id(0) != 0) return;
+    __local float rs[WG], rc[WG];
+    const uint l = get_local_id(0);
     float s = 0.f, c = 0.f;
-    for (uint g = 0; g < groups; ++g) {
+    for (uint g = l; g < groups; g += WG) {
         s += partials[g];
         c += partials[groups + g];
     }
+    rs[l] = s;
+    rc[l] = c;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (l != 0) return;
+    s = 0.f, c = 0.f;
+    for (int k = 0; k < WG; ++k) s += rs[k], c += rc[k];
     out[0] = c > 0.f ? s / (c * (float)max(width, height)) : 0.f;
     out[1] = c;
 }

@@ -3,7 +3,8 @@
 // neighbour edges at t1 and t2 (3x3 SVD by Jacobi, no gradient through R) and the energy
 // E = weight / (M K) sum_i sum_j ||e_ij(t2) - R_i e_ij(t1)||^2 with its gradient w.r.t. the positions at
 // t1 and t2, carried to means and pos_coefs through the trajectory basis. Deterministic: gradients are
-// written per (node, slot) and summed by one work-item in a fixed order.
+// written per (node, slot), the records sorted by Gaussian once per rebuild, and each Gaussian's records
+// summed in record order by one work-item; the energy summed by a fixed-order reduction.
 // Defines: TRAJ_P, TRAJ_L, ARAP_K.
 #include "common/camera.h"
 
@@ -198,31 +199,45 @@ __kernel void arap_energy(const uint m, const float weight,
 }
 
 // One work-item: adds every record into v_means and v_pos_coefs in (node, slot) order; sums the energy.
-__kernel void arap_scatter(const uint m,
-                           __global const uint* nodes,    // [M]
-                           __global const int* nbr,       // [M,K]
+// The Gaussian each gradient record (node a, slot s: 0 the node, 1..K its neighbours) belongs to, as a sort
+// key (~0 for an empty slot), with the record's index: sorted once per neighbour rebuild, so that the scatter
+// can sum each Gaussian's records in record order.
+__kernel void arap_target_keys(const uint m,
+                               __global const uint* nodes,  // [M]
+                               __global const int* nbr,     // [M,K]
+                               __global uint* keys,         // [M*(K+1)]
+                               __global uint* records) {    // [M*(K+1)] identity
+    const uint r = get_global_id(0);
+    if (r >= m * (ARAP_K + 1)) return;
+    const uint a = r / (ARAP_K + 1), s = r % (ARAP_K + 1);
+    const int g = s == 0 ? (int)nodes[a] : nbr[a * ARAP_K + s - 1];
+    keys[r] = g >= 0 ? (uint)g : 0xffffffffu;
+    records[r] = r;
+}
+
+// One work-item per position of the records sorted by Gaussian: the first of each Gaussian's run sums the
+// run's gradients (in record order) and adds them once to means and, through the bases, pos_coefs.
+__kernel void arap_scatter(const uint nrec,
+                           __global const uint* keys,     // [M*(K+1)] sorted Gaussians (~0 last)
+                           __global const uint* records,  // [M*(K+1)] record of each position
                            __global const float* basis1,  // [NB]
                            __global const float* basis2,  // [NB]
-                           __global const float* rec,     // [M,K+1,6]
-                           __global const float* energy,  // [M]
+                           __global const float* rec,     // [M,K+1,6] dE/dp at t1, t2
                            __global float* v_means,       // [N,3]
-                           __global float* v_pos_coefs,   // [N,NB,3]
-                           __global float* out) {         // [1] total energy
-    if (get_global_id(0) != 0) return;
-    float E = 0.f;
-    for (uint a = 0; a < m; ++a) {
-        E += energy[a];
-        for (int s = 0; s <= ARAP_K; ++s) {
-            const int g = s == 0 ? (int)nodes[a] : nbr[a * ARAP_K + s - 1];
-            if (g < 0) continue;
-            const __global float* r = rec + ((size_t)a * (ARAP_K + 1) + s) * 6;
-            const float3 g1 = vload3(0, r), g2 = vload3(0, r + 3);
-            vstore3(vload3(g, v_means) + g1 + g2, g, v_means);
-            for (int j = 0; j < TRAJ_NB; ++j) {
-                const uint k = (uint)g * TRAJ_NB + j;
-                vstore3(vload3(k, v_pos_coefs) + basis1[j] * g1 + basis2[j] * g2, k, v_pos_coefs);
-            }
-        }
+                           __global float* v_pos_coefs) { // [N,NB,3]
+    const uint i = get_global_id(0);
+    if (i >= nrec) return;
+    const uint g = keys[i];
+    if (g == 0xffffffffu || (i > 0 && keys[i - 1] == g)) return;
+    float3 g1 = (float3)(0.f), g2 = (float3)(0.f);
+    for (uint j = i; j < nrec && keys[j] == g; ++j) {
+        const __global float* r = rec + (size_t)records[j] * 6;
+        g1 += vload3(0, r);
+        g2 += vload3(0, r + 3);
     }
-    out[0] = E;
+    vstore3(vload3(g, v_means) + g1 + g2, g, v_means);
+    for (int j = 0; j < TRAJ_NB; ++j) {
+        const uint k = g * TRAJ_NB + j;
+        vstore3(vload3(k, v_pos_coefs) + basis1[j] * g1 + basis2[j] * g2, k, v_pos_coefs);
+    }
 }

@@ -10,7 +10,14 @@ DeviceSort::DeviceSort(Runtime& rt) : rt_(rt) {
     wg_ = std::min<size_t>(64, dev.max_work_group_size);
     chunks_ = round_up(std::clamp<size_t>((size_t)dev.compute_units * 256, 256, 16384), wg_);
     k_sums_ = rt.kernel("primitives/scan.cl", "scan_chunk_sums");
-    k_serial_ = rt.kernel("primitives/scan.cl", "scan_sums_serial");
+    // The scan of the chunk sums: one work-group, as wide as the device allows (up to 256).
+    scan_wg_ = 1;
+    while (scan_wg_ * 2 <= std::min<size_t>(256, dev.max_work_group_size)) scan_wg_ *= 2;
+    for (;;) {
+        k_serial_ = rt.kernel("primitives/scan.cl", "scan_sums_group", "-DSCAN_WG=" + std::to_string(scan_wg_));
+        if (scan_wg_ == 1 || k_serial_.max_work_group() >= scan_wg_) break;
+        scan_wg_ /= 2;  // the kernel's limit is below the device's: rebuild narrower
+    }
     k_apply_ = rt.kernel("primitives/scan.cl", "scan_chunk_apply");
     k_count_ = rt.kernel("primitives/radix_sort.cl", "radix_count");
     k_scatter_ = rt.kernel("primitives/radix_sort.cl", "radix_scatter");
@@ -24,7 +31,7 @@ uint32_t DeviceSort::scan(const Buffer<uint32_t>& in, Buffer<uint32_t>& out, siz
     k_sums_.args(nn, chunk, in, chunk_sums_);
     rt_.launch(k_sums_, Range(chunks_), Range(wg_));
     k_serial_.args((uint32_t)chunks_, chunk_sums_, total_);
-    rt_.launch(k_serial_, Range(1), Range(1));
+    rt_.launch(k_serial_, Range(scan_wg_), Range(scan_wg_));
     k_apply_.args(nn, chunk, in, chunk_sums_, out);
     rt_.launch(k_apply_, Range(chunks_), Range(wg_));
     return read_total ? rt_.read(total_)[0] : 0u;

@@ -23,7 +23,7 @@ public:
 
 private:
     Runtime& rt_;
-    size_t chunks_ = 256, wg_ = 64;
+    size_t chunks_ = 256, wg_ = 64, scan_wg_ = 64;
     Kernel k_sums_, k_serial_, k_apply_, k_count_, k_scatter_;
     Buffer<uint32_t> chunk_sums_, total_, counts_;
 };

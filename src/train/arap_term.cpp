@@ -8,13 +8,23 @@
 namespace vgr {
 
 ArapTerm::ArapTerm(Runtime& rt, const ModelConfig& mc, const TrainConfig& cfg)
-    : rt_(rt), nodes_max_(cfg.arap_nodes), every_(cfg.arap_every), radius_(cfg.arap_radius), weight_(cfg.w_arap) {
+    : rt_(rt), nodes_max_(cfg.arap_nodes), every_(cfg.arap_every), radius_(cfg.arap_radius), weight_(cfg.w_arap),
+      sort_(rt) {
     wg_ = std::min<size_t>(64, rt.device().max_work_group_size);
     const std::string traj = "-DTRAJ_P=" + std::to_string(mc.P) + " -DTRAJ_L=" + std::to_string(mc.L);
     k_positions_ = rt.kernel("train/arap.cl", "eval_positions", traj);
     k_knn_ = rt.kernel("train/arap.cl", "arap_knn", traj);
     k_energy_ = rt.kernel("train/arap.cl", "arap_energy", traj);
+    k_keys_ = rt.kernel("train/arap.cl", "arap_target_keys", traj);
     k_scatter_ = rt.kernel("train/arap.cl", "arap_scatter", traj);
+    red_wg_ = 1;
+    while (red_wg_ * 2 <= std::min<size_t>(64, rt.device().max_work_group_size)) red_wg_ *= 2;
+    k_total_ = rt.kernel("loss/reduce.cl", "reduce_partials", "-DWG=" + std::to_string(red_wg_));
+    const size_t nrec = (size_t)std::max(nodes_max_, 1) * (kK + 1);
+    tkeys_ = rt.alloc<uint32_t>(nrec, "arap.target_keys");
+    trec_ = rt.alloc<uint32_t>(nrec, "arap.target_records");
+    tkeys_tmp_ = rt.alloc<uint32_t>(nrec, "arap.target_keys_tmp");
+    trec_tmp_ = rt.alloc<uint32_t>(nrec, "arap.target_records_tmp");
     energy_ = rt.alloc<float>((size_t)nodes_max_, "arap.energy");
     rec_ = rt.alloc<float>((size_t)nodes_max_ * (kK + 1) * 6, "arap.records");
     nodes_ = rt.alloc<uint32_t>((size_t)nodes_max_, "arap.nodes");
@@ -31,7 +41,13 @@ void ArapTerm::rebuild(const GaussianBuffers& params, size_t count, size_t capac
     std::iota(idx.begin(), idx.end(), 0u);
     for (uint32_t k = 0; k < m; ++k) std::swap(idx[k], idx[k + rng() % (count - k)]);
     idx.resize(m);
-    rt_.write(nodes_, idx);
+    // Non-blocking: the previous write from nodes_host_ must have finished before it is replaced.
+    if (nodes_written_) {
+        cl_event ev = nodes_written_.get();
+        check_cl(clWaitForEvents(1, &ev), "clWaitForEvents(arap.nodes)", rt_.device().label());
+    }
+    nodes_host_ = std::move(idx);
+    nodes_written_ = rt_.write_async(nodes_, nodes_host_.data(), m);
     if (pos_.size() < 3 * count) pos_ = rt_.alloc<float>(3 * capacity, "arap.positions");
     k_positions_.args(n, params.means, params.pos_coefs, basis1, pos_);
     rt_.launch(k_positions_, Range(round_up(n, wg_)), Range(wg_));
@@ -39,14 +55,29 @@ void ArapTerm::rebuild(const GaussianBuffers& params, size_t count, size_t capac
     rt_.launch(k_knn_, Range(round_up(m, wg_)), Range(wg_));
     m_ = m;
     stale_ = false;
+    sort_targets(n);
+}
+
+void ArapTerm::sort_targets(uint32_t count) {
+    const uint32_t nrec = m_ * (kK + 1);
+    if (nrec == 0) return;
+    k_keys_.args(m_, nodes_, nbr_, tkeys_, trec_);
+    rt_.launch(k_keys_, Range(round_up(nrec, wg_)), Range(wg_));
+    // Enough low bits that every Gaussian index is below 2^bits - 1, so ~0 (an empty slot) sorts last.
+    int bits = 1;
+    while (bits < 32 && ((uint64_t)1 << bits) <= (uint64_t)count) ++bits;
+    sort_.sort_pairs(tkeys_, trec_, tkeys_tmp_, trec_tmp_, nrec, bits);
 }
 
 void ArapTerm::compute(const GaussianBuffers& params, const Buffer<float>& basis1, const Buffer<float>& basis2,
                        GaussianBuffers& grads) {
     k_energy_.args(m_, weight_, nodes_, nbr_, params.means, params.pos_coefs, basis1, basis2, rec_, energy_);
     rt_.launch(k_energy_, Range(round_up(m_, wg_)), Range(wg_));
-    k_scatter_.args(m_, nodes_, nbr_, basis1, basis2, rec_, energy_, grads.means, grads.pos_coefs, total_);
-    rt_.launch(k_scatter_, Range(1), Range(1));
+    const uint32_t nrec = m_ * (kK + 1);
+    k_scatter_.args(nrec, tkeys_, trec_, basis1, basis2, rec_, grads.means, grads.pos_coefs);
+    rt_.launch(k_scatter_, Range(round_up(std::max<uint32_t>(nrec, 1), wg_)), Range(wg_));
+    k_total_.args(m_, 1.0f, energy_, total_);
+    rt_.launch(k_total_, Range(red_wg_, 1), Range(red_wg_, 1));
 }
 
 std::vector<uint32_t> ArapTerm::nodes() const { return rt_.read(nodes_, m_); }
@@ -62,6 +93,7 @@ bool ArapTerm::restore(const std::vector<uint32_t>& nodes, const std::vector<int
     rt_.write(nbr_, nbr);
     m_ = (uint32_t)m;
     stale_ = false;
+    sort_targets((uint32_t)count);
     return true;
 }
 

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "host/runtime.hpp"
+#include "primitives/device_sort.hpp"
 #include "model/model.hpp"
 #include "train/config.hpp"
 #include "vgr/splat.hpp"
@@ -31,6 +32,7 @@ public:
     void compute(const GaussianBuffers& params, const Buffer<float>& basis1, const Buffer<float>& basis2,
                  GaussianBuffers& grads);
     const Buffer<float>& energy() const { return total_; }  // [1], weight included
+    const Buffer<float>& node_energy() const { return energy_; }  // [M] per node, weight included
 
     // The current nodes and neighbours for a checkpoint (empty when stale).
     bool has_neighbours() const { return !stale_ && m_ > 0; }
@@ -41,16 +43,24 @@ public:
     bool restore(const std::vector<uint32_t>& nodes, const std::vector<int32_t>& nbr, size_t count);
 
 private:
+    // Sorts the gradient records by the Gaussian they belong to (after the nodes or neighbours change).
+    void sort_targets(uint32_t count);
+
     Runtime& rt_;
     size_t wg_;
     int nodes_max_, every_;
     float radius_, weight_;
     bool stale_ = true;
     uint32_t m_ = 0;
-    Kernel k_positions_, k_knn_, k_energy_, k_scatter_;
+    size_t red_wg_ = 64;
+    Kernel k_positions_, k_knn_, k_energy_, k_keys_, k_scatter_, k_total_;
     Buffer<float> energy_, rec_, pos_, total_;  // [M], [M,K+1,6], [N,3], [1]
     Buffer<uint32_t> nodes_;                    // [M]
     Buffer<int32_t> nbr_;                       // [M,K]
+    Buffer<uint32_t> tkeys_, trec_, tkeys_tmp_, trec_tmp_;  // [M*(K+1)] records sorted by Gaussian
+    DeviceSort sort_;
+    std::vector<uint32_t> nodes_host_;  // source of the non-blocking nodes write
+    Handle<cl_event> nodes_written_;
 };
 
 }  // namespace vgr

@@ -65,7 +65,7 @@ void GaussFlowLoss::compute(int t1, int t2, const Buffer<float>& tracks, const G
                 partials_);
     rt_.launch(k_res_, Range(groups * wg_), Range(wg_));
     k_red_.args((uint32_t)groups, W_, H_, partials_, stats_);
-    rt_.launch(k_red_, Range(1), Range(1));
+    rt_.launch(k_red_, Range(wg_), Range(wg_));
     k_grad_.args(n, W_, H_, weight, basis1, basis2, resid_, wts_, stats_, v_pos_coefs);
     rt_.launch(k_grad_, Range(round_up(n, wg_)), Range(wg_));
 }
