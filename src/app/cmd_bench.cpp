@@ -356,11 +356,15 @@ void add_bench_command(CLI::App& app, Action& action) {
     cmd->add_option("--compare", compare, "Print two (or more) result files side by side with the ratio B/A")
         ->expected(2, 16);
     cmd->callback([&action, cmd] {
+        // Errors go through the action, so that main reports them as every other one.
         if (!compare.empty()) {
-            if (!cmd->get_subcommands().empty()) throw InputError("bench: --compare takes no benchmark name");
-            action = [] { return run_compare(compare); };
+            if (!cmd->get_subcommands().empty())
+                action = [] () -> int { throw InputError("bench: --compare takes no benchmark name"); };
+            else action = [] { return run_compare(compare); };
         } else if (cmd->get_subcommands().empty())
-            throw InputError("bench: name a benchmark (step, fps, sweep, splat, flow) or --compare A.json B.json");
+            action = [] () -> int {
+                throw InputError("bench: name a benchmark (step, fps, sweep, splat, flow) or --compare A.json B.json");
+            };
     });
     static SplatBenchOptions o;
     auto* s = cmd->add_subcommand("splat", "Time the splatting engine's forward and backward passes");

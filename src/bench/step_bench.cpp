@@ -112,8 +112,12 @@ Scene synthetic_scene(const StepWorkload& w) {
     };
     s.objects = w.objects > 0 ? 1 : 0;
     s.feature_channels = w.features;
+    const int fw = std::max(1, W / 4), fh = std::max(1, H / 4);
+    s.feature_width = fw;
+    s.feature_height = fh;
     for (int t = 0; t < T; ++t) {
-        std::vector<float> img(3 * hw), depth(w.depth ? hw : 0), lab(s.objects ? hw : 0), feat((size_t)w.features * hw);
+        std::vector<float> img(3 * hw), depth(w.depth ? hw : 0), feat((size_t)w.features * fw * fh);
+        std::vector<uint8_t> ids(s.objects ? hw : 0);
         for (int y = 0; y < H; ++y)
             for (int x = 0; x < W; ++x) {
                 const size_t p = (size_t)y * W + x;
@@ -124,13 +128,16 @@ Scene synthetic_scene(const StepWorkload& w) {
                 if (in) c[0] = 0.9f, c[1] = (float)(0.15 + 0.1 * std::sin(0.8 * x)), c[2] = 0.1f;
                 for (int k = 0; k < 3; ++k) img[(size_t)k * hw + p] = c[k];
                 if (w.depth) depth[p] = in ? 1.f : 2.f;
-                if (s.objects) lab[p] = in ? 1.f : 0.f;
-                for (int d = 0; d < w.features; ++d)
-                    feat[(size_t)d * hw + p] = (float)std::sin(0.05 * (d + 1) * (in ? x : u) + 0.3 * d);
+                if (s.objects) ids[p] = in ? 1 : 0;
             }
+        // Features at a quarter of the size, as a ViT's patch grid would give them.
+        for (int y = 0; y < fh; ++y)
+            for (int x = 0; x < fw; ++x)
+                for (int d = 0; d < w.features; ++d)
+                    feat[((size_t)d * fh + y) * fw + x] = (float)std::sin(0.2 * (d + 1) * (x - 0.25 * t) + 0.3 * d + 0.1 * y);
         s.images.push_back(std::move(img));
         if (w.depth) s.depth.push_back(std::move(depth));
-        if (s.objects) s.labels.push_back(std::move(lab));
+        if (s.objects) s.label_ids.push_back(std::move(ids));
         if (w.features) s.features.push_back(std::move(feat));
     }
     // Background grid points, exact motion (1 px right a frame), hidden under the disc or outside the image.

@@ -94,15 +94,6 @@ std::vector<std::vector<uint8_t>> grey_frames(const Scene& s) {
     return g;
 }
 
-std::vector<std::vector<uint8_t>> mask_ids(const Scene& s) {
-    const size_t hw = (size_t)s.width * s.height;
-    std::vector<std::vector<uint8_t>> ids(s.frames, std::vector<uint8_t>(hw, 0));
-    for (int t = 0; t < s.frames; ++t)
-        for (int k = 0; k < s.objects; ++k)
-            for (size_t p = 0; p < hw; ++p)
-                if (s.labels[t][(size_t)k * hw + p] > 0.5f) ids[t][p] = (uint8_t)(k + 1);
-    return ids;
-}
 
 }  // namespace
 
@@ -155,7 +146,7 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
                     for (size_t px = 0; px < hw; ++px) {
                         // Attribute channels blend with background 0; a label is on where it passes 0.5 (METHOD.md).
                         const bool pr = ex[(size_t)k * hw + px] > 0.5f;
-                        const bool gt = scene->labels[t][(size_t)k * hw + px] > 0.5f;
+                        const bool gt = scene->label_ids[t][px] == k + 1;
                         inter[k] += pr && gt;
                         uni[k] += pr || gt;
                     }
@@ -250,7 +241,7 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
 
     // Mask adherence (any clip with masks).
     if (scene && scene->objects > 0) {
-        const auto ids = mask_ids(*scene);
+        const auto& ids = scene->label_ids;
         TrackSet q;
         q.frames = T;
         q.width = W;

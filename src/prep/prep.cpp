@@ -426,6 +426,7 @@ void run_prep(const PrepOptions& o) {
             src.source_count, "features", o.features_dir);
         fs::create_directories(tmp / "features", ec);
         size_t D = 0;
+        int fw = 0, fh = 0;
         for (int i = 0; i < T; ++i) {
             auto a = io::read_npy(files[i].string());
             if (a.shape.size() != 3) throw InputError(files[i].string() + ": features must be [H,W,D]");
@@ -439,11 +440,15 @@ void run_prep(const PrepOptions& o) {
             f.channels = (int)D;
             f.data = std::move(a.data);
             check_aspect(f.width, f.height, W, H, files[i].string());
-            f = io::resize(f, W, H);
-            io::write_npy((tmp / "features" / io::frame_file_name(i, ".npy")).string(), {(size_t)H, (size_t)W, D}, f.data.data());
+            // Kept at their own size when no larger than the working size (feature extractors work at a
+            // fraction of the image: the fit samples them bilinearly), else brought down to it.
+            if (i == 0) fw = std::min(f.width, W), fh = std::min(f.height, H);
+            if (f.width != fw || f.height != fh) f = io::resize(f, fw, fh);
+            io::write_npy((tmp / "features" / io::frame_file_name(i, ".npy")).string(), {(size_t)fh, (size_t)fw, D},
+                          f.data.data());
         }
-        priors["features"] = {{"path", "features"}, {"format", "npy float32 [H,W,D]"}, {"channels", D},
-                              {"source", fs::absolute(o.features_dir).string()}};
+        priors["features"] = {{"path", "features"}, {"format", "npy float32 [h,w,D]"}, {"channels", D},
+                              {"width", fw}, {"height", fh}, {"source", fs::absolute(o.features_dir).string()}};
     }
 
     // --- tracks: imported, or computed from optical flow ---

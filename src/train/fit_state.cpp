@@ -56,7 +56,7 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
     rt.fill(zeros_, 0.f);
     wg_ = std::min<size_t>(64, rt.device().max_work_group_size);
 
-    for (int t = 0; t < s.frames; ++t) frames_.push_back(rt.upload(s.images[t], "frame"));
+    targets_ = std::make_unique<FrameTargets>(rt, s, mc_.labels, mc_.features > 0);
     use_depth_ = cfg.use_depth && cfg.w_depth > 0 && s.has_depth();
     if (use_depth_)
         for (int t = 0; t < s.frames; ++t) {
@@ -65,10 +65,6 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
             depth_loss_.normalize(raw, nullptr, nd);
             depth_n_.push_back(std::move(nd));
         }
-    if (mc_.labels > 0)
-        for (int t = 0; t < s.frames; ++t) labels_.push_back(rt.upload(s.labels[t], "labels"));
-    if (mc_.features > 0)
-        for (int t = 0; t < s.frames; ++t) feats_.push_back(rt.upload(s.features[t], "features"));
     // The two track terms are independent: the pixel flow term (--no-flow) and the per-Gaussian motion term
     // (--no-gflow) each need only the tracks.
     const bool gflow = cfg.use_gflow && cfg.w_gflow > 0 && s.has_tracks() && s.frames > 1;
@@ -150,7 +146,7 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
     }
     {
         StageScope stage(rt_, "image_loss");
-        image_loss_.compute(engine_->color(), frames_[t1], cfg_.w_render, up_.color, false);
+        image_loss_.compute(engine_->color(), targets_->frame(t1), cfg_.w_render, up_.color, false);
     }
     {
         StageScope stage(rt_, "depth_loss");
@@ -168,10 +164,10 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
     if (A_ > 0) {
         StageScope stage(rt_, "attribute_loss");
         if (mc_.labels > 0 && cfg_.w_label > 0)
-            attr_loss_.compute(engine_->extras(), F_, mc_.labels, labels_[t1], cfg_.w_label, AttributeLoss::Labels,
+            attr_loss_.compute(engine_->extras(), F_, mc_.labels, targets_->labels(t1), cfg_.w_label, AttributeLoss::Labels,
                                up_.extras);
         if (mc_.features > 0 && cfg_.w_feature > 0)
-            attr_loss_.compute(engine_->extras(), F_ + mc_.labels, mc_.features, feats_[t1], cfg_.w_feature,
+            attr_loss_.compute(engine_->extras(), F_ + mc_.labels, mc_.features, targets_->features(t1), cfg_.w_feature,
                                AttributeLoss::Features, up_.extras);
     }
 
@@ -317,7 +313,7 @@ std::pair<double, double> FitState::evaluate(std::vector<double>* per_frame_psnr
     if (C_ > 0) rt_.fill(extras_, 0.f);
     for (int t = 0; t < s_.frames; ++t) {
         engine_->forward(render_in_, cam_, (float)mc_.tau(t));
-        image_loss_.evaluate(engine_->color(), frames_[t]);
+        image_loss_.evaluate(engine_->color(), targets_->frame(t));
         const auto terms = rt_.read(image_loss_.terms());
         const double p = psnr_from_mse(terms[2]);
         psnr += p;

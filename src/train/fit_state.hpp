@@ -24,6 +24,7 @@
 #include "train/image_loss.hpp"
 #include "train/loss_sums.hpp"
 #include "train/smooth_term.hpp"
+#include "train/targets.hpp"
 #include "train/scene.hpp"
 #include "vgr/splat.hpp"
 
@@ -114,7 +115,8 @@ private:
     int F_ = 0, A_ = 0, C_ = 0;  // extra channels: position at t2 (flow), attributes, both
     Kernel k_build_, k_extras_bwd_;
     // Targets, uploaded once.
-    std::vector<Buffer<float>> frames_, depth_n_, labels_, feats_;
+    std::unique_ptr<FrameTargets> targets_;  // frames, labels, features in compact form
+    std::vector<Buffer<float>> depth_n_;
     std::map<int, Buffer<float>> tracks_;
     Buffer<float> basis_table_;               // [T, NB] the basis at every frame
     Buffer<float> basis1_, basis2_, zeros_;  // [NB] at t1 and t2; [2] the value of a term that is off

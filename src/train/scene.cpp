@@ -70,12 +70,12 @@ Scene load_scene(const std::string& dir) {
             auto m = io::read_image(path, true);
             if (m.width != s.width || m.height != s.height || m.channels != 1)
                 throw InputError(path + ": expected a single-channel " + std::to_string(s.width) + "x" + std::to_string(s.height) + " mask");
-            std::vector<float> planes((size_t)s.objects * hw, 0.f);
+            std::vector<uint8_t> ids(hw, 0);
             for (size_t p = 0; p < hw; ++p) {
                 const int id = (int)m.data[p];
-                if (id > 0 && id <= s.objects) planes[(size_t)(id - 1) * hw + p] = 1.f;
+                if (id > 0 && id <= s.objects) ids[p] = (uint8_t)id;
             }
-            s.labels.push_back(std::move(planes));
+            s.label_ids.push_back(std::move(ids));
         }
     }
     if (priors.contains("features")) {
@@ -83,12 +83,17 @@ Scene load_scene(const std::string& dir) {
         for (int t = 0; t < s.frames; ++t) {
             const auto path = numbered(root / "features", t, ".npy");
             auto a = io::read_npy(path);
-            if (a.shape.size() != 3 || a.shape[0] != (size_t)s.height || a.shape[1] != (size_t)s.width ||
-                a.shape[2] != (size_t)s.feature_channels)
-                throw InputError(path + ": expected [H,W," + std::to_string(s.feature_channels) + "]");
-            std::vector<float> planes((size_t)s.feature_channels * hw);
-            for (size_t p = 0; p < hw; ++p)
-                for (int c = 0; c < s.feature_channels; ++c) planes[(size_t)c * hw + p] = a.data[p * s.feature_channels + c];
+            if (a.shape.size() != 3 || a.shape[0] < 1 || a.shape[1] < 1 || a.shape[0] > (size_t)s.height ||
+                a.shape[1] > (size_t)s.width || a.shape[2] != (size_t)s.feature_channels)
+                throw InputError(path + ": expected [h,w," + std::to_string(s.feature_channels) + "] with h <= " +
+                                 std::to_string(s.height) + ", w <= " + std::to_string(s.width));
+            if (t == 0) s.feature_height = (int)a.shape[0], s.feature_width = (int)a.shape[1];
+            if (a.shape[0] != (size_t)s.feature_height || a.shape[1] != (size_t)s.feature_width)
+                throw InputError(path + ": the feature maps differ in size from frame to frame");
+            const size_t fhw = (size_t)s.feature_width * s.feature_height;
+            std::vector<float> planes((size_t)s.feature_channels * fhw);
+            for (size_t p = 0; p < fhw; ++p)
+                for (int c = 0; c < s.feature_channels; ++c) planes[(size_t)c * fhw + p] = a.data[p * s.feature_channels + c];
             s.features.push_back(std::move(planes));
         }
     }
@@ -111,9 +116,8 @@ bool layered_depth_from_masks(Scene& s) {
     const size_t hw = (size_t)s.width * s.height;
     s.depth.assign(s.frames, std::vector<float>(hw, 1.0f));
     for (int t = 0; t < s.frames; ++t)
-        for (int k = 0; k < s.objects; ++k)
-            for (size_t p = 0; p < hw; ++p)
-                if (s.labels[t][(size_t)k * hw + p] > 0.5f) s.depth[t][p] = 0.5f;
+        for (size_t p = 0; p < hw; ++p)
+            if (s.label_ids[t][p] > 0) s.depth[t][p] = 0.5f;
     s.depth_source = "masks";
     return true;
 }

@@ -1,7 +1,9 @@
 // Owns: reading a prepared scene folder (docs/formats.md) into host arrays for the trainer: frames as planar
-// [3,H,W] floats, depth [H,W], masks as one-hot label planes, features [D,H,W], tracks per query frame.
+// [3,H,W] floats, depth [H,W], masks as object ids [H,W], features [D,fh,fw] at their own size (no larger
+// than the frames), tracks per query frame.
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <string>
 #include <vector>
@@ -14,10 +16,11 @@ struct Scene {
     double fps = 0;
     std::vector<std::vector<float>> images;    // [T] of [3,H,W] in [0,1]
     std::vector<std::vector<float>> depth;     // [T] of [H,W] (empty without a depth prior)
-    int objects = 0;                           // label planes (masks' max id); 0 without masks
-    std::vector<std::vector<float>> labels;    // [T] of [objects,H,W] one-hot (id k -> plane k-1)
+    int objects = 0;                             // label planes (masks' max id); 0 without masks
+    std::vector<std::vector<uint8_t>> label_ids; // [T] of [H,W]: 0 background, k object k (label plane k-1)
     int feature_channels = 0;
-    std::vector<std::vector<float>> features;  // [T] of [D,H,W]
+    int feature_width = 0, feature_height = 0;   // the feature maps' own size (at most the working size)
+    std::vector<std::vector<float>> features;    // [T] of [D,fh,fw]
     int track_points = 0;
     std::map<int, std::vector<float>> tracks;  // query frame -> [T,N,4]
     std::string depth_source = "prior";        // "prior", or "masks" (layered_depth_from_masks)

@@ -1,0 +1,207 @@
+// Owns: the tests of the benchmarks and of what they made measurable — the compact frame targets against a
+// CPU reference (8-bit frames, one-hot labels, 16-bit features sampled bilinearly), that a training step in
+// steady state makes no blocking host call (also on an ARAP rebuild step), the power-law and straight-line
+// fits, the side-by-side table, and `vgr bench step|fps|sweep|--compare` end to end with their refusals.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <set>
+
+#include <nlohmann/json.hpp>
+
+#include "bench/bench_util.hpp"
+#include "bench/step_bench.hpp"
+#include "bench/sweep.hpp"
+#include "doctest/doctest.h"
+#include "run_cli.hpp"
+#include "scratch_dir.hpp"
+#include "test_devices.hpp"
+#include "train/fit_state.hpp"
+#include "train/init.hpp"
+#include "train/targets.hpp"
+
+namespace fs = std::filesystem;
+using namespace vgr;
+using vgr::test::for_each_device;
+
+namespace {
+
+nlohmann::json read_json(const fs::path& p) {
+    std::ifstream in(p);
+    return nlohmann::json::parse(in);
+}
+
+}  // namespace
+
+TEST_CASE("targets: half floats round to nearest even and keep inf, NaN and subnormals") {
+    CHECK(float_to_half(1.0f) == 0x3c00);
+    CHECK(float_to_half(-2.0f) == 0xc000);
+    CHECK(float_to_half(65504.f) == 0x7bff);
+    CHECK(float_to_half(65520.f) == 0x7c00);  // rounds past the largest half
+    CHECK(float_to_half(INFINITY) == 0x7c00);
+    CHECK((float_to_half(NAN) & 0x7c00) == 0x7c00);
+    CHECK((float_to_half(NAN) & 0x3ff) != 0);
+    CHECK(float_to_half(std::ldexp(1.f, -24)) == 0x0001);  // smallest subnormal
+    CHECK(float_to_half(std::ldexp(1.f, -26)) == 0x0000);  // a quarter of it rounds to zero
+    CHECK(float_to_half(1.f + std::ldexp(1.f, -11)) == 0x3c00);                 // tie, even stays
+    CHECK(float_to_half(1.f + 3 * std::ldexp(1.f, -11)) == 0x3c02);             // tie, odd rounds up
+    CHECK(float_to_half(1.f + std::ldexp(1.f, -11) + std::ldexp(1.f, -20)) == 0x3c01);  // above the tie
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(-1000.f, 1000.f);
+    for (int i = 0; i < 2000; ++i) {
+        const float f = u(rng);
+        const float back = half_to_float(float_to_half(f));
+        CHECK(std::fabs(back - f) <= std::fabs(f) * std::ldexp(1.f, -11) + 1e-7f);
+        CHECK(float_to_half(back) == float_to_half(f));
+    }
+}
+
+TEST_CASE("targets: compact frames, labels and features expand as their CPU reference on every device") {
+    Scene s;
+    s.width = 13, s.height = 7, s.frames = 2;
+    const size_t hw = (size_t)s.width * s.height;
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<float> u(0.f, 1.f);
+    s.objects = 3;
+    s.feature_channels = 2;
+    s.feature_width = 5, s.feature_height = 3;
+    for (int t = 0; t < s.frames; ++t) {
+        std::vector<float> im(3 * hw);
+        for (auto& v : im) v = u(rng);
+        s.images.push_back(im);
+        std::vector<uint8_t> ids(hw);
+        for (auto& v : ids) v = (uint8_t)(rng() % 4);
+        s.label_ids.push_back(ids);
+        std::vector<float> f((size_t)2 * 15);
+        for (auto& v : f) v = 4 * u(rng) - 2;
+        s.features.push_back(f);
+    }
+    for_each_device([&](Runtime& rt) {
+        FrameTargets tg(rt, s, s.objects, true);
+        for (int t : {1, 0, 1}) {
+            const auto fr = rt.read(tg.frame(t));
+            for (size_t i = 0; i < 3 * hw; ++i)
+                REQUIRE(fr[i] == (float)std::lround(s.images[t][i] * 255.f) / 255.f);
+            const auto lab = rt.read(tg.labels(t));
+            for (int k = 0; k < 3; ++k)
+                for (size_t p = 0; p < hw; ++p) REQUIRE(lab[k * hw + p] == (s.label_ids[t][p] == k + 1 ? 1.f : 0.f));
+            const auto feat = rt.read(tg.features(t));
+            double worst = 0;
+            for (int d = 0; d < 2; ++d)
+                for (int y = 0; y < s.height; ++y)
+                    for (int x = 0; x < s.width; ++x) {
+                        // pixel centres aligned: x_f = (x + 0.5) fw / W - 0.5, clamped to the map
+                        const double sx = std::clamp((x + 0.5) * 5 / 13.0 - 0.5, 0.0, 4.0);
+                        const double sy = std::clamp((y + 0.5) * 3 / 7.0 - 0.5, 0.0, 2.0);
+                        const int x0 = (int)sx, y0 = (int)sy, x1 = std::min(x0 + 1, 4), y1 = std::min(y0 + 1, 2);
+                        const double ax = sx - x0, ay = sy - y0;
+                        auto at = [&](int yy, int xx) { return (double)half_to_float(float_to_half(s.features[t][(d * 3 + yy) * 5 + xx])); };
+                        const double want = (1 - ay) * ((1 - ax) * at(y0, x0) + ax * at(y0, x1)) +
+                                            ay * ((1 - ax) * at(y1, x0) + ax * at(y1, x1));
+                        worst = std::max(worst, std::abs(feat[(d * hw) + y * s.width + x] - want));
+                    }
+            CHECK(worst < 1e-5);
+        }
+        CHECK(tg.resident_bytes() == (long long)(2 * (3 * hw + hw + 2 * 2 * 15)));
+    });
+}
+
+TEST_CASE("bench: a training step in steady state makes no blocking host call, also when ARAP rebuilds") {
+    bench::StepWorkload w;
+    w.width = 48, w.height = 32, w.gaussians = 400, w.frames = 4, w.features = 2;
+    const Scene scene = bench::synthetic_scene(w);
+    REQUIRE(scene.has_tracks());
+    const TrainConfig cfg = bench::bench_train_config(w);
+    for_each_device([&](Runtime& rt) {
+        const HostModel m = initialise_model(rt, scene, cfg);
+        FitState st(rt, scene, cfg, m);
+        std::mt19937 rng(1);
+        std::vector<int> order;
+        for (int it = 0; it < 3; ++it) st.step(it, rng, order);  // warm-up sizes the buffers
+        const long long before = rt.host_waits();
+        for (int it = 3; it < 6; ++it) st.step(it, rng, order);
+        CHECK(rt.host_waits() == before);
+        REQUIRE(cfg.arap_every == 100);
+        st.step(100, rng, order);  // rebuilds the ARAP neighbours
+        CHECK(rt.host_waits() == before);
+        rt.finish();
+        CHECK(rt.host_waits() == before + 1);  // the counter counts
+    });
+}
+
+TEST_CASE("bench: power laws, straight lines and the side-by-side table") {
+    const auto [b, a] = bench::power_law({10, 100, 1000}, {3 * std::pow(10, 1.5), 3 * std::pow(100, 1.5), 3 * std::pow(1000, 1.5)});
+    CHECK(b == doctest::Approx(1.5));
+    CHECK(a == doctest::Approx(3));
+    const auto [s, c] = bench::straight_line({1, 2, 3, 4}, {7, 9, 11, 13});
+    CHECK(s == doctest::Approx(2));
+    CHECK(c == doctest::Approx(5));
+    nlohmann::json x = {{"benchmark", "step"}, {"step_ms", 10.0}, {"stages", {{{"stage", "render"}, {"wall_ms", {{"median", 4.0}}}}}}};
+    nlohmann::json y = {{"benchmark", "step"}, {"step_ms", 5.0}, {"stages", {{{"stage", "render"}, {"wall_ms", {{"median", 1.0}}}}}}};
+    const auto leaves = bench::numeric_leaves(x);
+    REQUIRE(leaves.size() == 2);
+    CHECK(std::count_if(leaves.begin(), leaves.end(), [](const auto& l) {
+              return l.first == "stages[render].wall_ms.median" && l.second == 4.0;
+          }) == 1);
+    const std::string t = bench::side_by_side({x, y}, {"a", "b"}, true);
+    INFO(t);
+    CHECK(t.find("ratio") != std::string::npos);
+    CHECK(t.find("0.5") != std::string::npos);   // step_ms 5 / 10
+    CHECK(t.find("0.25") != std::string::npos);  // render 1 / 4
+}
+
+TEST_CASE("bench: step, fps, sweep and --compare end to end, and their refusals") {
+    const auto dir = test::scratch_dir("bench");
+    const auto a = dir / "a.json", b = dir / "b.json", f = dir / "fps.json", sw = dir / "sweep.json", png = dir / "sweep.png";
+    int code = 0;
+    const std::string small = " --size 40x32 --frames 3 --repeats 2 --warmup 1 ";
+    auto out = test::run_cli("bench step" + small + "--gaussians 300 --json " + a.string(), &code);
+    INFO(out);
+    REQUIRE(code == 0);
+    const auto j = read_json(a);
+    CHECK(j["benchmark"] == "step");
+    CHECK(j["step_ms"].get<double>() > 0);
+    CHECK(j["host_waits_per_step"].get<double>() == 0);
+    CHECK(j["device_bytes_per_gaussian"].get<double>() > 0);
+    std::set<std::string> stages;
+    for (const auto& s : j["stages"]) stages.insert(s["stage"].get<std::string>());
+    for (const char* s : {"render", "render_backward", "image_loss", "flow_loss", "arap", "adam", "gauss_flow_loss"})
+        CHECK(stages.count(s) == 1);
+    CHECK(!j["kernels"].empty());
+    out = test::run_cli("bench step" + small + "--gaussians 600 --no-stages --json " + b.string(), &code);
+    REQUIRE(code == 0);
+    CHECK(read_json(b)["stages"].empty());
+    out = test::run_cli("bench --compare " + a.string() + " " + b.string(), &code);
+    CHECK(code == 0);
+    CHECK(out.find("step_ms") != std::string::npos);
+    CHECK(out.find("ratio") != std::string::npos);
+    out = test::run_cli("bench fps --size 40x32 --gaussians 300 --repeats 2 --json " + f.string(), &code);
+    REQUIRE(code == 0);
+    CHECK(read_json(f)["fps"].get<double>() > 0);
+    out = test::run_cli("bench sweep --gaussians-list 200,400 --gaussians-size 32x32 --sizes 24x24,48x32 "
+                        "--sizes-gaussians 200 --frames 2 --repeats 1 --warmup 1 --plot " + png.string() + " --json " +
+                            sw.string(), &code);
+    INFO(out);
+    REQUIRE(code == 0);
+    const auto s = read_json(sw);
+    CHECK(s["gaussians_series"].size() == 2);
+    CHECK(s["sizes_series"].size() == 2);
+    CHECK(std::isfinite(s["exponent_gaussians"].get<double>()));
+    CHECK(fs::file_size(png) > 1000);
+
+    const auto none = dir / "none.json";
+    test::check_refused("bench step --gaussians 0 --json " + none.string(), "--gaussians", none);
+    test::check_refused("bench step --size 0x5 --json " + none.string(), "--size", none);
+    test::check_refused("bench step --frames 1 --json " + none.string(), "--frames", none);
+    test::check_refused("bench fps --repeats 0 --json " + none.string(), "--repeats", none);
+    test::check_refused("bench step --devices 9:9 --json " + none.string(), "9:9", none);
+    test::check_refused("bench sweep --gaussians-list 10,abc --json " + none.string(), "--gaussians-list", none);
+    test::check_refused("bench sweep --gaussians-list 100 --json " + none.string(), "two points", none);
+    test::check_refused("bench --compare " + a.string() + " " + f.string(), "'step' result", none);
+    test::check_refused("bench --compare " + a.string() + " " + (dir / "missing.json").string(), "cannot open", none);
+    test::check_refused("bench", "name a benchmark", none);
+    fs::remove_all(dir);
+}
