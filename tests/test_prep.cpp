@@ -18,6 +18,7 @@
 #include "io/video.hpp"
 #include "prep/flow.hpp"
 #include "prep/prep.hpp"
+#include "train/scene.hpp"
 
 using namespace vgr;
 namespace fs = std::filesystem;
@@ -148,6 +149,18 @@ TEST_CASE("prep: a real video becomes a scene with frames, a computed track prio
     REQUIRE(vis > 10);
     CHECK(dx / vis == doctest::Approx(2.0).epsilon(0.15));  // 4 frames x 0.5 px
     CHECK(std::abs(dy / vis) < 0.3);
+    // Every frame is a query frame up to --max-query-frames; beyond, they are spaced out (the prior grows
+    // linearly with the clip).
+    CHECK(m["priors"]["tracks"]["query_frames"].size() == 8);
+    CHECK(m["priors"]["tracks"]["query_every"] == 1);
+    o.output = (d / "scene3").string();
+    o.max_query_frames = 3;
+    prep::run_prep(o);
+    auto m3 = manifest(d / "scene3");
+    CHECK(m3["priors"]["tracks"]["query_frames"] == nlohmann::json::array({0, 3, 6}));
+    CHECK(m3["priors"]["tracks"]["query_every"] == 3);
+    CHECK(fs::exists(d / "scene3" / "tracks" / "q00006.npy"));
+    CHECK_FALSE(fs::exists(d / "scene3" / "tracks" / "q00001.npy"));
     fs::remove_all(d);
 }
 
@@ -235,9 +248,10 @@ TEST_CASE("prep: image folder with depth (.npy, 16-bit .png), features and id ma
         for (size_t i = 0; i < dep.size(); ++i) dep[i] = (uint16_t)(1000 + 10 * (i % W));
         std::snprintf(name, sizeof name, "%02d.png", t);
         cv::imwrite((d / "depth" / name).string(), cv::Mat(H, W, CV_16U, dep.data()));
-        std::vector<float> feat((size_t)H * W * 5, 0.25f * t);
+        // Features at half the frames' size: kept at that size.
+        std::vector<float> feat((size_t)(H / 2) * (W / 2) * 5, 0.25f * t);
         std::snprintf(name, sizeof name, "%02d.npy", t);
-        io::write_npy((d / "feat" / name).string(), {(size_t)H, (size_t)W, 5}, feat.data());
+        io::write_npy((d / "feat" / name).string(), {(size_t)H / 2, (size_t)W / 2, 5}, feat.data());
         std::vector<uint8_t> ids((size_t)W * H, 0);
         for (int x = 0; x < 10; ++x) ids[5 * W + x] = 1, ids[15 * W + x] = 2;
         std::snprintf(name, sizeof name, "%02d.png", t);
@@ -259,8 +273,16 @@ TEST_CASE("prep: image folder with depth (.npy, 16-bit .png), features and id ma
     auto dep = io::read_npy((d / "scene" / "depth" / "00001.npy").string());
     CHECK(dep.data[3] == doctest::Approx(1030.0));
     auto feat = io::read_npy((d / "scene" / "features" / "00002.npy").string());
-    CHECK(feat.shape == std::vector<size_t>{(size_t)H, (size_t)W, 5});
+    CHECK(feat.shape == std::vector<size_t>{(size_t)H / 2, (size_t)W / 2, 5});
+    CHECK(m["priors"]["features"]["width"] == W / 2);
+    CHECK(m["priors"]["features"]["height"] == H / 2);
     CHECK(feat.data[7] == doctest::Approx(0.5));
+    const Scene sc = load_scene((d / "scene").string());
+    CHECK(sc.feature_width == W / 2);
+    CHECK(sc.feature_height == H / 2);
+    CHECK(sc.features[2].size() == (size_t)5 * (W / 2) * (H / 2));
+    CHECK(sc.label_ids[1][5 * W + 3] == 1);
+    CHECK(sc.label_ids[1][15 * W + 3] == 2);
     fs::remove_all(d);
 }
 

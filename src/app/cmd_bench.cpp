@@ -255,7 +255,7 @@ void add_workload_options(CLI::App* c, WorkloadOptions& o, bool training) {
         c->add_option("--features", o.w.features, "Feature channels D of the scene")->capture_default_str();
         c->add_flag("!--no-depth", o.w.depth, "No depth prior");
         c->add_option("--grid", o.w.grid, "Track query points every N pixels")->capture_default_str();
-        c->add_option("--query-every", o.w.query_every, "Tracks from every k-th frame")->capture_default_str();
+        c->add_option("--query-every", o.w.query_every, "Tracks from every k-th frame (default: as vgr prep)");
     }
     c->add_option("--repeats", o.w.repeats, "Timed repetitions")->capture_default_str();
     c->add_option("--warmup", o.w.warmup, "Untimed warm-up repetitions")->capture_default_str();

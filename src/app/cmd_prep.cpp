@@ -22,8 +22,14 @@ void add_prep_command(CLI::App& app, Action& action) {
                                               "dis-ultrafast, farneback, tvl1, pcaflow, sparse-to-dense, rlof)")
         ->capture_default_str();
     cmd->add_option("--grid", o.grid, "Computed tracks: one query point every GRID pixels")->capture_default_str();
-    cmd->add_option("--query-every", o.query_every, "Computed tracks: query points in every k-th frame")
-        ->capture_default_str();
+    cmd->add_option("--query-every", o.query_every,
+                    "Computed tracks: query points in every k-th frame (default: every frame up to --max-query-frames, "
+                    "then spaced evenly)")
+        ->check(CLI::Range(1, 100000));
+    cmd->add_option("--max-query-frames", o.max_query_frames,
+                    "Computed tracks without --query-every: at most this many query frames")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 100000));
     cmd->add_flag("--no-tracks", [](int64_t) { o.compute_tracks = false; }, "Do not compute a motion prior");
     cmd->add_flag("--no-mask-occlusion", [](int64_t) { o.mask_occlusion = false; },
                   "Computed tracks do not end where they land inside another object's mask");

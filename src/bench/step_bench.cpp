@@ -7,6 +7,7 @@
 #include <cmath>
 #include <map>
 #include <random>
+#include <sys/resource.h>
 
 #include "bench/bench_util.hpp"
 #include "host/errors.hpp"
@@ -83,6 +84,10 @@ HostModel random_model(const ModelConfig& mc, size_t n, uint32_t seed) {
 
 }  // namespace
 
+int query_every(const StepWorkload& w) {
+    return w.query_every > 0 ? w.query_every : (w.frames + w.max_query_frames - 1) / w.max_query_frames;
+}
+
 void check_workload(const StepWorkload& w) {
     if (w.width < 8 || w.height < 8 || w.width > 8192 || w.height > 8192)
         throw InputError("--size must lie between 8x8 and 8192x8192, got " + std::to_string(w.width) + "x" +
@@ -92,7 +97,7 @@ void check_workload(const StepWorkload& w) {
     if (w.features < 0 || w.features > 128) throw InputError("--features must be in 0..128");
     if (w.repeats < 1 || w.repeats > 100000 || w.warmup < 0 || w.warmup > 100000)
         throw InputError("--repeats must be >= 1 and --warmup >= 0");
-    const double track_floats = (double)w.frames / std::max(1, w.query_every) * w.frames *
+    const double track_floats = std::ceil((double)w.frames / query_every(w)) * w.frames *
                                 ((double)w.width / w.grid) * ((double)w.height / w.grid) * 4;
     if (track_floats > 2e9) throw InputError("the bench's tracks would need more than 8 GB: fewer --frames or a smaller --size");
 }
@@ -145,7 +150,7 @@ Scene synthetic_scene(const StepWorkload& w) {
     for (int y = w.grid / 2; y < H; y += w.grid)
         for (int x = w.grid / 2; x < W; x += w.grid) grid.emplace_back((float)x, (float)y);
     s.track_points = (int)grid.size();
-    for (int q = 0; q < T; q += std::max(1, w.query_every)) {
+    for (int q = 0; q < T; q += query_every(w)) {
         std::vector<float> tr((size_t)T * grid.size() * 4);
         for (int t = 0; t < T; ++t)
             for (size_t i = 0; i < grid.size(); ++i) {
@@ -242,6 +247,9 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
         j["host_waits_per_step"] = (double)waits / w.repeats;
         j["device_bytes"] = device_bytes;
         j["device_bytes_per_gaussian"] = (double)device_bytes / (double)w.gaussians;
+        rusage ru{};
+        getrusage(RUSAGE_SELF, &ru);
+        j["host_peak_bytes"] = (long long)ru.ru_maxrss * 1024;  // of the process so far (Linux: KiB)
     }
 
     // Per stage: the same steps again, the queue finished at every stage change (wall time per stage).

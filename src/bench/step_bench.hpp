@@ -24,11 +24,14 @@ struct StepWorkload {
     int objects = 1;       // object masks (label channels)
     bool depth = true;     // a depth prior
     int grid = 8;          // track query points every `grid` pixels
-    int query_every = 1;   // tracks from every k-th frame
+    int query_every = 0;   // tracks from every k-th frame (0: as vgr prep, at most max_query_frames)
+    int max_query_frames = 50;
     uint32_t seed = 1;
     int warmup = 3, repeats = 10;
 };
 
+// The query-frame spacing of the workload's tracks.
+int query_every(const StepWorkload& w);
 // Throws InputError on sizes out of range.
 void check_workload(const StepWorkload& w);
 

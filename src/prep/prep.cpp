@@ -298,7 +298,8 @@ void run_prep(const PrepOptions& o) {
         if (!fs::is_empty(out, ec)) throw InputError("output folder " + out.string() + " exists and is not empty");
     }
     if (o.grid < 1 || o.grid > 256) throw InputError("--grid must be in 1..256");
-    if (o.query_every < 1) throw InputError("--query-every must be >= 1");
+    if (o.query_every < 0) throw InputError("--query-every must be >= 1");
+    if (o.max_query_frames < 1 || o.max_query_frames > 100000) throw InputError("--max-query-frames must be in 1..100000");
     const FlowMethod method = flow_method_from_name(o.flow_method);
     const Range range = parse_range(o.frames);
 
@@ -473,12 +474,13 @@ void run_prep(const PrepOptions& o) {
         }
         const double flow_s = std::chrono::duration<double>(clock::now() - tf).count();
         const bool by_masks = o.mask_occlusion && (int)mask_ids.size() == T;
-        for (int q = 0; q < T; q += o.query_every)
+        const int every = o.query_every > 0 ? o.query_every : (T + o.max_query_frames - 1) / o.max_query_frames;
+        for (int q = 0; q < T; q += every)
             tracks.push_back(chain_tracks(q, o.grid, fwd, bwd, cf, cb, by_masks ? &mask_ids : nullptr));
         double occl = 0;
         for (const auto& c : cf) occl += cv::mean(c.occluded)[0];
         track_info = {{"kind", "computed"}, {"flow_method", flow_method_name(method)}, {"grid", o.grid},
-                      {"query_every", o.query_every}, {"flow_seconds", flow_s},
+                      {"query_every", every}, {"flow_seconds", flow_s},
                       {"mean_occluded_fraction", T > 1 ? occl / (T - 1) : 0.0},
                       {"consistency", {{"alpha", 0.01}, {"beta", 0.5}, {"sigma", 1.0}}},
                       {"mask_occlusion", by_masks}};

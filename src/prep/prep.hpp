@@ -18,7 +18,9 @@ struct PrepOptions {
     bool depth_is_disparity = false;  // the depth prior grows towards the camera (e.g. Depth Anything)
     std::string flow_method = "deepflow";  // docs/prep.md: most accurate of the measured methods
     int grid = 8;             // computed tracks: a query point every `grid` pixels
-    int query_every = 1;      // computed tracks: from every k-th frame
+    int query_every = 0;      // computed tracks: from every k-th frame (0: every frame, spaced out so that
+                              // at most max_query_frames are kept: the prior grows linearly with the clip)
+    int max_query_frames = 50;
     bool compute_tracks = true;
     // Computed tracks end where they land inside another object's mask (chain_tracks, docs/prep.md).
     bool mask_occlusion = true;
