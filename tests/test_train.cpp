@@ -26,6 +26,7 @@
 #include "scratch_dir.hpp"
 #include "test_devices.hpp"
 #include "train_scene.hpp"
+#include "train/adam.hpp"
 #include "train/arap_term.hpp"
 #include "train/flow_loss.hpp"
 #include "train/image_loss.hpp"
@@ -1178,6 +1179,7 @@ TEST_CASE("train: adam_rows matches a reference Adam with the learning rate by c
     for_each_device([&](Runtime& rt) {
         auto k = rt.kernel("optim/adam_rows.cl", "adam_rows");
         const size_t wg = wg_of(rt);
+        auto flags = rt.alloc<float>(2, "flags");
         for (const auto& c : cases) {
             INFO(c.rows << " rows of " << c.width << ", split " << c.split);
             const size_t n = (size_t)c.rows * c.width;
@@ -1195,7 +1197,8 @@ TEST_CASE("train: adam_rows matches a reference Adam with the learning rate by c
                 rt.write(dg, to_f(g));
                 ref::adam_rows_step(p, g, m, v, c.width, c.split, lr_a, lr_b, t, b1, b2, eps);
                 const double c1 = 1.0 - std::pow(0.9, t), c2 = 1.0 - std::pow(0.999, t);  // as FitState::optimise
-                k.args((uint32_t)n, c.width, c.split, lr_a, lr_b, b1, b2, eps, (float)c1, (float)c2, dp, dg, dm, dv);
+                k.args((uint32_t)n, c.width, c.split, lr_a, lr_b, b1, b2, eps, (float)c1, (float)c2, dp, dg, dm, dv, -1,
+                       flags);
                 rt.launch(k, Range(round_up(n, wg)), Range(wg));
             }
             const auto ep = compare(p, rt.read(dp)), em = compare(m, rt.read(dm)), ev = compare(v, rt.read(dv));
@@ -1212,6 +1215,46 @@ TEST_CASE("train: adam_rows matches a reference Adam with the learning rate by c
                 CHECK(std::abs(p1[c.width - 1] - p0[c.width - 1]) == doctest::Approx(3e-4).epsilon(1e-3));
             }
         }
+    });
+}
+
+TEST_CASE("train: Adam's numerical guard flags a non-finite gradient and a non-finite value by slot") {
+    for_each_device([&](Runtime& rt) {
+        Adam adam(rt);
+        const size_t n = 300;
+        auto p = rt.upload(std::vector<float>(n, 0.5f), "p");
+        auto m = rt.upload(std::vector<float>(n, 0.f), "m");
+        auto v = rt.upload(std::vector<float>(n, 0.f), "v");
+        std::vector<float> g(n, 0.25f);
+        auto dg = rt.upload(g, "g");
+        adam.step(p, dg, m, v, n, 1e-3f, 1, 3);
+        adam.step_rows(p, dg, m, v, n, 12, 6, 1e-3f, 1e-4f, 2, 5);
+        auto f = rt.read(adam.flags());
+        REQUIRE(f.size() == 2 * Adam::kFlagSlots);
+        for (float x : f) CHECK(x == 0.f);
+        g[217] = NAN;
+        rt.write(dg, g);
+        adam.step(p, dg, m, v, n, 1e-3f, 3, 3);
+        f = rt.read(adam.flags());
+        CHECK(f[6] == 1.f);  // slot 3: gradient
+        CHECK(f[7] == 1.f);  // and so the value
+        for (int i = 0; i < 2 * Adam::kFlagSlots; ++i)
+            if (i != 6 && i != 7) CHECK(f[i] == 0.f);
+        adam.clear_flags();
+        // A finite gradient whose update overflows: the value only.
+        auto p2 = rt.upload(std::vector<float>(n, 3e38f), "p2");
+        auto m2 = rt.upload(std::vector<float>(n, 0.f), "m2");
+        auto v2 = rt.upload(std::vector<float>(n, 0.f), "v2");
+        rt.write(dg, std::vector<float>(n, -1.f));
+        adam.step(p2, dg, m2, v2, n, 1e38f, 1, 5);
+        f = rt.read(adam.flags());
+        CHECK(f[10] == 0.f);
+        CHECK(f[11] == 1.f);
+        // No slot: no flag.
+        adam.clear_flags();
+        adam.step(p2, dg, m2, v2, n, 1e38f, 2);
+        f = rt.read(adam.flags());
+        for (float x : f) CHECK(x == 0.f);
     });
 }
 

@@ -13,15 +13,20 @@ Adam::Adam(Runtime& rt, AdamParams params) : rt_(rt), params_(params) {
     k_ = rt.kernel("optim/adam_rows.cl", "adam_rows");
     wg_ = std::min<size_t>({64, k_.max_work_group(), rt.device().max_work_group_size});
     wg_ = std::max<size_t>(wg_, 1);
+    flags_ = rt.alloc<float>(2 * kFlagSlots, "adam.flags");
+    clear_flags();
 }
 
+void Adam::clear_flags() { rt_.fill(flags_, 0.f); }
+
 void Adam::step(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n, float lr,
-                int t) {
-    step_rows(p, g, m, v, n, 1, 1, lr, lr, t);
+                int t, int slot) {
+    step_rows(p, g, m, v, n, 1, 1, lr, lr, t, slot);
 }
 
 void Adam::step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n,
-                     int width, int split, float lr_a, float lr_b, int t) {
+                     int width, int split, float lr_a, float lr_b, int t, int slot) {
+    if (slot >= kFlagSlots) throw LaunchError("Adam: flag slot " + std::to_string(slot) + " out of range");
     if (width < 1) throw InputError("Adam: row width must be >= 1");
     if (t < 1) throw InputError("Adam: step " + std::to_string(t) + " (steps count from 1)");
     if (n > 0xFFFFFFFFull) throw InputError("Adam: " + std::to_string(n) + " values exceed 2^32");
@@ -35,7 +40,8 @@ void Adam::step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m,
     if (n == 0) return;
     const float bc1 = (float)(1.0 - std::pow((double)params_.beta1, t));
     const float bc2 = (float)(1.0 - std::pow((double)params_.beta2, t));
-    k_.args((uint32_t)n, width, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, g, m, v);
+    k_.args((uint32_t)n, width, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, g, m, v,
+            slot < 0 ? -1 : slot, flags_);
     rt_.launch(k_, Range(round_up(n, wg_)), Range(wg_));
 }
 

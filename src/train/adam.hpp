@@ -25,17 +25,23 @@ public:
     // 1 - beta^t in double on the host). In place, nothing read back.
     // The same with two learning rates: in rows of `width` values, columns [0, split) take lr_a, the rest
     // lr_b (trajectory coefficients: polynomial terms, then Fourier terms).
+    // With slot in [0, kFlagSlots): non-finite gradients or updated values set flags()[2 slot] or [2 slot + 1].
     void step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n, int width,
-                   int split, float lr_a, float lr_b, int t);
+                   int split, float lr_a, float lr_b, int t, int slot = -1);
     void step(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n, float lr,
-              int t);
+              int t, int slot = -1);
     const AdamParams& params() const { return params_; }
+    static constexpr int kFlagSlots = 16;
+    // [2 kFlagSlots]: 1 where a step since clear_flags() met a non-finite gradient (even) or value (odd).
+    const Buffer<float>& flags() const { return flags_; }
+    void clear_flags();
 
 private:
     Runtime& rt_;
     AdamParams params_;
     Kernel k_;
     size_t wg_;
+    Buffer<float> flags_;
 };
 
 // One Adam step without keeping an Adam object (fetches the kernel from the runtime's program cache).

@@ -3,6 +3,7 @@
 #include "train/fit_state.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <numeric>
 
 namespace vgr {
@@ -266,16 +267,18 @@ void FitState::optimise(int t) {
         auto& p = group_buffer(params_, g.group);
         const auto& gr = group_buffer(grads_, g.group);
         AdamMoments& mo = moments(g.group);
+        const int slot = (int)g.group;
         switch (g.group) {
             // Trajectory coefficients: polynomial columns (P rows of 3 or 4 components), then Fourier.
-            case Group::PosCoefs: adam_.step_rows(p, gr, mo.m, mo.v, len, g.width, mc_.P * 3, lr_poly, lr_four, t); break;
-            case Group::RotCoefs: adam_.step_rows(p, gr, mo.m, mo.v, len, g.width, mc_.P * 4, lr_poly, lr_four, t); break;
-            case Group::Means: adam_.step(p, gr, mo.m, mo.v, len, lr_pos, t); break;
-            case Group::Quats: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_rot, t); break;
-            case Group::LogScales: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_scale, t); break;
-            case Group::Opacity: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_opacity, t); break;
-            case Group::Colors: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_color, t); break;
-            case Group::Attributes: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_attr, t); break;
+            // The group's numerical-guard slot is its Group value (flags(), docs/training.md).
+            case Group::PosCoefs: adam_.step_rows(p, gr, mo.m, mo.v, len, g.width, mc_.P * 3, lr_poly, lr_four, t, slot); break;
+            case Group::RotCoefs: adam_.step_rows(p, gr, mo.m, mo.v, len, g.width, mc_.P * 4, lr_poly, lr_four, t, slot); break;
+            case Group::Means: adam_.step(p, gr, mo.m, mo.v, len, lr_pos, t, slot); break;
+            case Group::Quats: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_rot, t, slot); break;
+            case Group::LogScales: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_scale, t, slot); break;
+            case Group::Opacity: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_opacity, t, slot); break;
+            case Group::Colors: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_color, t, slot); break;
+            case Group::Attributes: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_attr, t, slot); break;
         }
     }
 }
@@ -288,14 +291,45 @@ void FitState::request_losses() {
     sums_.gather(arap_ ? arap_->energy() : zeros_, 1);
     sums_.gather(gflow_ ? gflow_->stats() : zeros_, 1);
     sums_.gather(smooth_ ? smooth_->energy() : zeros_, 1);
+    sums_.gather(adam_.flags(), 2 * kGroupCount);
     sums_.start_read();
 }
 
 std::vector<float> FitState::losses() {
     auto v = sums_.wait();
+    if (v.size() >= 2 * (size_t)kGroupCount) {
+        flags_.assign(v.end() - 2 * kGroupCount, v.end());
+        v.resize(v.size() - 2 * kGroupCount);
+    }
     if (!flow_ && !v.empty()) v.insert(v.begin() + 4, 0.f);
     if (!use_depth_ && v.size() > 3) v[3] = 0.f;
+    losses_ = v;
     return v;
+}
+
+namespace {
+
+std::string describe_flags(const std::vector<float>& flags, const ModelConfig& mc) {
+    for (const auto& g : param_groups(mc)) {
+        const size_t s = 2 * (size_t)g.group;
+        if (s + 1 >= flags.size()) break;
+        if (flags[s] != 0.f) return std::string("a non-finite gradient of the parameter group '") + g.name + "'";
+        if (flags[s + 1] != 0.f) return std::string("a non-finite value in the parameter group '") + g.name + "'";
+    }
+    return {};
+}
+
+}  // namespace
+
+std::string FitState::numeric_problem() const {
+    static const char* names[] = {"l1", "ssim", "mse", "depth", "flow", "label", "feature", "arap", "gflow", "smooth"};
+    for (size_t i = 0; i < losses_.size() && i < 10; ++i)
+        if (!std::isfinite(losses_[i])) return std::string("a non-finite loss term '") + names[i] + "'";
+    return describe_flags(flags_, mc_);
+}
+
+std::string FitState::numeric_problem_now() {
+    return describe_flags(rt_.read(adam_.flags(), 2 * (size_t)kGroupCount), mc_);
 }
 
 void FitState::densify(int it) {

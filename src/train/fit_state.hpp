@@ -64,6 +64,12 @@ public:
     void request_losses();
     // [l1, ssim, mse, depth, flow, label, feature, arap, gflow, smooth] of the last request (before the weights).
     std::vector<float> losses();
+    // The numerical guard, as of the last losses(): a non-finite loss term of that request, or the first
+    // parameter group whose gradient or updated value was not finite on any step so far (Adam's flags, read
+    // with the losses); "" when everything is finite. numeric_problem_now() reads the flags (blocking: for
+    // the check before a checkpoint is written).
+    std::string numeric_problem() const;
+    std::string numeric_problem_now();
 
     void densify(int it);
     void reset_opacity(int it);
@@ -124,6 +130,7 @@ private:
     std::vector<AdamMoments> moments_;  // one per parameter group, in Group order
     Buffer<float> extras_, v_extras_, grad2d_;
     RenderGrads up_;
+    std::vector<float> losses_, flags_;  // of the last losses()
 };
 
 }  // namespace vgr
