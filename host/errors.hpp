@@ -54,6 +54,18 @@ public:
     using Error::Error;
 };
 
+// A command stopped by SIGINT or SIGTERM (host/interrupt.hpp) or by a caller's stop request: the message is
+// the one line the CLI prints (what was kept, how to go on); signal() is the signal's number, 0 for a stop
+// request. The CLI exits with 128 + signal().
+class Interrupted : public Error {
+public:
+    Interrupted(const std::string& what, int signal) : Error(what), signal_(signal) {}
+    int signal() const { return signal_; }
+
+private:
+    int signal_;
+};
+
 // Human name of an OpenCL error code ("CL_OUT_OF_RESOURCES").
 const char* cl_error_name(int code);
 

@@ -5,8 +5,11 @@
 #include <unistd.h>
 
 #include "app/commands.hpp"
+#include "host/device.hpp"
 #include "host/errors.hpp"
+#include "host/interrupt.hpp"
 #include "prep/prep.hpp"
+#include "train/checkpoint.hpp"
 #include "train/trainer.hpp"
 
 namespace vgr::app {
@@ -43,14 +46,28 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_flag("--no-mask-depth", no_mask_depth, "Without a depth prior, do not derive a layered one from the masks");
     cmd->add_flag("--no-labels", no_labels, "Switch the label loss off");
     cmd->add_flag("--no-features", no_features, "Switch the feature loss off");
-    cmd->add_flag("--resume", o.resume, "Continue from MODEL_DIR's last checkpoint");
+    cmd->add_flag("--resume", o.resume,
+                  "Continue from MODEL_DIR's last checkpoint (options not given are the checkpoint's; those given "
+                  "must match it, except the checkpoint and log cadence)");
     cmd->add_option("--checkpoint-every", c.checkpoint_every, "Steps between checkpoints")->capture_default_str();
+    cmd->add_option("--checkpoint-minutes", c.checkpoint_minutes,
+                    "Minutes of wall time between checkpoints, besides --checkpoint-every (0: by steps only)")
+        ->capture_default_str();
     cmd->add_option("--size", size, "When SCENE is a video or folder: working size WxH for the prep step");
     cmd->add_option("--frames", frames, "When SCENE is a video or folder: frame range A:B[:S] for the prep step");
     cmd->add_flag("-q,--quiet", o.quiet, "No progress output");
     cmd->callback([&action] {
         action = [] {
             namespace fs = std::filesystem;
+            install_interrupt_handlers();  // SIGINT / SIGTERM: a checkpoint at the end of the step, exit 130 / 143
+            // Every option, the checkpoint and the device are checked before anything is computed or written.
+            // The options: the defaults, or on --resume the checkpoint's; then --config; then those typed.
+            const fs::path out = fs::absolute(o.output_dir);
+            TrainConfig base;
+            if (o.resume) {
+                const fs::path dir = find_checkpoint(out);
+                base = checkpoint_config(read_checkpoint_state(dir), dir);
+            }
             if (!config_file.empty()) {
                 std::ifstream in(config_file);
                 if (!in) throw InputError("cannot read --config " + config_file);
@@ -60,43 +77,44 @@ void add_fit_command(CLI::App& app, Action& action) {
                 } catch (const std::exception&) {
                     throw InputError(config_file + ": not valid JSON");
                 }
-                // Options typed on the command line win over the file.
-                const TrainConfig typed = c;
-                c.apply_json(j, config_file);
-                auto* me = cmd_ptr;
-                auto keep = [&](const char* opt, auto field) {
-                    if (me->get_option(opt)->count() > 0) c.*field = typed.*field;
-                };
-                keep("--iters", &TrainConfig::iters);
-                keep("--seed", &TrainConfig::seed);
-                keep("--P", &TrainConfig::P);
-                keep("--L", &TrainConfig::L);
-                keep("--init-gaussians", &TrainConfig::init_gaussians);
-                keep("--max-gaussians", &TrainConfig::max_gaussians);
-                keep("--w-render", &TrainConfig::w_render);
-                keep("--w-depth", &TrainConfig::w_depth);
-                keep("--w-flow", &TrainConfig::w_flow);
-                keep("--w-arap", &TrainConfig::w_arap);
-                keep("--w-gflow", &TrainConfig::w_gflow);
-                keep("--w-smooth", &TrainConfig::w_smooth);
-                keep("--w-label", &TrainConfig::w_label);
-                keep("--w-feature", &TrainConfig::w_feature);
-                keep("--checkpoint-every", &TrainConfig::checkpoint_every);
+                base.apply_json(j, config_file);
             }
-            if (no_depth) c.use_depth = false;
-            if (no_flow) c.use_flow = false;
-            if (no_arap) c.use_arap = false;
-            if (no_gflow) c.use_gflow = false;
-            if (no_mask_depth) c.depth_from_masks = false;
-            if (no_labels) c.use_labels = false;
-            if (no_features) c.use_features = false;
+            auto* me = cmd_ptr;
+            auto keep = [&](const char* opt, auto field) {
+                if (me->get_option(opt)->count() > 0) base.*field = c.*field;
+            };
+            keep("--iters", &TrainConfig::iters);
+            keep("--seed", &TrainConfig::seed);
+            keep("--P", &TrainConfig::P);
+            keep("--L", &TrainConfig::L);
+            keep("--init-gaussians", &TrainConfig::init_gaussians);
+            keep("--max-gaussians", &TrainConfig::max_gaussians);
+            keep("--w-render", &TrainConfig::w_render);
+            keep("--w-depth", &TrainConfig::w_depth);
+            keep("--w-flow", &TrainConfig::w_flow);
+            keep("--w-arap", &TrainConfig::w_arap);
+            keep("--w-gflow", &TrainConfig::w_gflow);
+            keep("--w-smooth", &TrainConfig::w_smooth);
+            keep("--w-label", &TrainConfig::w_label);
+            keep("--w-feature", &TrainConfig::w_feature);
+            keep("--checkpoint-every", &TrainConfig::checkpoint_every);
+            keep("--checkpoint-minutes", &TrainConfig::checkpoint_minutes);
+            if (no_depth) base.use_depth = false;
+            if (no_flow) base.use_flow = false;
+            if (no_arap) base.use_arap = false;
+            if (no_gflow) base.use_gflow = false;
+            if (no_mask_depth) base.depth_from_masks = false;
+            if (no_labels) base.use_labels = false;
+            if (no_features) base.use_features = false;
+            c = base;
+            c.validate();
+            (void)select_device(o.device);  // DeviceSelectionError listing the devices there are
             if (prep::is_scene_dir(input)) {
                 o.scene_dir = input;
             } else {
                 // A video or a frame folder: prepare it into MODEL_DIR/scene first.
                 // (fit() accepts an output folder holding only this prepared scene; a scene left by an earlier
                 // attempt is reused.)
-                const fs::path out = fs::absolute(o.output_dir);
                 std::error_code ec;
                 o.scene_dir = (out / "scene").string();
                 if (!o.resume && !output_folder_free(out.string(), o.scene_dir))

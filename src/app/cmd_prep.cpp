@@ -1,5 +1,6 @@
 // Owns: `vgr prep INPUT -o SCENE_DIR` — the command-line face of src/prep/prep.hpp.
 #include "app/commands.hpp"
+#include "host/interrupt.hpp"
 #include "prep/prep.hpp"
 
 namespace vgr::app {
@@ -31,6 +32,7 @@ void add_prep_command(CLI::App& app, Action& action) {
     add_device_option(cmd, device);  // prep's steps run on the CPU today; accepted for a uniform CLI
     cmd->callback([&action] {
         action = [] {
+            install_interrupt_handlers();  // SIGINT / SIGTERM: the staging folder is removed, exit 130 / 143
             prep::run_prep(o);
             return 0;
         };

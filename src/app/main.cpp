@@ -1,6 +1,11 @@
-// Owns: the `vgr` entry point — subcommand dispatch, and turning every error into one clear line on
-// stderr with a non-zero exit code (1: runtime/input error, 2: bad command line).
+// Owns: the `vgr` entry point — subcommand dispatch (an unknown subcommand named as such), and turning every
+// error into one clear line on stderr with a non-zero exit code (1: runtime/input error, 2: bad command line,
+// 128 + N: stopped by signal N, e.g. 130 for SIGINT, 143 for SIGTERM).
+#include <algorithm>
+#include <csignal>
 #include <iostream>
+#include <string>
+#include <vector>
 
 #include "app/commands.hpp"
 #include "host/device.hpp"
@@ -13,6 +18,43 @@ void add_device_option(CLI::App* cmd, std::string& device) {
                     "OpenCL device: auto, cpu, gpu, nvidia, amd, intel, pocl, rusticl or P:D (default: $VGR_DEVICE or auto)");
 }
 }  // namespace vgr::app
+
+namespace {
+
+// Levenshtein distance, for the suggestion after an unknown subcommand.
+size_t edit_distance(const std::string& a, const std::string& b) {
+    std::vector<size_t> row(b.size() + 1);
+    for (size_t j = 0; j <= b.size(); ++j) row[j] = j;
+    for (size_t i = 1; i <= a.size(); ++i) {
+        size_t diag = row[0];
+        row[0] = i;
+        for (size_t j = 1; j <= b.size(); ++j) {
+            const size_t up = row[j];
+            row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] == b[j - 1] ? 0 : 1)});
+            diag = up;
+        }
+    }
+    return row[b.size()];
+}
+
+// The one line for `vgr WORD` where WORD names no subcommand, or "" when it names one.
+std::string unknown_subcommand(CLI::App& app, const std::string& word) {
+    std::vector<std::string> names;
+    for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; })) {
+        if (sub->check_name(word)) return {};
+        names.push_back(sub->get_name());
+    }
+    std::string best;
+    size_t best_d = 3;  // suggest only within two edits
+    for (const auto& n : names)
+        if (const size_t d = edit_distance(word, n); d < best_d) best_d = d, best = n;
+    std::string list;
+    for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
+    return "unknown subcommand '" + word + "'" + (best.empty() ? "" : " (did you mean '" + best + "'?)") +
+           "; the subcommands are " + list;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
     CLI::App app{"vgr: fit a Video Gaussian Representation to a video on any OpenCL device"};
@@ -29,6 +71,12 @@ int main(int argc, char** argv) {
     vgr::app::add_render_command(app, action);
     vgr::app::add_export_command(app, action);
     vgr::app::add_edit_command(app, action);
+    if (argc > 1 && argv[1][0] != '-') {
+        if (const std::string e = unknown_subcommand(app, argv[1]); !e.empty()) {
+            std::cerr << "vgr: error: " << e << " (see vgr --help)\n";
+            return 2;
+        }
+    }
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {
@@ -43,6 +91,9 @@ int main(int argc, char** argv) {
     }
     try {
         return action ? action() : 0;
+    } catch (const vgr::Interrupted& e) {
+        std::cerr << e.what() << "\n";
+        return 128 + (e.signal() > 0 ? e.signal() : SIGINT);
     } catch (const vgr::Error& e) {
         std::string msg = e.what();
         std::cerr << "vgr: error: " << msg << "\n";

@@ -1,34 +1,71 @@
 // Owns: the implementation of atomic_file.hpp.
 #include "io/atomic_file.hpp"
 
+#include <cerrno>
+#include <cstring>
+#include <fcntl.h>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <unistd.h>
 
 #include "host/errors.hpp"
 
 namespace vgr::io {
+namespace {
 
-void write_file_atomic(const std::string& path, const std::string& bytes) {
+// Writes all of `bytes` to a new file `path` (0644), fsync'ed when `durable`; false on any failure.
+bool write_all(const std::string& path, const std::string& bytes, bool durable) {
+    const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd < 0) return false;
+    size_t done = 0;
+    bool ok = true;
+    while (ok && done < bytes.size()) {
+        const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+        if (n < 0 && errno == EINTR) continue;
+        if (n <= 0) ok = false;
+        else done += (size_t)n;
+    }
+    if (ok && durable && ::fsync(fd) != 0) ok = false;
+    if (::close(fd) != 0) ok = false;
+    return ok;
+}
+
+}  // namespace
+
+void write_file_atomic(const std::string& path, const std::string& bytes, bool durable) {
     namespace fs = std::filesystem;
     const fs::path p(path);
     std::error_code ec;
     if (p.has_parent_path()) fs::create_directories(p.parent_path(), ec);
     const std::string tmp = path + ".tmp" + std::to_string(::getpid());
-    {
-        std::ofstream out(tmp, std::ios::binary);
-        out.write(bytes.data(), (std::streamsize)bytes.size());
-        out.close();
-        if (!out) {
-            fs::remove(tmp, ec);
-            throw InputError("cannot write " + path);
-        }
+    if (!write_all(tmp, bytes, durable)) {
+        const std::string why = std::strerror(errno);
+        fs::remove(tmp, ec);
+        throw InputError("cannot write " + path + ": " + why);
     }
     fs::rename(tmp, p, ec);
     if (ec) {
-        fs::remove(tmp, ec);
+        std::error_code ignored;
+        fs::remove(tmp, ignored);
         throw InputError("cannot write " + path + ": " + ec.message());
     }
+    if (durable) sync_folder(p.has_parent_path() ? p.parent_path() : fs::path("."));
+}
+
+void sync_folder(const std::filesystem::path& dir) {
+    const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (fd < 0) return;
+    ::fsync(fd);
+    ::close(fd);
+}
+
+std::string read_file(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw InputError("cannot open " + path);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (in.bad()) throw InputError("cannot read " + path);
+    return bytes;
 }
 
 StagedFolder::StagedFolder(const std::filesystem::path& final_dir) : final_(final_dir) {

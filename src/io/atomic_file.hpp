@@ -1,5 +1,7 @@
 // Owns: writing a whole file or a whole folder atomically — into a temporary beside it, then renamed — so a
-// reader never sees a half-written output and a failed write leaves nothing behind.
+// reader never sees a half-written output and a failed write leaves nothing behind; the durable variant
+// (data and folder entries flushed to the disk before and after the rename) for files that must survive a
+// crash of the machine (checkpoints); reading a whole file.
 #pragma once
 
 #include <filesystem>
@@ -7,8 +9,16 @@
 
 namespace vgr::io {
 
-// Writes `bytes` to `path` (parent folders created); InputError naming the path when it cannot.
-void write_file_atomic(const std::string& path, const std::string& bytes);
+// Writes `bytes` to `path` (parent folders created); InputError naming the path when it cannot. With
+// `durable` the temporary is fsync'ed before the rename and the folder after it.
+void write_file_atomic(const std::string& path, const std::string& bytes, bool durable = false);
+
+// fsync of a folder, so that the entries created or renamed in it are on the disk (errors ignored: some
+// file systems refuse to sync a folder).
+void sync_folder(const std::filesystem::path& dir);
+
+// The bytes of a file; InputError "cannot open PATH" / "cannot read PATH".
+std::string read_file(const std::string& path);
 
 // A folder written as `.NAME.tmp-PID` beside its final place and renamed there by commit(); removed on
 // destruction unless committed (an error on the way leaves nothing). The final place must not exist or be

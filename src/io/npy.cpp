@@ -9,6 +9,8 @@
 #include <unistd.h>
 
 #include "host/errors.hpp"
+#include "io/atomic_file.hpp"
+#include "io/checksum.hpp"
 
 namespace vgr::io {
 namespace {
@@ -169,11 +171,9 @@ NpyArray parse_npy(const void* bytes, size_t size, const std::string& path) {
     return a;
 }
 
-NpyArray read_npy(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw InputError("cannot open " + path);
-    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (in.bad()) throw InputError("cannot read " + path);
+NpyArray read_npy(const std::string& path, uint32_t* crc32) {
+    const std::string bytes = read_file(path);
+    if (crc32) *crc32 = crc32_of(bytes);
     return parse_npy(bytes.data(), bytes.size(), path);
 }
 

@@ -19,8 +19,9 @@ struct NpyArray {
     }
 };
 
-// Reads any numeric .npy as float32. Throws InputError on a malformed or truncated file.
-NpyArray read_npy(const std::string& path);
+// Reads any numeric .npy as float32. Throws InputError on a malformed or truncated file. With `crc32`, also
+// the CRC-32 of the file's bytes (io/checksum.hpp), for files whose checksum is recorded.
+NpyArray read_npy(const std::string& path, uint32_t* crc32 = nullptr);
 // The same parser on an .npy held in memory (an .npz member); `source` begins every error message.
 NpyArray parse_npy(const void* bytes, size_t size, const std::string& source);
 // The bytes of an .npy file (format 1.0) of dtype `descr` ("<f4", "|u1", "|b1", "<i4") whose C-order data

@@ -8,6 +8,8 @@
 #include <nlohmann/json.hpp>
 
 #include "host/errors.hpp"
+#include "io/atomic_file.hpp"
+#include "io/checksum.hpp"
 #include "io/npy.hpp"
 
 namespace vgr {
@@ -103,14 +105,14 @@ GaussianPose pose_at(const HostModel& m, size_t i, const std::vector<double>& ba
     return p;
 }
 
-void save_model(const std::string& dir, const HostModel& m, const nlohmann::json* extra) {
+void save_model(const std::string& dir, const HostModel& m, const nlohmann::json* extra, bool durable) {
     std::error_code ec;
     fs::create_directories(dir, ec);
     if (ec) throw InputError("cannot create model folder " + dir + ": " + ec.message());
     const auto& c = m.config;
     nlohmann::json j;
     j["format"] = "vgr-model";
-    j["version"] = 1;
+    j["version"] = kModelVersion;
     j["width"] = c.width;
     j["height"] = c.height;
     j["frames"] = c.frames;
@@ -125,18 +127,13 @@ void save_model(const std::string& dir, const HostModel& m, const nlohmann::json
     for (const auto& g : param_groups(c)) {
         const auto& v = group_vector(m, g.group);
         const std::string file = std::string(g.name) + ".npy";
-        io::write_npy((fs::path(dir) / file).string(), {m.count, (size_t)g.width}, v.data());
-        j["arrays"][g.name] = {{"file", file}, {"shape", {m.count, g.width}}};
+        const std::string bytes = io::npy_bytes("<f4", {m.count, (size_t)g.width}, v.data(), v.size() * sizeof(float));
+        io::write_file_atomic((fs::path(dir) / file).string(), bytes, durable);
+        j["arrays"][g.name] = {{"file", file}, {"shape", {m.count, g.width}}, {"crc32", io::crc32_hex(io::crc32_of(bytes))}};
     }
     if (extra) j["fit"] = *extra;
-    const std::string tmp = (fs::path(dir) / ".model.json.tmp").string();
-    {
-        std::ofstream out(tmp);
-        out << j.dump(2) << "\n";
-        if (!out) throw InputError("cannot write " + tmp);
-    }
-    fs::rename(tmp, fs::path(dir) / "model.json", ec);
-    if (ec) throw InputError("cannot write " + dir + "/model.json: " + ec.message());
+    // model.json last: a folder whose model.json is there holds every array it lists.
+    io::write_file_atomic((fs::path(dir) / "model.json").string(), j.dump(2) + "\n", durable);
 }
 
 HostModel load_model(const std::string& dir) {
@@ -149,7 +146,13 @@ HostModel load_model(const std::string& dir) {
     } catch (const std::exception& e) {
         throw InputError(mj.string() + ": not valid JSON");
     }
-    if (j.value("format", "") != "vgr-model") throw InputError(mj.string() + ": not a vgr model");
+    if (!j.is_object() || j.value("format", "") != "vgr-model") throw InputError(mj.string() + ": not a vgr model");
+    // Version 1 (before checksums) is read as it is; version 2 records every array's CRC-32.
+    const nlohmann::json version = j.value("version", nlohmann::json(1));
+    if (!version.is_number_integer() || version.get<int>() < 1 || version.get<int>() > kModelVersion)
+        throw InputError(mj.string() + ": model format version " + version.dump() + " is not one this vgr reads (1.." +
+                         std::to_string(kModelVersion) + ")");
+    const bool checksums = version.get<int>() >= 2;
     HostModel m;
     auto& c = m.config;
     try {
@@ -168,11 +171,21 @@ HostModel load_model(const std::string& dir) {
     }
     for (const auto& g : param_groups(c)) {
         const fs::path f = fs::path(dir) / (std::string(g.name) + ".npy");
-        auto a = io::read_npy(f.string());
+        std::string recorded;
+        if (checksums) {
+            const auto& arrays = j.contains("arrays") ? j["arrays"] : nlohmann::json();
+            if (!arrays.is_object() || !arrays.contains(g.name) || !arrays[g.name].is_object() ||
+                !arrays[g.name].contains("crc32") || !arrays[g.name]["crc32"].is_string())
+                throw InputError(mj.string() + ": no crc32 for array '" + g.name + "'");
+            recorded = arrays[g.name]["crc32"].get<std::string>();
+        }
+        uint32_t crc = 0;
+        auto a = io::read_npy(f.string(), &crc);
         if (a.shape.size() != 2 || a.shape[0] != m.count || a.shape[1] != (size_t)g.width)
             throw InputError(f.string() + ": expected [" + std::to_string(m.count) + "," + std::to_string(g.width) + "]");
         for (float v : a.data)
             if (!std::isfinite(v)) throw InputError(f.string() + ": holds NaN or Inf");
+        if (checksums) io::check_crc32(f.string(), crc, recorded);
         group_vector(m, g.group) = std::move(a.data);
     }
     return m;

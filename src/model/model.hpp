@@ -55,9 +55,14 @@ const std::vector<float>& group_vector(const HostModel& m, Group group);
 // The opacity logit of an opacity p in (0, 1): log(p / (1 - p)).
 inline float opacity_logit(float p) { return std::log(p / (1.f - p)); }
 
-// Writes model.json and the .npy arrays into `dir` (created; files replaced atomically one by one).
-void save_model(const std::string& dir, const HostModel& m, const nlohmann::json* extra = nullptr);
-// Reads a model folder; throws InputError on a missing or inconsistent file.
+// The model folder format version save_model writes: 2 records each array's CRC-32 in model.json
+// (docs/formats.md); load_model reads 1 (no checksums) and 2.
+constexpr int kModelVersion = 2;
+// Writes the .npy arrays, then model.json (with their CRC-32s), into `dir` (created; files replaced
+// atomically one by one). `durable`: each file flushed to the disk before it is renamed (checkpoints).
+void save_model(const std::string& dir, const HostModel& m, const nlohmann::json* extra = nullptr, bool durable = false);
+// Reads a model folder; throws InputError on a missing or inconsistent file, or (version 2) an array whose
+// bytes do not match their recorded CRC-32 (the message names the file).
 HostModel load_model(const std::string& dir);
 // The model folder a user names: a fit folder (MODEL_DIR, holding model/) or the model folder itself.
 // Throws InputError when neither holds a model.json.

@@ -16,6 +16,7 @@
 #include <unistd.h>
 
 #include "host/errors.hpp"
+#include "host/interrupt.hpp"
 #include "io/image_io.hpp"
 #include "io/atomic_file.hpp"
 #include "io/npy.hpp"
@@ -28,6 +29,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// Between the steps of a prep: a SIGINT / SIGTERM (host/interrupt.hpp) stops it, and the staging folder goes
+// with the unwinding (io::StagedFolder).
+void check_interrupt() { throw_if_interrupted("vgr: interrupted while preparing the scene; nothing was written"); }
 
 bool is_image_ext(const std::string& e) {
     static const std::set<std::string> ok = {".png", ".jpg", ".jpeg", ".exr", ".tif", ".tiff", ".bmp", ".webp"};
@@ -175,6 +179,7 @@ SourceFrames load_frames(const fs::path& input, const Range& r) {
     s.source_count = (int)files.size();
     const auto sel = select_indices(r, s.source_count, dir.string());
     for (int i : sel) {
+        check_interrupt();
         auto img = io::read_image(files[i].string());
         if (img.channels == 1) {  // grey -> RGB
             io::Image rgb;
@@ -308,19 +313,25 @@ void run_prep(const PrepOptions& o) {
         if (!dir.empty() && !fs::is_directory(dir, ec))
             throw InputError(std::string(what) + " folder " + dir + " does not exist");
 
-    SourceFrames src = load_frames(o.input, range);
-    const int T = (int)src.frames.size();
-    const int sw = src.frames[0].width, sh = src.frames[0].height;
-    int W = sw, H = sh;
+    int W = 0, H = 0;  // --size, checked before the decoding
     if (!o.size.empty()) {
         char tail = 0;
         if (std::sscanf(o.size.c_str(), "%dx%d%c", &W, &H, &tail) != 2 || W <= 0 || H <= 0 || W > 16384 || H > 16384)
             throw InputError("--size '" + o.size + "' is not a size WxH");
-    } else if (o.scale > 0) {
-        W = std::max(1, (int)std::lround(sw * o.scale));
-        H = std::max(1, (int)std::lround(sh * o.scale));
     } else if (o.scale < 0) {
         throw InputError("--scale must be positive");
+    }
+
+    SourceFrames src = load_frames(o.input, range);
+    check_interrupt();
+    const int T = (int)src.frames.size();
+    const int sw = src.frames[0].width, sh = src.frames[0].height;
+    if (o.size.empty()) {
+        W = sw, H = sh;
+        if (o.scale > 0) {
+            W = std::max(1, (int)std::lround(sw * o.scale));
+            H = std::max(1, (int)std::lround(sh * o.scale));
+        }
     }
     const std::vector<int> sel = [&] {
         if (src.kind == "video") {
@@ -352,6 +363,7 @@ void run_prep(const PrepOptions& o) {
 
     std::vector<io::Image> frames;
     for (int i = 0; i < T; ++i) {
+        check_interrupt();
         frames.push_back(io::resize(src.frames[i], W, H));
         io::write_png((tmp / "frames" / io::frame_file_name(i, ".png")).string(), frames.back());
     }
@@ -371,6 +383,7 @@ void run_prep(const PrepOptions& o) {
             sel, src.source_count, "depth", depth_dir);
         fs::create_directories(tmp / "depth", ec);
         for (int i = 0; i < T; ++i) {
+            check_interrupt();
             auto raw = load_depth(files[i]);
             check_aspect(raw.width, raw.height, W, H, files[i].string());
             auto d = io::resize(raw, W, H);
@@ -396,6 +409,7 @@ void run_prep(const PrepOptions& o) {
         bool binary = true;
         int max_id = 0;
         for (int i = 0; i < T; ++i) {
+            check_interrupt();
             auto m = io::read_image(files[i].string(), true);
             if (m.channels != 1)
                 throw InputError(files[i].string() + ": masks must be single-channel PNGs, it has " +
@@ -427,6 +441,7 @@ void run_prep(const PrepOptions& o) {
         fs::create_directories(tmp / "features", ec);
         size_t D = 0;
         for (int i = 0; i < T; ++i) {
+            check_interrupt();
             auto a = io::read_npy(files[i].string());
             if (a.shape.size() != 3) throw InputError(files[i].string() + ": features must be [H,W,D]");
             if (D == 0) D = a.shape[2];
@@ -461,15 +476,19 @@ void run_prep(const PrepOptions& o) {
         for (const auto& f : frames) rgb.push_back(to_rgb8(f));
         std::vector<Consistency> cf(T - 1), cb(T - 1);
         for (int t = 0; t + 1 < T; ++t) {
+            check_interrupt();
             fwd[t] = compute_flow(rgb[t], rgb[t + 1], method);
+            check_interrupt();
             bwd[t] = compute_flow(rgb[t + 1], rgb[t], method);
             cf[t] = forward_backward(fwd[t], bwd[t]);
             cb[t] = forward_backward(bwd[t], fwd[t]);
         }
         const double flow_s = std::chrono::duration<double>(clock::now() - tf).count();
         const bool by_masks = o.mask_occlusion && (int)mask_ids.size() == T;
-        for (int q = 0; q < T; q += o.query_every)
+        for (int q = 0; q < T; q += o.query_every) {
+            check_interrupt();
             tracks.push_back(chain_tracks(q, o.grid, fwd, bwd, cf, cb, by_masks ? &mask_ids : nullptr));
+        }
         double occl = 0;
         for (const auto& c : cf) occl += cv::mean(c.occluded)[0];
         track_info = {{"kind", "computed"}, {"flow_method", flow_method_name(method)}, {"grid", o.grid},
@@ -494,6 +513,7 @@ void run_prep(const PrepOptions& o) {
         track_info["points"] = tracks[0].points;
         priors["tracks"] = track_info;
     }
+    check_interrupt();
     manifest["priors"] = priors;
     manifest["prep_seconds"] = std::chrono::duration<double>(clock::now() - t0).count();
     io::write_file_atomic((tmp / "scene.json").string(), manifest.dump(2) + "\n");

@@ -1,12 +1,17 @@
-// Owns: reading and writing the fit's checkpoint (checkpoint.hpp).
+// Owns: reading and writing the fit's checkpoint (checkpoint.hpp): the save sequence, the test hooks of its
+// stages, finding the checkpoint to resume from, and every check a resumed fit makes.
 #include "train/checkpoint.hpp"
 
-#include <fstream>
+#include <chrono>
+#include <csignal>
+#include <cstdlib>
 #include <sstream>
+#include <thread>
 
 #include "host/errors.hpp"
+#include "io/atomic_file.hpp"
+#include "io/checksum.hpp"
 #include "io/npy.hpp"
-#include "train/report.hpp"
 
 namespace vgr {
 namespace fs = std::filesystem;
@@ -15,28 +20,178 @@ namespace {
 
 std::string adam_file(bool v, const ParamGroup& g) { return std::string("adam_") + (v ? "v_" : "m_") + g.name + ".npy"; }
 
+// A checkpoint folder is whole when its state.json is there: the save writes it last.
+bool whole(const fs::path& dir) {
+    std::error_code ec;
+    return fs::is_regular_file(dir / "state.json", ec);
+}
+
+// The test hooks of write_checkpoint's stages (checkpoint.hpp).
+void stage_reached(const char* stage, int step) {
+    if (const char* p = std::getenv("VGR_TEST_CHECKPOINT_PAUSE_MS"); p && std::atoi(p) > 0)
+        std::this_thread::sleep_for(std::chrono::milliseconds(std::atoi(p)));
+    if (const char* k = std::getenv("VGR_TEST_CHECKPOINT_KILL");
+        k && std::string(k) == std::string(stage) + "@" + std::to_string(step))
+        std::raise(SIGKILL);
+}
+
+// An array of the checkpoint, its bytes checked against the CRC-32 state.json records.
+io::NpyArray read_checked(const Checkpoint& c, const std::string& name) {
+    const fs::path f = c.dir / name;
+    const auto& files = c.state.at("files");
+    if (!files.contains(name) || !files[name].is_string())
+        throw InputError((c.dir / "state.json").string() + ": records no checksum for " + name);
+    uint32_t crc = 0;
+    auto a = io::read_npy(f.string(), &crc);
+    io::check_crc32(f.string(), crc, files[name].get<std::string>());
+    return a;
+}
+
+void write_array(const fs::path& dir, const std::string& name, const std::vector<size_t>& shape,
+                 const std::vector<float>& v, nlohmann::json& files) {
+    const std::string bytes = io::npy_bytes("<f4", shape, v.data(), v.size() * sizeof(float));
+    io::write_file_atomic((dir / name).string(), bytes, true);
+    files[name] = io::crc32_hex(io::crc32_of(bytes));
+}
+
 }  // namespace
 
-Checkpoint read_checkpoint(const fs::path& dir) {
-    Checkpoint c;
-    std::ifstream in(dir / "state.json");
-    c.state = nlohmann::json::parse(in);
-    c.model = load_model((dir / "model").string());
-    c.step = c.state.at("step");
-    std::stringstream rs(c.state.at("rng").get<std::string>());
-    rs >> c.rng;
-    c.order = c.state.at("order").get<std::vector<int>>();
-    c.how = c.state.value("init", std::string("checkpoint"));
-    c.seconds = c.state.value("seconds", 0.0);
+fs::path find_checkpoint(const fs::path& out, std::string* note) {
+    const fs::path ckpt = out / "checkpoint", old = out / "checkpoint.old";
+    std::error_code ec;
+    if (whole(ckpt)) return ckpt;
+    if (whole(old)) {
+        if (note)
+            *note = fs::exists(ckpt, ec) ? "checkpoint/ is incomplete: resuming from checkpoint.old/, the checkpoint before it"
+                                         : "the last checkpoint save was cut off: resuming from checkpoint.old/, the "
+                                           "checkpoint before it";
+        return old;
+    }
+    if (fs::exists(ckpt, ec))
+        throw InputError("--resume: " + ckpt.string() + " is incomplete (no state.json) and there is no checkpoint.old");
+    throw InputError("--resume: " + out.string() + " holds no checkpoint (checkpoint/state.json)");
+}
+
+nlohmann::json read_checkpoint_state(const fs::path& dir) {
+    const fs::path f = dir / "state.json";
+    const std::string name = f.string();
+    nlohmann::json s;
+    try {
+        s = nlohmann::json::parse(io::read_file(name));
+    } catch (const InputError&) {
+        throw;
+    } catch (const std::exception&) {
+        throw InputError(name + ": not valid JSON");
+    }
+    if (!s.is_object()) throw InputError(name + ": not a checkpoint manifest");
+    if (!s.contains("format") && s.contains("step"))
+        throw InputError(name + ": a checkpoint of an older vgr (format version 1, without checksums), which this one "
+                                "does not resume; start the fit afresh in another folder");
+    if (s.value("format", std::string()) != "vgr-checkpoint") throw InputError(name + ": not a vgr checkpoint manifest");
+    const nlohmann::json version = s.value("version", nlohmann::json());
+    if (!version.is_number_integer() || version.get<int>() != kCheckpointVersion)
+        throw InputError(name + ": checkpoint format version " + version.dump() + " is not the one this vgr resumes (" +
+                         std::to_string(kCheckpointVersion) + ")");
+    try {
+        if (s.at("step").get<int>() < 0) throw InputError(name + ": negative step");
+        (void)s.at("rng").get<std::string>();
+        (void)s.at("order").get<std::vector<int>>();
+        (void)s.at("gaussians").get<size_t>();
+        if (!s.at("config").is_object()) throw InputError(name + ": 'config' is not an object");
+        (void)s.at("init").get<std::string>();
+        (void)s.at("seconds").get<double>();
+        const auto& sc = s.at("scene");
+        for (const char* k : {"width", "height", "frames"}) (void)sc.at(k).get<int>();
+        (void)sc.at("scene_json_crc32").get<std::string>();
+        for (const auto& [k, v] : s.at("files").items()) (void)v.get<std::string>();
+    } catch (const InputError&) {
+        throw;
+    } catch (const std::exception& e) {
+        throw InputError(name + ": missing or malformed field (" + std::string(e.what()) + ")");
+    }
+    return s;
+}
+
+TrainConfig checkpoint_config(const nlohmann::json& state, const fs::path& dir) {
+    TrainConfig c;
+    c.apply_json(state.at("config"), (dir / "state.json").string());
     return c;
 }
 
-void restore_checkpoint(Runtime& rt, FitState& st, const fs::path& dir, const nlohmann::json& state) {
+nlohmann::json scene_identity(const std::string& scene_dir, const Scene& s) {
+    const std::string bytes = io::read_file((fs::path(scene_dir) / "scene.json").string());
+    return {{"width", s.width}, {"height", s.height}, {"frames", s.frames},
+            {"scene_json_crc32", io::crc32_hex(io::crc32_of(bytes))}};
+}
+
+void check_resume_config(const TrainConfig& was, const TrainConfig& now) {
+    for (const auto& k : TrainConfig::keys()) {
+        if (TrainConfig::may_change_on_resume(k)) continue;
+        const std::string a = was.value_text(k), b = now.value_text(k);
+        if (a != b)
+            throw InputError("--resume: the checkpoint was made with " + k + "=" + a + ", this command asks for " + k + "=" + b);
+    }
+}
+
+void check_resume_scene(const nlohmann::json& state, const nlohmann::json& id, const std::string& scene_dir) {
+    const auto& was = state.at("scene");
+    for (const char* k : {"width", "height", "frames"})
+        if (was.at(k) != id.at(k))
+            throw InputError("--resume: the checkpoint was made on a scene with " + std::string(k) + "=" + was.at(k).dump() +
+                             ", " + scene_dir + " has " + k + "=" + id.at(k).dump());
+    if (was.at("scene_json_crc32") != id.at("scene_json_crc32"))
+        throw InputError("--resume: the checkpoint was made on another scene (its scene.json had crc32 " +
+                         was.at("scene_json_crc32").get<std::string>() + ", " + scene_dir + "/scene.json has " +
+                         id.at("scene_json_crc32").get<std::string>() + ")");
+}
+
+Checkpoint read_checkpoint(const fs::path& dir) {
+    Checkpoint c;
+    c.dir = dir;
+    c.state = read_checkpoint_state(dir);
+    const std::string sj = (dir / "state.json").string();
+    {  // model.json's own checksum (it lists those of the arrays)
+        const auto& files = c.state.at("files");
+        if (!files.contains("model/model.json")) throw InputError(sj + ": records no checksum for model/model.json");
+        const fs::path mj = dir / "model" / "model.json";
+        io::check_crc32(mj.string(), io::crc32_of(io::read_file(mj.string())), files["model/model.json"].get<std::string>());
+    }
+    c.model = load_model((dir / "model").string());
+    if (c.model.count != c.state.at("gaussians").get<size_t>())
+        throw InputError(sj + ": records " + c.state.at("gaussians").dump() + " Gaussians, the model holds " +
+                         std::to_string(c.model.count));
+    c.step = c.state.at("step");
+    {  // the generator's state: 624 words and a position, nothing else
+        std::stringstream rs(c.state.at("rng").get<std::string>());
+        rs >> c.rng;
+        const bool ok = !rs.fail() && (rs >> std::ws).eof();
+        if (!ok) throw InputError(sj + ": 'rng' is not a generator state");
+    }
+    c.order = c.state.at("order").get<std::vector<int>>();
+    if (!c.order.empty()) {  // a permutation of the frames
+        const int T = c.model.config.frames;
+        std::vector<bool> seen((size_t)std::max(T, 0), false);
+        bool ok = (int)c.order.size() == T;
+        for (int v : c.order) {
+            ok = ok && v >= 0 && v < T && !seen[(size_t)v];
+            if (ok) seen[(size_t)v] = true;
+        }
+        if (!ok) throw InputError(sj + ": 'order' is not a permutation of the " + std::to_string(T) + " frames");
+    }
+    c.how = c.state.at("init").get<std::string>();
+    c.seconds = c.state.at("seconds").get<double>();
+    return c;
+}
+
+void restore_checkpoint(Runtime& rt, FitState& st, const Checkpoint& c) {
     const size_t count = st.count();
     for (const auto& g : param_groups(st.model_config()))
         for (bool v : {false, true}) {
-            auto a = io::read_npy((dir / adam_file(v, g)).string());
-            if (a.data.size() != count * (size_t)g.width) throw InputError("checkpoint Adam state does not match the model");
+            const std::string name = adam_file(v, g);
+            auto a = read_checked(c, name);
+            if (a.data.size() != count * (size_t)g.width)
+                throw InputError((c.dir / name).string() + ": expected [" + std::to_string(count) + "," +
+                                 std::to_string(g.width) + "]");
             if (!a.data.empty()) rt.write(v ? st.moments(g.group).v : st.moments(g.group).m, a.data);
         }
     // The densification statistics (accumulated since the last densification) and the ARAP nodes and
@@ -45,56 +200,72 @@ void restore_checkpoint(Runtime& rt, FitState& st, const fs::path& dir, const nl
     Densifier& d = st.densifier();
     for (auto [name, buf] : {std::pair<const char*, Buffer<float>*>{"densify_accum.npy", &d.accum()},
                              std::pair<const char*, Buffer<float>*>{"densify_denom.npy", &d.denom()}}) {
-        const fs::path f = dir / name;
-        std::error_code ec;
-        if (!fs::exists(f, ec)) continue;
-        auto a = io::read_npy(f.string());
-        if (a.data.size() != count) throw InputError(f.string() + ": expected [" + std::to_string(count) + "]");
+        auto a = read_checked(c, name);
+        if (a.data.size() != count) throw InputError((c.dir / name).string() + ": expected [" + std::to_string(count) + "]");
         if (count > 0) rt.write(*buf, a.data);
     }
     ArapTerm* arap = st.arap();
-    if (!arap || !state.contains("arap")) return;
+    if (!arap || !c.state.contains("arap")) return;
+    const std::string bad = (c.dir / "state.json").string() + ": malformed 'arap' entry";
     std::vector<uint32_t> nodes;
     std::vector<int32_t> nbr;
     try {
-        nodes = state.at("arap").at("nodes").get<std::vector<uint32_t>>();
-        nbr = state.at("arap").at("neighbours").get<std::vector<int32_t>>();
+        nodes = c.state.at("arap").at("nodes").get<std::vector<uint32_t>>();
+        nbr = c.state.at("arap").at("neighbours").get<std::vector<int32_t>>();
     } catch (const std::exception&) {
-        throw InputError((dir / "state.json").string() + ": malformed 'arap' entry");
+        throw InputError(bad);
     }
-    arap->restore(nodes, nbr, count);  // another arap_nodes than the checkpoint's: rebuilt as after a densification
+    if (!arap->restore(nodes, nbr, count)) throw InputError(bad);
 }
 
 void write_checkpoint(Runtime& rt, FitState& st, const fs::path& out, int step, const std::mt19937& rng,
-                      const std::vector<int>& order, const TrainConfig& cfg, const std::string& how, double seconds) {
+                      const std::vector<int>& order, const TrainConfig& cfg, const std::string& how, double seconds,
+                      const nlohmann::json& scene) {
     std::error_code ec;
-    const fs::path ckpt = out / "checkpoint";
-    const fs::path tmp = out / "checkpoint.tmp";
+    const fs::path ckpt = out / "checkpoint", tmp = out / "checkpoint.tmp", old = out / "checkpoint.old";
     fs::remove_all(tmp, ec);
+    // 1. Everything into checkpoint.tmp, each file flushed to the disk; state.json, the manifest, last.
     const HostModel m = download_model(rt, st.params(), st.model_config());
-    save_model((tmp / "model").string(), m);
+    save_model((tmp / "model").string(), m, nullptr, true);
+    stage_reached("model", step);
+    nlohmann::json files = nlohmann::json::object();
     const size_t count = st.count();
     for (const auto& g : param_groups(st.model_config()))
-        for (bool v : {false, true}) {
-            const auto vals = rt.read(v ? st.moments(g.group).v : st.moments(g.group).m, count * (size_t)g.width);
-            io::write_npy((tmp / adam_file(v, g)).string(), {count, (size_t)g.width}, vals.data());
-        }
+        for (bool v : {false, true})
+            write_array(tmp, adam_file(v, g), {count, (size_t)g.width},
+                        rt.read(v ? st.moments(g.group).v : st.moments(g.group).m, count * (size_t)g.width), files);
+    Densifier& d = st.densifier();
+    write_array(tmp, "densify_accum.npy", {count}, rt.read(d.accum(), count), files);
+    write_array(tmp, "densify_denom.npy", {count}, rt.read(d.denom(), count), files);
+    files["model/model.json"] = io::crc32_hex(io::crc32_of(io::read_file((tmp / "model" / "model.json").string())));
+    stage_reached("arrays", step);
     std::stringstream rs;
     rs << rng;
-    nlohmann::json s = {{"step", step}, {"rng", rs.str()}, {"order", order}, {"gaussians", count},
-                        {"config", cfg.to_json()}, {"init", how}, {"seconds", seconds}};
-    Densifier& d = st.densifier();
-    const auto acc = rt.read(d.accum(), count), den = rt.read(d.denom(), count);
-    io::write_npy((tmp / "densify_accum.npy").string(), {count}, acc.data());
-    io::write_npy((tmp / "densify_denom.npy").string(), {count}, den.data());
+    nlohmann::json s = {{"format", "vgr-checkpoint"}, {"version", kCheckpointVersion}, {"step", step}, {"rng", rs.str()},
+                        {"order", order}, {"gaussians", count}, {"config", cfg.to_json()}, {"init", how},
+                        {"seconds", seconds}, {"scene", scene}, {"files", files}};
     if (const ArapTerm* arap = st.arap(); arap && arap->has_neighbours())
         s["arap"] = {{"nodes", arap->nodes()}, {"neighbours", arap->neighbours()}};
-    write_json_atomic(tmp / "state.json", s);
-    const fs::path old = out / "checkpoint.old";
-    fs::remove_all(old, ec);
-    if (fs::exists(ckpt)) fs::rename(ckpt, old, ec);
+    io::write_file_atomic((tmp / "state.json").string(), s.dump(2) + "\n", true);
+    stage_reached("manifest", step);
+    // 2. The current checkpoint becomes checkpoint.old (one that is not whole is dropped; checkpoint.old
+    //    then still holds the one before), checkpoint.tmp becomes checkpoint, checkpoint.old goes. At every
+    //    moment checkpoint/ or checkpoint.old/ is whole (find_checkpoint).
+    if (fs::exists(ckpt, ec)) {
+        if (whole(ckpt)) {
+            fs::remove_all(old, ec);
+            fs::rename(ckpt, old, ec);
+            if (ec) throw InputError("cannot move " + ckpt.string() + " to " + old.string() + ": " + ec.message());
+        } else {
+            fs::remove_all(ckpt, ec);
+        }
+        io::sync_folder(out);
+    }
+    stage_reached("rotated", step);
     fs::rename(tmp, ckpt, ec);
     if (ec) throw InputError("cannot write the checkpoint into " + ckpt.string() + ": " + ec.message());
+    io::sync_folder(out);
+    stage_reached("renamed", step);
     fs::remove_all(old, ec);
 }
 

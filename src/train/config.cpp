@@ -2,6 +2,9 @@
 #include "train/config.hpp"
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <type_traits>
 
 #include "host/errors.hpp"
 
@@ -15,7 +18,7 @@ namespace vgr {
     X(lr_opacity) X(lr_attr) X(lr_poly0) X(lr_poly1) X(lr_fourier0) X(lr_fourier1) X(densify_from)      \
     X(densify_every) X(densify_until) X(opacity_reset_every) X(grad_threshold) X(min_opacity)           \
     X(percent_dense) X(max_scale) X(opacity_grace) X(max_gaussians) X(init_gaussians) X(init_opacity) X(log_every)       \
-    X(checkpoint_every) X(progress_every)
+    X(checkpoint_every) X(checkpoint_minutes) X(progress_every)
 
 nlohmann::json TrainConfig::to_json() const {
     nlohmann::json j;
@@ -67,6 +70,52 @@ void TrainConfig::validate() const {
     if (init_gaussians < 1 || init_gaussians > max_gaussians) bad("init_gaussians must be in 1..max_gaussians");
     if (!(init_opacity > 0 && init_opacity < 1)) bad("init_opacity must be in (0, 1)");
     if (log_every < 1 || progress_every < 1 || checkpoint_every < 1) bad("log/progress/checkpoint intervals must be >= 1");
+    if (!(checkpoint_minutes >= 0) || !std::isfinite(checkpoint_minutes))
+        bad("--checkpoint-minutes must be a finite number of minutes >= 0 (0: checkpoints by steps only)");
+}
+
+namespace {
+
+// The shortest "%.Ng" that reads back to the same float.
+std::string number_text(float v) {
+    char b[64];
+    for (int digits = 6; digits <= 9; ++digits) {
+        std::snprintf(b, sizeof b, "%.*g", digits, (double)v);
+        if (std::strtof(b, nullptr) == v) break;
+    }
+    return b;
+}
+
+template <class T>
+std::string field_text(const T& v) {
+    if constexpr (std::is_same_v<T, bool>) return v ? "true" : "false";
+    else if constexpr (std::is_floating_point_v<T>) return number_text((float)v);
+    else return std::to_string(v);
+}
+
+}  // namespace
+
+std::vector<std::string> TrainConfig::keys() {
+    std::vector<std::string> k;
+#define X(f) k.push_back(#f);
+    VGR_TRAIN_FIELDS(X)
+#undef X
+    k.push_back("background");
+    return k;
+}
+
+std::string TrainConfig::value_text(const std::string& key) const {
+#define X(f) \
+    if (key == #f) return field_text(f);
+    VGR_TRAIN_FIELDS(X)
+#undef X
+    if (key == "background")
+        return "[" + number_text(background[0]) + ", " + number_text(background[1]) + ", " + number_text(background[2]) + "]";
+    throw InputError("unknown fit option '" + key + "'");
+}
+
+bool TrainConfig::may_change_on_resume(const std::string& key) {
+    return key == "log_every" || key == "progress_every" || key == "checkpoint_every" || key == "checkpoint_minutes";
 }
 
 }  // namespace vgr

@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -58,14 +59,25 @@ struct TrainConfig {
     // Initialisation.
     size_t init_gaussians = 20000;
     float init_opacity = 0.1f;
-    // Output cadence.
+    // Output cadence. A checkpoint every checkpoint_every steps and, besides, when checkpoint_minutes of
+    // wall time have passed since the last one (0: by steps only).
     int log_every = 10, checkpoint_every = 1000, progress_every = 25;
+    float checkpoint_minutes = 5.f;
     float background[3] = {0, 0, 0};
 
     nlohmann::json to_json() const;
     // Sets fields from a JSON object of the same names; InputError on an unknown key or a bad value.
     void apply_json(const nlohmann::json& j, const std::string& source);
     void validate() const;
+
+    // Every option's name (the JSON keys), in a fixed order.
+    static std::vector<std::string> keys();
+    // The value of option `key` as text: the shortest decimal that reads back to the same float, so that two
+    // configurations agree on a key exactly when the texts are equal ("0.0002", "true", "[0, 0, 0]").
+    std::string value_text(const std::string& key) const;
+    // True for the options a resumed fit may change: those that do not change what is computed (the output
+    // cadence: log_every, progress_every, checkpoint_every, checkpoint_minutes).
+    static bool may_change_on_resume(const std::string& key);
 };
 
 }  // namespace vgr

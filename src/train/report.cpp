@@ -7,6 +7,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "host/errors.hpp"
+#include "io/atomic_file.hpp"
 #include "io/image_io.hpp"
 #include "train/image_loss.hpp"
 
@@ -52,9 +53,11 @@ FitLog::FitLog(const fs::path& out, bool resume, int start) {
                 break;
             }
         }
-        std::ofstream rewrite(out / "log.jsonl", std::ios::trunc);
-        for (const auto& l : keep) rewrite << l << "\n";
     }
+    // Rewritten through a temporary and a rename: a crash here keeps the old log whole.
+    std::string text;
+    for (const auto& l : keep) text += l + "\n";
+    io::write_file_atomic((out / "log.jsonl").string(), text);
     log_.open(out / "log.jsonl", std::ios::app);
 }
 

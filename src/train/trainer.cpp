@@ -1,5 +1,6 @@
-// Owns: the fit loop of trainer.hpp — the output folder checks, initialisation or resume, the steps with
-// their cadence (logging, densification, opacity resets, checkpoints) and the final evaluation and files.
+// Owns: the fit loop of trainer.hpp — the checks before anything is written, initialisation or resume, the
+// steps with their cadence (logging, densification, opacity resets, checkpoints by steps and by wall time),
+// stopping at a signal, and the final evaluation and files.
 // The pieces live beside it: fit_state (the device state and one step), the loss terms, densify,
 // checkpoint and report.
 #include "train/trainer.hpp"
@@ -10,6 +11,8 @@
 #include <random>
 
 #include "host/errors.hpp"
+#include "host/interrupt.hpp"
+#include "io/atomic_file.hpp"
 #include "train/checkpoint.hpp"
 #include "train/fit_state.hpp"
 #include "train/image_loss.hpp"
@@ -36,19 +39,27 @@ FitSummary fit(const FitOptions& o) {
     cfg.validate();
     if (o.output_dir.empty()) throw InputError("fit needs an output folder (-o MODEL_DIR)");
     const fs::path out = fs::absolute(o.output_dir);
-    const fs::path ckpt = out / "checkpoint";
     std::error_code ec;
+    // Everything is checked before the output folder is created or anything computed: the output folder
+    // and, on resume, the checkpoint (found, its options compared), then the device and the scene.
+    fs::path ckpt_dir;
+    std::string resume_note;
+    nlohmann::json ckpt_state;
     if (o.resume) {
-        if (!fs::is_regular_file(ckpt / "state.json", ec))
-            throw InputError("--resume: " + out.string() + " holds no checkpoint (checkpoint/state.json)");
+        ckpt_dir = find_checkpoint(out, &resume_note);
+        ckpt_state = read_checkpoint_state(ckpt_dir);
+        check_resume_config(checkpoint_config(ckpt_state, ckpt_dir), cfg);
     } else if (!output_folder_free(out.string(), o.scene_dir)) {
         throw InputError("output folder " + out.string() + " exists and is not empty (use --resume to continue a fit)");
     }
-    fs::create_directories(out, ec);
-    if (ec) throw InputError("cannot create " + out.string() + ": " + ec.message());
-
     Runtime rt(o.device);
     Scene scene = load_scene(o.scene_dir);
+    const nlohmann::json scene_id = scene_identity(o.scene_dir, scene);
+    Checkpoint resume_from;
+    if (o.resume) {
+        check_resume_scene(ckpt_state, scene_id, o.scene_dir);
+        resume_from = read_checkpoint(ckpt_dir);
+    }
     auto say = [&](const std::string& s) {
         if (!o.quiet) std::fprintf(stderr, "fit: %s\n", s.c_str());
     };
@@ -65,9 +76,8 @@ FitSummary fit(const FitOptions& o) {
     int start = 0;
     std::string how;
     HostModel init;
-    Checkpoint resume_from;
     if (o.resume) {
-        resume_from = read_checkpoint(ckpt);
+        if (!resume_note.empty()) say(resume_note);
         init = std::move(resume_from.model);
         start = resume_from.step;
         rng = resume_from.rng;
@@ -79,9 +89,12 @@ FitSummary fit(const FitOptions& o) {
         say("initialised from " + how);
     }
     FitState st(rt, scene, cfg, init);
-    if (o.resume) restore_checkpoint(rt, st, ckpt, resume_from.state);
+    if (o.resume) restore_checkpoint(rt, st, resume_from);
 
-    // log.jsonl: appended on resume (lines past the checkpoint's step are dropped first).
+    // The output folder, once everything is checked and initialised. log.jsonl: appended on resume (lines
+    // past the checkpoint's step are dropped first).
+    fs::create_directories(out, ec);
+    if (ec) throw InputError("cannot create " + out.string() + ": " + ec.message());
     FitLog log(out, o.resume, start);
 
     const auto t_loop = clock::now();
@@ -89,7 +102,18 @@ FitSummary fit(const FitOptions& o) {
     auto train_seconds_now = [&] {
         return loop_seconds_before + std::chrono::duration<double>(clock::now() - t_loop).count();
     };
-    auto save_checkpoint = [&](int step) { write_checkpoint(rt, st, out, step, rng, order, cfg, how, train_seconds_now()); };
+    // Checkpoints every checkpoint_every steps and every checkpoint_minutes of wall time.
+    auto last_checkpoint = clock::now();
+    auto save_checkpoint = [&](int step) {
+        write_checkpoint(rt, st, out, step, rng, order, cfg, how, train_seconds_now(), scene_id);
+        last_checkpoint = clock::now();
+    };
+    auto checkpoint_due = [&](int done) {
+        if (done % cfg.checkpoint_every == 0) return true;
+        return cfg.checkpoint_minutes > 0 &&
+               std::chrono::duration<double>(clock::now() - last_checkpoint).count() >= 60.0 * cfg.checkpoint_minutes;
+    };
+    bool progress_shown = false;
 
     // The loss terms of a logged step are read without waiting: requested after the step, written to the log
     // at the next logged step (or before a checkpoint or the end).
@@ -104,6 +128,7 @@ FitSummary fit(const FitOptions& o) {
             const double done = pending_step - start;
             const double rate = done / std::max(1e-9, std::chrono::duration<double>(clock::now() - t_loop).count());
             print_progress(pending_step, cfg.iters, rate, v, st.count());
+            progress_shown = true;
         }
     };
 
@@ -119,9 +144,26 @@ FitSummary fit(const FitOptions& o) {
         if (done >= cfg.densify_from && done < st.densify_until() && done % cfg.densify_every == 0) st.densify(done);
         if (cfg.opacity_reset_every > 0 && done % cfg.opacity_reset_every == 0 && done < st.densify_until())
             st.reset_opacity(done);
-        if (done % cfg.checkpoint_every == 0 && done < cfg.iters) {
+        if (done == cfg.iters) break;
+        bool saved = false;
+        if (checkpoint_due(done)) {
             flush_losses(false);
             save_checkpoint(done);
+            saved = true;
+        }
+        // Stopped by a signal (the handler only sets the flag) or the caller: a checkpoint of this step, and
+        // nothing else written.
+        const int sig = interrupt_signal();
+        if (sig != 0 || (o.stop && o.stop(done))) {
+            if (!saved) {
+                flush_losses(false);
+                save_checkpoint(done);
+            }
+            log.close();
+            if (progress_shown) std::fprintf(stderr, "\n");
+            throw Interrupted("vgr fit: interrupted at step " + std::to_string(done) +
+                                  "; checkpoint written, resume with --resume",
+                              sig);
         }
     }
     flush_losses(true);
@@ -133,7 +175,12 @@ FitSummary fit(const FitOptions& o) {
     const auto [psnr, ssim] = st.evaluate(&per_frame);
     const HostModel final_model = download_model(rt, st.params(), st.model_config());
     nlohmann::json fitinfo = {{"iterations", cfg.iters}, {"init", how}, {"config", cfg.to_json()}};
-    save_model((out / "model").string(), final_model, &fitinfo);
+    {  // the final model: staged beside model/ and renamed (a resumed finished fit replaces its model)
+        io::StagedFolder staged(out / "model");
+        save_model(staged.path().string(), final_model, &fitinfo);
+        fs::remove_all(out / "model", ec);
+        staged.commit("model");
+    }
     save_checkpoint(cfg.iters);
     write_curve(out / "loss.png", log.curve());
     write_preview(out / "render_mid.png", st.render(scene.frames / 2), scene.width, scene.height);  // the middle frame

@@ -20,6 +20,10 @@ struct FitOptions {
     TrainConfig config;
     bool resume = false;
     bool quiet = false;
+    // Asked after every step but the last (with the number of steps done); true stops the fit there as a
+    // SIGINT does (host/interrupt.hpp, once its handlers are installed): a checkpoint is written and fit()
+    // throws Interrupted. Empty: only a signal stops it.
+    std::function<bool(int step)> stop;
 };
 
 struct FitSummary {
@@ -30,7 +34,10 @@ struct FitSummary {
 };
 
 // Runs the whole fit: writes log.jsonl, loss.png, checkpoints, the model and summary.json into the output
-// folder (docs/formats.md). Throws InputError on bad input.
+// folder (docs/formats.md). Throws InputError on bad input — every option, the output folder, the checkpoint
+// (on resume: found, whole, made with the same options and scene), the device and the scene are checked
+// before the output folder is created or anything computed — and Interrupted when stopped (FitOptions::stop
+// or a signal) after writing a checkpoint.
 FitSummary fit(const FitOptions& opts);
 
 // True when a fresh fit may write into `dir`: it does not exist, is empty, or holds nothing but the scene
