@@ -1565,6 +1565,17 @@ FitSummary run_fit(const fs::path& scene, const fs::path& out, const TrainConfig
     return fit(o);
 }
 
+// The fit of `c` stopped after `step` steps (FitOptions::stop, as a SIGINT stops it): a checkpoint there.
+void run_fit_until(const fs::path& scene, const fs::path& out, const TrainConfig& c, int step) {
+    FitOptions o;
+    o.scene_dir = scene.string();
+    o.output_dir = out.string();
+    o.config = c;
+    o.quiet = true;
+    o.stop = [step](int done) { return done == step; };
+    CHECK_THROWS_AS(fit(o), Interrupted);
+}
+
 nlohmann::json read_json(const fs::path& p) {
     std::ifstream in(p);
     REQUIRE_MESSAGE(in.good(), "cannot open " << p.string());
@@ -1672,9 +1683,10 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
             CHECK(std::abs((double)r.gaussians - (double)full.gaussians) < 0.1 * full.gaussians);
         }
     };
-    const auto part = run_fit(scene, d / "cut", small_config(200));
-    CHECK(part.iterations == 200);
+    run_fit_until(scene, d / "cut", small_config(N), 200);
     CHECK(read_json(d / "cut" / "checkpoint" / "state.json").at("step") == 200);
+    CHECK_FALSE(fs::exists(d / "cut" / "model"));  // stopped: no model, no summary
+    CHECK_FALSE(fs::exists(d / "cut" / "summary.json"));
     const auto resumed = run_fit(scene, d / "cut", small_config(N), true);
     CHECK(resumed.iterations == N);
     CHECK(read_json(d / "cut" / "checkpoint" / "state.json").at("step") == N);
@@ -1691,7 +1703,7 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
 
     // Cut between densification / ARAP rebuild steps (175) and resumed: the checkpoint carries the
     // densification statistics and the ARAP nodes and neighbours.
-    run_fit(scene, d / "cut175", small_config(175));
+    run_fit_until(scene, d / "cut175", small_config(N), 175);
     const auto st175 = read_json(d / "cut175" / "checkpoint" / "state.json");
     CHECK(st175.at("arap").at("nodes").size() == 64);
     CHECK(st175.at("arap").at("neighbours").size() == 64 * 5);

@@ -69,7 +69,9 @@ fs::path find_checkpoint(const fs::path& out, std::string* note) {
     }
     if (fs::exists(ckpt, ec))
         throw InputError("--resume: " + ckpt.string() + " is incomplete (no state.json) and there is no checkpoint.old");
-    throw InputError("--resume: " + out.string() + " holds no checkpoint (checkpoint/state.json)");
+    const bool started = fs::exists(out / "log.jsonl", ec) || fs::exists(out / "checkpoint.tmp", ec);
+    throw InputError("--resume: " + out.string() + " holds no checkpoint (checkpoint/state.json)" +
+                     (started ? "; the fit there stopped before its first checkpoint: remove the folder to start afresh" : ""));
 }
 
 nlohmann::json read_checkpoint_state(const fs::path& dir) {
