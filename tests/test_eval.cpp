@@ -638,7 +638,7 @@ TEST_CASE("mask adherence: later visible positions inside the query's object") {
     CHECK_THROWS_AS(eval::mask_adherence(p, masks, W, H), InputError);
 }
 
-TEST_CASE("lk_track: a translating texture is tracked forward and backward; points leaving the frame are occluded") {
+TEST_CASE("lk_track: a translating texture is tracked forward and backward, points leaving the frame are occluded") {
     const int W = 96, H = 80, T = 8, tq = 3;
     const double dx = 1.5, dy = 0.5;
     std::vector<std::vector<uint8_t>> frames;

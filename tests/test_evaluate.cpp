@@ -60,7 +60,7 @@ TEST_CASE("eval: the prior baseline reads the scene's tracks at queries off thei
     CHECK(out.occluded[4] == 1);
 }
 
-TEST_CASE("eval: a small fitted synthetic clip is scored end to end; bad input gets one line") {
+TEST_CASE("eval: a small fitted synthetic clip is scored end to end, bad input gets one line") {
     auto d = test::scratch_dir("eval-e2e");
     eval::SynthOptions so;
     so.name = "layers", so.width = 64, so.height = 48, so.frames = 8, so.seed = 4;

@@ -254,7 +254,7 @@ void damage_npy(const fs::path& f) {
 
 // ---------------------------------------------------------------------------------------------------
 
-TEST_CASE("reliability: SIGINT stops a fit with a checkpoint that --resume finishes to the uninterrupted model; SIGTERM too") {
+TEST_CASE("reliability: SIGINT stops a fit with a checkpoint that --resume finishes to the uninterrupted model, SIGTERM too") {
     const auto t0 = std::chrono::steady_clock::now();
     const fs::path d = test::scratch_dir("rel-int");
     const fs::path scene = make_small_scene(d), cfg = write_config(d);
@@ -280,9 +280,15 @@ TEST_CASE("reliability: SIGINT stops a fit with a checkpoint that --resume finis
         CHECK_FALSE(fs::exists(d / "cut" / "summary.json"));
         CHECK_FALSE(fs::exists(d / "cut" / "checkpoint.tmp"));
         CHECK_FALSE(fs::exists(d / "cut" / "checkpoint.old"));
+        // What a process killed while writing the final outputs leaves (another process id): removed on resume.
+        fs::create_directories(d / "cut" / ".model.tmp-999999");
+        std::ofstream(d / "cut" / ".model.tmp-999999" / "means.npy") << "x";
+        std::ofstream(d / "cut" / "log.jsonl.tmp999999") << "x";
         // --resume alone: the options are the checkpoint's.
         REQUIRE(run_vgr({"fit", scene.string(), "-o", (d / "cut").string(), "--resume", "-q"}, d / "resume.txt", &out) == 0);
         same_fit(d / "ref", d / "cut");
+        CHECK_FALSE(fs::exists(d / "cut" / ".model.tmp-999999"));
+        CHECK_FALSE(fs::exists(d / "cut" / "log.jsonl.tmp999999"));
     }
     {  // SIGTERM: exit 143, a checkpoint
         Child c(fit_args(scene, d / "term", cfg, N), d / "term.txt");
@@ -379,7 +385,7 @@ TEST_CASE("reliability: SIGKILL at every stage of a checkpoint save and at rando
     fs::remove_all(d);
 }
 
-TEST_CASE("reliability: a damaged checkpoint or model file is refused naming the file; a bad manifest too") {
+TEST_CASE("reliability: a damaged checkpoint or model file is refused naming the file, a bad manifest too") {
     const fs::path d = test::scratch_dir("rel-damage");
     const fs::path scene = make_small_scene(d), cfg = write_config(d);
     std::string out;

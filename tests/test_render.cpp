@@ -208,7 +208,7 @@ TEST_CASE("render: the flow colour wheel, depth colours and the feature projecti
     CHECK(fb.spread[0] > 10 * fb.spread[1]);
 }
 
-TEST_CASE("render: vgr render writes videos and PNG, EXR, npy and flo folders; bad input gets one line and leaves nothing") {
+TEST_CASE("render: vgr render writes videos and PNG, EXR, npy and flo folders, bad input gets one line and leaves nothing") {
     auto d = scratch_dir("render-cli");
     const HostModel m = blob_model({{-0.3f, 0.f, 0.8f, 0.4f, 0.f, {1, 0, 0}, 1}, {0.5f, 0.5f, 1.5f, 0, 0, {0, 1, 0}, 0}});
     save_model((d / "model").string(), m);

@@ -242,7 +242,7 @@ TEST_CASE("splat: empty scene and fully culled scene render the background") {
     });
 }
 
-TEST_CASE("splat: renders without a count read-back match the synchronised one; overflow grows the capacity") {
+TEST_CASE("splat: renders without a count read-back match the synchronised one, overflow grows the capacity") {
     for_each_device([&](Runtime& rt) {
         SplatConfig cfg{96, 64, 2, 1, 0};
         SplatEngine eng(rt, cfg);

@@ -398,7 +398,7 @@ TEST_CASE("synth: the written folder is deterministic per seed and vgr prep read
     fs::remove_all(d);
 }
 
-TEST_CASE("synth: the vgr command writes a clip; bad arguments give one line on stderr and write nothing") {
+TEST_CASE("synth: the vgr command writes a clip, bad arguments give one line on stderr and write nothing") {
     auto d = test::scratch_dir("synth-cli");
     CHECK(run_cli("pan -o " + (d / "pan").string() + " --size 64x48 --frames 3 --seed 5 --substeps 2 -q", d / "err.txt") == 0);
     CHECK(slurp(d / "err.txt").empty());

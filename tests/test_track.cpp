@@ -200,7 +200,7 @@ TEST_CASE("track: a hand-made model is tracked exactly, and a point is occluded 
     });
 }
 
-TEST_CASE("track: the displacement read-out follows a point off a Gaussian's centre; the centre read-out does not") {
+TEST_CASE("track: the displacement read-out follows a point off a Gaussian's centre, the centre read-out does not") {
     const HostModel m = crossing_model();
     for_each_device([&](Runtime& rt) {
         // 1.5 px right of A's centre at frame 0: the point moves with A, so it stays 1.5 px right of A's centre.
@@ -281,7 +281,7 @@ TEST_CASE("track: the weights pass gives the forward's weights (sum w colour + T
     });
 }
 
-TEST_CASE("track: at an edge the depth gate follows the surface the pixel shows; bad queries are refused") {
+TEST_CASE("track: at an edge the depth gate follows the surface the pixel shows, bad queries are refused") {
     const HostModel m = crossing_model();
     for_each_device([&](Runtime& rt) {
         // 2.5 px left of B's centre at frame 2, where A (in front) has come within 4 px: both are drawn there, A
@@ -310,7 +310,7 @@ TEST_CASE("track: at an edge the depth gate follows the surface the pixel shows;
     });
 }
 
-TEST_CASE("track: vgr track writes CSV, npz and a video; bad input gets one line and leaves nothing") {
+TEST_CASE("track: vgr track writes CSV, npz and a video, bad input gets one line and leaves nothing") {
     auto d = scratch_dir("track-cli");
     const HostModel m = crossing_model();
     save_model((d / "fit" / "model").string(), m);

@@ -441,7 +441,7 @@ TEST_CASE("train: reference flow loss on a hand-computed example") {
     });
 }
 
-TEST_CASE("train: flow loss compares the alpha-normalised position channels; low-alpha pixels hold no residual") {
+TEST_CASE("train: flow loss compares the alpha-normalised position channels, low-alpha pixels hold no residual") {
     // The position channels blend with weights summing to the pixel's alpha: a half-covered pixel whose
     // Gaussians all sit exactly on the track at t2 renders 0.5 x target and must have residual 0 (the loss
     // compared the raw channel with the target before, reading 0.5 x target as a residual of half the position).
@@ -973,7 +973,7 @@ TEST_CASE("train: ARAP of a rigid motion is zero and its rotation is the motion'
     }
 }
 
-TEST_CASE("train: ARAP neighbours match a brute-force search; the radius keeps the first 3 always") {
+TEST_CASE("train: ARAP neighbours match a brute-force search, the radius keeps the first 3 always") {
     const int P = 1, L = 0, n = 45;
     const auto c = cloud(n, 14, 0.01);
     const auto t = trajectories(c.p1, c.p2, P, L, 0.0, 1.0, 15);
@@ -1266,7 +1266,7 @@ template <typename F> void expect_input_error(F&& f, const std::string& needle) 
 }
 }  // namespace
 
-TEST_CASE("train: model folder round trip is bit-exact; a bad array names its file") {
+TEST_CASE("train: model folder round trip is bit-exact, a bad array names its file") {
     auto d = test::scratch_dir("train-model");
     for (auto [labels, features] : {std::pair{1, 3}, std::pair{0, 0}}) {
         INFO("labels " << labels << " features " << features);
@@ -1492,7 +1492,7 @@ TEST_CASE("train: initialisation lifts the tracks and fits their trajectories on
     });
 }
 
-TEST_CASE("train: fit options survive JSON; validate rejects bad values") {
+TEST_CASE("train: fit options survive JSON, validate rejects bad values") {
     TrainConfig a;
     a.iters = 123, a.seed = 7, a.P = 3, a.L = 2, a.w_flow = 0.5f, a.use_arap = false, a.max_gaussians = 4242;
     a.lr_pos0 = 1e-4f, a.densify_until = 99, a.background[1] = 0.5f;
@@ -1894,7 +1894,7 @@ TEST_CASE("train: reference Gaussian motion term gradient matches central finite
         for (int j = 0; j < c.NB; ++j) CHECK(r.grad_coefs[(i * c.NB + j) * 3 + 2] == 0.0);
 }
 
-TEST_CASE("train: Gaussian motion term matches the reference on every device; exact motion costs nothing") {
+TEST_CASE("train: Gaussian motion term matches the reference on every device, exact motion costs nothing") {
     for_each_device([&](Runtime& rt) {
         const auto c = gflow_case(500, 21);
         const auto r = ref_gflow(c, c.coefs, 2.0);

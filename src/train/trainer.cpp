@@ -32,6 +32,26 @@ bool output_folder_free(const std::string& dir, const std::string& scene_dir) {
     return !ec;
 }
 
+namespace {
+
+// What a fit killed while writing its outputs may leave in its folder: the staged final model
+// (.model.tmp-PID) and the temporaries of the files written through a rename (NAME.tmp...). A resumed fit
+// removes them (another process id would not reuse them).
+void remove_leftovers(const fs::path& out) {
+    std::error_code ec;
+    std::vector<fs::path> gone;
+    for (const auto& e : fs::directory_iterator(out, ec)) {
+        const std::string n = e.path().filename().string();
+        bool left = n.rfind(".model.tmp-", 0) == 0;
+        for (const char* f : {"log.jsonl.tmp", "loss.png.tmp", "render_mid.png.tmp", "summary.json.tmp"})
+            left = left || n.rfind(f, 0) == 0;
+        if (left) gone.push_back(e.path());
+    }
+    for (const auto& p : gone) fs::remove_all(p, ec);
+}
+
+}  // namespace
+
 FitSummary fit(const FitOptions& o) {
     using clock = std::chrono::steady_clock;
     const auto t_start = clock::now();
@@ -95,6 +115,7 @@ FitSummary fit(const FitOptions& o) {
     // past the checkpoint's step are dropped first).
     fs::create_directories(out, ec);
     if (ec) throw InputError("cannot create " + out.string() + ": " + ec.message());
+    if (o.resume) remove_leftovers(out);
     FitLog log(out, o.resume, start);
 
     const auto t_loop = clock::now();
