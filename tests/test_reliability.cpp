@@ -182,6 +182,18 @@ nlohmann::json read_json(const fs::path& p) {
 
 int checkpoint_step(const fs::path& dir) { return read_json(dir / "state.json").at("step").get<int>(); }
 
+// The step of the checkpoint in `dir` while a fit may be replacing it: -1 when there is none (or it just
+// moved).
+int step_now(const fs::path& dir) {
+    try {
+        std::ifstream in(dir / "state.json");
+        if (!in) return -1;
+        return nlohmann::json::parse(in).at("step").get<int>();
+    } catch (const std::exception&) {
+        return -1;
+    }
+}
+
 bool has_lines(const fs::path& f) {
     std::error_code ec;
     return fs::is_regular_file(f, ec) && fs::file_size(f, ec) > 0;
@@ -535,16 +547,21 @@ TEST_CASE("reliability: --checkpoint-minutes is checked and writes checkpoints b
     {
         Child c(fit_args(scene, d / "none", ref_cfg, N), d / "none.txt");
         CHECK_FALSE(c.wait_for([&] {
-            std::error_code ec;
-            return fs::exists(d / "none" / "checkpoint" / "state.json", ec) && checkpoint_step(d / "none" / "checkpoint") < N;
+            const int s = std::max(step_now(d / "none" / "checkpoint"), step_now(d / "none" / "checkpoint.old"));
+            return s >= 0 && s < N;
         }));
         CHECK(exit_code(c.wait()) == 0);
     }
     const fs::path timed_cfg = write_config(d, {{"checkpoint_every", 100000}, {"checkpoint_minutes", 0.0005}});
     Child c(fit_args(scene, d / "timed", timed_cfg, N), d / "timed.txt");
-    REQUIRE(c.wait_for([&] { return fs::exists(d / "timed" / "checkpoint" / "state.json"); }));
+    int seen = -1;  // a checkpoint before the end: by wall time (checkpoint_every is out of reach)
+    REQUIRE(c.wait_for([&] {
+        seen = step_now(d / "timed" / "checkpoint");
+        return seen > 0 && seen < N;
+    }));
     c.signal(SIGKILL);
-    c.wait();
+    CHECK(term_signal(c.wait()) == SIGKILL);
+    MESSAGE("killed after the checkpoint of step " << seen);
     REQUIRE(run_vgr({"fit", scene.string(), "-o", (d / "timed").string(), "--resume"}, d / "resume.txt", &out) == 0);
     INFO("resume output: " << out);
     CHECK(out.find("resuming at step ") != std::string::npos);
