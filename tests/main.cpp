@@ -1,7 +1,7 @@
 // Owns: the doctest entry point. Exposes rusticl's llvmpipe device before any OpenCL call, so every
 // device test also runs on Mesa's implementation; and fails a run whose --test-case filter matches no test
 // case (ctest runs one case per process by its name, and a name cut short — CMake splits the names that
-// doctest_discover_tests reads at ';' — once made 14 cases run nothing and pass).
+// doctest_discover_tests reads at ';' — once made 13 cases run nothing and pass).
 #define DOCTEST_CONFIG_IMPLEMENT
 #include "doctest/doctest.h"
 
