@@ -429,7 +429,7 @@ TEST_CASE("train: reference flow loss on a hand-computed example") {
     });
 }
 
-TEST_CASE("train: flow loss compares the alpha-normalised position channels; low-alpha pixels hold no residual") {
+TEST_CASE("train: flow loss compares the alpha-normalised position channels, low-alpha pixels hold no residual") {
     // The position channels blend with weights summing to the pixel's alpha: a half-covered pixel whose
     // Gaussians all sit exactly on the track at t2 renders 0.5 x target and must have residual 0 (the loss
     // compared the raw channel with the target before, reading 0.5 x target as a residual of half the position).
@@ -963,7 +963,7 @@ TEST_CASE("train: ARAP of a rigid motion is zero and its rotation is the motion'
     }
 }
 
-TEST_CASE("train: ARAP neighbours match a brute-force search; the radius keeps the first 3 always") {
+TEST_CASE("train: ARAP neighbours match a brute-force search, the radius keeps the first 3 always") {
     const int P = 1, L = 0, n = 45;
     const auto c = cloud(n, 14, 0.01);
     const auto t = trajectories(c.p1, c.p2, P, L, 0.0, 1.0, 15);
@@ -1298,7 +1298,7 @@ template <typename F> void expect_input_error(F&& f, const std::string& needle) 
 }
 }  // namespace
 
-TEST_CASE("train: model folder round trip is bit-exact; a bad array names its file") {
+TEST_CASE("train: model folder round trip is bit-exact, a bad array names its file") {
     auto d = test::scratch_dir("train-model");
     for (auto [labels, features] : {std::pair{1, 3}, std::pair{0, 0}}) {
         INFO("labels " << labels << " features " << features);
@@ -1524,7 +1524,7 @@ TEST_CASE("train: initialisation lifts the tracks and fits their trajectories on
     });
 }
 
-TEST_CASE("train: fit options survive JSON; validate rejects bad values") {
+TEST_CASE("train: fit options survive JSON, validate rejects bad values") {
     TrainConfig a;
     a.iters = 123, a.seed = 7, a.P = 3, a.L = 2, a.w_flow = 0.5f, a.use_arap = false, a.max_gaussians = 4242;
     a.lr_pos0 = 1e-4f, a.densify_until = 99, a.background[1] = 0.5f;
@@ -1595,6 +1595,17 @@ FitSummary run_fit(const fs::path& scene, const fs::path& out, const TrainConfig
     o.resume = resume;
     o.quiet = true;
     return fit(o);
+}
+
+// The fit of `c` stopped after `step` steps (FitOptions::stop, as a SIGINT stops it): a checkpoint there.
+void run_fit_until(const fs::path& scene, const fs::path& out, const TrainConfig& c, int step) {
+    FitOptions o;
+    o.scene_dir = scene.string();
+    o.output_dir = out.string();
+    o.config = c;
+    o.quiet = true;
+    o.stop = [step](int done) { return done == step; };
+    CHECK_THROWS_AS(fit(o), Interrupted);
 }
 
 nlohmann::json read_json(const fs::path& p) {
@@ -1704,9 +1715,10 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
             CHECK(std::abs((double)r.gaussians - (double)full.gaussians) < 0.1 * full.gaussians);
         }
     };
-    const auto part = run_fit(scene, d / "cut", small_config(200));
-    CHECK(part.iterations == 200);
+    run_fit_until(scene, d / "cut", small_config(N), 200);
     CHECK(read_json(d / "cut" / "checkpoint" / "state.json").at("step") == 200);
+    CHECK_FALSE(fs::exists(d / "cut" / "model"));  // stopped: no model, no summary
+    CHECK_FALSE(fs::exists(d / "cut" / "summary.json"));
     const auto resumed = run_fit(scene, d / "cut", small_config(N), true);
     CHECK(resumed.iterations == N);
     CHECK(read_json(d / "cut" / "checkpoint" / "state.json").at("step") == N);
@@ -1723,7 +1735,7 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
 
     // Cut between densification / ARAP rebuild steps (175) and resumed: the checkpoint carries the
     // densification statistics and the ARAP nodes and neighbours.
-    run_fit(scene, d / "cut175", small_config(175));
+    run_fit_until(scene, d / "cut175", small_config(N), 175);
     const auto st175 = read_json(d / "cut175" / "checkpoint" / "state.json");
     CHECK(st175.at("arap").at("nodes").size() == 64);
     CHECK(st175.at("arap").at("neighbours").size() == 64 * 5);
@@ -1914,7 +1926,7 @@ TEST_CASE("train: reference Gaussian motion term gradient matches central finite
         for (int j = 0; j < c.NB; ++j) CHECK(r.grad_coefs[(i * c.NB + j) * 3 + 2] == 0.0);
 }
 
-TEST_CASE("train: Gaussian motion term matches the reference on every device; exact motion costs nothing") {
+TEST_CASE("train: Gaussian motion term matches the reference on every device, exact motion costs nothing") {
     for_each_device([&](Runtime& rt) {
         const auto c = gflow_case(500, 21);
         const auto r = ref_gflow(c, c.coefs, 2.0);
