@@ -54,6 +54,12 @@ public:
     using Error::Error;
 };
 
+// A computation met non-finite numbers (NaN or Inf) and stopped; the message says where and what was kept.
+class NumericalError : public Error {
+public:
+    using Error::Error;
+};
+
 // A command stopped by SIGINT or SIGTERM (host/interrupt.hpp) or by a caller's stop request: the message is
 // the one line the CLI prints (what was kept, how to go on); signal() is the signal's number, 0 for a stop
 // request. The CLI exits with 128 + signal().

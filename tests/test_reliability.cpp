@@ -641,3 +641,25 @@ TEST_CASE("reliability: SIGINT during vgr prep, or the prep of vgr fit VIDEO, le
     }
     fs::remove_all(d);
 }
+
+TEST_CASE("reliability: NaN in a fit stops it naming the parameter group, with the last checkpoint intact") {
+    const fs::path d = test::scratch_dir("rel-nan");
+    const fs::path scene = make_small_scene(d), out = d / "fit";
+    std::string o;
+    // A colour becomes NaN after step 13 (test hook): the guard sees it at the next read (step 15), the
+    // checkpoint of step 10 is kept, nothing after it is written.
+    const int code = run_vgr(fit_args(scene, out, write_config(d), 40), d / "nan.log", &o, {"VGR_TEST_NAN_AT_STEP=13"});
+    INFO(o);
+    CHECK(code == 1);
+    CHECK(lines(o) == 1);
+    CHECK(o.find("non-finite values in 'colors' first at step 14") != std::string::npos);
+    CHECK(o.find("fit stopped at step 15") != std::string::npos);
+    CHECK(o.find("checkpoint of step 10 is intact") != std::string::npos);
+    CHECK(checkpoint_step(out / "checkpoint") == 10);
+    CHECK_FALSE(fs::exists(out / "model"));
+    CHECK_FALSE(fs::exists(out / "summary.json"));
+    // It resumes from there (and without the hook finishes).
+    CHECK(run_vgr({"fit", scene.string(), "-o", out.string(), "--resume", "-q"}, d / "resume.log", &o) == 0);
+    CHECK(fs::is_regular_file(out / "model" / "model.json"));
+    fs::remove_all(d);
+}

@@ -1179,7 +1179,7 @@ TEST_CASE("train: adam_rows matches a reference Adam with the learning rate by c
     for_each_device([&](Runtime& rt) {
         auto k = rt.kernel("optim/adam_rows.cl", "adam_rows");
         const size_t wg = wg_of(rt);
-        auto flags = rt.alloc<float>(2, "flags");
+        auto flags = rt.alloc<float>(3, "flags");
         for (const auto& c : cases) {
             INFO(c.rows << " rows of " << c.width << ", split " << c.split);
             const size_t n = (size_t)c.rows * c.width;
@@ -1198,7 +1198,7 @@ TEST_CASE("train: adam_rows matches a reference Adam with the learning rate by c
                 ref::adam_rows_step(p, g, m, v, c.width, c.split, lr_a, lr_b, t, b1, b2, eps);
                 const double c1 = 1.0 - std::pow(0.9, t), c2 = 1.0 - std::pow(0.999, t);  // as FitState::optimise
                 k.args((uint32_t)n, c.width, c.split, lr_a, lr_b, b1, b2, eps, (float)c1, (float)c2, dp, dg, dm, dv, -1,
-                       flags);
+                       (float)t, flags);
                 rt.launch(k, Range(round_up(n, wg)), Range(wg));
             }
             const auto ep = compare(p, rt.read(dp)), em = compare(m, rt.read(dm)), ev = compare(v, rt.read(dv));
@@ -1218,7 +1218,7 @@ TEST_CASE("train: adam_rows matches a reference Adam with the learning rate by c
     });
 }
 
-TEST_CASE("train: Adam's numerical guard flags a non-finite gradient and a non-finite value by slot") {
+TEST_CASE("train: Adam's numerical guard records the first step of a non-finite value, gradient or update by slot") {
     for_each_device([&](Runtime& rt) {
         Adam adam(rt);
         const size_t n = 300;
@@ -1230,29 +1230,32 @@ TEST_CASE("train: Adam's numerical guard flags a non-finite gradient and a non-f
         adam.step(p, dg, m, v, n, 1e-3f, 1, 3);
         adam.step_rows(p, dg, m, v, n, 12, 6, 1e-3f, 1e-4f, 2, 5);
         auto f = rt.read(adam.flags());
-        REQUIRE(f.size() == 2 * Adam::kFlagSlots);
+        REQUIRE(f.size() == 3 * Adam::kFlagSlots);
         for (float x : f) CHECK(x == 0.f);
         g[217] = NAN;
         rt.write(dg, g);
-        adam.step(p, dg, m, v, n, 1e-3f, 3, 3);
+        adam.step(p, dg, m, v, n, 1e-3f, 3, 3);  // slot 3: the gradient, so the update
+        adam.step(p, dg, m, v, n, 1e-3f, 4, 3);  // now the value too; the first steps are kept
         f = rt.read(adam.flags());
-        CHECK(f[6] == 1.f);  // slot 3: gradient
-        CHECK(f[7] == 1.f);  // and so the value
-        for (int i = 0; i < 2 * Adam::kFlagSlots; ++i)
-            if (i != 6 && i != 7) CHECK(f[i] == 0.f);
+        CHECK(f[9] == 4.f);
+        CHECK(f[10] == 3.f);
+        CHECK(f[11] == 3.f);
+        for (int i = 0; i < 3 * Adam::kFlagSlots; ++i)
+            if (i < 9 || i > 11) CHECK(f[i] == 0.f);
         adam.clear_flags();
-        // A finite gradient whose update overflows: the value only.
+        // A finite gradient whose update overflows: the update only.
         auto p2 = rt.upload(std::vector<float>(n, 3e38f), "p2");
         auto m2 = rt.upload(std::vector<float>(n, 0.f), "m2");
         auto v2 = rt.upload(std::vector<float>(n, 0.f), "v2");
         rt.write(dg, std::vector<float>(n, -1.f));
-        adam.step(p2, dg, m2, v2, n, 1e38f, 1, 5);
+        adam.step(p2, dg, m2, v2, n, 1e38f, 7, 5);
         f = rt.read(adam.flags());
-        CHECK(f[10] == 0.f);
-        CHECK(f[11] == 1.f);
+        CHECK(f[15] == 0.f);
+        CHECK(f[16] == 0.f);
+        CHECK(f[17] == 7.f);
         // No slot: no flag.
         adam.clear_flags();
-        adam.step(p2, dg, m2, v2, n, 1e38f, 2);
+        adam.step(p2, dg, m2, v2, n, 1e38f, 8);
         f = rt.read(adam.flags());
         for (float x : f) CHECK(x == 0.f);
     });

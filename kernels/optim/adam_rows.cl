@@ -1,29 +1,31 @@
 // Owns: Adam for parameter arrays whose rows mix two learning rates: columns [0, split) of each row of
 // `width` floats use lr_a, the rest lr_b (trajectory coefficients: polynomial terms first, Fourier after).
 // One work-item per float; bias corrections c1 = 1 - beta1^t, c2 = 1 - beta2^t come from the host in double.
-// A single rate is width = split = 1 (src/train/adam.cpp). The numerical guard: with slot >= 0, a
-// non-finite gradient sets flags[2 slot], a non-finite updated parameter flags[2 slot + 1] (to 1; every
-// writer writes the same value, so no atomics; the host clears them).
+// A single rate is width = split = 1 (src/train/adam.cpp). The numerical guard: with slot >= 0, the first
+// step t at which a parameter was non-finite before the update sets flags[3 slot], a gradient flags[3 slot + 1],
+// an updated value flags[3 slot + 2] (0 = never; within a launch every writer writes the same t, later
+// launches keep the first, so no atomics; the host clears them).
 __kernel void adam_rows(const uint n, const int width, const int split, const float lr_a, const float lr_b,
                         const float beta1, const float beta2, const float eps, const float c1, const float c2,
                         __global float* p,         // [n]
                         __global const float* g,   // [n]
                         __global float* m,         // [n]
                         __global float* v,         // [n]
-                        const int slot,
-                        __global float* flags) {   // [2 * slots]
+                        const int slot, const float t,
+                        __global float* flags) {   // [3 * slots]
     const uint i = get_global_id(0);
     if (i >= n) return;
-    const float gi = g[i];
+    const float gi = g[i], pi = p[i];
     const float mi = beta1 * m[i] + (1.f - beta1) * gi;
     const float vi = beta2 * v[i] + (1.f - beta2) * gi * gi;
     m[i] = mi;
     v[i] = vi;
     const float lr = ((int)(i % (uint)width) < split) ? lr_a : lr_b;
-    const float pn = p[i] - lr * (mi / c1) / (sqrt(vi / c2) + eps);
+    const float pn = pi - lr * (mi / c1) / (sqrt(vi / c2) + eps);
     p[i] = pn;
     if (slot >= 0) {
-        if (!isfinite(gi)) flags[2 * slot] = 1.f;
-        if (!isfinite(pn)) flags[2 * slot + 1] = 1.f;
+        if (!isfinite(pi) && flags[3 * slot] == 0.f) flags[3 * slot] = t;
+        if (!isfinite(gi) && flags[3 * slot + 1] == 0.f) flags[3 * slot + 1] = t;
+        if (!isfinite(pn) && flags[3 * slot + 2] == 0.f) flags[3 * slot + 2] = t;
     }
 }

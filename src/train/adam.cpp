@@ -13,7 +13,7 @@ Adam::Adam(Runtime& rt, AdamParams params) : rt_(rt), params_(params) {
     k_ = rt.kernel("optim/adam_rows.cl", "adam_rows");
     wg_ = std::min<size_t>({64, k_.max_work_group(), rt.device().max_work_group_size});
     wg_ = std::max<size_t>(wg_, 1);
-    flags_ = rt.alloc<float>(2 * kFlagSlots, "adam.flags");
+    flags_ = rt.alloc<float>(3 * kFlagSlots, "adam.flags");
     clear_flags();
 }
 
@@ -41,7 +41,7 @@ void Adam::step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m,
     const float bc1 = (float)(1.0 - std::pow((double)params_.beta1, t));
     const float bc2 = (float)(1.0 - std::pow((double)params_.beta2, t));
     k_.args((uint32_t)n, width, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, g, m, v,
-            slot < 0 ? -1 : slot, flags_);
+            slot < 0 ? -1 : slot, (float)t, flags_);
     rt_.launch(k_, Range(round_up(n, wg_)), Range(wg_));
 }
 

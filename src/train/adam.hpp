@@ -25,14 +25,16 @@ public:
     // 1 - beta^t in double on the host). In place, nothing read back.
     // The same with two learning rates: in rows of `width` values, columns [0, split) take lr_a, the rest
     // lr_b (trajectory coefficients: polynomial terms, then Fourier terms).
-    // With slot in [0, kFlagSlots): non-finite gradients or updated values set flags()[2 slot] or [2 slot + 1].
+    // With slot in [0, kFlagSlots): the numerical guard's flags()[3 slot + k] take the first step t at which a
+    // value before the update (k = 0), a gradient (1) or an updated value (2) was not finite.
     void step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n, int width,
                    int split, float lr_a, float lr_b, int t, int slot = -1);
     void step(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n, float lr,
               int t, int slot = -1);
     const AdamParams& params() const { return params_; }
     static constexpr int kFlagSlots = 16;
-    // [2 kFlagSlots]: 1 where a step since clear_flags() met a non-finite gradient (even) or value (odd).
+    // [3 kFlagSlots]: per slot, the first step since clear_flags() with a non-finite value before the update,
+    // gradient, value after it (0: none).
     const Buffer<float>& flags() const { return flags_; }
     void clear_flags();
 

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
 
 namespace vgr {
@@ -291,15 +292,15 @@ void FitState::request_losses() {
     sums_.gather(arap_ ? arap_->energy() : zeros_, 1);
     sums_.gather(gflow_ ? gflow_->stats() : zeros_, 1);
     sums_.gather(smooth_ ? smooth_->energy() : zeros_, 1);
-    sums_.gather(adam_.flags(), 2 * kGroupCount);
+    sums_.gather(adam_.flags(), 3 * kGroupCount);
     sums_.start_read();
 }
 
 std::vector<float> FitState::losses() {
     auto v = sums_.wait();
-    if (v.size() >= 2 * (size_t)kGroupCount) {
-        flags_.assign(v.end() - 2 * kGroupCount, v.end());
-        v.resize(v.size() - 2 * kGroupCount);
+    if (v.size() >= 3 * (size_t)kGroupCount) {
+        flags_.assign(v.end() - 3 * kGroupCount, v.end());
+        v.resize(v.size() - 3 * kGroupCount);
     }
     if (!flow_ && !v.empty()) v.insert(v.begin() + 4, 0.f);
     if (!use_depth_ && v.size() > 3) v[3] = 0.f;
@@ -309,12 +310,22 @@ std::vector<float> FitState::losses() {
 
 namespace {
 
+// The earliest step any flag holds, and what went non-finite then: values that already were (the origin),
+// else gradients, else updates.
 std::string describe_flags(const std::vector<float>& flags, const ModelConfig& mc) {
-    for (const auto& g : param_groups(mc)) {
-        const size_t s = 2 * (size_t)g.group;
-        if (s + 1 >= flags.size()) break;
-        if (flags[s] != 0.f) return std::string("a non-finite gradient of the parameter group '") + g.name + "'";
-        if (flags[s + 1] != 0.f) return std::string("a non-finite value in the parameter group '") + g.name + "'";
+    float first = 0;
+    for (float f : flags)
+        if (f > 0 && (first == 0 || f < first)) first = f;
+    if (first == 0) return {};
+    static const char* what[] = {"values in", "gradients of", "updated values in"};
+    for (int k = 0; k < 3; ++k) {
+        std::string groups;
+        for (const auto& g : param_groups(mc)) {
+            const size_t s = 3 * (size_t)g.group + k;
+            if (s < flags.size() && flags[s] == first) groups += std::string(groups.empty() ? "'" : ", '") + g.name + "'";
+        }
+        if (!groups.empty())
+            return "non-finite " + std::string(what[k]) + " " + groups + " first at step " + std::to_string((int)first);
     }
     return {};
 }
@@ -322,14 +333,20 @@ std::string describe_flags(const std::vector<float>& flags, const ModelConfig& m
 }  // namespace
 
 std::string FitState::numeric_problem() const {
+    if (auto f = describe_flags(flags_, mc_); !f.empty()) return f;
     static const char* names[] = {"l1", "ssim", "mse", "depth", "flow", "label", "feature", "arap", "gflow", "smooth"};
     for (size_t i = 0; i < losses_.size() && i < 10; ++i)
         if (!std::isfinite(losses_[i])) return std::string("a non-finite loss term '") + names[i] + "'";
-    return describe_flags(flags_, mc_);
+    return {};
+}
+
+void FitState::poison(Group g) {
+    auto& b = group_buffer(params_, g);
+    if (b.size() > 0) rt_.fill(b, std::numeric_limits<float>::quiet_NaN(), 1);
 }
 
 std::string FitState::numeric_problem_now() {
-    return describe_flags(rt_.read(adam_.flags(), 2 * (size_t)kGroupCount), mc_);
+    return describe_flags(rt_.read(adam_.flags(), 3 * (size_t)kGroupCount), mc_);
 }
 
 void FitState::densify(int it) {

@@ -70,6 +70,8 @@ public:
     // the check before a checkpoint is written).
     std::string numeric_problem() const;
     std::string numeric_problem_now();
+    // Tests of the guard: the first value of a parameter group becomes NaN.
+    void poison(Group g);
 
     void densify(int it);
     void reset_opacity(int it);

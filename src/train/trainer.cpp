@@ -6,6 +6,7 @@
 #include "train/trainer.hpp"
 
 #include <chrono>
+#include <cstdlib>
 #include <cstdio>
 #include <filesystem>
 #include <random>
@@ -125,9 +126,25 @@ FitSummary fit(const FitOptions& o) {
     };
     // Checkpoints every checkpoint_every steps and every checkpoint_minutes of wall time.
     auto last_checkpoint = clock::now();
+    // The numerical guard (FitState::numeric_problem): the fit stops on NaN or Inf in a loss term, a gradient
+    // or a parameter, before anything it computed since is written; the last checkpoint stays as it was.
+    int checkpoint_step = o.resume ? start : -1, good_step = start;
+    auto numeric_stop = [&](const std::string& problem, int step) {
+        log.close();
+        throw NumericalError("fit stopped at step " + std::to_string(step) + ": " + problem +
+                             (problem.find("first at step") == std::string::npos
+                                  ? " (after step " + std::to_string(good_step) + ")"
+                                  : std::string()) +
+                             (checkpoint_step >= 0 ? "; the checkpoint of step " + std::to_string(checkpoint_step) +
+                                                         " is intact (--resume continues from it)"
+                                                   : "; no checkpoint was written") +
+                             ". Lower the learning rates or check the priors for NaN/Inf");
+    };
     auto save_checkpoint = [&](int step) {
+        if (const auto p = st.numeric_problem_now(); !p.empty()) numeric_stop(p, step);
         write_checkpoint(rt, st, out, step, rng, order, cfg, how, train_seconds_now(), scene_id);
         last_checkpoint = clock::now();
+        checkpoint_step = step;
     };
     auto checkpoint_due = [&](int done) {
         if (done % cfg.checkpoint_every == 0) return true;
@@ -144,6 +161,8 @@ FitSummary fit(const FitOptions& o) {
         if (!pending) return;
         const auto v = st.losses();
         pending = false;
+        if (const auto p = st.numeric_problem(); !p.empty()) numeric_stop(p, pending_step);
+        good_step = pending_step;
         log.add(pending_step, v, st.count(), train_seconds_now());
         if (print && !o.quiet) {
             const double done = pending_step - start;
@@ -153,9 +172,13 @@ FitSummary fit(const FitOptions& o) {
         }
     };
 
+    // Test hook of the numerical guard: VGR_TEST_NAN_AT_STEP=S makes a colour NaN after step S.
+    const char* nan_env = std::getenv("VGR_TEST_NAN_AT_STEP");
+    const int nan_at = nan_env ? std::atoi(nan_env) : -1;
     for (int it = start; it < cfg.iters; ++it) {
         st.step(it, rng, order);
         const int done = it + 1;
+        if (done == nan_at) st.poison(Group::Colors);
         if (done % cfg.log_every == 0 || done == cfg.iters) {
             flush_losses(done % cfg.progress_every < cfg.log_every);
             st.request_losses();
@@ -188,6 +211,7 @@ FitSummary fit(const FitOptions& o) {
         }
     }
     flush_losses(true);
+    if (const auto p = st.numeric_problem_now(); !p.empty()) numeric_stop(p, cfg.iters);
     if (!o.quiet) std::fprintf(stderr, "\n");
     log.close();
     const double train_seconds = train_seconds_now();
