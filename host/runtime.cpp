@@ -12,6 +12,8 @@
 #include <sstream>
 #include <unistd.h>
 
+#include "host/quiet_stderr.hpp"
+
 namespace vgr {
 namespace fs = std::filesystem;
 
@@ -204,7 +206,10 @@ cl_program Runtime::program_from_source(const std::string& label, const std::str
         size_t len = source.size();
         cl_program p = clCreateProgramWithSource(context_.get(), 1, &src, &len, &err);
         check_cl(err, "clCreateProgramWithSource(" + label + ")", device_.label());
-        err = clBuildProgram(p, 1, &device_.device, options.c_str(), nullptr, nullptr);
+        {
+            QuietStderr quiet;  // some compilers print their diagnostics themselves; they are in the build log
+            err = clBuildProgram(p, 1, &device_.device, options.c_str(), nullptr, nullptr);
+        }
         if (err != CL_SUCCESS) {
             std::string log = build_log(p, device_.device);
             clReleaseProgram(p);

@@ -3,7 +3,9 @@
 // 128 + N: stopped by signal N, e.g. 130 for SIGINT, 143 for SIGTERM).
 #include <algorithm>
 #include <csignal>
+#include <cstdlib>
 #include <iostream>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -54,6 +56,32 @@ std::string unknown_subcommand(CLI::App& app, const std::string& word) {
            "; the subcommands are " + list;
 }
 
+// A kernel that does not build, in one line: the program, the device and the build log's first error (the
+// whole log with VGR_VERBOSE=1).
+std::string build_error_line(const vgr::BuildError& e) {
+    std::string head = e.what();
+    head = head.substr(0, head.find(" with options ["));
+    std::string first;
+    std::istringstream log(e.log());
+    for (std::string line; std::getline(log, line);) {
+        while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
+        if (first.empty() && !line.empty()) first = line;
+        if (line.find("error") != std::string::npos) {
+            first = line;
+            break;
+        }
+    }
+    const size_t a = first.find_first_not_of(" \t");
+    first = a == std::string::npos ? "" : first.substr(a);
+    if (first.size() > 300) first = first.substr(0, 297) + "...";
+    return head + (first.empty() ? "" : ": " + first) + " (VGR_VERBOSE=1 prints the whole build log)";
+}
+
+// `vgr -x ...` where -x is no option of vgr itself (its options are --help, --help-all and --version).
+bool unknown_top_option(const std::string& a) {
+    return a.size() > 1 && a[0] == '-' && a != "-h" && a != "--help" && a != "--help-all" && a != "--version";
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -71,6 +99,10 @@ int main(int argc, char** argv) {
     vgr::app::add_render_command(app, action);
     vgr::app::add_export_command(app, action);
     vgr::app::add_edit_command(app, action);
+    if (argc > 1 && unknown_top_option(argv[1])) {
+        std::cerr << "vgr: error: unknown option '" << argv[1] << "': vgr takes a subcommand first (see vgr --help)\n";
+        return 2;
+    }
     if (argc > 1 && argv[1][0] != '-') {
         if (const std::string e = unknown_subcommand(app, argv[1]); !e.empty()) {
             std::cerr << "vgr: error: " << e << " (see vgr --help)\n";
@@ -94,6 +126,10 @@ int main(int argc, char** argv) {
     } catch (const vgr::Interrupted& e) {
         std::cerr << e.what() << "\n";
         return 128 + (e.signal() > 0 ? e.signal() : SIGINT);
+    } catch (const vgr::BuildError& e) {
+        std::cerr << "vgr: error: " << build_error_line(e) << "\n";
+        if (const char* v = std::getenv("VGR_VERBOSE"); v && *v && *v != '0') std::cerr << e.log() << "\n";
+        return 1;
     } catch (const vgr::Error& e) {
         std::string msg = e.what();
         std::cerr << "vgr: error: " << msg << "\n";
