@@ -10,27 +10,46 @@
 #include <unistd.h>
 
 #include "host/errors.hpp"
+#include "host/quiet_stderr.hpp"
 
 namespace vgr::io {
 
+namespace {
+
+// The first line of an OpenImageIO error text, and every pending error cleared (OpenImageIO prints errors
+// nobody retrieved when the process exits).
+std::string first_error_line(std::string err) {
+    while (OIIO::has_error()) OIIO::geterror();
+    const size_t nl = err.find('\n');
+    if (nl != std::string::npos) err.resize(nl);
+    while (!err.empty() && (err.back() == '\r' || err.back() == ' ')) err.pop_back();
+    return err;
+}
+
+}  // namespace
+
 Image read_image(const std::string& path, bool raw_integers) {
+    QuietStderr quiet;  // libpng prints its errors itself
     auto in = OIIO::ImageInput::open(path);
     if (!in) {
-        std::string err = OIIO::geterror();
-        while (!err.empty() && err.back() == '\n') err.pop_back();
+        const std::string err = first_error_line(OIIO::geterror());
         throw InputError("cannot read image " + path + (err.empty() ? "" : ": " + err));
     }
     const OIIO::ImageSpec& spec = in->spec();
-    if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0 || spec.width > 32768 || spec.height > 32768)
-        throw InputError(path + ": image has an invalid size");
+    if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0 || spec.nchannels > kMaxImageChannels)
+        throw InputError(path + ": image has an invalid size (" + std::to_string(spec.width) + "x" + std::to_string(spec.height) +
+                         ", " + std::to_string(spec.nchannels) + " channels)");
+    if (spec.width > kMaxImageSide || spec.height > kMaxImageSide || (long long)spec.width * spec.height > kMaxImagePixels)
+        throw InputError(path + ": image is " + std::to_string(spec.width) + "x" + std::to_string(spec.height) +
+                         ", larger than vgr reads (" + std::to_string(kMaxImageSide) + " per side, " +
+                         std::to_string(kMaxImagePixels) + " pixels)");
     Image img;
     img.width = spec.width;
     img.height = spec.height;
     img.channels = spec.nchannels;
     img.data.resize((size_t)img.width * img.height * img.channels);
     if (!in->read_image(0, 0, 0, img.channels, OIIO::TypeDesc::FLOAT, img.data.data())) {
-        std::string err = in->geterror();
-        while (!err.empty() && err.back() == '\n') err.pop_back();
+        const std::string err = first_error_line(in->geterror());
         throw InputError("cannot decode image " + path + (err.empty() ? "" : ": " + err));
     }
     if (raw_integers) {
@@ -40,12 +59,14 @@ Image read_image(const std::string& path, bool raw_integers) {
             for (auto& v : img.data) v = std::round(v * scale);
     }
     in->close();
+    first_error_line({});
     return img;
 }
 
 int image_bits(const std::string& path) {
+    QuietStderr quiet;
     auto in = OIIO::ImageInput::open(path);
-    if (!in) throw InputError("cannot read image " + path);
+    if (!in) throw InputError("cannot read image " + path + ": " + first_error_line(OIIO::geterror()));
     return (int)in->spec().format.size() * 8;
 }
 

@@ -14,8 +14,14 @@ struct Image {
     float at(int x, int y, int c) const { return data[((size_t)y * width + x) * channels + c]; }
 };
 
+// The largest image read_image takes (a header may declare any size; a frame of a clip is far smaller).
+constexpr int kMaxImageSide = 16384;
+constexpr long long kMaxImagePixels = 1LL << 26;
+constexpr int kMaxImageChannels = 1024;
+
 // Reads any format OpenImageIO knows. raw_integers: 8/16-bit data as integers (0..255 / 0..65535) instead
-// of [0,1] (for label and 16-bit depth PNGs). Throws InputError naming the file.
+// of [0,1] (for label and 16-bit depth PNGs). Throws InputError naming the file (in one line: the
+// libraries' own complaints on stderr are silenced), also for an image larger than the limits above.
 Image read_image(const std::string& path, bool raw_integers = false);
 // Bit depth of the file's first channel (8, 16, 32...), for checks.
 int image_bits(const std::string& path);

@@ -7,6 +7,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "host/errors.hpp"
+#include "host/quiet_stderr.hpp"
 
 namespace vgr::io {
 namespace {
@@ -16,6 +17,7 @@ cv::VideoCapture open(const std::string& path) {
     // VGR_VERBOSE=1 keeps FFmpeg's messages.
     if (!std::getenv("VGR_VERBOSE")) setenv("OPENCV_FFMPEG_LOGLEVEL", "-8", 0);
     if (!std::filesystem::is_regular_file(path)) throw InputError("video " + path + " does not exist");
+    QuietStderr quiet;  // OpenCV's own logging of what FFmpeg cannot open
     cv::VideoCapture cap(path, cv::CAP_FFMPEG);
     if (!cap.isOpened()) throw InputError("cannot decode video " + path + " (not a video FFmpeg can read)");
     return cap;

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include "host/errors.hpp"
+#include "host/quiet_stderr.hpp"
 #include "io/paths.hpp"
 
 namespace vgr::io {
@@ -45,10 +46,14 @@ VideoWriter::VideoWriter(const std::string& path, int width, int height, double 
     std::error_code ec;
     if (p_->final_path.has_parent_path()) fs::create_directories(p_->final_path.parent_path(), ec);
     p_->tmp = p_->final_path.parent_path() / ("." + p_->final_path.stem().string() + ".tmp-" + std::to_string(::getpid()) + ext);
-    p_->vw.open(p_->tmp.string(), cv::CAP_FFMPEG, fourcc, fps > 0 ? fps : 10.0, cv::Size(width, height));
+    {
+        QuietStderr quiet;  // FFmpeg and OpenCV print their own complaints
+        p_->vw.open(p_->tmp.string(), cv::CAP_FFMPEG, fourcc, fps > 0 ? fps : 10.0, cv::Size(width, height));
+    }
     if (!p_->vw.isOpened()) {
         fs::remove(p_->tmp, ec);
-        throw InputError(what + ": cannot write a video to " + path);
+        throw InputError(what + ": cannot write a " + std::to_string(width) + "x" + std::to_string(height) + " video to " + path +
+                         " (the encoder refuses the size, or the folder cannot be written)");
     }
 }
 
