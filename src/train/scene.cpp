@@ -1,6 +1,7 @@
 // Owns: the scene-folder reader of scene.hpp.
 #include "train/scene.hpp"
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -8,6 +9,7 @@
 
 #include "host/errors.hpp"
 #include "io/image_io.hpp"
+#include "io/json_fields.hpp"
 #include "io/npy.hpp"
 
 namespace vgr {
@@ -19,25 +21,48 @@ std::string numbered(const fs::path& dir, int i, const char* ext, const char* pr
     std::snprintf(b, sizeof b, "%s%05d%s", prefix, i, ext);
     return (dir / b).string();
 }
+
+
+// The checks of a prior array: the file's name, then every value finite (and what else `ok` asks).
+void check_values(const std::vector<float>& v, const std::string& path) {
+    for (size_t i = 0; i < v.size(); ++i)
+        if (!std::isfinite(v[i])) throw InputError(path + ": holds NaN or Inf (element " + std::to_string(i) + ")");
+}
+
+std::string shape_text(const std::vector<size_t>& s) {
+    std::string r = "[";
+    for (size_t i = 0; i < s.size(); ++i) r += (i ? "," : "") + std::to_string(s[i]);
+    return r + "]";
+}
+
 }  // namespace
 
 Scene load_scene(const std::string& dir) {
     Scene s;
     s.dir = dir;
     const fs::path root(dir);
-    std::ifstream in(root / "scene.json");
-    if (!in) throw InputError("scene folder " + dir + " has no scene.json (make one with vgr prep)");
-    nlohmann::json j;
-    try {
-        j = nlohmann::json::parse(in);
-        s.width = j.at("width");
-        s.height = j.at("height");
-        s.frames = j.at("frames");
-        s.fps = j.value("fps", 0.0);
-    } catch (const std::exception& e) {
-        throw InputError((root / "scene.json").string() + ": malformed (" + std::string(e.what()) + ")");
-    }
-    if (s.width <= 0 || s.height <= 0 || s.frames <= 0) throw InputError((root / "scene.json").string() + ": bad size or frame count");
+    const std::string sj = (root / "scene.json").string();
+    std::error_code ec;
+    if (!fs::is_regular_file(root / "scene.json", ec))
+        throw InputError("scene folder " + dir + " has no scene.json (make one with vgr prep)");
+    const nlohmann::json j = io::read_json_file(sj);
+    if (!j.is_object() || !j.contains("format") || j["format"] != "vgr-scene")
+        throw InputError(sj + ": not a vgr scene manifest (no \"format\": \"vgr-scene\")");
+    if (!j.contains("version") || !j["version"].is_number_integer() || j["version"].get<long long>() != kSceneVersion)
+        throw InputError(sj + ": scene format version " + (j.contains("version") ? io::json_excerpt(j["version"]) : "(none)") +
+                         " is not one this vgr reads (" + std::to_string(kSceneVersion) + "); prepare the scene again with vgr prep");
+    s.width = (int)io::json_int(j, "width", sj, kMinSceneSide, kMaxSceneSide);
+    s.height = (int)io::json_int(j, "height", sj, kMinSceneSide, kMaxSceneSide);
+    s.frames = (int)io::json_int(j, "frames", sj, 2, kMaxSceneFrames);
+    s.fps = io::json_number_or(j, "fps", 0.0, sj, 0.0, 10000.0);
+    if (j.contains("priors") && !j["priors"].is_object())
+        throw InputError(sj + ": 'priors' must be an object, it is " + io::json_excerpt(j["priors"]));
+    const nlohmann::json priors = j.value("priors", nlohmann::json::object());
+    auto prior = [&](const char* name) -> const nlohmann::json& {
+        const auto& p = priors[name];
+        if (!p.is_object()) throw InputError(sj + ": 'priors." + std::string(name) + "' must be an object, it is " + io::json_excerpt(p));
+        return p;
+    };
     const size_t hw = (size_t)s.width * s.height;
     for (int t = 0; t < s.frames; ++t) {
         const auto path = numbered(root / "frames", t, ".png");
@@ -54,18 +79,21 @@ Scene load_scene(const std::string& dir) {
         }
         s.images.push_back(io::to_planar(img));
     }
-    const auto priors = j.value("priors", nlohmann::json::object());
     if (priors.contains("depth")) {
+        (void)prior("depth");
         for (int t = 0; t < s.frames; ++t) {
             const auto path = numbered(root / "depth", t, ".npy");
             auto a = io::read_npy(path);
-            if (a.size() != hw) throw InputError(path + ": expected [" + std::to_string(s.height) + "," + std::to_string(s.width) + "]");
+            if (a.shape != std::vector<size_t>{(size_t)s.height, (size_t)s.width})
+                throw InputError(path + ": expected [" + std::to_string(s.height) + "," + std::to_string(s.width) + "], found " +
+                                 shape_text(a.shape));
+            check_values(a.data, path);
             s.depth.push_back(std::move(a.data));
         }
     }
     if (priors.contains("masks")) {
-        s.objects = priors["masks"].value("objects", 0);
-        for (int t = 0; t < s.frames && s.objects > 0; ++t) {
+        s.objects = (int)io::json_int(prior("masks"), "objects", sj + ": priors.masks", 1, 255);
+        for (int t = 0; t < s.frames; ++t) {
             const auto path = numbered(root / "masks", t, ".png");
             auto m = io::read_image(path, true);
             if (m.width != s.width || m.height != s.height || m.channels != 1)
@@ -79,17 +107,22 @@ Scene load_scene(const std::string& dir) {
         }
     }
     if (priors.contains("features")) {
-        s.feature_channels = priors["features"].value("channels", 0);
+        s.feature_channels = (int)io::json_int(prior("features"), "channels", sj + ": priors.features", 1, kMaxSceneChannels);
+        if (s.objects + s.feature_channels > kMaxSceneChannels)
+            throw InputError(sj + ": " + std::to_string(s.objects) + " mask objects and " + std::to_string(s.feature_channels) +
+                             " feature channels are more than the " + std::to_string(kMaxSceneChannels) +
+                             " attribute channels a model renders");
         for (int t = 0; t < s.frames; ++t) {
             const auto path = numbered(root / "features", t, ".npy");
             auto a = io::read_npy(path);
             if (a.shape.size() != 3 || a.shape[0] < 1 || a.shape[1] < 1 || a.shape[0] > (size_t)s.height ||
                 a.shape[1] > (size_t)s.width || a.shape[2] != (size_t)s.feature_channels)
                 throw InputError(path + ": expected [h,w," + std::to_string(s.feature_channels) + "] with h <= " +
-                                 std::to_string(s.height) + ", w <= " + std::to_string(s.width));
+                                 std::to_string(s.height) + ", w <= " + std::to_string(s.width) + ", found " + shape_text(a.shape));
             if (t == 0) s.feature_height = (int)a.shape[0], s.feature_width = (int)a.shape[1];
             if (a.shape[0] != (size_t)s.feature_height || a.shape[1] != (size_t)s.feature_width)
                 throw InputError(path + ": the feature maps differ in size from frame to frame");
+            check_values(a.data, path);
             const size_t fhw = (size_t)s.feature_width * s.feature_height;
             std::vector<float> planes((size_t)s.feature_channels * fhw);
             for (size_t p = 0; p < fhw; ++p)
@@ -98,14 +131,39 @@ Scene load_scene(const std::string& dir) {
         }
     }
     if (priors.contains("tracks")) {
-        for (int q : priors["tracks"].value("query_frames", std::vector<int>{})) {
-            const auto path = numbered(root / "tracks", q, ".npy", "q");
+        const auto& tj = prior("tracks");
+        const std::string what = sj + ": 'priors.tracks.query_frames' must be a non-empty, increasing list of frames 0.." +
+                                 std::to_string(s.frames - 1);
+        if (!tj.contains("query_frames") || !tj["query_frames"].is_array() || tj["query_frames"].empty())
+            throw InputError(what + ", it is " + (tj.contains("query_frames") ? io::json_excerpt(tj["query_frames"]) : "missing"));
+        int last = -1;
+        for (const auto& qv : tj["query_frames"]) {
+            if (!qv.is_number_integer()) throw InputError(what + ", it holds " + io::json_excerpt(qv));
+            const long long q = qv.get<long long>();
+            if (q < 0 || q >= s.frames) throw InputError(what + ": query frame " + std::to_string(q) + " is outside the clip");
+            if (q <= last) throw InputError(what + ": query frame " + std::to_string(q) + " repeats or comes out of order");
+            last = (int)q;
+            const auto path = numbered(root / "tracks", (int)q, ".npy", "q");
             auto a = io::read_npy(path);
-            if (a.shape.size() != 3 || a.shape[0] != (size_t)s.frames || a.shape[2] != 4)
-                throw InputError(path + ": expected [" + std::to_string(s.frames) + ",N,4]");
+            if (a.shape.size() != 3 || a.shape[0] != (size_t)s.frames || a.shape[1] < 1 || a.shape[1] > 100000000 || a.shape[2] != 4)
+                throw InputError(path + ": expected [" + std::to_string(s.frames) + ",N,4] with N >= 1, found " + shape_text(a.shape));
             if (s.track_points == 0) s.track_points = (int)a.shape[1];
             if ((int)a.shape[1] != s.track_points) throw InputError(path + ": holds another number of tracks");
-            s.tracks[q] = std::move(a.data);
+            // x, y (pixels), visible (0 or 1), confidence in [0, 1]
+            for (size_t i = 0; i < a.data.size(); i += 4) {
+                const float* r = &a.data[i];
+                const size_t t = i / 4 / (size_t)s.track_points, n = i / 4 % (size_t)s.track_points;
+                for (int k = 0; k < 4; ++k)
+                    if (!std::isfinite(r[k]))
+                        throw InputError(path + ": holds NaN or Inf (track " + std::to_string(n) + " at frame " + std::to_string(t) + ")");
+                const bool ok = std::isfinite(r[0]) && std::isfinite(r[1]) && std::abs(r[0]) <= kMaxTrackPixels &&
+                                std::abs(r[1]) <= kMaxTrackPixels && (r[2] == 0.f || r[2] == 1.f) && r[3] >= 0.f && r[3] <= 1.f;
+                if (!ok) {
+                    throw InputError(path + ": track " + std::to_string(n) + " at frame " + std::to_string(t) +
+                                     " is not x, y (finite, within 1e6 px), visible (0 or 1), confidence (0..1)");
+                }
+            }
+            s.tracks[(int)q] = std::move(a.data);
         }
     }
     return s;

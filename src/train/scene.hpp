@@ -28,7 +28,18 @@ struct Scene {
     bool has_tracks() const { return !tracks.empty(); }
 };
 
-// Throws InputError naming the file on anything missing or inconsistent.
+// The limits of a scene folder (what vgr prep writes and load_scene reads): scene.json format version, the
+// working size, frames, attribute channels (mask objects + feature channels, the renderer's extra channels)
+// and track positions.
+constexpr int kSceneVersion = 1;
+constexpr int kMinSceneSide = 8, kMaxSceneSide = 16384;
+constexpr int kMaxSceneFrames = 100000;
+constexpr int kMaxSceneChannels = 256;
+constexpr float kMaxTrackPixels = 1e6f;
+
+// Throws InputError naming the file on anything missing or inconsistent: the manifest's fields (types,
+// ranges, the format version), every file's shape, and the priors' values (finite; tracks' visibility 0/1,
+// confidence in [0, 1], query frames inside the clip).
 Scene load_scene(const std::string& dir);
 
 // A layered relative depth from the masks, for scenes without a depth prior: every object in front of the
