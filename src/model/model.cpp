@@ -10,6 +10,7 @@
 #include "host/errors.hpp"
 #include "io/atomic_file.hpp"
 #include "io/checksum.hpp"
+#include "io/json_fields.hpp"
 #include "io/npy.hpp"
 
 namespace vgr {
@@ -138,37 +139,38 @@ void save_model(const std::string& dir, const HostModel& m, const nlohmann::json
 
 HostModel load_model(const std::string& dir) {
     const fs::path mj = fs::path(dir) / "model.json";
-    std::ifstream in(mj);
-    if (!in) throw InputError("model folder " + dir + " has no model.json");
-    nlohmann::json j;
-    try {
-        j = nlohmann::json::parse(in);
-    } catch (const std::exception& e) {
-        throw InputError(mj.string() + ": not valid JSON");
-    }
-    if (!j.is_object() || j.value("format", "") != "vgr-model") throw InputError(mj.string() + ": not a vgr model");
+    std::error_code fec;
+    if (!fs::is_regular_file(mj, fec)) throw InputError("model folder " + dir + " has no model.json");
+    const nlohmann::json j = io::read_json_file(mj.string());
+    if (!j.is_object() || !j.contains("format") || j["format"] != "vgr-model") throw InputError(mj.string() + ": not a vgr model");
     // Version 1 (before checksums) is read as it is; version 2 records every array's CRC-32.
-    const nlohmann::json version = j.value("version", nlohmann::json(1));
-    if (!version.is_number_integer() || version.get<int>() < 1 || version.get<int>() > kModelVersion)
+    const nlohmann::json version = j.contains("version") ? j["version"] : nlohmann::json(1);
+    if (!version.is_number_integer() || version.get<long long>() < 1 || version.get<long long>() > kModelVersion)
         throw InputError(mj.string() + ": model format version " + version.dump() + " is not one this vgr reads (1.." +
                          std::to_string(kModelVersion) + ")");
     const bool checksums = version.get<int>() >= 2;
     HostModel m;
     auto& c = m.config;
-    try {
-        c.width = j.at("width");
-        c.height = j.at("height");
-        c.frames = j.at("frames");
-        c.P = j.at("P");
-        c.L = j.at("L");
-        c.labels = j.value("labels", 0);
-        c.features = j.value("features", 0);
-        for (int k = 0; k < 3; ++k) c.background[k] = j.at("background")[k];
-        c.background_depth = j.value("background_depth", 1.0f);
-        m.count = j.at("gaussians");
-    } catch (const std::exception& e) {
-        throw InputError(mj.string() + ": missing or malformed field (" + std::string(e.what()) + ")");
+    const std::string mf = mj.string();
+    c.width = (int)io::json_int(j, "width", mf, 1, 16384);
+    c.height = (int)io::json_int(j, "height", mf, 1, 16384);
+    c.frames = (int)io::json_int(j, "frames", mf, 1, 100000);
+    c.P = (int)io::json_int(j, "P", mf, 0, 64);
+    c.L = (int)io::json_int(j, "L", mf, 0, 32);
+    if (c.nb() > 64) throw InputError(mf + ": 'P' + 2 'L' must be at most 64, it is " + std::to_string(c.nb()));
+    c.labels = (int)io::json_int_or(j, "labels", 0, mf, 0, 256);
+    c.features = (int)io::json_int_or(j, "features", 0, mf, 0, 256);
+    if (c.attributes() > 256)
+        throw InputError(mf + ": 'labels' + 'features' must be at most 256, it is " + std::to_string(c.attributes()));
+    if (!j.contains("background") || !j["background"].is_array() || j["background"].size() != 3)
+        throw InputError(mf + ": 'background' must be three numbers [r, g, b], it is " +
+                         (j.contains("background") ? io::json_excerpt(j["background"]) : "missing"));
+    for (int k = 0; k < 3; ++k) {
+        const nlohmann::json one = {{"background", j["background"][k]}};
+        c.background[k] = (float)io::json_number(one, "background", mf, -1e6, 1e6);
     }
+    c.background_depth = (float)io::json_number_or(j, "background_depth", 1.0, mf, -1e6, 1e6);
+    m.count = (size_t)io::json_int(j, "gaussians", mf, 0, 1000000000);
     for (const auto& g : param_groups(c)) {
         const fs::path f = fs::path(dir) / (std::string(g.name) + ".npy");
         std::string recorded;
