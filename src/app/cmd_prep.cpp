@@ -1,5 +1,6 @@
 // Owns: `vgr prep INPUT -o SCENE_DIR` — the command-line face of src/prep/prep.hpp.
 #include "app/commands.hpp"
+#include "host/errors.hpp"
 #include "host/interrupt.hpp"
 #include "prep/prep.hpp"
 
@@ -36,8 +37,10 @@ void add_prep_command(CLI::App& app, Action& action) {
                   "Computed tracks do not end where they land inside another object's mask");
     cmd->add_flag("-q,--quiet", o.quiet, "No progress lines");
     add_device_option(cmd, device);  // prep's steps run on the CPU today; accepted for a uniform CLI
-    cmd->callback([&action] {
-        action = [] {
+    cmd->callback([&action, cmd] {
+        action = [cmd] {
+            // --scale 0 would read as "no scale" (the source size): refused like any other factor <= 0.
+            if (cmd->get_option("--scale")->count() > 0 && !(o.scale > 0)) throw InputError("--scale must be a positive number");
             install_interrupt_handlers();  // SIGINT / SIGTERM: the staging folder is removed, exit 130 / 143
             prep::run_prep(o);
             return 0;

@@ -144,6 +144,7 @@ bool inside_other(const cv::Mat& m, int xi, int yi, uint8_t own) {
 QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
                          const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd,
                          const std::vector<cv::Mat>* ids) {
+    if (grid < 1) throw InputError("--grid must be >= 1 (a query point every --grid pixels), it is " + std::to_string(grid));
     const int T = (int)fwd.size() + 1;
     const int W = fwd.empty() ? 0 : fwd[0].cols, H = fwd.empty() ? 0 : fwd[0].rows;
     QueryTracks tr;

@@ -6,6 +6,8 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 
+#include "host/errors.hpp"
+
 namespace vgr::prep {
 
 std::vector<std::pair<std::string, cv::Mat>> synthetic_motions(int W, int H, unsigned seed) {
@@ -87,6 +89,8 @@ std::vector<FlowScore> evaluate_flow(const cv::Mat& rgb8, const std::vector<Flow
 TrackScore evaluate_tracks(const cv::Mat& rgb8, FlowMethod method, int frames, int grid, unsigned seed) {
     // A clip whose frame t is I0 warped by t * G (smooth non-rigid plus a drift): a point x0 of frame 0 is
     // at the x with x + t G(x) = x0 in frame t.
+    if (frames < 2 || frames > 10000) throw InputError("--track-frames must be in 2..10000, it is " + std::to_string(frames));
+    if (grid < 1) throw InputError("--grid must be >= 1, it is " + std::to_string(grid));
     const int W = rgb8.cols, H = rgb8.rows;
     auto motions = synthetic_motions(W, H, seed);
     cv::Mat G = motions[2].second * (1.0 / 3.0);

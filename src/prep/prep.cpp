@@ -23,6 +23,7 @@
 #include "io/paths.hpp"
 #include "io/video.hpp"
 #include "prep/flow.hpp"
+#include "train/scene.hpp"
 
 namespace vgr::prep {
 namespace fs = std::filesystem;
@@ -66,6 +67,8 @@ Range parse_range(const std::string& s) {
         else throw InputError("--frames '" + s + "' is not A:B or A:B:S");
     } else if (n == 4) {
         throw InputError("--frames '" + s + "' is not A:B or A:B:S");
+    } else if (b < 0) {
+        throw InputError("--frames '" + s + "' is not a valid range (frame numbers from 0; 'A:' runs to the end)");
     }
     if (a < 0 || c < 1 || (b >= 0 && b < a)) throw InputError("--frames '" + s + "' is not a valid range");
     r.first = a;
@@ -87,6 +90,12 @@ std::vector<int> select_indices(const Range& r, int total, const std::string& wh
     return idx;
 }
 
+std::string number_text(double v) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%g", v);
+    return b;
+}
+
 void check_finite(const std::vector<float>& v, const std::string& path) {
     for (size_t i = 0; i < v.size(); ++i)
         if (!std::isfinite(v[i])) throw InputError(path + ": holds NaN or Inf (element " + std::to_string(i) + ")");
@@ -102,6 +111,9 @@ std::vector<fs::path> match_priors(const std::vector<fs::path>& files, const std
         for (int i : sel) out.push_back(files[i]);
         return out;
     }
+    if ((int)sel.size() == source_frames)
+        throw InputError(what + " folder " + dir + " holds " + std::to_string(files.size()) + " files, expected " +
+                         std::to_string(sel.size()) + " (one per frame)");
     throw InputError(what + " folder " + dir + " holds " + std::to_string(files.size()) + " files, expected " +
                      std::to_string(sel.size()) + " (one per selected frame) or " + std::to_string(source_frames) +
                      " (one per source frame)");
@@ -257,6 +269,7 @@ std::vector<QueryTracks> import_bootstapir(const fs::path& dir, const std::vecto
             if (a.shape.size() != 2 || a.shape[1] != 4)
                 throw InputError(it->second.string() + ": BootsTAPIR tracks must be [N,4], got a " + std::to_string(a.shape.size()) + "-D array");
             check_finite(a.data, it->second.string());
+            if (a.shape[0] == 0) throw InputError(it->second.string() + ": holds no track ([0,4])");
             if (tr.points == 0) {
                 tr.points = (int)a.shape[0];
                 tr.data.assign((size_t)tr.frames * tr.points * 4, 0.f);
@@ -268,8 +281,12 @@ std::vector<QueryTracks> import_bootstapir(const fs::path& dir, const std::vecto
                 const float* s = &a.data[(size_t)k * 4];
                 float* d = &tr.data[((size_t)i * tr.points + k) * 4];
                 // Pixel coordinates at the source size (pixel centres at integers) -> working size.
-                d[0] = (float)((s[0] + 0.5) * sx - 0.5);
-                d[1] = (float)((s[1] + 0.5) * sy - 0.5);
+                const double x = (s[0] + 0.5) * sx - 0.5, y = (s[1] + 0.5) * sy - 0.5;
+                if (!(std::abs(x) <= kMaxTrackPixels && std::abs(y) <= kMaxTrackPixels))
+                    throw InputError(it->second.string() + ": track " + std::to_string(k) + " at (" + number_text(s[0]) + ", " +
+                                     number_text(s[1]) + ") lies more than 1e6 px outside the frame");
+                d[0] = (float)x;
+                d[1] = (float)y;
                 const float vis = 1.f - sigmoid(s[2]), conf = 1.f - sigmoid(s[3]);
                 d[2] = vis * conf > 0.5f ? 1.f : 0.f;
                 d[3] = d[2] > 0 ? conf : 0.f;
@@ -319,21 +336,35 @@ void run_prep(const PrepOptions& o) {
         char tail = 0;
         if (std::sscanf(o.size.c_str(), "%dx%d%c", &W, &H, &tail) != 2 || W <= 0 || H <= 0 || W > 16384 || H > 16384)
             throw InputError("--size '" + o.size + "' is not a size WxH");
-    } else if (o.scale < 0) {
-        throw InputError("--scale must be positive");
+    } else if (!(o.scale >= 0) || !std::isfinite(o.scale)) {
+        throw InputError("--scale must be a positive number");
     }
 
     SourceFrames src = load_frames(o.input, range);
     check_interrupt();
     const int T = (int)src.frames.size();
+    if (T < 2)
+        throw InputError((o.frames.empty() ? o.input + " holds " : "--frames '" + o.frames + "' selects ") + std::to_string(T) +
+                         " frame: a clip needs at least 2 frames");
     const int sw = src.frames[0].width, sh = src.frames[0].height;
     if (o.size.empty()) {
         W = sw, H = sh;
         if (o.scale > 0) {
-            W = std::max(1, (int)std::lround(sw * o.scale));
-            H = std::max(1, (int)std::lround(sh * o.scale));
+            W = (int)std::min(1e9, std::round(sw * o.scale));
+            H = (int)std::min(1e9, std::round(sh * o.scale));
         }
     }
+    if (W < kMinSceneSide || H < kMinSceneSide || W > kMaxSceneSide || H > kMaxSceneSide) {
+        const std::string how = !o.size.empty() ? "--size '" + o.size + "' makes" : o.scale > 0 ? "--scale makes" : "the frames give";
+        throw InputError(how + " a " + std::to_string(W) + "x" + std::to_string(H) + " working size; it must lie within " +
+                         std::to_string(kMinSceneSide) + "x" + std::to_string(kMinSceneSide) + ".." + std::to_string(kMaxSceneSide) +
+                         "x" + std::to_string(kMaxSceneSide) + (o.size.empty() && o.scale <= 0 ? " (give --size)" : ""));
+    }
+    const bool computed_tracks = o.tracks_dir.empty() && o.compute_tracks &&
+                                 !(src.kind == "vgr-layout" && fs::is_directory(fs::path(o.input) / "bootstapir", ec));
+    if (computed_tracks && (o.grid / 2 >= W || o.grid / 2 >= H))
+        throw InputError("--grid " + std::to_string(o.grid) + " leaves no query point in a " + std::to_string(W) + "x" +
+                         std::to_string(H) + " frame (the points sit at grid/2, grid/2 + grid, ...)");
     const std::vector<int> sel = [&] {
         if (src.kind == "video") {
             std::vector<int> v;
@@ -424,6 +455,8 @@ void run_prep(const PrepOptions& o) {
         }
         if (binary) max_id = max_id > 0 ? 1 : 0;
         if (max_id > 255) throw InputError("masks in " + masks_dir + " use ids above 255");
+        if (max_id == 0)
+            throw InputError("masks in " + masks_dir + " mark no object (every pixel is 0): give masks with objects, or none");
         for (int i = 0; i < T; ++i) {
             std::vector<uint8_t> ids(ms[i].data.size());
             for (size_t k = 0; k < ids.size(); ++k) ids[k] = (uint8_t)(binary ? (ms[i].data[k] > 127.f ? 1 : 0) : (int)ms[i].data[k]);
@@ -446,6 +479,13 @@ void run_prep(const PrepOptions& o) {
             check_interrupt();
             auto a = io::read_npy(files[i].string());
             if (a.shape.size() != 3) throw InputError(files[i].string() + ": features must be [H,W,D]");
+            const size_t labels = priors.contains("masks") ? priors["masks"]["objects"].get<size_t>() : 0;
+            if (a.shape[2] < 1 || a.shape[2] + labels > (size_t)kMaxSceneChannels)
+                throw InputError(files[i].string() + ": has " + std::to_string(a.shape[2]) + " feature channels; with " +
+                                 std::to_string(labels) + " mask objects a scene holds 1.." +
+                                 std::to_string(kMaxSceneChannels - (int)labels) + " (the model renders " +
+                                 std::to_string(kMaxSceneChannels) + " attribute channels)");
+            if (a.shape[0] < 1 || a.shape[1] < 1) throw InputError(files[i].string() + ": the feature map is empty");
             if (D == 0) D = a.shape[2];
             if (a.shape[2] != D)
                 throw InputError(files[i].string() + ": has " + std::to_string(a.shape[2]) + " feature channels, the first file " + std::to_string(D));
