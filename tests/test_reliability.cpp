@@ -577,7 +577,7 @@ TEST_CASE("reliability: vgr fit checks every option, the device and the output b
     const std::string frames = (d / "syn" / "images").string(), o = (d / "o").string();
     // A frame folder would be prepared first (the motion prior): refused before that, in one line, and -o
     // not created.
-    test::check_refused("fit " + frames + " -o " + o + " --iters -5", "--iters must be >= 0", d / "o");
+    test::check_refused("fit " + frames + " -o " + o + " --iters -5", "--iters must be >= 1", d / "o");
     test::check_refused("fit " + frames + " -o " + o + " --device nosuch", "nosuch", d / "o");
     test::check_refused("fit " + frames + " -o " + o + " --init-gaussians 0", "init_gaussians", d / "o");
     test::check_refused("fit " + frames + " -o " + o + " --size 64by48", "--size", d / "o");

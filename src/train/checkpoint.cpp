@@ -3,6 +3,7 @@
 #include "train/checkpoint.hpp"
 
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdlib>
 #include <sstream>
@@ -11,6 +12,7 @@
 #include "host/errors.hpp"
 #include "io/atomic_file.hpp"
 #include "io/checksum.hpp"
+#include "io/json_fields.hpp"
 #include "io/npy.hpp"
 
 namespace vgr {
@@ -43,6 +45,8 @@ io::NpyArray read_checked(const Checkpoint& c, const std::string& name) {
         throw InputError((c.dir / "state.json").string() + ": records no checksum for " + name);
     uint32_t crc = 0;
     auto a = io::read_npy(f.string(), &crc);
+    for (float v : a.data)
+        if (!std::isfinite(v)) throw InputError(f.string() + ": holds NaN or Inf");
     io::check_crc32(f.string(), crc, files[name].get<std::string>());
     return a;
 }
@@ -89,28 +93,33 @@ nlohmann::json read_checkpoint_state(const fs::path& dir) {
     if (!s.contains("format") && s.contains("step"))
         throw InputError(name + ": a checkpoint of an older vgr (format version 1, without checksums), which this one "
                                 "does not resume; start the fit afresh in another folder");
-    if (s.value("format", std::string()) != "vgr-checkpoint") throw InputError(name + ": not a vgr checkpoint manifest");
-    const nlohmann::json version = s.value("version", nlohmann::json());
+    if (!s.contains("format") || s["format"] != "vgr-checkpoint") throw InputError(name + ": not a vgr checkpoint manifest");
+    const nlohmann::json version = s.contains("version") ? s["version"] : nlohmann::json();
     if (!version.is_number_integer() || version.get<int>() != kCheckpointVersion)
         throw InputError(name + ": checkpoint format version " + version.dump() + " is not the one this vgr resumes (" +
                          std::to_string(kCheckpointVersion) + ")");
-    try {
-        if (s.at("step").get<int>() < 0) throw InputError(name + ": negative step");
-        (void)s.at("rng").get<std::string>();
-        (void)s.at("order").get<std::vector<int>>();
-        (void)s.at("gaussians").get<size_t>();
-        if (!s.at("config").is_object()) throw InputError(name + ": 'config' is not an object");
-        (void)s.at("init").get<std::string>();
-        (void)s.at("seconds").get<double>();
-        const auto& sc = s.at("scene");
-        for (const char* k : {"width", "height", "frames"}) (void)sc.at(k).get<int>();
-        (void)sc.at("scene_json_crc32").get<std::string>();
-        for (const auto& [k, v] : s.at("files").items()) (void)v.get<std::string>();
-    } catch (const InputError&) {
-        throw;
-    } catch (const std::exception& e) {
-        throw InputError(name + ": missing or malformed field (" + std::string(e.what()) + ")");
-    }
+    // Every field of the manifest, named when it is missing or of the wrong kind.
+    auto field = [&](const nlohmann::json& obj, const char* key, const std::string& prefix, bool (nlohmann::json::*is)() const,
+                     const char* kind) -> const nlohmann::json& {
+        if (!obj.is_object() || !obj.contains(key) || !(obj[key].*is)())
+            throw InputError(name + ": '" + prefix + key + "' must be " + kind + ", it is " +
+                             (obj.is_object() && obj.contains(key) ? io::json_excerpt(obj[key]) : std::string("missing")));
+        return obj[key];
+    };
+    using J = nlohmann::json;
+    if (field(s, "step", "", &J::is_number_integer, "an integer").get<long long>() < 0) throw InputError(name + ": negative step");
+    field(s, "rng", "", &J::is_string, "a string");
+    for (const auto& v : field(s, "order", "", &J::is_array, "a list of frames"))
+        if (!v.is_number_integer()) throw InputError(name + ": 'order' must be a list of frames, it holds " + io::json_excerpt(v));
+    field(s, "gaussians", "", &J::is_number_unsigned, "a count");
+    field(s, "config", "", &J::is_object, "an object");
+    field(s, "init", "", &J::is_string, "a string");
+    field(s, "seconds", "", &J::is_number, "a number");
+    const auto& sc = field(s, "scene", "", &J::is_object, "an object");
+    for (const char* k : {"width", "height", "frames"}) field(sc, k, "scene.", &J::is_number_integer, "an integer");
+    field(sc, "scene_json_crc32", "scene.", &J::is_string, "a string");
+    for (const auto& [k, v] : field(s, "files", "", &J::is_object, "an object").items())
+        if (!v.is_string()) throw InputError(name + ": 'files." + k + "' must be a checksum string, it is " + io::json_excerpt(v));
     return s;
 }
 

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 #include <type_traits>
 
 #include "host/errors.hpp"
@@ -29,6 +30,37 @@ nlohmann::json TrainConfig::to_json() const {
     return j;
 }
 
+namespace {
+
+// An option's value of the field's type: a JSON boolean, an integer within the type's range (not 2.5 or
+// "2"), or a finite number.
+template <class T>
+T option_value(const nlohmann::json& v, const std::string& key, const std::string& source) {
+    const std::string bad = source + ": option '" + key + "' has a value of the wrong type";
+    std::string text = v.dump();
+    if (text.size() > 40) text = text.substr(0, 37) + "...";
+    if constexpr (std::is_same_v<T, bool>) {
+        if (!v.is_boolean()) throw InputError(bad + " (true or false, it is " + text + ")");
+        return v.get<bool>();
+    } else if constexpr (std::is_integral_v<T>) {
+        if (!v.is_number_integer()) throw InputError(bad + " (an integer, it is " + text + ")");
+        const bool fits = v.is_number_unsigned() ? v.get<unsigned long long>() <= (unsigned long long)std::numeric_limits<T>::max()
+                                                 : v.get<long long>() >= (long long)std::numeric_limits<T>::min() &&
+                                                       v.get<long long>() <= (long long)std::numeric_limits<T>::max();
+        if (!fits)
+            throw InputError(source + ": option '" + key + "' is " + text + ", outside " + std::to_string(std::numeric_limits<T>::min()) +
+                             ".." + std::to_string(std::numeric_limits<T>::max()));
+        return v.get<T>();
+    } else {
+        if (!v.is_number()) throw InputError(bad + " (a number, it is " + text + ")");
+        const double d = v.get<double>();
+        if (!std::isfinite((T)d)) throw InputError(source + ": option '" + key + "' is " + text + ", not a finite number");
+        return (T)d;
+    }
+}
+
+}  // namespace
+
 void TrainConfig::apply_json(const nlohmann::json& j, const std::string& source) {
     if (!j.is_object()) throw InputError(source + ": expected a JSON object of fit options");
     for (auto it = j.begin(); it != j.end(); ++it) {
@@ -37,13 +69,15 @@ void TrainConfig::apply_json(const nlohmann::json& j, const std::string& source)
             bool known = false;
 #define X(f)                                     \
     if (k == #f) {                               \
-        f = it.value().get<decltype(f)>();       \
+        f = option_value<decltype(f)>(it.value(), k, source); \
         known = true;                            \
     }
             VGR_TRAIN_FIELDS(X)
 #undef X
             if (k == "background") {
-                for (int c = 0; c < 3; ++c) background[c] = it.value().at(c).get<float>();
+                if (!it.value().is_array() || it.value().size() != 3)
+                    throw InputError(source + ": option 'background' must be three numbers [r, g, b]");
+                for (int c = 0; c < 3; ++c) background[c] = option_value<float>(it.value()[c], "background", source);
                 known = true;
             }
             if (!known) throw InputError(source + ": unknown option '" + k + "'");
@@ -57,7 +91,7 @@ void TrainConfig::apply_json(const nlohmann::json& j, const std::string& source)
 
 void TrainConfig::validate() const {
     auto bad = [](const std::string& m) { throw InputError(m); };
-    if (iters < 0) bad("--iters must be >= 0");
+    if (iters < 1) bad("--iters must be >= 1 (a fit takes at least one step)");
     if (P < 0 || L < 0 || P + 2 * L > 64) bad("trajectory degrees need P, L >= 0 and P + 2L <= 64");
     if (arap_nodes < 1 || arap_every < 1 || !(arap_radius > 0)) bad("ARAP needs arap_nodes, arap_every >= 1 and arap_radius > 0");
     if (!(gflow_margin >= 0) || !(gflow_max_spread >= 0)) bad("gflow_margin and gflow_max_spread must be >= 0");
@@ -67,7 +101,8 @@ void TrainConfig::validate() const {
                      lr_fourier0, lr_fourier1})
         if (!(lr >= 0) || !std::isfinite(lr)) bad("learning rates must be finite and >= 0");
     if (densify_every < 1) bad("densify_every must be >= 1");
-    if (init_gaussians < 1 || init_gaussians > max_gaussians) bad("init_gaussians must be in 1..max_gaussians");
+    if (init_gaussians < 1 || init_gaussians > max_gaussians)
+        bad("init_gaussians (" + std::to_string(init_gaussians) + ") must be in 1..max_gaussians (" + std::to_string(max_gaussians) + ")");
     if (!(init_opacity > 0 && init_opacity < 1)) bad("init_opacity must be in (0, 1)");
     if (log_every < 1 || progress_every < 1 || checkpoint_every < 1) bad("log/progress/checkpoint intervals must be >= 1");
     if (!(checkpoint_minutes >= 0) || !std::isfinite(checkpoint_minutes))

@@ -10,8 +10,10 @@
 #include <cstdio>
 #include <filesystem>
 #include <random>
+#include <tuple>
 
 #include "host/errors.hpp"
+#include "host/memory_check.hpp"
 #include "host/interrupt.hpp"
 #include "io/atomic_file.hpp"
 #include "train/checkpoint.hpp"
@@ -73,13 +75,34 @@ FitSummary fit(const FitOptions& o) {
     } else if (!output_folder_free(out.string(), o.scene_dir)) {
         throw InputError("output folder " + out.string() + " exists and is not empty (use --resume to continue a fit)");
     }
-    Runtime rt(o.device);
-    Scene scene = load_scene(o.scene_dir);
+    if (o.resume && ckpt_state.at("step").get<int>() > cfg.iters)
+        throw InputError("--resume: " + (ckpt_dir / "state.json").string() + " is at step " + ckpt_state.at("step").dump() +
+                         ", beyond the fit's " + std::to_string(cfg.iters) + " iterations");
+    Scene scene = load_scene(o.scene_dir);  // the files first: cheaper than starting the device
     const nlohmann::json scene_id = scene_identity(o.scene_dir, scene);
+    Runtime rt(o.device);
+    const ModelConfig mc = model_config(scene, cfg);
+    {  // the fit's arrays (parameters, gradients, two Adam moments, the engine's per-Gaussian scratch) must fit
+        const double per = 4.0 * (14 + 7 * mc.nb() + mc.attributes()) * 4 + 128;
+        const double n = o.resume ? ckpt_state.at("gaussians").get<double>() : (double)cfg.init_gaussians;
+        const std::string what = o.resume ? "--resume with " + std::to_string((long long)n) + " Gaussians"
+                                          : "--init-gaussians " + std::to_string(cfg.init_gaussians);
+        check_device_memory(rt.device(), n * per, what);
+        check_host_memory(n * per / 4, what);
+    }
     Checkpoint resume_from;
     if (o.resume) {
         check_resume_scene(ckpt_state, scene_id, o.scene_dir);
         resume_from = read_checkpoint(ckpt_dir);
+        // The checkpoint's model must be the one its options make (not another fit's).
+        const ModelConfig& got = resume_from.model.config;
+        const std::tuple<const char*, int, int> fields[] = {
+            {"P", got.P, mc.P}, {"L", got.L, mc.L}, {"labels", got.labels, mc.labels}, {"features", got.features, mc.features}};
+        for (const auto& [k, a, b] : fields)
+            if (a != b)
+                throw InputError("--resume: the checkpoint's model has " + std::string(k) + "=" + std::to_string(a) +
+                                 ", its options and the scene make " + k + "=" + std::to_string(b) +
+                                 ": the checkpoint does not belong together");
     }
     auto say = [&](const std::string& s) {
         if (!o.quiet) std::fprintf(stderr, "fit: %s\n", s.c_str());
