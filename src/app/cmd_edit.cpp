@@ -26,6 +26,8 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr int kMaxSteps = 100000;
+// The largest move (model units) and scale factor of a geometry edit: beyond them a model's numbers overflow.
+constexpr double kMaxOffset = 1000, kMaxFactor = 10000;
 
 // The edit options as CLI11 collects them (every occurrence's values, in order) and their Option objects,
 // whose parse order gives the edits' order.
@@ -79,10 +81,17 @@ serve::Edit geometry_edit(serve::EditKind kind, const std::vector<std::string>& 
     serve::Edit e;
     e.kind = kind;
     e.label = (int)parse_integer(values[0], what, "a label (an object id 1..K)");
-    if (kind == serve::EditKind::Move || kind == serve::EditKind::Duplicate) e.offset = parse_vector3(values[1], what);
+    if (kind == serve::EditKind::Move || kind == serve::EditKind::Duplicate) {
+        e.offset = parse_vector3(values[1], what);
+        for (double d : e.offset)
+            if (std::abs(d) > kMaxOffset)
+                throw InputError(what + ": offsets must lie within +-" + std::to_string((int)kMaxOffset) +
+                                 " model units (the image spans -1..1)");
+    }
     if (kind == serve::EditKind::Scale) {
         e.factor = parse_number(values[1], what, "a scale factor");
         if (!(e.factor > 0)) throw InputError(what + ": the scale factor must be > 0");
+        if (e.factor < 1 / kMaxFactor || e.factor > kMaxFactor) throw InputError(what + ": the scale factor must lie in [0.0001, 10000]");
     }
     return e;
 }

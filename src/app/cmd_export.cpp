@@ -26,7 +26,7 @@ void check_outputs(const ExportArgs& a) {
     if (!a.ply.empty() && io::lower_extension(a.ply) != ".ply") throw InputError("--ply " + a.ply + ": use a .ply file name");
     if (!a.ply.empty() && a.times_opt->count()) throw InputError("--times goes with --ply-sequence; use --time T with --ply");
     if (!a.sequence.empty() && a.time_opt->count()) throw InputError("--time goes with --ply; use --times A:B:STEP with --ply-sequence");
-    if (!(a.box_scale > 0)) throw InputError("--box-scale must be a positive number");
+    if (!(a.box_scale > 0 && a.box_scale <= 1e6)) throw InputError("--box-scale must be a positive number, at most 1e6");
 }
 
 // The one frame time of --time (a number within the clip; no range).
@@ -69,6 +69,7 @@ void add_export_command(CLI::App& app, Action& action) {
         action = [] {
             check_outputs(a);
             const HostModel m = load_model(model_folder(a.model));
+            if (m.count == 0) throw InputError("the model holds no Gaussian to export");
             return a.ply.empty() ? export_sequence(a, m) : export_one(a, m);
         };
     });

@@ -26,6 +26,8 @@ io::Image read_sized(const std::string& path, int width, int height, const std::
     if (img.width != width || img.height != height)
         throw InputError(what + " " + path + " is " + size_text(img.width, img.height) + ", the model's working size is " +
                          size_text(width, height));
+    for (float v : img.data)
+        if (!std::isfinite(v)) throw InputError(what + " " + path + " holds NaN or Inf");
     return img;
 }
 

@@ -46,12 +46,18 @@ std::array<double, 9> mul(const std::array<double, 9>& a, const std::array<doubl
 
 }  // namespace
 
+// The largest camera translation taken (model units; the image spans -1..1 in x and y).
+constexpr double kMaxViewShift = 1000;
+
 View parse_view(const std::string& text, const std::string& option) {
     std::vector<double> v;
     if (!parse_numbers(text, 6, v))
         throw InputError(option + " '" + text + "' is not six numbers yaw,pitch,roll,tx,ty,tz (degrees, model units)");
     for (int k = 0; k < 3; ++k)
         if (std::abs(v[k]) > 360) throw InputError(option + " '" + text + "': rotations must lie within +-360 degrees");
+    for (int k = 3; k < 6; ++k)
+        if (std::abs(v[k]) > kMaxViewShift)
+            throw InputError(option + " '" + text + "': translations must lie within +-1000 model units (the image spans -1..1)");
     return view_of(v);
 }
 
@@ -89,6 +95,11 @@ ViewPath read_view_path(const std::string& path) {
         std::vector<double> v;
         if (!parse_numbers(compact, 7, v))
             throw InputError(path + ":" + std::to_string(lineno) + ": expected seven numbers t,yaw,pitch,roll,tx,ty,tz");
+        bool in_range = std::abs(v[0]) <= 1e9;
+        for (int k = 1; k < 7; ++k) in_range = in_range && std::abs(v[k]) <= (k <= 3 ? 360 : kMaxViewShift);
+        if (!in_range)
+            throw InputError(path + ":" + std::to_string(lineno) +
+                             ": rotations must lie within +-360 degrees and translations within +-1000 model units");
         if (!p.times.empty() && v[0] <= p.times.back())
             throw InputError(path + ":" + std::to_string(lineno) + ": times must increase");
         p.times.push_back(v[0]);

@@ -30,7 +30,7 @@ const std::array<const char*, kPlyFloats>& ply_property_names() {
 
 MetricBox metric_box(const ModelConfig& c, double box_scale) {
     if (c.width <= 0 || c.height <= 0) throw InputError("the model has no image size (width x height)");
-    if (!(box_scale > 0) || !std::isfinite(box_scale)) throw InputError("--box-scale must be a positive number");
+    if (!(box_scale > 0 && box_scale <= 1e6)) throw InputError("--box-scale must be a positive number, at most 1e6");
     return {{box_scale * c.width / c.height, box_scale, box_scale}};
 }
 

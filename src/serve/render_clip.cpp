@@ -17,6 +17,7 @@
 
 #include "app/cli_util.hpp"
 #include "host/errors.hpp"
+#include "host/memory_check.hpp"
 #include "host/runtime.hpp"
 #include "io/atomic_file.hpp"
 #include "io/image_io.hpp"
@@ -93,6 +94,7 @@ struct Plan {
 Plan make_plan(const RenderOptions& o, const HostModel& m) {
     Plan p;
     const ModelConfig& c = m.config;
+    if (m.count == 0) throw InputError("the model holds no Gaussian to render");
     p.what = parse_what(o.what);
     p.kind = output_kind(o.output, o.format);
     p.stereo = parse_stereo(o.stereo);
@@ -232,13 +234,20 @@ RenderSummary render_clip(const RenderOptions& o) {
     const ModelConfig& c = m.config;
     const Plan p = make_plan(o, m);
     Runtime rt(o.device);
+    const int fw = p.stereo == Stereo::SideBySide ? 2 * p.width : p.width;
+    {  // one render's maps on the device (colour, depth, alpha, extras, transmittance, counts) and on the host
+        const double px = (double)p.width * p.height, extra = channels_of(p.what) == Channels::None ? 0 : c.attributes() + 2;
+        const double params = (double)m.count * 4 * (14 + 7 * c.nb() + c.attributes());
+        const std::string what = "rendering at " + std::to_string(p.width) + "x" + std::to_string(p.height);
+        check_device_memory(rt.device(), params + px * 4 * (7 + extra), what);
+        check_host_memory(px * 4 * (5 + extra) * (p.stereo == Stereo::None ? 1 : 2) + (double)fw * p.height * 3, what);
+    }
+    Sink sink(o, p, fw, p.height);  // before the renderer: a video the encoder refuses costs nothing
     ModelRenderer renderer(rt, m, channels_of(p.what), p.width, p.height);
     const double centre = scene_centre_depth(m);
     double near = 0, far = 1;
     depth_range(m, 0.02, near, far);
     const std::optional<FeatureBasis> fb = p.what == What::Feature ? std::optional<FeatureBasis>(feature_basis(m)) : std::nullopt;
-    const int fw = p.stereo == Stereo::SideBySide ? 2 * p.width : p.width;
-    Sink sink(o, p, fw, p.height);
     const bool progress = !o.quiet && ::isatty(2);
     double flow_max = o.flow_max;
     RenderSummary s;
