@@ -1,6 +1,7 @@
 // Owns: `vgr track MODEL -o TRACKS` — the command-line face of src/eval/track_model.hpp: queries from a CSV,
 // a TAP-Vid .npz or a dense grid, tracks to CSV or .npz, optionally a video of the tracks.
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 
@@ -11,6 +12,7 @@
 #include "host/errors.hpp"
 #include "host/runtime.hpp"
 #include "io/paths.hpp"
+#include "io/video_writer.hpp"
 #include "model/model.hpp"
 
 namespace vgr::app {
@@ -60,6 +62,8 @@ void add_track_command(CLI::App& app, Action& action) {
             to.rule = parse_occlusion_rule(occlusion);
             if (!(to.margin >= 0)) throw InputError("--margin must be >= 0");
             if (!(to.min_share >= 0 && to.min_share <= 1)) throw InputError("--min-share must be in [0, 1]");
+            if (!std::isfinite(to.gate)) throw InputError("--gate must be a number (< 0: all Gaussians)");
+            if (!viz.empty() && !io::is_video_path(viz)) throw InputError("--viz " + viz + ": use a .mp4, .mov, .m4v, .avi or .mkv file name");
             const HostModel m = load_model(model_folder(model));
             const int W = m.config.width, H = m.config.height, T = m.config.frames;
             int qw = W, qh = H;
@@ -81,6 +85,10 @@ void add_track_command(CLI::App& app, Action& action) {
             q.frames = T;
             q.width = qw;
             q.height = qh;
+            if (q.size() == 0)
+                throw InputError(queries.empty() ? "--grid " + std::to_string(grid) + " leaves no query point in a " + std::to_string(qw) +
+                                                       "x" + std::to_string(qh) + " image"
+                                                 : "--queries " + queries + " holds no query");
             eval::check_queries(q, T, qw, qh, queries.empty() ? "--grid" : queries);
             const eval::TrackSet qm = (qw == W && qh == H) ? q : q.scaled(W, H);
             Runtime rt(device);

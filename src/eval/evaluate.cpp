@@ -108,6 +108,22 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
         throw InputError("the scene (" + std::to_string(scene->width) + "x" + std::to_string(scene->height) + ", " +
                          std::to_string(scene->frames) + " frames) does not match the model (" + std::to_string(W) + "x" +
                          std::to_string(H) + ", " + std::to_string(T) + " frames)");
+    // The ground truth is read and checked before anything is computed.
+    std::string gt_path = o.gt_tracks;
+    if (gt_path.empty() && scene) gt_path = scene_gt_tracks(scene->dir);
+    TrackSet gt;
+    if (!gt_path.empty()) {
+        gt = read_tracks_npz(gt_path);
+        if (!gt.has_tracks()) throw InputError(gt_path + ": holds queries but no ground-truth tracks");
+        if (gt.frames != T)
+            throw InputError(gt_path + ": ground truth has " + std::to_string(gt.frames) + " frames, the model " + std::to_string(T));
+        if (gt.width <= 0 || gt.height <= 0) {
+            gt.width = W;
+            gt.height = H;
+        }
+        if (gt.width != W || gt.height != H) gt = gt.scaled(W, H);
+        if ((o.baseline_lk || o.baseline_prior) && !scene) throw InputError("--baseline needs the scene (--scene)");
+    }
     nlohmann::json out = {{"device", rt.device().name}, {"platform", rt.device().platform_name}, {"frames", T},
                           {"width", W}, {"height", H}, {"gaussians", m.count},
                           {"occlusion_rule", occlusion_rule_name(o.track.rule)}, {"occlusion_margin", o.track.margin}};
@@ -169,20 +185,8 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
 
     std::vector<std::vector<uint8_t>> grey;  // the scene's frames for the Lucas-Kanade baseline
     // Tracking against ground truth.
-    std::string gt_path = o.gt_tracks;
-    if (gt_path.empty() && scene) gt_path = scene_gt_tracks(scene->dir);
     if (!gt_path.empty()) {
-        TrackSet gt = read_tracks_npz(gt_path);
-        if (gt.frames != T)
-            throw InputError(gt_path + ": ground truth has " + std::to_string(gt.frames) + " frames, the model " + std::to_string(T));
-        if (!gt.has_tracks()) throw InputError(gt_path + ": holds queries but no ground-truth tracks");
-        if (gt.width <= 0 || gt.height <= 0) {
-            gt.width = W;
-            gt.height = H;
-        }
-        if (gt.width != W || gt.height != H) gt = gt.scaled(W, H);
         nlohmann::json tj = {{"ground_truth", fs::absolute(gt_path).string()}, {"tracks", gt.size()}};
-        if ((o.baseline_lk || o.baseline_prior) && !scene) throw InputError("--baseline needs the scene (--scene)");
         if (o.baseline_lk) {
             grey = grey_frames(*scene);
         }

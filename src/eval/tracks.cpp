@@ -17,6 +17,10 @@
 namespace vgr::eval {
 namespace {
 
+// The farthest a track position may lie from the image (pixels): beyond it a file is broken, and rescaling
+// could overflow.
+constexpr float kMaxTrackPixels = 1e6f;
+
 std::string shape_str(const std::vector<size_t>& s) {
     std::string r = "[";
     for (size_t i = 0; i < s.size(); ++i) r += (i ? "," : "") + std::to_string(s[i]);
@@ -28,6 +32,14 @@ std::string trim(const std::string& s) {
     if (a == std::string::npos) return "";
     const auto b = s.find_last_not_of(" \t\r\n");
     return s.substr(a, b - a + 1);
+}
+
+// A line of a file for a message: at most 60 characters, bytes that are not printable ASCII as '?'.
+std::string printable(std::string s) {
+    if (s.size() > 60) s = s.substr(0, 57) + "...";
+    for (char& c : s)
+        if ((unsigned char)c < 32 || (unsigned char)c > 126) c = '?';
+    return s;
 }
 
 std::vector<std::string> split_fields(const std::string& line) {
@@ -81,7 +93,7 @@ void expect_header(const std::vector<std::pair<size_t, std::string>>& lines, con
         for (auto& c : s) c = (char)std::tolower((unsigned char)c);
     if (f != want)
         throw InputError(path + ":" + std::to_string(lines[0].first) + ": expected the header '" + joined + "', found '" +
-                         trim(lines[0].second) + "'");
+                         printable(trim(lines[0].second)) + "'");
 }
 
 void write_text(const std::string& path, const std::string& text) { io::write_file_atomic(path, text); }
@@ -118,6 +130,10 @@ TrackSet TrackSet::scaled(int w2, int h2) const {
         r.xy[i] = (float)((xy[i] + 0.5) * sx - 0.5);
         r.xy[i + 1] = (float)((xy[i + 1] + 0.5) * sy - 0.5);
     }
+    for (float v : r.xy)
+        if (!std::isfinite(v)) throw InputError("tracks rescaled to " + std::to_string(w2) + "x" + std::to_string(h2) + " overflow");
+    for (float v : r.queries)
+        if (!std::isfinite(v)) throw InputError("queries rescaled to " + std::to_string(w2) + "x" + std::to_string(h2) + " overflow");
     return r;
 }
 
@@ -138,8 +154,10 @@ TrackSet read_tracks_npz(const std::string& path, int frames_hint) {
     s.queries.resize(N * 3);
     for (size_t i = 0; i < N; ++i) {
         const float t = q->data[3 * i], y = q->data[3 * i + 1], x = q->data[3 * i + 2];
-        if (!std::isfinite(t) || !std::isfinite(x) || !std::isfinite(y) || t != std::round(t))
-            throw InputError(path + ": member 'query_points' row " + std::to_string(i) + " is not (integer t, finite y, x)");
+        if (!std::isfinite(t) || !std::isfinite(x) || !std::isfinite(y) || t != std::round(t) || t < 0 || t > 1e9 ||
+            std::abs(x) > kMaxTrackPixels || std::abs(y) > kMaxTrackPixels)
+            throw InputError(path + ": member 'query_points' row " + std::to_string(i) +
+                             " is not (integer t >= 0, finite y, x within 1e6 px)");
         s.queries[3 * i] = t;
         s.queries[3 * i + 1] = x;
         s.queries[3 * i + 2] = y;
@@ -166,6 +184,12 @@ TrackSet read_tracks_npz(const std::string& path, int frames_hint) {
     if (oc->shape != std::vector<size_t>{N, T}) throw bad("occluded", *oc, "[" + std::to_string(N) + "," + std::to_string(T) + "]");
     for (float v : tr->data)
         if (!std::isfinite(v)) throw InputError(path + ": member 'tracks' holds NaN or Inf");
+    for (float v : tr->data)
+        if (std::abs(v) > kMaxTrackPixels) throw InputError(path + ": member 'tracks' holds a position beyond 1e6 px");
+    for (size_t i = 0; i < N; ++i)
+        if (s.queries[3 * i] >= (float)T)
+            throw InputError(path + ": member 'query_points' row " + std::to_string(i) + " is at frame " + fmt(s.queries[3 * i]) +
+                             ", outside the " + std::to_string(T) + " frames of 'tracks'");
     s.frames = (int)T;
     s.xy = tr->data;
     s.occluded.resize(N * T);
