@@ -46,6 +46,8 @@ int run_devices(const std::string& selector, bool json) {
     } catch (const Error& e) {
         select_error = e.what();
     }
+    // A selector that matches nothing is bad input: one line (it lists the devices there are), no table.
+    if (!select_error.empty() && !devices.empty()) throw DeviceSelectionError(select_error);
     if (json) {
         nlohmann::json arr = nlohmann::json::array();
         for (const auto& d : devices) {

@@ -1,12 +1,18 @@
 // Owns: the benchmark scene generator (random_gaussians.hpp).
 #include "splat/random_gaussians.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
+
+#include "host/memory_check.hpp"
 
 namespace vgr {
 
 HostGaussians random_gaussians(const SplatConfig& cfg, size_t n, uint32_t seed) {
+    // The host arrays first: a request larger than the host is refused before any is filled.
+    check_host_memory(4.0 * (double)n * (14 + 7 * std::max(cfg.nb(), 0) + std::max(cfg.C, 0)),
+                      std::to_string(n) + " random Gaussians");
     std::mt19937 rng(seed);
     auto u = [&](double lo, double hi) { return (float)(lo + (hi - lo) * (rng() / 4294967296.0)); };
     const int nb = cfg.nb();
