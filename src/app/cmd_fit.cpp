@@ -26,11 +26,11 @@ void add_fit_command(CLI::App& app, Action& action) {
     add_device_option(cmd, o.device);
     cmd->add_option("--config", config_file, "JSON file of fit options (names as in docs/training.md)");
     cmd->add_option("--iters", c.iters, "Training steps")->capture_default_str();
-    cmd->add_option("--seed", c.seed, "Random seed")->capture_default_str();
+    cmd->add_option("--seed", c.seed, "Random seed")->capture_default_str()->check(non_negative());
     cmd->add_option("--P", c.P, "Polynomial degree of the trajectories")->capture_default_str();
     cmd->add_option("--L", c.L, "Fourier terms of the trajectories")->capture_default_str();
-    cmd->add_option("--init-gaussians", c.init_gaussians, "Gaussians to start from")->capture_default_str();
-    cmd->add_option("--max-gaussians", c.max_gaussians, "Densification cap")->capture_default_str();
+    cmd->add_option("--init-gaussians", c.init_gaussians, "Gaussians to start from")->capture_default_str()->check(non_negative());
+    cmd->add_option("--max-gaussians", c.max_gaussians, "Densification cap")->capture_default_str()->check(non_negative());
     cmd->add_option("--w-render", c.w_render, "Render loss weight")->capture_default_str();
     cmd->add_option("--w-depth", c.w_depth, "Depth loss weight")->capture_default_str();
     cmd->add_option("--w-flow", c.w_flow, "Flow / track loss weight")->capture_default_str();

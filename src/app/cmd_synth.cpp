@@ -16,10 +16,7 @@ void add_synth_command(CLI::App& app, Action& action) {
     static bool quiet = false;
     cmd->add_option("name", o.name, "Scene: layers, pan or cross")->capture_default_str();
     cmd->add_option("-o,--output", output, "Folder to create (must not exist, or be empty)")->required();
-    cmd->add_option("--seed", o.seed, "Seed of the scene's layout, textures and motion")->capture_default_str()
-        ->check(CLI::Validator(
-            [](std::string& v) { return !v.empty() && v[0] == '-' ? "the seed must be an integer >= 0, not " + v : std::string(); },
-            "SEED"));
+    cmd->add_option("--seed", o.seed, "Seed of the scene's layout, textures and motion")->capture_default_str()->check(non_negative());
     cmd->add_option("--size", size, "Frame size WxH")->capture_default_str();
     cmd->add_option("--frames", o.frames, "Frames of the clip (>= 2)")->capture_default_str();
     cmd->add_option("--substeps", o.substeps, "Render K frames per clip frame: (frames - 1) K + 1 frames, for "

@@ -12,6 +12,8 @@ using Action = std::function<int()>;
 
 // Adds `--device` (default $VGR_DEVICE or auto) to a subcommand.
 void add_device_option(CLI::App* cmd, std::string& device);
+// A check for options of unsigned types: CLI11 reads "-5" into them as 2^64 - 5.
+const CLI::Validator& non_negative();
 
 void add_devices_command(CLI::App& app, Action& action);
 void add_bench_command(CLI::App& app, Action& action);

@@ -19,6 +19,11 @@ void add_device_option(CLI::App* cmd, std::string& device) {
     cmd->add_option("--device", device,
                     "OpenCL device: auto, cpu, gpu, nvidia, amd, intel, pocl, rusticl or P:D (default: $VGR_DEVICE or auto)");
 }
+const CLI::Validator& non_negative() {
+    static const CLI::Validator v(
+        [](std::string& text) { return !text.empty() && text[0] == '-' ? "must be >= 0, not " + text : std::string(); }, ">= 0");
+    return v;
+}
 }  // namespace vgr::app
 
 namespace {
