@@ -29,6 +29,7 @@
 #include "prep/prep.hpp"
 #include "run_cli.hpp"
 #include "scratch_dir.hpp"
+#include "train/fit_state.hpp"
 #include "train/trainer.hpp"
 
 extern char** environ;
@@ -661,5 +662,38 @@ TEST_CASE("reliability: NaN in a fit stops it naming the parameter group, with t
     // It resumes from there (and without the hook finishes).
     CHECK(run_vgr({"fit", scene.string(), "-o", out.string(), "--resume", "-q"}, d / "resume.log", &o) == 0);
     CHECK(fs::is_regular_file(out / "model" / "model.json"));
+    fs::remove_all(d);
+}
+
+TEST_CASE("reliability: --deterministic pins the gradient reduction, and two fits are bit-identical") {
+    const fs::path d = test::scratch_dir("rel-det");
+    const fs::path scene = make_small_scene(d);
+    // In the library: float atomics asked for through the environment, overridden by the option.
+    ::setenv("VGR_GRAD_REDUCE", "atomic", 1);
+    {
+        Runtime rt("");
+        const Scene s = load_scene(scene.string());
+        TrainConfig cfg;
+        cfg.P = 2, cfg.L = 2, cfg.init_gaussians = 200;
+        const HostModel m = initialise_model(rt, s, cfg);
+        CHECK(FitState(rt, s, cfg, m).engine().grad_reduce() == GradReduce::Atomic);
+        cfg.deterministic = true;
+        CHECK(FitState(rt, s, cfg, m).engine().grad_reduce() == GradReduce::Records);
+    }
+    ::unsetenv("VGR_GRAD_REDUCE");
+    // End to end, with the atomic path asked for: the two fits agree byte for byte.
+    const fs::path cfg = write_config(d);
+    std::vector<std::string> a = fit_args(scene, d / "a", cfg, 30), b = fit_args(scene, d / "b", cfg, 30);
+    a.push_back("--deterministic");
+    b.push_back("--deterministic");
+    std::string o;
+    REQUIRE(run_vgr(a, d / "a.log", &o, {"VGR_GRAD_REDUCE=atomic"}) == 0);
+    REQUIRE(run_vgr(b, d / "b.log", &o, {"VGR_GRAD_REDUCE=atomic"}) == 0);
+    CHECK(read_json(d / "a" / "model" / "model.json")["fit"]["config"]["deterministic"] == true);
+    for (const auto& g : param_groups(load_model((d / "a" / "model").string()).config)) {
+        const std::string f = std::string(g.name) + ".npy";
+        INFO(f);
+        CHECK(bytes_of(d / "a" / "model" / f) == bytes_of(d / "b" / "model" / f));
+    }
     fs::remove_all(d);
 }

@@ -46,6 +46,9 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_flag("--no-mask-depth", no_mask_depth, "Without a depth prior, do not derive a layered one from the masks");
     cmd->add_flag("--no-labels", no_labels, "Switch the label loss off");
     cmd->add_flag("--no-features", no_features, "Switch the feature loss off");
+    static bool deterministic = false;
+    cmd->add_flag("--deterministic", deterministic,
+                  "Bit-identical fits on a device: gradients summed in a fixed order even where float atomics exist");
     cmd->add_flag("--resume", o.resume,
                   "Continue from MODEL_DIR's last checkpoint (options not given are the checkpoint's; those given "
                   "must match it, except the checkpoint and log cadence)");
@@ -106,6 +109,7 @@ void add_fit_command(CLI::App& app, Action& action) {
             if (no_mask_depth) base.depth_from_masks = false;
             if (no_labels) base.use_labels = false;
             if (no_features) base.use_features = false;
+            if (deterministic) base.deterministic = true;
             c = base;
             c.validate();
             (void)select_device(o.device);  // DeviceSelectionError listing the devices there are

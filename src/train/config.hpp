@@ -23,6 +23,10 @@ struct TrainConfig {
     // The depth loss moves each Gaussian's depth only, not its opacity, position or shape (the rendered depth
     // blended with opacity detached, SplatConfig::depth_detached; docs/training.md has the measurement).
     bool depth_detached = true;
+    // Bit-identical fits on a device (--deterministic): the render's gradients summed through per-entry
+    // records in a fixed order even where float atomics exist (every other reduction of a step is ordered
+    // anyway). Costs the atomic path's speed on GPUs (docs/training.md).
+    bool deterministic = false;
     // ARAP neighbour term: sampled nodes, K = 5 neighbours (fixed in the kernel), rebuilt every N steps,
     // neighbours beyond the radius (NDC units) dropped except the first 3.
     int arap_nodes = 512, arap_every = 100;

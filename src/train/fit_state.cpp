@@ -36,6 +36,7 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
     sc.L = mc_.L;
     sc.C = C_;
     sc.depth_detached = cfg.depth_detached;
+    if (cfg.deterministic) sc.grad_reduce = GradReduce::Records;
     engine_ = std::make_unique<SplatEngine>(rt, sc);
     cam_.bg = {mc_.background[0], mc_.background[1], mc_.background[2]};
     cam_.bg_depth = mc_.background_depth;

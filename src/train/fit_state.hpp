@@ -88,6 +88,7 @@ public:
     ArapTerm* arap() { return arap_ ? &*arap_ : nullptr; }
     size_t count() const { return count_; }
     const ModelConfig& model_config() const { return mc_; }
+    const SplatEngine& engine() const { return *engine_; }
 
 private:
     // Which terms ran in the last pass().
