@@ -438,17 +438,34 @@ TEST_CASE("prep: the vgr command turns bad input into one line on stderr and a n
     fs::remove_all(d);
 }
 
+namespace {
+
+// 20x10, 4 frames, every pixel flowing 3 px right, and the forward-backward checks of that flow (they pass
+// everywhere the target stays inside).
+struct UniformFlow {
+    static constexpr int W = 20, H = 10, T = 4;
+    std::vector<cv::Mat> fwd, bwd;
+    std::vector<prep::Consistency> cf, cb;
+    UniformFlow() {
+        for (int t = 0; t + 1 < T; ++t) {
+            fwd.push_back(cv::Mat(H, W, CV_32FC2, cv::Scalar(3.f, 0.f)));
+            bwd.push_back(cv::Mat(H, W, CV_32FC2, cv::Scalar(-3.f, 0.f)));
+            cf.push_back(prep::forward_backward(fwd[t], bwd[t]));
+            cb.push_back(prep::forward_backward(bwd[t], fwd[t]));
+        }
+    }
+};
+
+}  // namespace
+
 TEST_CASE("prep: a chained track captured by an occluder ends where it lands inside the occluder's mask") {
     // 20x10, 4 frames, every pixel flowing 3 px right (the forward-backward check passes everywhere): a
     // background point carried into an object that covers x >= 6 from frame 1 on is not the background any
     // more; a point of the object itself stays tracked.
-    const int W = 20, H = 10, T = 4;
-    std::vector<cv::Mat> fwd(T - 1, cv::Mat(H, W, CV_32FC2, cv::Scalar(3.f, 0.f))), bwd(T - 1, cv::Mat(H, W, CV_32FC2, cv::Scalar(-3.f, 0.f)));
-    std::vector<prep::Consistency> cf, cb;
-    for (int t = 0; t + 1 < T; ++t) {
-        cf.push_back(prep::forward_backward(fwd[t], bwd[t]));
-        cb.push_back(prep::forward_backward(bwd[t], fwd[t]));
-    }
+    const UniformFlow u;
+    const int W = u.W, H = u.H, T = u.T;
+    const auto &fwd = u.fwd, &bwd = u.bwd;
+    const auto &cf = u.cf, &cb = u.cb;
     std::vector<cv::Mat> ids;
     for (int t = 0; t < T; ++t) {
         cv::Mat m(H, W, CV_8U, cv::Scalar(0));
@@ -466,4 +483,31 @@ TEST_CASE("prep: a chained track captured by an occluder ends where it lands ins
     CHECK(visible(masked, 2, 5, 1));    // (5, 5): background beside the object's edge at 6
     CHECK(visible(masked, 3, 5, 1));    // (6, 5): on the edge (its left neighbour is background): kept
     CHECK(!visible(masked, 4, 5, 1));   // (7, 5): the pixel and all four beside it are object 1
+}
+
+TEST_CASE("prep: a chained track captured by an occluder ends where the colour under it jumps") {
+    // The scene of the test above without masks: grey background, a red object over x >= 6 from frame 1 on
+    // (x >= 12 at frame 0), every pixel flowing 3 px right. A background point carried into the object sees
+    // red where it saw grey; the object's own points and the background that stays background see no jump.
+    const UniformFlow u;
+    const int W = u.W, H = u.H, T = u.T;
+    const auto &fwd = u.fwd, &bwd = u.bwd;
+    const auto &cf = u.cf, &cb = u.cb;
+    std::vector<cv::Mat> rgb;
+    for (int t = 0; t < T; ++t) {
+        cv::Mat m(H, W, CV_8UC3, cv::Scalar(128, 128, 128));
+        m.colRange(t == 0 ? 12 : 6, W).setTo(cv::Scalar(200, 30, 30));
+        rgb.push_back(m);
+    }
+    const auto lab = prep::lab_frames(rgb);
+    auto visible = [&](const prep::QueryTracks& tr, int x, int y, int t) { return tr.data[((size_t)t * tr.points + y * W + x) * 4 + 2] > 0.5f; };
+    const auto plain = prep::chain_tracks(0, 1, fwd, bwd, cf, cb, nullptr, &lab, 0.f);
+    const auto checked = prep::chain_tracks(0, 1, fwd, bwd, cf, cb, nullptr, &lab, 20.f);
+    CHECK(visible(plain, 5, 5, 1));     // the check off: the captured point goes on
+    CHECK(!visible(checked, 5, 5, 1));  // (8, 5) at frame 1 is red, (5, 5) at frame 0 was grey
+    CHECK(!visible(checked, 5, 5, 2));
+    CHECK(visible(checked, 13, 5, 1));  // the object's own point stays red
+    CHECK(visible(checked, 13, 5, 2));
+    CHECK(visible(checked, 1, 5, 1));   // (4, 5): grey beside the object's edge (the 3x3 blur reaches x = 5)
+    CHECK(visible(checked, 0, 5, 1));
 }

@@ -34,6 +34,11 @@ void add_prep_command(CLI::App& app, Action& action) {
     cmd->add_flag("--no-tracks", [](int64_t) { o.compute_tracks = false; }, "Do not compute a motion prior");
     cmd->add_flag("--no-mask-occlusion", [](int64_t) { o.mask_occlusion = false; },
                   "Computed tracks do not end where they land inside another object's mask");
+    cmd->add_option("--max-colour-jump", o.max_colour_jump,
+                    "Computed tracks end where the colour under them jumps by more than this CIE delta E between "
+                    "frames (0: off)")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1000.0));
     cmd->add_flag("-q,--quiet", o.quiet, "No progress lines");
     add_device_option(cmd, device);  // prep's steps run on the CPU today; accepted for a uniform CLI
     cmd->callback([&action] {

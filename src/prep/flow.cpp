@@ -143,8 +143,15 @@ bool inside_other(const cv::Mat& m, int xi, int yi, uint8_t own) {
 
 QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
                          const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd,
-                         const std::vector<cv::Mat>* ids) {
+                         const std::vector<cv::Mat>* ids, const std::vector<cv::Mat>* lab, float max_delta_e) {
     const int T = (int)fwd.size() + 1;
+    auto colour = [&](int t, float x, float y) {
+        const cv::Mat& m = (*lab)[t];
+        const int xi = std::min(std::max((int)std::lround(x), 0), m.cols - 1);
+        const int yi = std::min(std::max((int)std::lround(y), 0), m.rows - 1);
+        return m.at<cv::Vec3f>(yi, xi);
+    };
+    const bool by_colour = lab && max_delta_e > 0 && (int)lab->size() == T;
     const int W = fwd.empty() ? 0 : fwd[0].cols, H = fwd.empty() ? 0 : fwd[0].rows;
     QueryTracks tr;
     tr.query_frame = q;
@@ -167,6 +174,7 @@ QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const
         for (int dir = -1; dir <= 1; dir += 2) {
             float x = pts[i].x, y = pts[i].y, conf = 1.f;
             bool alive = true;
+            cv::Vec3f last = by_colour ? colour(q, x, y) : cv::Vec3f();
             for (int t = q + dir; t >= 0 && t < T; t += dir) {
                 if (alive) {
                     const int from = t - dir;  // frame the step starts in
@@ -186,6 +194,11 @@ QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const
                         else if (ids && inside_other((*ids)[t], std::min(std::max((int)std::lround(x), 0), W - 1),
                                                      std::min(std::max((int)std::lround(y), 0), H - 1), own))
                             alive = false;
+                        else if (by_colour) {
+                            const cv::Vec3f now = colour(t, x, y);
+                            if (cv::norm(now - last) > max_delta_e) alive = false;
+                            last = now;
+                        }
                     }
                 }
                 put(t, i, x, y, alive, conf);
@@ -193,6 +206,18 @@ QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const
         }
     }
     return tr;
+}
+
+std::vector<cv::Mat> lab_frames(const std::vector<cv::Mat>& rgb8) {
+    std::vector<cv::Mat> out;
+    for (const auto& m : rgb8) {
+        cv::Mat f, lab;
+        m.convertTo(f, CV_32FC3, 1.0 / 255.0);
+        cv::blur(f, f, cv::Size(3, 3));
+        cv::cvtColor(f, lab, cv::COLOR_RGB2Lab);
+        out.push_back(lab);
+    }
+    return out;
 }
 
 }  // namespace vgr::prep

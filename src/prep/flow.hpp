@@ -50,8 +50,14 @@ struct QueryTracks {
 // region — the id at its pixel and at the four pixels beside it all differ from the id at its query point —
 // the occlusion (or the occluder's capture of a chained track) that the forward-backward check misses where
 // the flow of the background is smoothed into the occluder's.
+// lab (optional, [T] CV_32FC3 CIE Lab frames, smoothed): a track also ends where the colour under it jumps
+// by more than max_delta_e (CIE76) from one frame to the next, the capture by an occluder that neither the
+// forward-backward check nor (without masks) the ids see.
 QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
                          const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd,
-                         const std::vector<cv::Mat>* ids = nullptr);
+                         const std::vector<cv::Mat>* ids = nullptr, const std::vector<cv::Mat>* lab = nullptr,
+                         float max_delta_e = 0.f);
+// The smoothed Lab frames chain_tracks' colour check reads (3x3 box filter of the 8-bit RGB frames).
+std::vector<cv::Mat> lab_frames(const std::vector<cv::Mat>& rgb8);
 
 }  // namespace vgr::prep
