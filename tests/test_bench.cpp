@@ -22,6 +22,8 @@
 #include "train/fit_state.hpp"
 #include "train/init.hpp"
 #include "train/targets.hpp"
+#include "splat/random_gaussians.hpp"
+#include "host/errors.hpp"
 
 namespace fs = std::filesystem;
 using namespace vgr;
@@ -204,4 +206,30 @@ TEST_CASE("bench: step, fps, sweep and --compare end to end, and their refusals"
     test::check_refused("bench --compare " + a.string() + " " + (dir / "missing.json").string(), "cannot open", none);
     test::check_refused("bench", "name a benchmark", none);
     fs::remove_all(dir);
+}
+
+TEST_CASE("bench: a render whose gradient records pass the device's largest allocation is refused saying what to change") {
+    for (auto info : test::test_devices()) {
+        info.max_alloc_bytes = 1024 * 1024;  // as a small GPU would report it, scaled down
+        Runtime rt(info);
+        SplatConfig sc;
+        sc.width = 128, sc.height = 128, sc.C = 3, sc.P = 0, sc.L = 0;  // no trajectory arrays: the records are the largest
+        sc.grad_reduce = GradReduce::Records;
+        SplatEngine eng(rt, sc);
+        const auto host = random_gaussians(sc, 20000, 3);
+        auto params = upload(rt, sc, host, "g");
+        try {
+            eng.forward(params, SplatCamera{}, 0.f);
+            FAIL("the render was allowed");
+        } catch (const LaunchError& e) {
+            const std::string m = e.what();
+            INFO(m);
+            CHECK(m.find("exceed the largest allocation") != std::string::npos);
+            CHECK(m.find("fewer Gaussians") != std::string::npos);
+        }
+        // Within the limit it renders (2000 Gaussians: a few thousand intersections).
+        const auto few = random_gaussians(sc, 2000, 3);
+        auto p2 = upload(rt, sc, few, "g2");
+        CHECK_NOTHROW(eng.forward(p2, SplatCamera{}, 0.f));
+    }
 }

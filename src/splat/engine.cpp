@@ -221,7 +221,24 @@ void SplatEngine::ensure_gaussians(size_t n) {
 
 void SplatEngine::ensure_intersections(size_t m) {
     if (m <= cap_m_) return;
-    const size_t cap = std::max<size_t>(std::max<size_t>(m, 1024), cap_m_ + cap_m_ / 2);
+    size_t cap = std::max<size_t>(std::max<size_t>(m, 1024), cap_m_ + cap_m_ / 2);
+    // The largest buffer of a render: the backward's gradient records, one row of 10 + C floats per
+    // intersection. Checked against the device's largest allocation before anything is allocated, with what
+    // to change (the headroom is dropped first).
+    const size_t row = 4 * (size_t)(VGR_REC_EXTRAS + cfg_.C);
+    const unsigned long long limit = rt_.device().max_alloc_bytes;
+    if (reduce_ == GradReduce::Records && limit > 0 && (unsigned long long)cap * row > limit) {
+        if ((unsigned long long)m * row <= limit) cap = (size_t)(limit / row);
+        else
+            throw LaunchError("the render needs " + std::to_string(m) + " Gaussian-tile intersections, whose gradient records (" +
+                              std::to_string((m * row) >> 20) + " MiB, " + std::to_string(VGR_REC_EXTRAS + cfg_.C) +
+                              " floats each) exceed the largest allocation of " + rt_.device().label() + " (" +
+                              std::to_string(limit >> 20) + " MiB): use a smaller size, fewer Gaussians "
+                              "(--max-gaussians) or fewer attribute channels (--no-features)");
+    }
+    if (cap > 0xFFFFFFFFull)
+        throw LaunchError("the render needs " + std::to_string(m) + " intersections, past the 32-bit indices of the "
+                          "engine: use a smaller size or fewer Gaussians");
     isect_tile_ = rt_.alloc<uint32_t>(cap, "isect.tile");
     isect_k_ = rt_.alloc<uint32_t>(cap, "isect.k");
     isect_gid_ = rt_.alloc<uint32_t>(cap, "isect.gid");
