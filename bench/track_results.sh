@@ -4,6 +4,8 @@
 # both query modes) beside the Lucas-Kanade baseline and the prior itself. One table row per run
 # (docs/RESULTS.md). About 2 minutes per fit at 160x120 x 24 frames on the 2-core PoCL device.
 # Usage: bench/track_results.sh [VGR_BINARY] [DEVICE] [OUT_DIR] [SCENES] [SEEDS] [VARIANTS]
+# PREP_FLAGS (environment) are added to the prep of every scene, e.g. PREP_FLAGS="--max-colour-jump 20"
+# (use another OUT_DIR: prepared scenes are kept).
 set -euo pipefail
 VGR=${1:-build/vgr}
 DEV=${2:-pocl}
@@ -37,7 +39,8 @@ for scene in $SCENES; do
   for seed in $SEEDS; do
     base="$OUT/$scene-$seed"
     [ -d "$base-synth" ] || "$VGR" synth "$scene" -o "$base-synth" --seed "$seed" -q
-    [ -d "$base-scene" ] || "$VGR" prep "$base-synth" -o "$base-scene" -q
+    # shellcheck disable=SC2086
+    [ -d "$base-scene" ] || "$VGR" prep "$base-synth" -o "$base-scene" -q ${PREP_FLAGS:-}
     if [ ! -d "$base-scene-nodepth" ]; then  # the same scene without its depth prior
       cp -r "$base-scene" "$base-scene-nodepth.tmp" && rm -rf "$base-scene-nodepth.tmp/depth"
       python3 -c "import json,sys; p=sys.argv[1]+'/scene.json'; j=json.load(open(p)); j['priors'].pop('depth',None); json.dump(j,open(p,'w'),indent=2)" "$base-scene-nodepth.tmp"
