@@ -1673,6 +1673,7 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
     CHECK(full.psnr > base_psnr + 5.0);
     CHECK(sj.at("ssim").get<double>() == doctest::Approx(full.ssim).epsilon(1e-12));
     CHECK(full.ssim > 0.3);
+    CHECK(sj.at("render_overflows").get<int>() == full.render_overflows);  // the renders' overflows, reported
     CHECK(full.ssim <= 1.0);
     CHECK(sj.at("seconds").get<double>() > 0);
     CHECK(sj.at("iterations") == N);

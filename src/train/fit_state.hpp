@@ -89,6 +89,9 @@ public:
     size_t count() const { return count_; }
     const ModelConfig& model_config() const { return mc_; }
     const SplatEngine& engine() const { return *engine_; }
+    // Training renders so far whose intersections overflowed the engine's buffers (their entries past the
+    // capacity were dropped; the capacity grows after each).
+    int render_overflows() const { return engine_->overflows(); }
 
 private:
     // Which terms ran in the last pass().

@@ -139,6 +139,7 @@ void write_summary(const fs::path& out, const FitSummary& sum, double train_seco
                    const std::vector<double>& per_frame, const TrainConfig& cfg) {
     nlohmann::json sj = {{"psnr", sum.psnr}, {"ssim", sum.ssim}, {"seconds", sum.seconds}, {"train_seconds", train_seconds},
                          {"iterations", sum.iterations}, {"gaussians", sum.gaussians}, {"device", sum.device},
+                         {"render_overflows", sum.render_overflows},
                          {"platform", device.platform_name}, {"scene", fs::absolute(scene_dir).string()},
                          {"frames", scene.frames}, {"width", scene.width}, {"height", scene.height},
                          {"init", how}, {"per_frame_psnr", per_frame}, {"config", cfg.to_json()},

@@ -156,13 +156,22 @@ FitSummary fit(const FitOptions& o) {
     // The loss terms of a logged step are read without waiting: requested after the step, written to the log
     // at the next logged step (or before a checkpoint or the end).
     bool pending = false;
-    int pending_step = 0;
+    int pending_step = 0, overflows_told = 0;
     auto flush_losses = [&](bool print) {
         if (!pending) return;
         const auto v = st.losses();
         pending = false;
         if (const auto p = st.numeric_problem(); !p.empty()) numeric_stop(p, pending_step);
         good_step = pending_step;
+        // Overflowed renders are logged, not only counted (stderr; the total goes to summary.json).
+        if (st.render_overflows() > overflows_told && !o.quiet) {
+            if (progress_shown) std::fprintf(stderr, "\n");
+            std::fprintf(stderr,
+                         "vgr fit: %d render(s) by step %d overflowed the intersection buffers (some Gaussian-tile "
+                         "entries of those steps dropped); the capacity has grown\n",
+                         st.render_overflows() - overflows_told, pending_step);
+        }
+        overflows_told = st.render_overflows();
         log.add(pending_step, v, st.count(), train_seconds_now());
         if (print && !o.quiet) {
             const double done = pending_step - start;
@@ -236,6 +245,7 @@ FitSummary fit(const FitOptions& o) {
     sum.iterations = cfg.iters;
     sum.gaussians = st.count();
     sum.device = rt.device().name;
+    sum.render_overflows = st.render_overflows();
     write_summary(out, sum, train_seconds, rt.device(), o.scene_dir, scene, how, per_frame, cfg);
     say("PSNR " + fmt("%.2f", psnr) + " dB, SSIM " + fmt("%.4f", ssim) + ", " + std::to_string(sum.gaussians) +
         " Gaussians, " + duration(sum.seconds) + "; wrote " + out.string());

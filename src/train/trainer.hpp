@@ -31,6 +31,7 @@ struct FitSummary {
     int iterations = 0;
     size_t gaussians = 0;
     std::string device;
+    int render_overflows = 0;  // training renders whose intersections passed the buffers (entries dropped)
 };
 
 // Runs the whole fit: writes log.jsonl, loss.png, checkpoints, the model and summary.json into the output
