@@ -13,6 +13,7 @@ endif()
 
 option(VGR_BUILD_TESTS "Build the doctest suite" ON)
 option(VGR_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
+option(VGR_FUZZ "Build the libFuzzer targets of the file readers (clang; tests/fuzz, scripts/fuzz.sh)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -81,4 +82,9 @@ if(VGR_BUILD_TESTS)
   doctest_discover_tests(vgr_tests
     PROPERTIES ENVIRONMENT "RUSTICL_ENABLE=llvmpipe;VGR_CACHE_DIR=${CMAKE_BINARY_DIR}/kernel-cache"
     ADD_LABELS 0)
+endif()
+
+# --- fuzz targets (clang only; docs/reliability.md) ---------------------------------------------------
+if(VGR_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
