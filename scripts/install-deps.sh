@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs vgr's build and test dependencies from Debian 12's archive (needs root or sudo).
 # Used by the README's commands, .ci/run and the Dockerfile, so every build starts the same way.
+# --fuzz: also clang and its libFuzzer / sanitizer runtimes, for scripts/fuzz.sh (docs/reliability.md).
 set -euo pipefail
 
 PKGS=(
@@ -14,6 +15,7 @@ PKGS=(
   libopenimageio-dev
   doctest-dev libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev
 )
+if [ "${1:-}" = "--fuzz" ]; then PKGS+=(clang libclang-rt-14-dev); fi
 
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
