@@ -5,11 +5,13 @@
 #include <filesystem>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 
 #include "host/errors.hpp"
 #include "io/atomic_file.hpp"
 #include "io/checksum.hpp"
+#include "io/json_fields.hpp"
 #include "io/npy.hpp"
 
 namespace vgr {
@@ -146,29 +148,37 @@ HostModel load_model(const std::string& dir) {
     } catch (const std::exception& e) {
         throw InputError(mj.string() + ": not valid JSON");
     }
-    if (!j.is_object() || j.value("format", "") != "vgr-model") throw InputError(mj.string() + ": not a vgr model");
+    if (!j.is_object() || !j.contains("format") || j["format"] != "vgr-model") throw InputError(mj.string() + ": not a vgr model");
     // Version 1 (before checksums) is read as it is; version 2 records every array's CRC-32.
-    const nlohmann::json version = j.value("version", nlohmann::json(1));
-    if (!version.is_number_integer() || version.get<int>() < 1 || version.get<int>() > kModelVersion)
+    const nlohmann::json version = j.contains("version") ? j["version"] : nlohmann::json(1);
+    if (!version.is_number_integer() || version < 1 || version > kModelVersion)
         throw InputError(mj.string() + ": model format version " + version.dump() + " is not one this vgr reads (1.." +
                          std::to_string(kModelVersion) + ")");
-    const bool checksums = version.get<int>() >= 2;
+    const bool checksums = version >= 2;
     HostModel m;
     auto& c = m.config;
-    try {
-        c.width = j.at("width");
-        c.height = j.at("height");
-        c.frames = j.at("frames");
-        c.P = j.at("P");
-        c.L = j.at("L");
-        c.labels = j.value("labels", 0);
-        c.features = j.value("features", 0);
-        for (int k = 0; k < 3; ++k) c.background[k] = j.at("background")[k];
-        c.background_depth = j.value("background_depth", 1.0f);
-        m.count = j.at("gaussians");
-    } catch (const std::exception& e) {
-        throw InputError(mj.string() + ": missing or malformed field (" + std::string(e.what()) + ")");
-    }
+    // The ranges the splatting engine and the host-side poses accept (SplatEngine, trajectory_basis).
+    const std::string src = mj.string();
+    c.width = (int)io::json_int(j, "width", 1, 16384, src);
+    c.height = (int)io::json_int(j, "height", 1, 16384, src);
+    c.frames = (int)io::json_int(j, "frames", 1, 1 << 24, src);
+    c.P = (int)io::json_int(j, "P", 0, 64, src);
+    c.L = (int)io::json_int(j, "L", 0, 32, src);
+    if (c.nb() > 64) throw InputError(src + ": trajectory degrees P + 2L must be <= 64 (P " + std::to_string(c.P) + ", L " + std::to_string(c.L) + ")");
+    c.labels = (int)io::json_int(j, "labels", 0, 256, 0, src);
+    c.features = (int)io::json_int(j, "features", 0, 256, 0, src);
+    if (c.attributes() > 256) throw InputError(src + ": labels + features must be <= 256");
+    auto finite_float = [](const nlohmann::json& v) {
+        return v.is_number() && std::fabs(v.get<double>()) <= std::numeric_limits<float>::max();
+    };
+    if (!j.contains("background") || !j["background"].is_array() || j["background"].size() != 3 ||
+        !finite_float(j["background"][0]) || !finite_float(j["background"][1]) || !finite_float(j["background"][2]))
+        throw InputError(src + ": 'background' must be an array of 3 finite numbers");
+    for (int k = 0; k < 3; ++k) c.background[k] = (float)j["background"][k].get<double>();
+    if (j.contains("background_depth") && !finite_float(j["background_depth"]))
+        throw InputError(src + ": 'background_depth' must be a finite number");
+    c.background_depth = j.contains("background_depth") ? (float)j["background_depth"].get<double>() : 1.0f;
+    m.count = (size_t)io::json_int(j, "gaussians", 0, (long long)1 << 32, src);
     for (const auto& g : param_groups(c)) {
         const fs::path f = fs::path(dir) / (std::string(g.name) + ".npy");
         std::string recorded;

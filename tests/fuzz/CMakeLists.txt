@@ -12,6 +12,7 @@ set(VGR_FUZZ_SAN -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omi
 # The readers under test and the closure of what their objects reference.
 set(VGR_FUZZ_SOURCES
   ${CMAKE_SOURCE_DIR}/src/io/npy.cpp ${CMAKE_SOURCE_DIR}/src/io/npz.cpp ${CMAKE_SOURCE_DIR}/src/io/checksum.cpp
+  ${CMAKE_SOURCE_DIR}/src/io/json_fields.cpp
   ${CMAKE_SOURCE_DIR}/src/io/atomic_file.cpp ${CMAKE_SOURCE_DIR}/src/io/image_io.cpp
   ${CMAKE_SOURCE_DIR}/src/model/model.cpp
   ${CMAKE_SOURCE_DIR}/src/train/scene.cpp ${CMAKE_SOURCE_DIR}/src/train/checkpoint.cpp

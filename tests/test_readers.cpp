@@ -1,0 +1,87 @@
+// Owns: regression tests of the file readers for what fuzzing them found (tests/fuzz, docs/reliability.md):
+// every case is an input that once crashed a reader, made it allocate without bound, read out of bounds,
+// threw something other than InputError or returned data its callers index out of range; each is now
+// refused with one InputError line naming the file and what is wrong.
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "doctest/doctest.h"
+#include "host/errors.hpp"
+#include "io/atomic_file.hpp"
+#include "model/model.hpp"
+#include "scratch_dir.hpp"
+
+using namespace vgr;
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// An InputError (not another exception, not success) of one line holding every needle.
+void expect_refused(const std::function<void()>& f, const std::vector<std::string>& needles) {
+    try {
+        f();
+        FAIL_CHECK("expected an InputError holding " << needles.front());
+    } catch (const InputError& e) {
+        const std::string msg = e.what();
+        INFO("message: " << msg);
+        for (const auto& n : needles) CHECK(msg.find(n) != std::string::npos);
+        CHECK(msg.find('\n') == std::string::npos);
+    } catch (const std::exception& e) {
+        FAIL_CHECK("expected an InputError, got: " << std::string(e.what()));
+    }
+}
+
+json read_json(const fs::path& f) { return json::parse(io::read_file(f.string())); }
+void write_json(const fs::path& f, const json& j) { std::ofstream(f, std::ios::trunc) << j.dump(); }
+
+HostModel small_model() {
+    HostModel m;
+    m.config.width = 8, m.config.height = 6, m.config.frames = 3;
+    m.config.P = 1, m.config.L = 1, m.config.labels = 1;
+    m.resize(2);
+    for (const auto& g : param_groups(m.config)) {
+        auto& v = group_vector(m, g.group);
+        for (size_t i = 0; i < v.size(); ++i) v[i] = 0.1f * (float)i;
+    }
+    return m;
+}
+
+}  // namespace
+
+TEST_CASE("readers: model.json with a field of the wrong type or out of range is refused naming the field") {
+    const fs::path d = test::scratch_dir("readers-model");
+    save_model(d.string(), small_model());
+    const json good = read_json(d / "model.json");
+    REQUIRE(load_model(d.string()).count == 2);
+    auto with = [&](const std::function<void(json&)>& edit, const std::vector<std::string>& needles) {
+        json j = good;
+        edit(j);
+        write_json(d / "model.json", j);
+        expect_refused([&] { (void)load_model(d.string()); }, needles);
+    };
+    // A format of another type threw nlohmann's type_error out of the reader.
+    with([](json& j) { j["format"] = 3; }, {"model.json", "not a vgr model"});
+    // A float too large for an int: an undefined conversion inside get<int>().
+    with([](json& j) { j["width"] = 1e300; }, {"model.json", "'width'", "1..16384"});
+    with([](json& j) { j["frames"] = -4; }, {"'frames'"});
+    with([](json& j) { j["gaussians"] = -1; }, {"'gaussians'"});
+    with([](json& j) { j["gaussians"] = "2"; }, {"'gaussians'"});
+    // Trajectory degrees and channels the engine and trajectory_basis refuse or overflow on (P + 2L in int).
+    with([](json& j) { j["P"] = 2000000000; }, {"'P'", "0..64"});
+    with([](json& j) { j["L"] = 32; }, {"P + 2L"});
+    with([](json& j) { j["labels"] = -3; }, {"'labels'"});
+    with([](json& j) { j["labels"] = 200, j["features"] = 100; }, {"labels + features"});
+    with([](json& j) { j["background"] = {0, 0}; }, {"'background'"});
+    with([](json& j) { j["background"] = {0, "x", 0}; }, {"'background'"});
+    with([](json& j) { j["background_depth"] = 1e300; }, {"'background_depth'"});
+    write_json(d / "model.json", good);
+    CHECK(load_model(d.string()).count == 2);
+    fs::remove_all(d);
+}
