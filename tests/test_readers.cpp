@@ -14,6 +14,7 @@
 #include "doctest/doctest.h"
 #include "host/errors.hpp"
 #include "io/atomic_file.hpp"
+#include "io/npz.hpp"
 #include "model/model.hpp"
 #include "scratch_dir.hpp"
 
@@ -37,6 +38,13 @@ void expect_refused(const std::function<void()>& f, const std::vector<std::strin
         FAIL_CHECK("expected an InputError, got: " << std::string(e.what()));
     }
 }
+
+void put_bytes(const fs::path& f, const std::string& b) {
+    std::ofstream out(f, std::ios::binary | std::ios::trunc);
+    out.write(b.data(), (std::streamsize)b.size());
+}
+void put_u16(std::string& b, size_t at, uint16_t v) { b[at] = (char)(v & 0xff), b[at + 1] = (char)(v >> 8); }
+void put_u32(std::string& b, size_t at, uint32_t v) { put_u16(b, at, (uint16_t)(v & 0xffff)), put_u16(b, at + 2, (uint16_t)(v >> 16)); }
 
 json read_json(const fs::path& f) { return json::parse(io::read_file(f.string())); }
 void write_json(const fs::path& f, const json& j) { std::ofstream(f, std::ios::trunc) << j.dump(); }
@@ -83,5 +91,21 @@ TEST_CASE("readers: model.json with a field of the wrong type or out of range is
     with([](json& j) { j["background_depth"] = 1e300; }, {"'background_depth'"});
     write_json(d / "model.json", good);
     CHECK(load_model(d.string()).count == 2);
+    fs::remove_all(d);
+}
+
+TEST_CASE("readers: an npz member stating more bytes than its deflate data can hold is refused before allocating them") {
+    const fs::path d = test::scratch_dir("readers-npz");
+    const fs::path f = d / "a.npz";
+    io::write_npz(f.string(), {{"tracks", {2, 2}, {1, 2, 3, 4}}});
+    std::string b = io::read_file(f.string());
+    // The member as deflated and 4 GB uncompressed in the central directory (which the reader follows): the
+    // reader allocated the stated size before inflating, so a 300-byte file took 4 GB (fuzz_npz).
+    const size_t cd = b.find("PK\x01\x02");
+    REQUIRE(cd != std::string::npos);
+    put_u16(b, cd + 10, 8);
+    put_u32(b, cd + 24, 0xF0000000u);
+    put_bytes(f, b);
+    expect_refused([&] { (void)io::read_npz(f.string()); }, {"a.npz", "member 'tracks.npy'", "4026531840 bytes", "corrupt"});
     fs::remove_all(d);
 }

@@ -50,6 +50,11 @@ uint32_t crc32_of(const std::string& s) {
 // Raw deflate (no zlib header, windowBits -15) of `size` bytes, which must inflate to exactly `expected`.
 std::string inflate_raw(const char* data, size_t size, uint64_t expected, const std::string& where) {
     if (expected > (uint64_t(1) << 36)) throw InputError(where + ": member too large");
+    // Deflate makes at most 1032 bytes of one (a 258-byte match per 2 bits): a stated size beyond that is a
+    // corrupt header, refused before the buffer for it is allocated.
+    if (expected > (uint64_t)size * 1032 + 64)
+        throw InputError(where + ": states " + std::to_string(expected) + " bytes uncompressed, more than its " +
+                         std::to_string(size) + " deflated bytes can hold (corrupt archive)");
     std::string out((size_t)expected + 1, '\0');  // one spare byte reveals data beyond the stated size
     z_stream z{};
     if (inflateInit2(&z, -15) != Z_OK) throw InputError(where + ": cannot start zlib inflate");
