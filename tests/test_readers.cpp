@@ -3,6 +3,8 @@
 // threw something other than InputError or returned data its callers index out of range; each is now
 // refused with one InputError line naming the file and what is wrong.
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -14,9 +16,12 @@
 #include "doctest/doctest.h"
 #include "host/errors.hpp"
 #include "io/atomic_file.hpp"
+#include "io/image_io.hpp"
+#include "io/npy.hpp"
 #include "io/npz.hpp"
 #include "model/model.hpp"
 #include "scratch_dir.hpp"
+#include "train/scene.hpp"
 
 using namespace vgr;
 namespace fs = std::filesystem;
@@ -107,5 +112,71 @@ TEST_CASE("readers: an npz member stating more bytes than its deflate data can h
     put_u32(b, cd + 24, 0xF0000000u);
     put_bytes(f, b);
     expect_refused([&] { (void)io::read_npz(f.string()); }, {"a.npz", "member 'tracks.npy'", "4026531840 bytes", "corrupt"});
+    fs::remove_all(d);
+}
+
+namespace {
+
+// A scene folder of `frames` w x h frames (scene.json as given, priors' files added by the caller).
+void write_scene(const fs::path& d, const json& manifest, int w = 8, int h = 6, int frames = 3) {
+    fs::create_directories(d / "frames");
+    std::vector<uint8_t> px((size_t)w * h * 3, 100);
+    char name[32];
+    for (int t = 0; t < frames; ++t) {
+        std::snprintf(name, sizeof name, "%05d.png", t);
+        io::write_png_u8((d / "frames" / name).string(), w, h, 3, px.data());
+    }
+    write_json(d / "scene.json", manifest);
+}
+
+json scene_manifest(const json& priors = json::object()) {
+    return {{"format", "vgr-scene"}, {"version", 1}, {"width", 8}, {"height", 6}, {"frames", 3}, {"fps", 10.0},
+            {"priors", priors}};
+}
+
+void write_tracks(const fs::path& d, int q, size_t points, int frames = 3) {
+    fs::create_directories(d / "tracks");
+    std::vector<float> v((size_t)frames * points * 4, 1.0f);
+    char name[32];
+    std::snprintf(name, sizeof name, "q%05d.npy", q);
+    io::write_npy((d / "tracks" / name).string(), {(size_t)frames, points, 4}, v.data());
+}
+
+}  // namespace
+
+TEST_CASE("readers: scene.json with a field of the wrong type or out of range is refused naming the field") {
+    const fs::path d = test::scratch_dir("readers-scene");
+    write_scene(d, scene_manifest());
+    REQUIRE(load_scene(d.string()).frames == 3);
+    auto with = [&](const json& manifest, const std::vector<std::string>& needles) {
+        write_json(d / "scene.json", manifest);
+        expect_refused([&] { (void)load_scene(d.string()); }, needles);
+    };
+    json m = scene_manifest();
+    m["width"] = 1e300;  // an undefined float-to-int conversion inside get<int>()
+    with(m, {"scene.json", "'width'", "1..16384"});
+    m = scene_manifest();
+    m["frames"] = "3";
+    with(m, {"'frames'"});
+    m = scene_manifest();
+    m["fps"] = "fast";  // threw nlohmann's type_error
+    with(m, {"'fps'"});
+    with(scene_manifest(json::array()), {"'priors'"});
+    // A prior that is no object threw type_error from value().
+    with(scene_manifest({{"masks", 3}}), {"prior 'masks'"});
+    // A negative object count left label_ids empty with objects != 0: layered_depth_from_masks indexed them.
+    with(scene_manifest({{"masks", {{"objects", -2}}}}), {"'objects'", "0..255"});
+    with(scene_manifest({{"masks", {{"objects", 300}}}}), {"'objects'", "0..255"});
+    with(scene_manifest({{"features", {{"channels", 0}}}}), {"'channels'"});
+    write_tracks(d, 0, 5);
+    with(scene_manifest({{"tracks", {{"query_frames", "0"}}}}), {"'query_frames'"});
+    with(scene_manifest({{"tracks", {{"query_frames", {0, 1.5}}}}}), {"'query_frames' entry 1"});
+    // A query frame past the clip was read when its file existed: the trainer then read row q of a [T,N,4]
+    // array with q >= T (init.cpp), out of bounds.
+    write_tracks(d, 5, 5);
+    with(scene_manifest({{"tracks", {{"query_frames", {0, 5}}}}}), {"'query_frames' entry 1", "0..2"});
+    with(scene_manifest({{"tracks", {{"query_frames", {-1}}}}}), {"'query_frames' entry 0"});
+    write_json(d / "scene.json", scene_manifest({{"tracks", {{"query_frames", {0}}}}}));
+    CHECK(load_scene(d.string()).track_points == 5);
     fs::remove_all(d);
 }

@@ -8,6 +8,7 @@
 
 #include "host/errors.hpp"
 #include "io/image_io.hpp"
+#include "io/json_fields.hpp"
 #include "io/npy.hpp"
 
 namespace vgr {
@@ -27,17 +28,19 @@ Scene load_scene(const std::string& dir) {
     const fs::path root(dir);
     std::ifstream in(root / "scene.json");
     if (!in) throw InputError("scene folder " + dir + " has no scene.json (make one with vgr prep)");
+    const std::string src = (root / "scene.json").string();
     nlohmann::json j;
     try {
         j = nlohmann::json::parse(in);
-        s.width = j.at("width");
-        s.height = j.at("height");
-        s.frames = j.at("frames");
-        s.fps = j.value("fps", 0.0);
     } catch (const std::exception& e) {
-        throw InputError((root / "scene.json").string() + ": malformed (" + std::string(e.what()) + ")");
+        throw InputError(src + ": malformed (" + std::string(e.what()) + ")");
     }
-    if (s.width <= 0 || s.height <= 0 || s.frames <= 0) throw InputError((root / "scene.json").string() + ": bad size or frame count");
+    if (!j.is_object()) throw InputError(src + ": not a scene manifest (expected a JSON object)");
+    // Sizes the splatting engine renders; every field checked for its type (io/json_fields).
+    s.width = (int)io::json_int(j, "width", 1, 16384, src);
+    s.height = (int)io::json_int(j, "height", 1, 16384, src);
+    s.frames = (int)io::json_int(j, "frames", 1, 1 << 20, src);
+    s.fps = io::json_number(j, "fps", 0.0, src);
     const size_t hw = (size_t)s.width * s.height;
     for (int t = 0; t < s.frames; ++t) {
         const auto path = numbered(root / "frames", t, ".png");
@@ -54,7 +57,10 @@ Scene load_scene(const std::string& dir) {
         }
         s.images.push_back(io::to_planar(img));
     }
-    const auto priors = j.value("priors", nlohmann::json::object());
+    const nlohmann::json priors = j.contains("priors") ? j["priors"] : nlohmann::json::object();
+    if (!priors.is_object()) throw InputError(src + ": 'priors' must be an object");
+    for (const auto& [name, p] : priors.items())
+        if (!p.is_object()) throw InputError(src + ": prior '" + name + "' must be an object");
     if (priors.contains("depth")) {
         for (int t = 0; t < s.frames; ++t) {
             const auto path = numbered(root / "depth", t, ".npy");
@@ -64,7 +70,8 @@ Scene load_scene(const std::string& dir) {
         }
     }
     if (priors.contains("masks")) {
-        s.objects = priors["masks"].value("objects", 0);
+        // Object ids are 8-bit (label_ids).
+        s.objects = (int)io::json_int(priors["masks"], "objects", 0, 255, 0, src + " priors.masks");
         for (int t = 0; t < s.frames && s.objects > 0; ++t) {
             const auto path = numbered(root / "masks", t, ".png");
             auto m = io::read_image(path, true);
@@ -79,7 +86,7 @@ Scene load_scene(const std::string& dir) {
         }
     }
     if (priors.contains("features")) {
-        s.feature_channels = priors["features"].value("channels", 0);
+        s.feature_channels = (int)io::json_int(priors["features"], "channels", 1, 256, src + " priors.features");
         for (int t = 0; t < s.frames; ++t) {
             const auto path = numbered(root / "features", t, ".npy");
             auto a = io::read_npy(path);
@@ -98,7 +105,12 @@ Scene load_scene(const std::string& dir) {
         }
     }
     if (priors.contains("tracks")) {
-        for (int q : priors["tracks"].value("query_frames", std::vector<int>{})) {
+        // Row q of a query frame's [T,N,4] array holds its queries (the trainer reads it): q within the clip.
+        const auto& tp = priors["tracks"];
+        const nlohmann::json qs = tp.contains("query_frames") ? tp["query_frames"] : nlohmann::json::array();
+        if (!qs.is_array()) throw InputError(src + ": priors.tracks 'query_frames' must be an array of frames");
+        for (size_t i = 0; i < qs.size(); ++i) {
+            const int q = (int)io::json_int_value(qs[i], 0, s.frames - 1, "priors.tracks 'query_frames' entry " + std::to_string(i), src);
             const auto path = numbered(root / "tracks", q, ".npy", "q");
             auto a = io::read_npy(path);
             if (a.shape.size() != 3 || a.shape[0] != (size_t)s.frames || a.shape[2] != 4)
