@@ -180,3 +180,23 @@ TEST_CASE("readers: scene.json with a field of the wrong type or out of range is
     CHECK(load_scene(d.string()).track_points == 5);
     fs::remove_all(d);
 }
+
+TEST_CASE("readers: scene track files without points, or with differing point counts, are refused") {
+    const fs::path d = test::scratch_dir("readers-tracks");
+    write_scene(d, scene_manifest());
+    // q2 holds no points, q0 five: the first file read left N unset, the second set it to 5, and the scene
+    // came back with tracks[2] empty although the trainer reads T x 5 x 4 values from it.
+    write_tracks(d, 2, 0);
+    write_tracks(d, 0, 5);
+    write_json(d / "scene.json", scene_manifest({{"tracks", {{"query_frames", {2, 0}}}}}));
+    expect_refused([&] { (void)load_scene(d.string()); }, {"q00002.npy", "no track points"});
+    write_json(d / "scene.json", scene_manifest({{"tracks", {{"query_frames", {0, 2}}}}}));
+    expect_refused([&] { (void)load_scene(d.string()); }, {"q00002.npy"});
+    write_tracks(d, 2, 4);
+    expect_refused([&] { (void)load_scene(d.string()); }, {"q00002.npy", "another number of tracks"});
+    write_tracks(d, 2, 5);
+    const Scene s = load_scene(d.string());
+    CHECK(s.track_points == 5);
+    CHECK(s.tracks.at(2).size() == 3 * 5 * 4);
+    fs::remove_all(d);
+}

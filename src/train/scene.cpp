@@ -105,7 +105,8 @@ Scene load_scene(const std::string& dir) {
         }
     }
     if (priors.contains("tracks")) {
-        // Row q of a query frame's [T,N,4] array holds its queries (the trainer reads it): q within the clip.
+        // Row q of a query frame's [T,N,4] array holds its queries (the trainer reads it): q within the clip,
+        // the same N >= 1 in every file (a first file of N = 0 once let a later one set N, leaving it short).
         const auto& tp = priors["tracks"];
         const nlohmann::json qs = tp.contains("query_frames") ? tp["query_frames"] : nlohmann::json::array();
         if (!qs.is_array()) throw InputError(src + ": priors.tracks 'query_frames' must be an array of frames");
@@ -115,6 +116,7 @@ Scene load_scene(const std::string& dir) {
             auto a = io::read_npy(path);
             if (a.shape.size() != 3 || a.shape[0] != (size_t)s.frames || a.shape[2] != 4)
                 throw InputError(path + ": expected [" + std::to_string(s.frames) + ",N,4]");
+            if (a.shape[1] < 1) throw InputError(path + ": holds no track points (N = 0)");
             if (s.track_points == 0) s.track_points = (int)a.shape[1];
             if ((int)a.shape[1] != s.track_points) throw InputError(path + ": holds another number of tracks");
             s.tracks[q] = std::move(a.data);
