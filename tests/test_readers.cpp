@@ -21,6 +21,8 @@
 #include "io/npz.hpp"
 #include "model/model.hpp"
 #include "scratch_dir.hpp"
+#include "train/checkpoint.hpp"
+#include "train/config.hpp"
 #include "train/scene.hpp"
 
 using namespace vgr;
@@ -198,5 +200,45 @@ TEST_CASE("readers: scene track files without points, or with differing point co
     const Scene s = load_scene(d.string());
     CHECK(s.track_points == 5);
     CHECK(s.tracks.at(2).size() == 3 * 5 * 4);
+    fs::remove_all(d);
+}
+
+namespace {
+
+// A state.json as write_checkpoint makes it (docs/formats.md), for the parsing checks.
+json checkpoint_state() {
+    TrainConfig cfg;
+    return {{"format", "vgr-checkpoint"}, {"version", kCheckpointVersion}, {"step", 40}, {"rng", "1 2 3"},
+            {"order", {2, 0, 1}}, {"gaussians", 2}, {"config", cfg.to_json()}, {"init", "random"}, {"seconds", 1.5},
+            {"scene", {{"width", 8}, {"height", 6}, {"frames", 3}, {"scene_json_crc32", "00000000"}}},
+            {"files", {{"model/model.json", "00000000"}}},
+            {"arap", {{"nodes", {0, 1}}, {"neighbours", {1, 0}}}}};
+}
+
+}  // namespace
+
+TEST_CASE("readers: checkpoint state.json numbers of the wrong type or out of range are refused naming the field") {
+    const fs::path d = test::scratch_dir("readers-state");
+    write_json(d / "state.json", checkpoint_state());
+    REQUIRE(read_checkpoint_state(d).at("step") == 40);
+    auto with = [&](const std::function<void(json&)>& edit, const std::vector<std::string>& needles) {
+        json s = checkpoint_state();
+        edit(s);
+        write_json(d / "state.json", s);
+        expect_refused([&] { (void)read_checkpoint_state(d); }, needles);
+    };
+    // Floats too large for the ints read from them later (an undefined conversion in get<int>()), negative
+    // counts that wrapped around in get<size_t>() and get<uint32_t>().
+    with([](json& s) { s["step"] = 1e300; }, {"state.json", "'step'"});
+    with([](json& s) { s["step"] = -1; }, {"'step'"});
+    with([](json& s) { s["gaussians"] = -1; }, {"'gaussians'"});
+    with([](json& s) { s["order"] = {0, 1e300, 2}; }, {"'order' entry 1"});
+    with([](json& s) { s["scene"]["frames"] = 1e300; }, {"'frames'"});
+    with([](json& s) { s["seconds"] = "long"; }, {"'seconds'"});
+    with([](json& s) { s["files"] = {"x"}; }, {"'files'"});
+    // The ARAP entry was parsed only on the device side of a resume, its values converted unchecked.
+    with([](json& s) { s["arap"]["nodes"] = {0, -1}; }, {"'arap' node 1"});
+    with([](json& s) { s["arap"]["neighbours"] = {1e300}; }, {"'arap' neighbour 0"});
+    with([](json& s) { s["arap"] = 3; }, {"'arap'"});
     fs::remove_all(d);
 }

@@ -3,6 +3,7 @@
 #include "train/checkpoint.hpp"
 
 #include <chrono>
+#include <cstdint>
 #include <csignal>
 #include <cstdlib>
 #include <sstream>
@@ -11,6 +12,7 @@
 #include "host/errors.hpp"
 #include "io/atomic_file.hpp"
 #include "io/checksum.hpp"
+#include "io/json_fields.hpp"
 #include "io/npy.hpp"
 
 namespace vgr {
@@ -91,25 +93,37 @@ nlohmann::json read_checkpoint_state(const fs::path& dir) {
                                 "does not resume; start the fit afresh in another folder");
     if (s.value("format", std::string()) != "vgr-checkpoint") throw InputError(name + ": not a vgr checkpoint manifest");
     const nlohmann::json version = s.value("version", nlohmann::json());
-    if (!version.is_number_integer() || version.get<int>() != kCheckpointVersion)
+    if (!version.is_number_integer() || version != kCheckpointVersion)
         throw InputError(name + ": checkpoint format version " + version.dump() + " is not the one this vgr resumes (" +
                          std::to_string(kCheckpointVersion) + ")");
-    try {
-        if (s.at("step").get<int>() < 0) throw InputError(name + ": negative step");
-        (void)s.at("rng").get<std::string>();
-        (void)s.at("order").get<std::vector<int>>();
-        (void)s.at("gaussians").get<size_t>();
-        if (!s.at("config").is_object()) throw InputError(name + ": 'config' is not an object");
-        (void)s.at("init").get<std::string>();
-        (void)s.at("seconds").get<double>();
-        const auto& sc = s.at("scene");
-        for (const char* k : {"width", "height", "frames"}) (void)sc.at(k).get<int>();
-        (void)sc.at("scene_json_crc32").get<std::string>();
-        for (const auto& [k, v] : s.at("files").items()) (void)v.get<std::string>();
-    } catch (const InputError&) {
-        throw;
-    } catch (const std::exception& e) {
-        throw InputError(name + ": missing or malformed field (" + std::string(e.what()) + ")");
+    // Every field's type and range, so that what reads them later converts nothing out of range (a float
+    // too large for an int is undefined in nlohmann's get<int>()).
+    (void)io::json_int(s, "step", 0, INT32_MAX, name);
+    if (!s.contains("rng") || !s["rng"].is_string()) throw InputError(name + ": 'rng' is not a generator state");
+    if (!s.contains("order") || !s["order"].is_array()) throw InputError(name + ": 'order' must be an array of frames");
+    for (size_t i = 0; i < s["order"].size(); ++i)
+        (void)io::json_int_value(s["order"][i], 0, INT32_MAX, "'order' entry " + std::to_string(i), name);
+    (void)io::json_int(s, "gaussians", 0, (long long)1 << 32, name);
+    if (!s.contains("config") || !s["config"].is_object()) throw InputError(name + ": 'config' is not an object");
+    if (!s.contains("init") || !s["init"].is_string()) throw InputError(name + ": 'init' must be a string");
+    if (!s.contains("seconds")) throw InputError(name + ": no 'seconds'");
+    if (io::json_number(s, "seconds", 0, name) < 0) throw InputError(name + ": 'seconds' must be >= 0");
+    if (!s.contains("scene") || !s["scene"].is_object()) throw InputError(name + ": 'scene' must be an object");
+    for (const char* k : {"width", "height", "frames"}) (void)io::json_int(s["scene"], k, 0, INT32_MAX, name + " scene");
+    if (!s["scene"].contains("scene_json_crc32") || !s["scene"]["scene_json_crc32"].is_string())
+        throw InputError(name + ": scene 'scene_json_crc32' must be a string");
+    if (!s.contains("files") || !s["files"].is_object()) throw InputError(name + ": 'files' must be an object");
+    for (const auto& [k, v] : s["files"].items())
+        if (!v.is_string()) throw InputError(name + ": 'files' entry '" + k + "' must be a CRC-32 string");
+    if (s.contains("arap")) {  // the ARAP nodes and neighbours restore_checkpoint hands to ArapTerm::restore
+        const auto& a = s["arap"];
+        if (!a.is_object() || !a.contains("nodes") || !a["nodes"].is_array() || !a.contains("neighbours") ||
+            !a["neighbours"].is_array())
+            throw InputError(name + ": malformed 'arap' entry");
+        for (size_t i = 0; i < a["nodes"].size(); ++i)
+            (void)io::json_int_value(a["nodes"][i], 0, UINT32_MAX, "'arap' node " + std::to_string(i), name);
+        for (size_t i = 0; i < a["neighbours"].size(); ++i)
+            (void)io::json_int_value(a["neighbours"][i], INT32_MIN, INT32_MAX, "'arap' neighbour " + std::to_string(i), name);
     }
     return s;
 }
