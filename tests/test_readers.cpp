@@ -242,3 +242,23 @@ TEST_CASE("readers: checkpoint state.json numbers of the wrong type or out of ra
     with([](json& s) { s["arap"] = 3; }, {"'arap'"});
     fs::remove_all(d);
 }
+
+TEST_CASE("readers: fit options out of their type's range are refused naming the option") {
+    auto refused = [](const json& j, const std::string& key) {
+        TrainConfig c;
+        expect_refused([&] { c.apply_json(j, "fit.json"); }, {"fit.json", "'" + key + "'"});
+    };
+    refused({{"iters", 1e300}}, "iters");           // an undefined float-to-int conversion
+    refused({{"max_gaussians", -1}}, "max_gaussians");  // wrapped to 2^64 - 1
+    refused({{"seed", -1}}, "seed");                // wrapped to 2^32 - 1
+    refused({{"arap_nodes", 2.5}}, "arap_nodes");   // truncated to 2
+    refused({{"P", true}}, "P");                    // a bool taken as 1
+    refused({{"w_depth", 1e300}}, "w_depth");       // infinity as a float
+    refused({{"background", {0, 0}}}, "background");
+    TrainConfig c;
+    c.apply_json({{"iters", 12}, {"seed", 4000000000u}, {"w_depth", 0.5}, {"arap_nodes", 64.0}}, "fit.json");
+    CHECK(c.iters == 12);
+    CHECK(c.seed == 4000000000u);
+    CHECK(c.w_depth == 0.5f);
+    CHECK(c.arap_nodes == 64);
+}

@@ -4,9 +4,11 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 #include <type_traits>
 
 #include "host/errors.hpp"
+#include "io/json_fields.hpp"
 
 namespace vgr {
 
@@ -29,6 +31,29 @@ nlohmann::json TrainConfig::to_json() const {
     return j;
 }
 
+namespace {
+
+// An option's value as T: a bool must be a JSON bool (nlohmann's type_error otherwise, reported as the wrong
+// type), an integer an integer within T's range, a float a number within float's range. nlohmann's own
+// get<int>() of 1e300 or get<float>() of 1e300 is an undefined conversion, and get<size_t>() of -1 wraps.
+template <class T>
+T option_value(const nlohmann::json& v, const std::string& key, const std::string& source) {
+    if constexpr (std::is_same_v<T, bool>) {
+        return v.get<bool>();
+    } else if constexpr (std::is_integral_v<T>) {
+        const long long hi = std::numeric_limits<T>::max() > (unsigned long long)std::numeric_limits<long long>::max()
+                                 ? std::numeric_limits<long long>::max()
+                                 : (long long)std::numeric_limits<T>::max();
+        return (T)io::json_int_value(v, (long long)std::numeric_limits<T>::min(), hi, "option '" + key + "'", source);
+    } else {
+        if (!v.is_number() || !(std::fabs(v.get<double>()) <= std::numeric_limits<float>::max()))
+            throw InputError(source + ": option '" + key + "' must be a number within float's range (is " + v.dump() + ")");
+        return (T)v.get<double>();
+    }
+}
+
+}  // namespace
+
 void TrainConfig::apply_json(const nlohmann::json& j, const std::string& source) {
     if (!j.is_object()) throw InputError(source + ": expected a JSON object of fit options");
     for (auto it = j.begin(); it != j.end(); ++it) {
@@ -37,13 +62,14 @@ void TrainConfig::apply_json(const nlohmann::json& j, const std::string& source)
             bool known = false;
 #define X(f)                                     \
     if (k == #f) {                               \
-        f = it.value().get<decltype(f)>();       \
+        f = option_value<decltype(f)>(it.value(), k, source); \
         known = true;                            \
     }
             VGR_TRAIN_FIELDS(X)
 #undef X
             if (k == "background") {
-                for (int c = 0; c < 3; ++c) background[c] = it.value().at(c).get<float>();
+                if (!it.value().is_array() || it.value().size() != 3) throw InputError(source + ": option 'background' must be 3 numbers");
+                for (int c = 0; c < 3; ++c) background[c] = option_value<float>(it.value()[c], k, source);
                 known = true;
             }
             if (!known) throw InputError(source + ": unknown option '" + k + "'");
