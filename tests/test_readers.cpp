@@ -262,3 +262,27 @@ TEST_CASE("readers: fit options out of their type's range are refused naming the
     CHECK(c.w_depth == 0.5f);
     CHECK(c.arap_nodes == 64);
 }
+
+TEST_CASE("readers: npz zip64 offsets near 2^64 are refused, not wrapped past the bounds check") {
+    const fs::path d = test::scratch_dir("readers-zip64");
+    const fs::path f = d / "a.npz";
+    io::write_npz(f.string(), {{"query_points", {1, 3}, {0, 1, 2}}});
+    std::string b = io::read_file(f.string());
+    // The member's local-header offset moved into a zip64 extra field holding 2^64 - 16: offset + 30 wrapped
+    // to 14, passed the check, and the reader read the header 16 bytes before the file's buffer (fuzz_npz).
+    const size_t cd = b.find("PK\x01\x02"), eocd = b.find("PK\x05\x06");
+    REQUIRE(cd != std::string::npos);
+    REQUIRE(eocd != std::string::npos);
+    const size_t nlen = (unsigned char)b[cd + 28] | ((unsigned char)b[cd + 29] << 8);
+    put_u32(b, cd + 42, 0xffffffffu);
+    put_u16(b, cd + 30, 12);
+    std::string extra(12, '\0');
+    put_u16(extra, 0, 1), put_u16(extra, 2, 8);
+    put_u32(extra, 4, 0xfffffff0u), put_u32(extra, 8, 0xffffffffu);
+    b.insert(cd + 46 + nlen, extra);
+    const size_t cd_size = (unsigned char)b[eocd + 12 + 12] | ((unsigned char)b[eocd + 13 + 12] << 8);
+    put_u32(b, eocd + 12 + 12, (uint32_t)(cd_size + 12));
+    put_bytes(f, b);
+    expect_refused([&] { (void)io::read_npz(f.string()); }, {"a.npz", "corrupt local header"});
+    fs::remove_all(d);
+}

@@ -110,7 +110,8 @@ std::pair<uint64_t, uint64_t> central_directory(const std::string& b, const std:
     if (entries == 0xffff || size == 0xffffffffu || offset == 0xffffffffu) {
         if (end < 20 || u32(b, end - 20) != kZip64LocatorSig) throw InputError(path + ": zip64 archive without its locator");
         const uint64_t z64 = u64(b, end - 20 + 8);
-        if (z64 + 56 > b.size() || u32(b, (size_t)z64) != kZip64EndSig) throw InputError(path + ": corrupt zip64 end of central directory");
+        if (z64 > b.size() || b.size() - z64 < 56 || u32(b, (size_t)z64) != kZip64EndSig)  // no z64 + 56: it may wrap
+            throw InputError(path + ": corrupt zip64 end of central directory");
         entries = u64(b, (size_t)z64 + 32);
         size = u64(b, (size_t)z64 + 40);
         offset = u64(b, (size_t)z64 + 48);
@@ -171,7 +172,9 @@ std::map<std::string, NpyArray> read_npz(const std::string& path) {
         if (!e.name.empty() && e.name.back() == '/') continue;  // a folder entry
         const std::string where = path + ": member '" + e.name + "'";
         if (e.flags & 1) throw InputError(where + ": encrypted members are not supported");
-        if (e.offset + 30 > b.size() || u32(b, (size_t)e.offset) != kLocalSig) throw InputError(where + ": corrupt local header (truncated?)");
+        // A zip64 offset is any 64-bit value: compared without e.offset + 30, which may wrap.
+        if (e.offset > b.size() || b.size() - e.offset < 30 || u32(b, (size_t)e.offset) != kLocalSig)
+            throw InputError(where + ": corrupt local header (truncated?)");
         const size_t data = (size_t)e.offset + 30 + u16(b, (size_t)e.offset + 26) + u16(b, (size_t)e.offset + 28);
         if (data > b.size() || e.csize > b.size() - data) throw InputError(where + ": data runs past the end of the file (truncated?)");
         std::string bytes;
