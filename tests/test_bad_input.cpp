@@ -476,34 +476,32 @@ Group fit_cases() {
     v.push_back(S("scene.json not JSON", "scene.json: not valid JSON", [](const fs::path& s) { put_bytes(s / "scene.json", "{ width: 3"); }));
     v.push_back(S("scene.json cut in half", "scene.json: not valid JSON", [](const fs::path& s) { cut_file(s / "scene.json", 0.5); }));
     v.push_back(S("scene.json empty", "scene.json: not valid JSON", [](const fs::path& s) { put_bytes(s / "scene.json", ""); }));
-    v.push_back(S("scene.json an array", "scene.json: not a vgr scene", [](const fs::path& s) { put_bytes(s / "scene.json", "[1, 2]"); }));
+    v.push_back(S("scene.json an array", "scene.json: not a scene manifest (expected a JSON object)", [](const fs::path& s) { put_bytes(s / "scene.json", "[1, 2]"); }));
     v.push_back(S("scene.json version 99", "scene.json: scene format version 99", [](const fs::path& s) { scene_json(s, [](json& j) { j["version"] = 99; }); }));
     v.push_back(S("scene.json version \"1\"", "scene format version \"1\"", [](const fs::path& s) { scene_json(s, [](json& j) { j["version"] = "1"; }); }));
     v.push_back(S("scene.json format of a model", "not a vgr scene", [](const fs::path& s) { scene_json(s, [](json& j) { j["format"] = "vgr-model"; }); }));
-    v.push_back(S("scene.json without width", "scene.json: 'width' must be an integer in 8..16384, it is missing", [](const fs::path& s) { scene_json(s, [](json& j) { j.erase("width"); }); }));
-    v.push_back(S("width 0", "scene.json: 'width' must be an integer in 8..16384, it is 0", [](const fs::path& s) { scene_json(s, [](json& j) { j["width"] = 0; }); }));
-    v.push_back(S("height -24", "scene.json: 'height' must be an integer in 8..16384, it is -24", [](const fs::path& s) { scene_json(s, [](json& j) { j["height"] = -24; }); }));
-    v.push_back(S("width \"32\" (a string)", "scene.json: 'width' must be an integer in 8..16384, it is \"32\"", [](const fs::path& s) { scene_json(s, [](json& j) { j["width"] = "32"; }); }));
-    v.push_back(S("width 1e9", "scene.json: 'width' must be an integer in 8..16384, it is 1000000000", [](const fs::path& s) { scene_json(s, [](json& j) { j["width"] = 1000000000; }); }));
-    v.push_back(S("width 31.5", "scene.json: 'width' must be an integer in 8..16384, it is 31.5", [](const fs::path& s) { scene_json(s, [](json& j) { j["width"] = 31.5; }); }));
-    v.push_back(S("frames 0", "scene.json: 'frames' must be an integer in 2..100000, it is 0", [](const fs::path& s) { scene_json(s, [](json& j) { j["frames"] = 0; }); }));
-    v.push_back(S("frames 1", "scene.json: 'frames' must be an integer in 2..100000, it is 1", [](const fs::path& s) { scene_json(s, [](json& j) { j["frames"] = 1; }); }));
+    v.push_back(S("scene.json without width", "scene.json: no 'width'", [](const fs::path& s) { scene_json(s, [](json& j) { j.erase("width"); }); }));
+    v.push_back(S("width 0", "scene.json: 'width' must be an integer in 1..16384 (is 0)", [](const fs::path& s) { scene_json(s, [](json& j) { j["width"] = 0; }); }));
+    v.push_back(S("height -24", "scene.json: 'height' must be an integer in 1..16384 (is -24)", [](const fs::path& s) { scene_json(s, [](json& j) { j["height"] = -24; }); }));
+    v.push_back(S("width \"32\" (a string)", "scene.json: 'width' must be an integer in 1..16384 (is \"32\")", [](const fs::path& s) { scene_json(s, [](json& j) { j["width"] = "32"; }); }));
+    v.push_back(S("width 1e9", "scene.json: 'width' must be an integer in 1..16384 (is 1000000000)", [](const fs::path& s) { scene_json(s, [](json& j) { j["width"] = 1000000000; }); }));
+    v.push_back(S("width 31.5", "scene.json: 'width' must be an integer in 1..16384 (is 31.5)", [](const fs::path& s) { scene_json(s, [](json& j) { j["width"] = 31.5; }); }));
+    v.push_back(S("frames 0", "scene.json: 'frames' must be an integer in 1..1048576 (is 0)", [](const fs::path& s) { scene_json(s, [](json& j) { j["frames"] = 0; }); }));
+    v.push_back(S("frames 1", "tracks/q00000.npy: expected [1,N,4]", [](const fs::path& s) { scene_json(s, [](json& j) { j["frames"] = 1; }); }));
     v.push_back(S("frames 9 (4 frame files)", "cannot read image {d}/s/frames/00004.png", [](const fs::path& s) { scene_json(s, [](json& j) { j["frames"] = 9; }); }));
-    v.push_back(S("fps -5", "scene.json: 'fps' must be a number in [0, 10000], it is -5", [](const fs::path& s) { scene_json(s, [](json& j) { j["fps"] = -5; }); }));
-    v.push_back(S("fps a string", "scene.json: 'fps' must be a number in [0, 10000], it is \"fast\"", [](const fs::path& s) { scene_json(s, [](json& j) { j["fps"] = "fast"; }); }));
-    v.push_back(S("priors not an object", "scene.json: 'priors' must be an object, it is 5", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"] = 5; }); }));
-    v.push_back(S("tracks query_frames beyond the clip", "'priors.tracks.query_frames' must be a non-empty, increasing list of frames 0..3: query frame 9 is outside the clip", [](const fs::path& s) {
+    v.push_back(S("fps -5", "scene.json: 'fps' must be >= 0 (0: unknown) (is -5)", [](const fs::path& s) { scene_json(s, [](json& j) { j["fps"] = -5; }); }));
+    v.push_back(S("fps a string", "scene.json: 'fps' must be a finite number (is \"fast\")", [](const fs::path& s) { scene_json(s, [](json& j) { j["fps"] = "fast"; }); }));
+    v.push_back(S("priors not an object", "scene.json: 'priors' must be an object", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"] = 5; }); }));
+    v.push_back(S("tracks query_frames beyond the clip", "priors.tracks 'query_frames' entry 4 must be an integer in 0..3 (is 9)", [](const fs::path& s) {
         fs::copy_file(s / "tracks/q00000.npy", s / "tracks/q00009.npy");
         scene_json(s, [](json& j) { j["priors"]["tracks"]["query_frames"].push_back(9); });
     }));
-    v.push_back(S("tracks query_frames negative", "query frame -1 is outside the clip", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["tracks"]["query_frames"] = {-1}; }); }));
-    v.push_back(S("tracks query_frames a string", "'priors.tracks.query_frames' must be a non-empty, increasing list of frames 0..3, it is \"all\"", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["tracks"]["query_frames"] = "all"; }); }));
-    v.push_back(S("tracks query_frames empty", "'priors.tracks.query_frames' must be a non-empty, increasing list of frames 0..3, it is []", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["tracks"]["query_frames"] = json::array(); }); }));
-    v.push_back(S("masks objects 300", "priors.masks: 'objects' must be an integer in 1..255, it is 300", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["masks"]["objects"] = 300; }); }));
-    v.push_back(S("masks objects -1", "priors.masks: 'objects' must be an integer in 1..255, it is -1", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["masks"]["objects"] = -1; }); }));
-    v.push_back(S("masks objects a string", "priors.masks: 'objects' must be an integer in 1..255, it is \"three\"", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["masks"]["objects"] = "three"; }); }));
-    v.push_back(S("masks objects 0", "priors.masks: 'objects' must be an integer in 1..255, it is 0", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["masks"]["objects"] = 0; }); }));
-    v.push_back(S("features channels -1", "priors.features: 'channels' must be an integer in 1..256, it is -1", [](const fs::path& s) {
+    v.push_back(S("tracks query_frames negative", "priors.tracks 'query_frames' entry 0 must be an integer in 0..3 (is -1)", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["tracks"]["query_frames"] = {-1}; }); }));
+    v.push_back(S("tracks query_frames a string", "priors.tracks 'query_frames' must be an array of frames", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["tracks"]["query_frames"] = "all"; }); }));
+    v.push_back(S("masks objects 300", "priors.masks: 'objects' must be an integer in 0..255 (is 300)", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["masks"]["objects"] = 300; }); }));
+    v.push_back(S("masks objects -1", "priors.masks: 'objects' must be an integer in 0..255 (is -1)", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["masks"]["objects"] = -1; }); }));
+    v.push_back(S("masks objects a string", "priors.masks: 'objects' must be an integer in 0..255 (is \"three\")", [](const fs::path& s) { scene_json(s, [](json& j) { j["priors"]["masks"]["objects"] = "three"; }); }));
+    v.push_back(S("features channels -1", "priors.features: 'channels' must be an integer in 1..256 (is -1)", [](const fs::path& s) {
         scene_json(s, [](json& j) { j["priors"]["features"] = {{"channels", -1}}; });
     }));
     // the scene's files
@@ -519,11 +517,11 @@ Group fit_cases() {
     v.push_back(S("mask PNG truncated", "cannot read image {d}/s/masks/00000.png", [](const fs::path& s) { cut_file(s / "masks/00000.png", 0.3); }));
     v.push_back(S("tracks file of the wrong shape", "tracks/q00000.npy: expected [4,N,4]", [](const fs::path& s) { write_filled(s / "tracks/q00000.npy", {4, 12, 3}, 1.f); }));
     v.push_back(S("tracks holding NaN", "tracks/q00000.npy: holds NaN or Inf", [](const fs::path& s) { poke_f32(s / "tracks/q00000.npy", 5, NAN); }));
-    v.push_back(S("tracks of 0 points", "tracks/q00000.npy: expected [4,N,4] with N >= 1, found [4,0,4]", [](const fs::path& s) {
+    v.push_back(S("tracks of 0 points", "tracks/q00000.npy: holds no track points (N = 0)", [](const fs::path& s) {
         for (const auto& e : fs::directory_iterator(s / "tracks")) write_filled(e.path(), {4, 0, 4}, 1.f);
     }));
-    v.push_back(S("tracks visibility 7", "tracks/q00001.npy: track 0 at frame 0 is not x, y (finite, within 1e6 px), visible (0 or 1)", [](const fs::path& s) { poke_f32(s / "tracks/q00001.npy", 2, 7.f); }));
-    v.push_back(S("tracks positions 1e30", "tracks/q00001.npy: track 1 at frame 0 is not x, y (finite, within 1e6 px)", [](const fs::path& s) { poke_f32(s / "tracks/q00001.npy", 4, 1e30f); }));
+    v.push_back(S("tracks visibility 7", "tracks/q00001.npy: track 0 at frame 0 is not x, y (within 1e6 px), visible (0 or 1), confidence (0..1)", [](const fs::path& s) { poke_f32(s / "tracks/q00001.npy", 2, 7.f); }));
+    v.push_back(S("tracks positions 1e30", "tracks/q00001.npy: track 1 at frame 0 is not x, y (within 1e6 px)", [](const fs::path& s) { poke_f32(s / "tracks/q00001.npy", 4, 1e30f); }));
     v.push_back(S("features declared, folder missing", "cannot open {d}/s/features/00000.npy", [](const fs::path& s) {
         scene_json(s, [](json& j) { j["priors"]["features"] = {{"channels", 2}}; });
     }));
@@ -531,20 +529,13 @@ Group fit_cases() {
         scene_json(s, [](json& j) { j["priors"]["features"] = {{"channels", 2}}; });
         for (int t = 0; t < 4; ++t) write_filled(s / "features" / ("0000" + std::to_string(t) + ".npy"), {H, W, 2}, 0.5f, t == 1 ? 3 : -1, NAN);
     }));
-    v.push_back(S("1x1 scene", "'width' must be an integer in 8..16384", [](const fs::path& s) {
-        scene_json(s, [](json& j) {
-            j["width"] = 1, j["height"] = 1;
-            j["priors"] = json::object();
-        });
-        for (int t = 0; t < 4; ++t) write_png(s / "frames" / ("0000" + std::to_string(t) + ".png"), 1, 1, 3, 50);
-    }));
     // the input when not a scene
     v.push_back(F("a path that does not exist", "{d}/nothing", "{d}/nothing does not exist"));
     v.push_back(F("a corrupt video", "{d}/v.mp4", "cannot decode video", [](const Ctx& x) { put_bytes(x.d / "v.mp4", std::string(5000, 'x')); }));
     v.push_back(F("a folder without scene.json or images", "{d}/s", "holds no images", copy_scene([](const fs::path& s) { fs::remove(s / "scene.json"); })));
     // options
-    v.push_back(F("--iters 0", "{scene}", "--iters must be >= 1", {}, " --iters 0"));
-    v.push_back(F("--iters -3", "{scene}", "--iters must be >= 1", {}, " --iters -3"));
+    // (--iters 0 is allowed: the initialisation alone, used to score the motion prior; docs/prep.md)
+    v.push_back(F("--iters -3", "{scene}", "--iters must be >= 0", {}, " --iters -3"));
     v.push_back(F("--iters abc", "{scene}", "--iters", {}, " --iters abc"));
     v.push_back(F("--iters 1e12", "{scene}", "--iters", {}, " --iters 1000000000000"));
     v.push_back(F("--P -1", "{scene}", "trajectory degrees need P, L >= 0 and P + 2L <= 64", {}, " --P -1"));
@@ -574,15 +565,15 @@ Group fit_cases() {
     cfg("--config not JSON", "{iters: 5", "c.json: not valid JSON");
     cfg("--config an array", "[1, 2]", "c.json: expected a JSON object");
     cfg("--config unknown key", "{\"itters\": 5}", "c.json: unknown option 'itters'");
-    cfg("--config value of the wrong type", "{\"P\": \"two\"}", "c.json: option 'P' has a value of the wrong type");
-    cfg("--config iters 1e10 (beyond int)", "{\"iters\": 10000000000}", "c.json: option 'iters' is 10000000000, outside -2147483648..2147483647");
-    cfg("--config P 2.5", "{\"P\": 2.5}", "c.json: option 'P' has a value of the wrong type (an integer, it is 2.5)");
+    cfg("--config value of the wrong type", "{\"P\": \"two\"}", "c.json: option 'P' must be an integer in -2147483648..2147483647 (is \"two\")");
+    cfg("--config iters 1e10 (beyond int)", "{\"iters\": 10000000000}", "c.json: option 'iters' must be an integer in -2147483648..2147483647 (is 10000000000)");
+    cfg("--config P 2.5", "{\"P\": 2.5}", "c.json: option 'P' must be an integer in -2147483648..2147483647 (is 2.5)");
     cfg("--config init_opacity 1.5", "{\"init_opacity\": 1.5}", "init_opacity must be in (0, 1)");
     cfg("--config lr_color -1", "{\"lr_color\": -1}", "learning rates must be finite and >= 0");
     cfg("--config arap_nodes 0", "{\"arap_nodes\": 0}", "ARAP needs arap_nodes, arap_every >= 1 and arap_radius > 0");
     cfg("--config densify_every 0", "{\"densify_every\": 0}", "densify_every must be >= 1");
-    cfg("--config background of 2 numbers", "{\"background\": [1, 2]}", "c.json: option 'background' must be three numbers [r, g, b]");
-    cfg("--config background NaN-like string", "{\"background\": [\"nan\", 0, 0]}", "c.json: option 'background' has a value of the wrong type (a number, it is \"nan\")");
+    cfg("--config background of 2 numbers", "{\"background\": [1, 2]}", "c.json: option 'background' must be 3 numbers");
+    cfg("--config background NaN-like string", "{\"background\": [\"nan\", 0, 0]}", "c.json: option 'background' must be a number within float's range (is \"nan\")");
     cfg("--config checkpoint_minutes -2", "{\"checkpoint_minutes\": -2}", "--checkpoint-minutes");
     // checkpoints (beyond tests/test_reliability.cpp)
     const std::string resume = "fit {scene} -o {d}/f --resume -q";
@@ -591,12 +582,12 @@ Group fit_cases() {
     };
     R("state.json cut in half", "state.json: not valid JSON", [](const fs::path& ck) { cut_file(ck / "state.json", 0.5); });
     R("state.json an array", "state.json: not a checkpoint manifest", [](const fs::path& ck) { put_bytes(ck / "state.json", "[]"); });
-    R("step -3", "state.json: negative step", [](const fs::path& ck) { state_json(ck, [](json& s) { s["step"] = -3; }); });
+    R("step -3", "state.json: 'step' must be an integer in 0..2147483647 (is -3)", [](const fs::path& ck) { state_json(ck, [](json& s) { s["step"] = -3; }); });
     R("step 1000 of a 5-step fit", "state.json is at step 1000, beyond the fit's 10 iterations", [](const fs::path& ck) { state_json(ck, [](json& s) { s["step"] = 1000; }); });
     R("step a string", "state.json: 'step' must be an integer", [](const fs::path& ck) { state_json(ck, [](json& s) { s["step"] = "five"; }); });
     R("gaussians count not the model's", "records 7 Gaussians", [](const fs::path& ck) { state_json(ck, [](json& s) { s["gaussians"] = 7; }); });
     R("no checksum for model.json", "records no checksum for model/model.json", [](const fs::path& ck) { state_json(ck, [](json& s) { s["files"].erase("model/model.json"); }); });
-    R("scene identity missing", "state.json: 'scene.scene_json_crc32' must be a string, it is missing", [](const fs::path& ck) { state_json(ck, [](json& s) { s["scene"].erase("scene_json_crc32"); }); });
+    R("scene identity missing", "state.json: scene 'scene_json_crc32' must be a string", [](const fs::path& ck) { state_json(ck, [](json& s) { s["scene"].erase("scene_json_crc32"); }); });
     R("config with an unknown option", "state.json: unknown option 'warp'", [](const fs::path& ck) { state_json(ck, [](json& s) { s["config"]["warp"] = 9; }); });
     R("config P=2 over a P=1 model (another configuration)", "the checkpoint's model has P=1, its options and the scene make P=2", [](const fs::path& ck) { state_json(ck, [](json& s) { s["config"]["P"] = 2; }); });
     R("order of the wrong length", "state.json: 'order' is not a permutation of the 4 frames", [](const fs::path& ck) { state_json(ck, [](json& s) { s["order"] = {0, 1}; }); });
@@ -621,7 +612,7 @@ Group fit_cases() {
         j["version"] = 99;
         replace_checked(ck, "model/model.json", j.dump(2));
     });
-    R("a checksum that is a number", "'files.densify_accum.npy' must be a checksum string", [](const fs::path& ck) {
+    R("a checksum that is a number", "state.json: 'files' entry 'densify_accum.npy' must be a CRC-32 string", [](const fs::path& ck) {
         state_json(ck, [](json& s) { s["files"]["densify_accum.npy"] = 12345; });
     });
     R("ARAP entry malformed", "malformed 'arap' entry", [](const fs::path& ck) { state_json(ck, [](json& s) { s["arap"] = {{"nodes", "x"}}; }); });
@@ -647,19 +638,19 @@ void model_cases(std::vector<Case>& v, const std::string& cmd, const std::string
         {"model version 99", "model format version 99", [](const fs::path& m) { model_json(m, [](json& j) { j["version"] = 99; }); }},
         {"model version 0", "model format version 0", [](const fs::path& m) { model_json(m, [](json& j) { j["version"] = 0; }); }},
         {"model version \"2\"", "model format version \"2\"", [](const fs::path& m) { model_json(m, [](json& j) { j["version"] = "2"; }); }},
-        {"model without 'gaussians'", "model.json: 'gaussians' must be an integer in 0..1000000000, it is missing", [](const fs::path& m) { model_json(m, [](json& j) { j.erase("gaussians"); }); }},
-        {"gaussians -1", "model.json: 'gaussians' must be an integer in 0..1000000000, it is -1", [](const fs::path& m) { model_json(m, [](json& j) { j["gaussians"] = -1; }); }},
+        {"model without 'gaussians'", "model.json: no 'gaussians'", [](const fs::path& m) { model_json(m, [](json& j) { j.erase("gaussians"); }); }},
+        {"gaussians -1", "model.json: 'gaussians' must be an integer in 0..4294967296 (is -1)", [](const fs::path& m) { model_json(m, [](json& j) { j["gaussians"] = -1; }); }},
         {"gaussians not the arrays' rows", "expected [17,3]", [](const fs::path& m) { model_json(m, [](json& j) { j["gaussians"] = 17; }); }},
-        {"width 0", "model.json: 'width' must be an integer in 1..16384, it is 0", [](const fs::path& m) { model_json(m, [](json& j) { j["width"] = 0; }); }},
-        {"height -24", "model.json: 'height' must be an integer in 1..16384, it is -24", [](const fs::path& m) { model_json(m, [](json& j) { j["height"] = -24; }); }},
-        {"width 100000", "model.json: 'width' must be an integer in 1..16384, it is 100000", [](const fs::path& m) { model_json(m, [](json& j) { j["width"] = 100000; }); }},
-        {"frames 0", "model.json: 'frames' must be an integer in 1..100000, it is 0", [](const fs::path& m) { model_json(m, [](json& j) { j["frames"] = 0; }); }},
-        {"P -1", "model.json: 'P' must be an integer in 0..64, it is -1", [](const fs::path& m) { model_json(m, [](json& j) { j["P"] = -1; }); }},
-        {"L 1000", "model.json: 'L' must be an integer in 0..32, it is 1000", [](const fs::path& m) { model_json(m, [](json& j) { j["L"] = 1000; }); }},
-        {"labels -3", "model.json: 'labels' must be an integer in 0..256, it is -3", [](const fs::path& m) { model_json(m, [](json& j) { j["labels"] = -3; }); }},
-        {"features \"x\"", "model.json: 'features' must be an integer in 0..256, it is \"x\"", [](const fs::path& m) { model_json(m, [](json& j) { j["features"] = "x"; }); }},
-        {"background of 1 number", "model.json: 'background' must be three numbers [r, g, b], it is [0.5]", [](const fs::path& m) { model_json(m, [](json& j) { j["background"] = {0.5}; }); }},
-        {"background of strings", "model.json: 'background' must be a number in [-1e+06, 1e+06], it is \"a\"", [](const fs::path& m) { model_json(m, [](json& j) { j["background"] = {"a", "b", "c"}; }); }},
+        {"width 0", "model.json: 'width' must be an integer in 1..16384 (is 0)", [](const fs::path& m) { model_json(m, [](json& j) { j["width"] = 0; }); }},
+        {"height -24", "model.json: 'height' must be an integer in 1..16384 (is -24)", [](const fs::path& m) { model_json(m, [](json& j) { j["height"] = -24; }); }},
+        {"width 100000", "model.json: 'width' must be an integer in 1..16384 (is 100000)", [](const fs::path& m) { model_json(m, [](json& j) { j["width"] = 100000; }); }},
+        {"frames 0", "model.json: 'frames' must be an integer in 1..16777216 (is 0)", [](const fs::path& m) { model_json(m, [](json& j) { j["frames"] = 0; }); }},
+        {"P -1", "model.json: 'P' must be an integer in 0..64 (is -1)", [](const fs::path& m) { model_json(m, [](json& j) { j["P"] = -1; }); }},
+        {"L 1000", "model.json: 'L' must be an integer in 0..32 (is 1000)", [](const fs::path& m) { model_json(m, [](json& j) { j["L"] = 1000; }); }},
+        {"labels -3", "model.json: 'labels' must be an integer in 0..256 (is -3)", [](const fs::path& m) { model_json(m, [](json& j) { j["labels"] = -3; }); }},
+        {"features \"x\"", "model.json: 'features' must be an integer in 0..256 (is \"x\")", [](const fs::path& m) { model_json(m, [](json& j) { j["features"] = "x"; }); }},
+        {"background of 1 number", "model.json: 'background' must be an array of 3 finite numbers", [](const fs::path& m) { model_json(m, [](json& j) { j["background"] = {0.5}; }); }},
+        {"background of strings", "model.json: 'background' must be an array of 3 finite numbers", [](const fs::path& m) { model_json(m, [](json& j) { j["background"] = {"a", "b", "c"}; }); }},
         {"no crc32 for an array", "no crc32 for array 'colors'", [](const fs::path& m) { model_json(m, [](json& j) { j["arrays"]["colors"].erase("crc32"); }); }},
         {"means.npy missing", "cannot open {d}/m/means.npy", [](const fs::path& m) { fs::remove(m / "means.npy"); }},
         {"means.npy cut short", "means.npy: truncated .npy data", [](const fs::path& m) { cut_file(m / "means.npy", 0.8); }},

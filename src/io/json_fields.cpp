@@ -1,13 +1,22 @@
-// Owns: the field readers of json_fields.hpp.
+// Owns: the checked JSON field reads of json_fields.hpp.
 #include "io/json_fields.hpp"
 
 #include <cmath>
-#include <cstdio>
 
 #include "host/errors.hpp"
 #include "io/atomic_file.hpp"
 
 namespace vgr::io {
+namespace {
+
+// The value as written, shortened for a one-line message.
+std::string shown(const nlohmann::json& v) {
+    std::string s = v.dump();
+    if (s.size() > 40) s = s.substr(0, 37) + "...";
+    return s;
+}
+
+}  // namespace
 
 nlohmann::json read_json_file(const std::string& path) {
     const std::string text = read_file(path);
@@ -18,60 +27,55 @@ nlohmann::json read_json_file(const std::string& path) {
     }
 }
 
-std::string json_excerpt(const nlohmann::json& v) {
-    std::string s = v.dump();
-    if (s.size() > 40) s = s.substr(0, 37) + "...";
-    return s;
-}
+std::string json_excerpt(const nlohmann::json& v) { return shown(v); }
 
-namespace {
-
-std::string range_text(long long lo, long long hi) { return std::to_string(lo) + ".." + std::to_string(hi); }
-
-std::string number_text(double v) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%g", v);
-    return b;
-}
-
-}  // namespace
-
-long long json_int(const nlohmann::json& j, const std::string& key, const std::string& file, long long lo, long long hi) {
-    const std::string what = file + ": '" + key + "' must be an integer in " + range_text(lo, hi);
-    if (!j.is_object() || !j.contains(key)) throw InputError(what + ", it is missing");
-    const auto& v = j[key];
-    bool ok = v.is_number_integer();
+long long json_int_value(const nlohmann::json& v, long long lo, long long hi, const std::string& what,
+                         const std::string& source) {
+    bool ok = false;
     long long x = 0;
-    if (ok && v.is_number_unsigned()) {
+    if (v.is_number_unsigned()) {
         const auto u = v.get<unsigned long long>();
-        ok = u <= (unsigned long long)hi;
+        ok = u <= (unsigned long long)hi && (long long)u >= lo;
         x = (long long)u;
-    } else if (ok) {
+    } else if (v.is_number_integer()) {
         x = v.get<long long>();
+        ok = x >= lo && x <= hi;
+    } else if (v.is_number_float()) {
+        const double d = v.get<double>();
+        ok = std::isfinite(d) && std::fabs(d) < 9e18 && d == std::floor(d) && d >= (double)lo && d <= (double)hi;
+        if (ok) x = (long long)d;
     }
-    if (!ok || x < lo || x > hi) throw InputError(what + ", it is " + json_excerpt(v));
+    if (!ok)
+        throw InputError(source + ": " + what + " must be an integer in " + std::to_string(lo) + ".." + std::to_string(hi) +
+                         " (is " + shown(v) + ")");
     return x;
 }
 
-long long json_int_or(const nlohmann::json& j, const std::string& key, long long fallback, const std::string& file,
-                      long long lo, long long hi) {
-    if (!j.is_object() || !j.contains(key)) return fallback;
-    return json_int(j, key, file, lo, hi);
+long long json_int(const nlohmann::json& j, const std::string& key, long long lo, long long hi, const std::string& source) {
+    if (!j.is_object() || !j.contains(key)) throw InputError(source + ": no '" + key + "'");
+    return json_int_value(j[key], lo, hi, "'" + key + "'", source);
 }
 
-double json_number(const nlohmann::json& j, const std::string& key, const std::string& file, double lo, double hi) {
-    const std::string what = file + ": '" + key + "' must be a number in [" + number_text(lo) + ", " + number_text(hi) + "]";
-    if (!j.is_object() || !j.contains(key)) throw InputError(what + ", it is missing");
+long long json_int(const nlohmann::json& j, const std::string& key, long long lo, long long hi, long long fallback,
+                   const std::string& source) {
+    if (!j.is_object() || !j.contains(key)) return fallback;
+    return json_int_value(j[key], lo, hi, "'" + key + "'", source);
+}
+
+double json_number(const nlohmann::json& j, const std::string& key, double fallback, const std::string& source) {
+    if (!j.is_object() || !j.contains(key)) return fallback;
     const auto& v = j[key];
-    const double x = v.is_number() ? v.get<double>() : NAN;
-    if (!std::isfinite(x) || x < lo || x > hi) throw InputError(what + ", it is " + json_excerpt(v));
-    return x;
+    if (!v.is_number() || !std::isfinite(v.get<double>()))
+        throw InputError(source + ": '" + key + "' must be a finite number (is " + shown(v) + ")");
+    return v.get<double>();
 }
 
-double json_number_or(const nlohmann::json& j, const std::string& key, double fallback, const std::string& file, double lo,
-                      double hi) {
+std::string json_string(const nlohmann::json& j, const std::string& key, const std::string& fallback,
+                        const std::string& source) {
     if (!j.is_object() || !j.contains(key)) return fallback;
-    return json_number(j, key, file, lo, hi);
+    const auto& v = j[key];
+    if (!v.is_string()) throw InputError(source + ": '" + key + "' must be a string (is " + shown(v) + ")");
+    return v.get<std::string>();
 }
 
 }  // namespace vgr::io

@@ -30,6 +30,10 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// The smallest working size prep writes (the track grid, the losses' 11x11 windows and the fit need some
+// pixels; a 1x1 "video" is a mistake).
+constexpr int kMinWorkingSide = 8;
+
 // Between the steps of a prep: a SIGINT / SIGTERM (host/interrupt.hpp) stops it, and the staging folder goes
 // with the unwinding (io::StagedFolder).
 void check_interrupt() { throw_if_interrupted("vgr: interrupted while preparing the scene; nothing was written"); }
@@ -354,10 +358,10 @@ void run_prep(const PrepOptions& o) {
             H = (int)std::min(1e9, std::round(sh * o.scale));
         }
     }
-    if (W < kMinSceneSide || H < kMinSceneSide || W > kMaxSceneSide || H > kMaxSceneSide) {
+    if (W < kMinWorkingSide || H < kMinWorkingSide || W > kMaxSceneSide || H > kMaxSceneSide) {
         const std::string how = !o.size.empty() ? "--size '" + o.size + "' makes" : o.scale > 0 ? "--scale makes" : "the frames give";
         throw InputError(how + " a " + std::to_string(W) + "x" + std::to_string(H) + " working size; it must lie within " +
-                         std::to_string(kMinSceneSide) + "x" + std::to_string(kMinSceneSide) + ".." + std::to_string(kMaxSceneSide) +
+                         std::to_string(kMinWorkingSide) + "x" + std::to_string(kMinWorkingSide) + ".." + std::to_string(kMaxSceneSide) +
                          "x" + std::to_string(kMaxSceneSide) + (o.size.empty() && o.scale <= 0 ? " (give --size)" : ""));
     }
     const bool computed_tracks = o.tracks_dir.empty() && o.compute_tracks &&
@@ -531,10 +535,12 @@ void run_prep(const PrepOptions& o) {
         }
         const double flow_s = std::chrono::duration<double>(clock::now() - tf).count();
         const bool by_masks = o.mask_occlusion && (int)mask_ids.size() == T;
+        const std::vector<cv::Mat> lab = o.max_colour_jump > 0 ? lab_frames(rgb) : std::vector<cv::Mat>();
         const int every = o.query_every > 0 ? o.query_every : (T + o.max_query_frames - 1) / o.max_query_frames;
         for (int q = 0; q < T; q += every) {
             check_interrupt();
-            tracks.push_back(chain_tracks(q, o.grid, fwd, bwd, cf, cb, by_masks ? &mask_ids : nullptr));
+            tracks.push_back(chain_tracks(q, o.grid, fwd, bwd, cf, cb, by_masks ? &mask_ids : nullptr,
+                                          o.max_colour_jump > 0 ? &lab : nullptr, o.max_colour_jump));
         }
         double occl = 0;
         for (const auto& c : cf) occl += cv::mean(c.occluded)[0];
@@ -542,7 +548,7 @@ void run_prep(const PrepOptions& o) {
                       {"query_every", every}, {"flow_seconds", flow_s},
                       {"mean_occluded_fraction", T > 1 ? occl / (T - 1) : 0.0},
                       {"consistency", {{"alpha", 0.01}, {"beta", 0.5}, {"sigma", 1.0}}},
-                      {"mask_occlusion", by_masks}};
+                      {"mask_occlusion", by_masks}, {"max_colour_jump", o.max_colour_jump}};
         say("flow (" + flow_method_name(method) + ") for " + std::to_string(T - 1) + " frame pairs in " +
             std::to_string((int)std::lround(flow_s)) + " s");
     }

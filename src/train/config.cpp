@@ -8,13 +8,14 @@
 #include <type_traits>
 
 #include "host/errors.hpp"
+#include "io/json_fields.hpp"
 
 namespace vgr {
 
 // Configuration as JSON: one table of fields, used by --config, the checkpoint and summary.json.
 #define VGR_TRAIN_FIELDS(X)                                                                              \
     X(iters) X(seed) X(P) X(L) X(w_render) X(w_depth) X(w_flow) X(w_arap) X(w_label) X(w_feature)       \
-    X(use_depth) X(depth_from_masks) X(depth_detached) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
+    X(use_depth) X(depth_from_masks) X(depth_detached) X(deterministic) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
     X(arap_radius) X(flow_min_alpha) X(w_gflow) X(use_gflow) X(w_smooth) X(init_depth_hold) X(gflow_margin) X(gflow_max_spread) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
     X(lr_opacity) X(lr_attr) X(lr_poly0) X(lr_poly1) X(lr_fourier0) X(lr_fourier1) X(densify_from)      \
     X(densify_every) X(densify_until) X(opacity_reset_every) X(grad_threshold) X(min_opacity)           \
@@ -32,30 +33,22 @@ nlohmann::json TrainConfig::to_json() const {
 
 namespace {
 
-// An option's value of the field's type: a JSON boolean, an integer within the type's range (not 2.5 or
-// "2"), or a finite number.
+// An option's value as T: a bool must be a JSON bool (nlohmann's type_error otherwise, reported as the wrong
+// type), an integer an integer within T's range, a float a number within float's range. nlohmann's own
+// get<int>() of 1e300 or get<float>() of 1e300 is an undefined conversion, and get<size_t>() of -1 wraps.
 template <class T>
 T option_value(const nlohmann::json& v, const std::string& key, const std::string& source) {
-    const std::string bad = source + ": option '" + key + "' has a value of the wrong type";
-    std::string text = v.dump();
-    if (text.size() > 40) text = text.substr(0, 37) + "...";
     if constexpr (std::is_same_v<T, bool>) {
-        if (!v.is_boolean()) throw InputError(bad + " (true or false, it is " + text + ")");
         return v.get<bool>();
     } else if constexpr (std::is_integral_v<T>) {
-        if (!v.is_number_integer()) throw InputError(bad + " (an integer, it is " + text + ")");
-        const bool fits = v.is_number_unsigned() ? v.get<unsigned long long>() <= (unsigned long long)std::numeric_limits<T>::max()
-                                                 : v.get<long long>() >= (long long)std::numeric_limits<T>::min() &&
-                                                       v.get<long long>() <= (long long)std::numeric_limits<T>::max();
-        if (!fits)
-            throw InputError(source + ": option '" + key + "' is " + text + ", outside " + std::to_string(std::numeric_limits<T>::min()) +
-                             ".." + std::to_string(std::numeric_limits<T>::max()));
-        return v.get<T>();
+        const long long hi = std::numeric_limits<T>::max() > (unsigned long long)std::numeric_limits<long long>::max()
+                                 ? std::numeric_limits<long long>::max()
+                                 : (long long)std::numeric_limits<T>::max();
+        return (T)io::json_int_value(v, (long long)std::numeric_limits<T>::min(), hi, "option '" + key + "'", source);
     } else {
-        if (!v.is_number()) throw InputError(bad + " (a number, it is " + text + ")");
-        const double d = v.get<double>();
-        if (!std::isfinite((T)d)) throw InputError(source + ": option '" + key + "' is " + text + ", not a finite number");
-        return (T)d;
+        if (!v.is_number() || !(std::fabs(v.get<double>()) <= std::numeric_limits<float>::max()))
+            throw InputError(source + ": option '" + key + "' must be a number within float's range (is " + v.dump() + ")");
+        return (T)v.get<double>();
     }
 }
 
@@ -75,9 +68,8 @@ void TrainConfig::apply_json(const nlohmann::json& j, const std::string& source)
             VGR_TRAIN_FIELDS(X)
 #undef X
             if (k == "background") {
-                if (!it.value().is_array() || it.value().size() != 3)
-                    throw InputError(source + ": option 'background' must be three numbers [r, g, b]");
-                for (int c = 0; c < 3; ++c) background[c] = option_value<float>(it.value()[c], "background", source);
+                if (!it.value().is_array() || it.value().size() != 3) throw InputError(source + ": option 'background' must be 3 numbers");
+                for (int c = 0; c < 3; ++c) background[c] = option_value<float>(it.value()[c], k, source);
                 known = true;
             }
             if (!known) throw InputError(source + ": unknown option '" + k + "'");
@@ -91,7 +83,7 @@ void TrainConfig::apply_json(const nlohmann::json& j, const std::string& source)
 
 void TrainConfig::validate() const {
     auto bad = [](const std::string& m) { throw InputError(m); };
-    if (iters < 1) bad("--iters must be >= 1 (a fit takes at least one step)");
+    if (iters < 0) bad("--iters must be >= 0");
     if (P < 0 || L < 0 || P + 2 * L > 64) bad("trajectory degrees need P, L >= 0 and P + 2L <= 64");
     if (arap_nodes < 1 || arap_every < 1 || !(arap_radius > 0)) bad("ARAP needs arap_nodes, arap_every >= 1 and arap_radius > 0");
     if (!(gflow_margin >= 0) || !(gflow_max_spread >= 0)) bad("gflow_margin and gflow_max_spread must be >= 0");

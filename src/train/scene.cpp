@@ -22,8 +22,6 @@ std::string numbered(const fs::path& dir, int i, const char* ext, const char* pr
     return (dir / b).string();
 }
 
-
-// The checks of a prior array: the file's name, then every value finite (and what else `ok` asks).
 void check_values(const std::vector<float>& v, const std::string& path) {
     for (size_t i = 0; i < v.size(); ++i)
         if (!std::isfinite(v[i])) throw InputError(path + ": holds NaN or Inf (element " + std::to_string(i) + ")");
@@ -41,28 +39,23 @@ Scene load_scene(const std::string& dir) {
     Scene s;
     s.dir = dir;
     const fs::path root(dir);
-    const std::string sj = (root / "scene.json").string();
     std::error_code ec;
     if (!fs::is_regular_file(root / "scene.json", ec))
         throw InputError("scene folder " + dir + " has no scene.json (make one with vgr prep)");
-    const nlohmann::json j = io::read_json_file(sj);
-    if (!j.is_object() || !j.contains("format") || j["format"] != "vgr-scene")
-        throw InputError(sj + ": not a vgr scene manifest (no \"format\": \"vgr-scene\")");
-    if (!j.contains("version") || !j["version"].is_number_integer() || j["version"].get<long long>() != kSceneVersion)
-        throw InputError(sj + ": scene format version " + (j.contains("version") ? io::json_excerpt(j["version"]) : "(none)") +
+    const std::string src = (root / "scene.json").string();
+    const nlohmann::json j = io::read_json_file(src);
+    if (!j.is_object()) throw InputError(src + ": not a scene manifest (expected a JSON object)");
+    if (!j.contains("format") || j["format"] != "vgr-scene")
+        throw InputError(src + ": not a vgr scene manifest (no \"format\": \"vgr-scene\")");
+    if (!j.contains("version") || !j["version"].is_number_integer() || j["version"] != kSceneVersion)
+        throw InputError(src + ": scene format version " + (j.contains("version") ? io::json_excerpt(j["version"]) : "(none)") +
                          " is not one this vgr reads (" + std::to_string(kSceneVersion) + "); prepare the scene again with vgr prep");
-    s.width = (int)io::json_int(j, "width", sj, kMinSceneSide, kMaxSceneSide);
-    s.height = (int)io::json_int(j, "height", sj, kMinSceneSide, kMaxSceneSide);
-    s.frames = (int)io::json_int(j, "frames", sj, 2, kMaxSceneFrames);
-    s.fps = io::json_number_or(j, "fps", 0.0, sj, 0.0, 10000.0);
-    if (j.contains("priors") && !j["priors"].is_object())
-        throw InputError(sj + ": 'priors' must be an object, it is " + io::json_excerpt(j["priors"]));
-    const nlohmann::json priors = j.value("priors", nlohmann::json::object());
-    auto prior = [&](const char* name) -> const nlohmann::json& {
-        const auto& p = priors[name];
-        if (!p.is_object()) throw InputError(sj + ": 'priors." + std::string(name) + "' must be an object, it is " + io::json_excerpt(p));
-        return p;
-    };
+    // Sizes the splatting engine renders; every field checked for its type (io/json_fields).
+    s.width = (int)io::json_int(j, "width", 1, 16384, src);
+    s.height = (int)io::json_int(j, "height", 1, 16384, src);
+    s.frames = (int)io::json_int(j, "frames", 1, 1 << 20, src);
+    s.fps = io::json_number(j, "fps", 0.0, src);
+    if (s.fps < 0) throw InputError(src + ": 'fps' must be >= 0 (0: unknown) (is " + io::json_excerpt(j["fps"]) + ")");
     const size_t hw = (size_t)s.width * s.height;
     for (int t = 0; t < s.frames; ++t) {
         const auto path = numbered(root / "frames", t, ".png");
@@ -79,8 +72,11 @@ Scene load_scene(const std::string& dir) {
         }
         s.images.push_back(io::to_planar(img));
     }
+    const nlohmann::json priors = j.contains("priors") ? j["priors"] : nlohmann::json::object();
+    if (!priors.is_object()) throw InputError(src + ": 'priors' must be an object");
+    for (const auto& [name, p] : priors.items())
+        if (!p.is_object()) throw InputError(src + ": prior '" + name + "' must be an object");
     if (priors.contains("depth")) {
-        (void)prior("depth");
         for (int t = 0; t < s.frames; ++t) {
             const auto path = numbered(root / "depth", t, ".npy");
             auto a = io::read_npy(path);
@@ -92,8 +88,9 @@ Scene load_scene(const std::string& dir) {
         }
     }
     if (priors.contains("masks")) {
-        s.objects = (int)io::json_int(prior("masks"), "objects", sj + ": priors.masks", 1, 255);
-        for (int t = 0; t < s.frames; ++t) {
+        // Object ids are 8-bit (label_ids).
+        s.objects = (int)io::json_int(priors["masks"], "objects", 0, 255, 0, src + " priors.masks");
+        for (int t = 0; t < s.frames && s.objects > 0; ++t) {
             const auto path = numbered(root / "masks", t, ".png");
             auto m = io::read_image(path, true);
             if (m.width != s.width || m.height != s.height || m.channels != 1)
@@ -107,9 +104,9 @@ Scene load_scene(const std::string& dir) {
         }
     }
     if (priors.contains("features")) {
-        s.feature_channels = (int)io::json_int(prior("features"), "channels", sj + ": priors.features", 1, kMaxSceneChannels);
+        s.feature_channels = (int)io::json_int(priors["features"], "channels", 1, 256, src + " priors.features");
         if (s.objects + s.feature_channels > kMaxSceneChannels)
-            throw InputError(sj + ": " + std::to_string(s.objects) + " mask objects and " + std::to_string(s.feature_channels) +
+            throw InputError(src + ": " + std::to_string(s.objects) + " mask objects and " + std::to_string(s.feature_channels) +
                              " feature channels are more than the " + std::to_string(kMaxSceneChannels) +
                              " attribute channels a model renders");
         for (int t = 0; t < s.frames; ++t) {
@@ -118,7 +115,7 @@ Scene load_scene(const std::string& dir) {
             if (a.shape.size() != 3 || a.shape[0] < 1 || a.shape[1] < 1 || a.shape[0] > (size_t)s.height ||
                 a.shape[1] > (size_t)s.width || a.shape[2] != (size_t)s.feature_channels)
                 throw InputError(path + ": expected [h,w," + std::to_string(s.feature_channels) + "] with h <= " +
-                                 std::to_string(s.height) + ", w <= " + std::to_string(s.width) + ", found " + shape_text(a.shape));
+                                 std::to_string(s.height) + ", w <= " + std::to_string(s.width));
             if (t == 0) s.feature_height = (int)a.shape[0], s.feature_width = (int)a.shape[1];
             if (a.shape[0] != (size_t)s.feature_height || a.shape[1] != (size_t)s.feature_width)
                 throw InputError(path + ": the feature maps differ in size from frame to frame");
@@ -131,22 +128,18 @@ Scene load_scene(const std::string& dir) {
         }
     }
     if (priors.contains("tracks")) {
-        const auto& tj = prior("tracks");
-        const std::string what = sj + ": 'priors.tracks.query_frames' must be a non-empty, increasing list of frames 0.." +
-                                 std::to_string(s.frames - 1);
-        if (!tj.contains("query_frames") || !tj["query_frames"].is_array() || tj["query_frames"].empty())
-            throw InputError(what + ", it is " + (tj.contains("query_frames") ? io::json_excerpt(tj["query_frames"]) : "missing"));
-        int last = -1;
-        for (const auto& qv : tj["query_frames"]) {
-            if (!qv.is_number_integer()) throw InputError(what + ", it holds " + io::json_excerpt(qv));
-            const long long q = qv.get<long long>();
-            if (q < 0 || q >= s.frames) throw InputError(what + ": query frame " + std::to_string(q) + " is outside the clip");
-            if (q <= last) throw InputError(what + ": query frame " + std::to_string(q) + " repeats or comes out of order");
-            last = (int)q;
-            const auto path = numbered(root / "tracks", (int)q, ".npy", "q");
+        // Row q of a query frame's [T,N,4] array holds its queries (the trainer reads it): q within the clip,
+        // the same N >= 1 in every file (a first file of N = 0 once let a later one set N, leaving it short).
+        const auto& tp = priors["tracks"];
+        const nlohmann::json qs = tp.contains("query_frames") ? tp["query_frames"] : nlohmann::json::array();
+        if (!qs.is_array()) throw InputError(src + ": priors.tracks 'query_frames' must be an array of frames");
+        for (size_t i = 0; i < qs.size(); ++i) {
+            const int q = (int)io::json_int_value(qs[i], 0, s.frames - 1, "priors.tracks 'query_frames' entry " + std::to_string(i), src);
+            const auto path = numbered(root / "tracks", q, ".npy", "q");
             auto a = io::read_npy(path);
-            if (a.shape.size() != 3 || a.shape[0] != (size_t)s.frames || a.shape[1] < 1 || a.shape[1] > 100000000 || a.shape[2] != 4)
-                throw InputError(path + ": expected [" + std::to_string(s.frames) + ",N,4] with N >= 1, found " + shape_text(a.shape));
+            if (a.shape.size() != 3 || a.shape[0] != (size_t)s.frames || a.shape[2] != 4)
+                throw InputError(path + ": expected [" + std::to_string(s.frames) + ",N,4]");
+            if (a.shape[1] < 1) throw InputError(path + ": holds no track points (N = 0)");
             if (s.track_points == 0) s.track_points = (int)a.shape[1];
             if ((int)a.shape[1] != s.track_points) throw InputError(path + ": holds another number of tracks");
             // x, y (pixels), visible (0 or 1), confidence in [0, 1]
@@ -156,14 +149,12 @@ Scene load_scene(const std::string& dir) {
                 for (int k = 0; k < 4; ++k)
                     if (!std::isfinite(r[k]))
                         throw InputError(path + ": holds NaN or Inf (track " + std::to_string(n) + " at frame " + std::to_string(t) + ")");
-                const bool ok = std::isfinite(r[0]) && std::isfinite(r[1]) && std::abs(r[0]) <= kMaxTrackPixels &&
-                                std::abs(r[1]) <= kMaxTrackPixels && (r[2] == 0.f || r[2] == 1.f) && r[3] >= 0.f && r[3] <= 1.f;
-                if (!ok) {
+                if (!(std::abs(r[0]) <= kMaxTrackPixels && std::abs(r[1]) <= kMaxTrackPixels && (r[2] == 0.f || r[2] == 1.f) &&
+                      r[3] >= 0.f && r[3] <= 1.f))
                     throw InputError(path + ": track " + std::to_string(n) + " at frame " + std::to_string(t) +
-                                     " is not x, y (finite, within 1e6 px), visible (0 or 1), confidence (0..1)");
-                }
+                                     " is not x, y (within 1e6 px), visible (0 or 1), confidence (0..1)");
             }
-            s.tracks[(int)q] = std::move(a.data);
+            s.tracks[q] = std::move(a.data);
         }
     }
     return s;
