@@ -123,9 +123,11 @@ std::map<std::string, long long> listing(const fs::path& dir) {
 // `vgr ARGS` with ENV, started: at most 60 s and 12 GB of address space, stdout and stderr into the pipe.
 // Without Mesa's rusticl device (which tests/main.cpp exposes): no check here depends on which devices there
 // are, and starting it costs every command that lists the devices 0.3 s.
+// VGR_BAD_INPUT_CLI=PATH runs another vgr binary (e.g. an older build, to see which cases it fails).
 FILE* start_vgr(const std::string& env, const std::string& args) {
-    const std::string cmd = "ulimit -v 12000000; exec env -u RUSTICL_ENABLE " + env + " timeout -k 5 60 " + std::string(VGR_CLI_PATH) +
-                            " " + args + " 2>&1 < /dev/null";
+    const char* cli = std::getenv("VGR_BAD_INPUT_CLI");
+    const std::string cmd = "ulimit -v 12000000; exec env -u RUSTICL_ENABLE " + env + " timeout -k 5 60 " +
+                            std::string(cli && *cli ? cli : VGR_CLI_PATH) + " " + args + " 2>&1 < /dev/null";
     return popen(cmd.c_str(), "r");
 }
 
