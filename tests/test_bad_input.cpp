@@ -396,9 +396,9 @@ Group prep_cases() {
         v.push_back(P(in, "{d}/in", needle, copy_syn([f](const fs::path& i) { f(i / "masks"); })));
     };
     masks("RGB mask", "masks must be single-channel", [](const fs::path& p) { write_png(p / "00001.png", W, H, 3, 1); });
-    masks("all-zero masks", "mark no object (every pixel is 0)", [](const fs::path& p) {
-        for (int t = 0; t < 4; ++t) write_png(p / ("0000" + std::to_string(t) + ".png"), W, H, 1, 0);
-    });
+    v.push_back(P("--masks all zero", "{syn}", "--masks {d}/mk marks no object (every pixel is 0)", [](const Ctx& x) {
+        for (int t = 0; t < 4; ++t) write_png(x.d / "mk" / ("0000" + std::to_string(t) + ".png"), W, H, 1, 0);
+    }, " --masks {d}/mk"));
     masks("zero-byte mask PNG", "cannot read image {d}/in/masks/00001.png", [](const fs::path& p) { put_bytes(p / "00001.png", ""); });
     masks("truncated mask PNG", "cannot decode image {d}/in/masks/00002.png", [](const fs::path& p) { cut_file(p / "00002.png", 0.5); });
     masks("mask of another aspect ratio", "aspect ratio", [](const fs::path& p) { write_png(p / "00000.png", 10, 40, 1, 1); });

@@ -459,8 +459,10 @@ void run_prep(const PrepOptions& o) {
         }
         if (binary) max_id = max_id > 0 ? 1 : 0;
         if (max_id > 255) throw InputError("masks in " + masks_dir + " use ids above 255");
-        if (max_id == 0)
-            throw InputError("masks in " + masks_dir + " mark no object (every pixel is 0): give masks with objects, or none");
+        // Masks given with --masks must mark an object; all-background masks found in a VGR layout are kept
+        // as they are (vgr synth pan writes them; the scene then has 0 objects).
+        if (max_id == 0 && !o.masks_dir.empty())
+            throw InputError("--masks " + masks_dir + " marks no object (every pixel is 0): give masks with objects, or none");
         for (int i = 0; i < T; ++i) {
             std::vector<uint8_t> ids(ms[i].data.size());
             for (size_t k = 0; k < ids.size(); ++k) ids[k] = (uint8_t)(binary ? (ms[i].data[k] > 127.f ? 1 : 0) : (int)ms[i].data[k]);
