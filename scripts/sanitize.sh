@@ -2,9 +2,9 @@
 # Owns: the sanitizer run of the whole test suite (docs/reliability.md): vgr_cli and vgr_tests built with
 # AddressSanitizer + UndefinedBehaviorSanitizer (-DVGR_SANITIZE=ON) into build-asan/, then every ctest case
 # run under them. Any report fails its case: ASan stops at the first error; UBSan halts too
-# (halt_on_error=1) with a stack trace. Leak detection is off: PoCL and the LLVM inside it (and Mesa's
-# rusticl) keep allocations alive until exit by design, and LeakSanitizer reports them from every test
-# that creates a device; our own objects are owned by RAII types (host/buffer, host/runtime).
+# (halt_on_error=1) with a stack trace; LeakSanitizer runs at every process exit, with the allocations the
+# OpenCL drivers keep until exit suppressed (tests/lsan.supp: Mesa's rusticl leaks its SPIR-V kernel info;
+# a leak is suppressed only when its allocation stack passes through a driver library).
 # Usage: scripts/sanitize.sh [ctest arguments, e.g. -R splat]. JOBS (default nproc) sets the build and
 # ctest parallelism; SANITIZE_BUILD_DIR the build folder.
 set -euo pipefail
@@ -18,7 +18,8 @@ cmake -S . -B "$BUILD" -G Ninja -DVGR_SANITIZE=ON -DCMAKE_BUILD_TYPE=RelWithDebI
 start=$(date +%s)
 cmake --build "$BUILD" -j "$JOBS" --target vgr_cli vgr_tests
 built=$(date +%s)
-export ASAN_OPTIONS="detect_leaks=0:abort_on_error=0:halt_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:halt_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
+export LSAN_OPTIONS="suppressions=$PWD/tests/lsan.supp:print_suppressions=0${LSAN_OPTIONS:+:$LSAN_OPTIONS}"
 export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
 rc=0
 ctest --test-dir "$BUILD" --output-on-failure -j "$JOBS" "$@" || rc=$?
