@@ -110,6 +110,19 @@ FitSummary fit(const FitOptions& o) {
         say("initialised from " + how);
     }
     FitState st(rt, scene, cfg, init);
+    // Whichever way fit() leaves (an error such as the numerical guard's, a signal, or the end), the queue is
+    // finished before the fit state is destroyed: a transfer still in flight writes into host memory the
+    // state owns (the engine's non-blocking read of the intersection count), and the driver's worker thread
+    // wrote into the freed engine when the guard stopped a fit (ASan, scripts/sanitize.sh).
+    struct FinishQueue {
+        Runtime& rt;
+        ~FinishQueue() {
+            try {
+                rt.finish();
+            } catch (...) {  // a destructor never throws; the error in flight is the one to report
+            }
+        }
+    } finish_before_state{rt};
     if (o.resume) restore_checkpoint(rt, st, resume_from);
 
     // The output folder, once everything is checked and initialised. log.jsonl: appended on resume (lines
