@@ -173,6 +173,12 @@ void model_seeds() {
     j.erase("fit");
     v1.manifest = j.dump();
     seed("model", "v1.bundle", fuzz::join_bundle(v1));
+    // Integers written as floats (accepted when whole): the fuzzer reaches the float conversions from here.
+    fuzz::Bundle floats = v1;
+    j = json::parse(v1.manifest);
+    j["width"] = 8.0, j["frames"] = 3.0, j["gaussians"] = 2.0, j["background_depth"] = 1.5;
+    floats.manifest = j.dump();
+    seed("model", "v1-floats.bundle", fuzz::join_bundle(floats));
     // No Gaussians, one frame.
     HostModel none = small_model(1);
     none.resize(0);
@@ -228,6 +234,11 @@ void checkpoint_seeds() {
     s["version"] = 1;
     old.manifest = s.dump();
     seed("checkpoint", "version1.bundle", fuzz::join_bundle(old));
+    fuzz::Bundle floats = checkpoint_bundle(false, {2, 1, 0});
+    s = json::parse(floats.manifest);
+    s["step"] = 40.0, s["gaussians"] = 2.0, s["config"]["iters"] = 50.0, s["scene"]["frames"] = 3.0;
+    floats.manifest = s.dump();
+    seed("checkpoint", "floats.bundle", fuzz::join_bundle(floats));
     fuzz::Bundle bad = checkpoint_bundle(false, {0, 0, 1});
     seed("checkpoint", "bad-order.bundle", fuzz::join_bundle(bad));
 }
