@@ -342,6 +342,9 @@ Group prep_cases() {
     v.back().out = "";
     v.push_back(P("-o is a file", "{syn}", "not a folder", [](const Ctx& x) { put_bytes(x.d / "out", "x"); }));
     v.back().out = "";
+    v.push_back(P("--force over a folder that is no scene", "{syn}", "--force replaces only a scene folder",
+                  [](const Ctx& x) { put_bytes(x.d / "out" / "x", "x"); }, " --force"));
+    v.back().out = "";
     // depth priors
     const std::string dep = "{d}/in/marigold/depth_npy/";
     auto depth = [&](const std::string& in, const std::string& needle, const std::function<void(const fs::path&)>& f) {
@@ -556,6 +559,10 @@ Group fit_cases() {
     v.push_back(F("--device 9:9", "{scene}", "no device 9:9", {}, " --device 9:9"));
     v.push_back(F("-o is a file", "{scene}", "exists and is not empty", [](const Ctx& x) { put_bytes(x.d / "out", "x"); }));
     v.back().out = "";
+    v.push_back(F("--force over a folder that is no fit", "{scene}", "--force replaces only a fit's folder",
+                  [](const Ctx& x) { put_bytes(x.d / "out" / "x", "x"); }, " --force"));
+    v.back().out = "";
+    v.push_back(F("--force with --resume", "{scene}", "--force and --resume do not go together", {}, " --force --resume"));
     v.push_back(C("VGR_KERNEL_DIR with a training kernel broken", "fit {scene} -o {d}/out -q --iters 5", "OpenCL program 'train/extras.cl' failed to build", out,
                   broken_kernels("train/extras.cl"), "VGR_KERNEL_DIR={d}/k"));
     // --config
@@ -741,6 +748,9 @@ Group render_cases() {
     Rn("--view-path row with nan", " --view-path {d}/p.csv", "p.csv:2: expected seven numbers",
        [](const Ctx& x) { put_bytes(x.d / "p.csv", "t,yaw,pitch,roll,tx,ty,tz\n0,nan,0,0,0,0,0\n"); });
     Rn("-o an existing folder", "", "exists: use --force", [](const Ctx& x) { put_bytes(x.d / "out" / "x", "x"); }, "{d}/out");
+    v.back().out = "";
+    Rn("--force over a folder that holds no render", " --force --what depth", "--force replaces only a folder of rendered frames",
+       [](const Ctx& x) { put_bytes(x.d / "out" / "x", "x"); }, "{d}/out");
     v.back().out = "";
     Rn("-o out.txt", "", "use a video file name", {}, "{d}/out.txt");
     Rn("-o in a folder that is a file", "", "cannot write a 32x24 video to {d}/f/out.mp4", [](const Ctx& x) { put_bytes(x.d / "f", "x"); }, "{d}/f/out.mp4");
@@ -972,6 +982,8 @@ Group export_cases() {
     X("--times 0:3:1e-6 (3 million files)", " --ply-sequence {d}/seq --times 0:3:0.000001", "more than 100000 times", "{d}/seq");
     X("--ply-sequence exists and is not empty", " --ply-sequence {d}/seq", "exists and is not empty", "", [](const Ctx& x) { put_bytes(x.d / "seq" / "x", "x"); });
     X("--ply-sequence is a file", " --ply-sequence {d}/seq", "exists and is not a folder", "", [](const Ctx& x) { put_bytes(x.d / "seq", "x"); });
+    X("--force over a folder that is no PLY sequence", " --ply-sequence {d}/seq --force", "--force replaces only a PLY sequence", "",
+      [](const Ctx& x) { put_bytes(x.d / "seq" / "x", "x"); });
     X("--ply under a file", " --ply {d}/f/x.ply", "cannot write {d}/f/x.ply", "", [](const Ctx& x) { put_bytes(x.d / "f", "x"); });
     return g;
 }
@@ -1002,6 +1014,8 @@ Group other_cases() {
     Sy("-o exists and is not empty", "", "exists and is not empty", [](const Ctx& x) { put_bytes(x.d / "o" / "x", "x"); });
     v.back().out = "";
     Sy("-o is a file", "", "exists and is not a folder", [](const Ctx& x) { put_bytes(x.d / "o", "x"); });
+    v.back().out = "";
+    Sy("--force over a folder that is no synth clip", " --force", "--force replaces only a synth folder", [](const Ctx& x) { put_bytes(x.d / "o" / "x", "x"); });
     v.back().out = "";
     // devices
     v.push_back(C("devices --device nosuch", "devices --device nosuch", "unknown device selector 'nosuch'"));

@@ -300,12 +300,14 @@ TEST_CASE("export: the command line writes a PLY, a sequence with times.json, an
     REQUIRE(code == 0);
     for (int t = 1; t <= 3; ++t) check_file_matches(d / "ints" / ("frame_0000" + std::to_string(t) + ".ply"), m, t, 1.0);
 
-    // A non-empty folder is refused, then replaced with --force.
+    // A non-empty folder is refused; --force replaces only a PLY sequence (a folder holding times.json).
     fs::create_directories(d / "full");
     std::ofstream(d / "full" / "keep.txt") << "x";
     const std::string full = " --ply-sequence " + (d / "full").string() + " --times 1";
     test::check_refused("export " + fit + full, "--force", d / "full" / "frame_00001.ply");
+    test::check_refused("export " + fit + full + " --force", "--force replaces only a PLY sequence", d / "full" / "frame_00001.ply");
     CHECK(fs::exists(d / "full" / "keep.txt"));
+    std::ofstream(d / "full" / "times.json") << "{}";
     out = test::run_cli("export " + fit + full + " --force -q", &code);
     REQUIRE(code == 0);
     CHECK(!fs::exists(d / "full" / "keep.txt"));

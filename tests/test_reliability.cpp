@@ -697,3 +697,97 @@ TEST_CASE("reliability: --deterministic pins the gradient reduction, and two fit
     }
     fs::remove_all(d);
 }
+
+// --- --force --------------------------------------------------------------------------------------------
+
+namespace {
+
+std::string file_bytes(const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+// Nothing but `names` in `d`: no staged (.NAME.tmp-PID) or set-aside (.NAME.old-PID) folder left behind.
+void check_only(const fs::path& d, std::vector<std::string> names) {
+    std::vector<std::string> got;
+    for (const auto& e : fs::directory_iterator(d)) got.push_back(e.path().filename().string());
+    std::sort(got.begin(), got.end());
+    std::sort(names.begin(), names.end());
+    CHECK(got == names);
+}
+
+}  // namespace
+
+TEST_CASE("reliability: --force replaces what synth, prep, fit, render, edit and export wrote before, and nothing else") {
+    const fs::path d = test::scratch_dir("rel-force");
+    const std::string D = d.string();
+    int code = 0;
+    auto ok = [&](const std::string& args) {
+        const std::string out = test::run_cli(args, &code);
+        INFO(args << " -> " << out);
+        REQUIRE(code == 0);
+    };
+    // A folder of the user's own: --force never replaces it, whichever command is pointed at it.
+    const fs::path user = d / "user";
+    fs::create_directories(user);
+    std::ofstream(user / "keep.txt") << "mine";
+
+    // synth: refused without --force, replaced with it (another seed: other frames).
+    const std::string syn = D + "/syn";
+    ok("synth layers -o " + syn + " --size 32x24 --frames 4 --seed 1 -q");
+    const std::string first = file_bytes(d / "syn" / "images" / "00000.png");
+    test::check_refused("synth layers -o " + syn + " --size 32x24 --frames 4 -q", "exists and is not empty", d / "nothing");
+    ok("synth layers -o " + syn + " --size 32x24 --frames 4 --seed 7 -q --force");
+    CHECK(file_bytes(d / "syn" / "images" / "00000.png") != first);
+    test::check_refused("synth layers -o " + user.string() + " --size 32x24 --frames 4 -q --force",
+                        "--force replaces only a synth folder", d / "nothing");
+
+    // prep.
+    const std::string scene = D + "/scene";
+    ok("prep " + syn + " -o " + scene + " -q");
+    std::ofstream(d / "scene" / "stale.txt") << "x";
+    test::check_refused("prep " + syn + " -o " + scene + " -q", "exists and is not empty", d / "nothing");
+    CHECK(fs::exists(d / "scene" / "stale.txt"));
+    ok("prep " + syn + " -o " + scene + " -q --force");
+    CHECK(fs::exists(d / "scene" / "scene.json"));
+    CHECK(!fs::exists(d / "scene" / "stale.txt"));
+    test::check_refused("prep " + syn + " -o " + user.string() + " -q --force", "--force replaces only a scene folder", d / "nothing");
+
+    // fit: the old folder is emptied, not merged into; --force with --resume is a contradiction.
+    const std::string fit = D + "/fit";
+    const std::string small = " --iters 2 --init-gaussians 200 --max-gaussians 400 --P 1 --L 1 -q";
+    ok("fit " + scene + " -o " + fit + small);
+    std::ofstream(d / "fit" / "stale.txt") << "x";
+    test::check_refused("fit " + scene + " -o " + fit + small, "--force to replace it", d / "nothing");
+    test::check_refused("fit " + scene + " -o " + fit + small + " --resume --force", "do not go together", d / "nothing");
+    ok("fit " + scene + " -o " + fit + small + " --force");
+    CHECK(fs::exists(d / "fit" / "model" / "model.json"));
+    CHECK(!fs::exists(d / "fit" / "stale.txt"));
+    test::check_refused("fit " + scene + " -o " + user.string() + small + " --force", "--force replaces only a fit's folder",
+                        d / "nothing");
+    // A refused --force leaves the old fit as it was (the scene is checked before anything is removed).
+    test::check_refused("fit " + D + "/nosuch -o " + fit + small + " --force", "does not exist", d / "nothing");
+    CHECK(fs::exists(d / "fit" / "model" / "model.json"));
+
+    // render (a folder of frames), edit, export (a PLY sequence).
+    const std::string depth = D + "/depth";
+    ok("render " + fit + " -o " + depth + " --what depth -q");
+    test::check_refused("render " + fit + " -o " + depth + " --what depth -q", "--force", d / "nothing");
+    ok("render " + fit + " -o " + depth + " --what depth -q --force");
+    CHECK(fs::exists(d / "depth" / "times.json"));
+    test::check_refused("render " + fit + " -o " + user.string() + " --what depth -q --force",
+                        "--force replaces only a folder of rendered frames", d / "nothing");
+    // (edit's replacement of a model folder: tests/test_edit.cpp; two steps teach no label to edit here)
+    test::check_refused("edit " + fit + " -o " + user.string() + " --scale 1 2 -q --force", "--force replaces only a model folder",
+                        d / "nothing");
+    ok("export " + fit + " --ply-sequence " + D + "/seq --times 0:1 -q");
+    ok("export " + fit + " --ply-sequence " + D + "/seq --times 0:3 -q --force");
+    CHECK(fs::exists(d / "seq" / "times.json"));
+    test::check_refused("export " + fit + " --ply-sequence " + user.string() + " --times 0 -q --force",
+                        "--force replaces only a PLY sequence", d / "nothing");
+
+    CHECK(file_bytes(user / "keep.txt") == "mine");
+    check_only(user, {"keep.txt"});
+    check_only(d, {"user", "syn", "scene", "fit", "depth", "seq"});
+    fs::remove_all(d);
+}

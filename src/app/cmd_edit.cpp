@@ -142,14 +142,8 @@ std::vector<serve::Edit> edits_in_order(const CLI::App* cmd, const EditArgs& a) 
 }
 
 // MODEL2 may be new or an empty folder; with --force, also a model folder (replaced), nothing else.
-void check_output(const fs::path& out, bool force) {
-    std::error_code ec;
-    if (!fs::exists(out, ec)) return;
-    if (!fs::is_directory(out, ec)) throw InputError("-o " + out.string() + " exists and is not a folder");
-    if (fs::is_empty(out, ec)) return;
-    if (!force) throw InputError("-o " + out.string() + " exists and is not empty (--force replaces it)");
-    if (!fs::is_regular_file(out / "model.json", ec))
-        throw InputError("-o " + out.string() + ": --force replaces only a model folder, and this one holds no model.json");
+bool check_output(const fs::path& out, bool force) {
+    return io::check_output_folder(out, force, {"model.json"}, "-o", "a model folder");
 }
 
 // An appearance edit's images, read and checked against the model.
@@ -219,9 +213,7 @@ void write_edited_model(const EditArgs& a, const HostModel& m, const nlohmann::j
     if (!out.has_filename()) out = out.parent_path();  // "MODEL2/": the folder itself
     io::StagedFolder staged(out);
     save_model(staged.path().string(), m, &record);
-    std::error_code ec;
-    if (a.force && fs::is_regular_file(out / "model.json", ec)) fs::remove_all(out, ec);
-    staged.commit("edited model");
+    staged.commit("edited model", check_output(out, a.force));
 }
 
 int run_edit(const CLI::App* cmd, const EditArgs& a) {

@@ -52,6 +52,9 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_flag("--resume", o.resume,
                   "Continue from MODEL_DIR's last checkpoint (options not given are the checkpoint's; those given "
                   "must match it, except the checkpoint and log cadence)");
+    cmd->add_flag("--force", o.force,
+                  "Replace an earlier fit's folder at MODEL_DIR (emptied once every option, the scene and the device "
+                  "are checked; never a folder that holds no fit)");
     cmd->add_option("--checkpoint-every", c.checkpoint_every, "Steps between checkpoints")->capture_default_str();
     cmd->add_option("--checkpoint-minutes", c.checkpoint_minutes,
                     "Minutes of wall time between checkpoints, besides --checkpoint-every (0: by steps only)")
@@ -67,6 +70,7 @@ void add_fit_command(CLI::App& app, Action& action) {
             // The options: the defaults, or on --resume the checkpoint's; then --config; then those typed.
             const fs::path out = fs::absolute(o.output_dir);
             TrainConfig base;
+            if (o.resume && o.force) (void)check_fit_output(out.string(), "", true, true);  // refuses the pair
             if (o.resume) {
                 const fs::path dir = find_checkpoint(out);
                 base = checkpoint_config(read_checkpoint_state(dir), dir);
@@ -121,9 +125,8 @@ void add_fit_command(CLI::App& app, Action& action) {
                 // attempt is reused.)
                 std::error_code ec;
                 o.scene_dir = (out / "scene").string();
-                if (!o.resume && !output_folder_free(out.string(), o.scene_dir))
-                    throw InputError("output folder " + out.string() + " exists and is not empty (use --resume to continue a fit)");
-                if (!prep::is_scene_dir(o.scene_dir)) {
+                const bool replace = check_fit_output(out.string(), o.scene_dir, o.resume, o.force);
+                if (!prep::is_scene_dir(o.scene_dir) || replace) {  // --force prepares the video afresh
                     prep::PrepOptions p;
                     p.input = input;
                     p.output = (fs::temp_directory_path() / ("vgr-scene-" + std::to_string(::getpid()))).string();
@@ -132,6 +135,7 @@ void add_fit_command(CLI::App& app, Action& action) {
                     p.quiet = o.quiet;
                     prep::run_prep(p);
                     fs::create_directories(out, ec);
+                    if (replace) fs::remove_all(o.scene_dir, ec);
                     fs::rename(p.output, o.scene_dir, ec);
                     if (ec) {  // another file system: copy
                         fs::copy(p.output, o.scene_dir, fs::copy_options::recursive, ec);

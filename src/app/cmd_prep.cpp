@@ -12,6 +12,7 @@ void add_prep_command(CLI::App& app, Action& action) {
     static std::string device;
     cmd->add_option("input", o.input, "Video file, folder of frames, or folder in the public VGR layout")->required();
     cmd->add_option("-o,--output", o.output, "Scene folder to create (must not exist, or be empty)")->required();
+    cmd->add_flag("--force", o.force, "Replace an existing scene folder (once the new one is written)");
     cmd->add_option("--frames", o.frames, "Frame range A:B or A:B:S (B inclusive; A: = to the end)");
     cmd->add_option("--size", o.size, "Working size WxH (default: the source size)");
     cmd->add_option("--scale", o.scale, "Working size as a factor of the source size");

@@ -22,6 +22,7 @@ void add_synth_command(CLI::App& app, Action& action) {
     cmd->add_option("--substeps", o.substeps, "Render K frames per clip frame: (frames - 1) K + 1 frames, for "
                                               "measuring frame interpolation")
         ->capture_default_str();
+    cmd->add_flag("--force", o.force, "Replace an existing synth folder (once the new one is written)");
     cmd->add_flag("-q,--quiet", quiet, "No summary line");
     cmd->callback([&action] {
         action = [] {

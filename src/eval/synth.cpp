@@ -677,10 +677,7 @@ void write_synth(const SynthOptions& o, const std::string& output) {
     if (output.empty()) throw InputError("synth needs an output folder (-o DIR)");
     const fs::path out = fs::absolute(output);
     std::error_code ec;
-    if (fs::exists(out, ec)) {
-        if (!fs::is_directory(out, ec)) throw InputError("output " + out.string() + " exists and is not a folder");
-        if (!fs::is_empty(out, ec)) throw InputError("output folder " + out.string() + " exists and is not empty");
-    }
+    const bool replace = io::check_output_folder(out, o.force, {"synth.json"}, "output folder", "a synth folder");
     io::StagedFolder staged(out);
     const fs::path& tmp = staged.path();
     for (const char* sub : {"images", "masks", "marigold/depth_npy"}) {
@@ -719,7 +716,7 @@ void write_synth(const SynthOptions& o, const std::string& output) {
     j["layers"] = layers;
     j["tracks"] = tracks.size();
     io::write_file_atomic((tmp / "synth.json").string(), j.dump(2) + "\n");
-    staged.commit("clip");
+    staged.commit("clip", replace);
 }
 
 }  // namespace vgr::eval

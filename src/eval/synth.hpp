@@ -19,6 +19,7 @@ struct SynthOptions {
     int frames = 24;    // T frames of the clip
     int substeps = 1;   // K: render the clip at K times the frame rate ((T - 1) K + 1 frames)
     uint64_t seed = 1;
+    bool force = false;  // replace an existing synth folder (one holding synth.json; nothing else)
 };
 
 // The scene names, in the order the CLI lists them.

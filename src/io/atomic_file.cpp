@@ -79,12 +79,42 @@ StagedFolder::~StagedFolder() {
     if (!committed_) std::filesystem::remove_all(tmp_, ec);
 }
 
-void StagedFolder::commit(const std::string& what) {
+void StagedFolder::commit(const std::string& what, bool replace) {
+    namespace fs = std::filesystem;
     std::error_code ec;
-    if (std::filesystem::exists(final_, ec)) std::filesystem::remove(final_, ec);  // an empty folder at most
-    std::filesystem::rename(tmp_, final_, ec);
-    if (ec) throw InputError("cannot move the " + what + " into " + final_.string() + ": " + ec.message());
+    replace = replace && fs::is_directory(final_, ec) && !fs::is_empty(final_, ec);
+    const fs::path old = final_.parent_path() / ("." + final_.filename().string() + ".old-" + std::to_string(::getpid()));
+    if (replace) {
+        fs::remove_all(old, ec);
+        fs::rename(final_, old, ec);
+        if (ec) throw InputError("cannot replace " + final_.string() + ": " + ec.message());
+    } else if (fs::exists(final_, ec)) {
+        fs::remove(final_, ec);  // an empty folder at most
+    }
+    fs::rename(tmp_, final_, ec);
+    if (ec) {
+        const std::string why = ec.message();
+        if (replace) fs::rename(old, final_, ec);
+        throw InputError("cannot move the " + what + " into " + final_.string() + ": " + why);
+    }
     committed_ = true;
+    if (replace) fs::remove_all(old, ec);
+}
+
+bool check_output_folder(const std::filesystem::path& out, bool force, const std::vector<std::string>& markers,
+                         const std::string& option, const std::string& kind) {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    if (!fs::exists(out, ec)) return false;
+    if (!fs::is_directory(out, ec)) throw InputError(option + " " + out.string() + " exists and is not a folder");
+    if (fs::is_empty(out, ec)) return false;
+    if (!force) throw InputError(option + " " + out.string() + " exists and is not empty (--force replaces it)");
+    for (const auto& m : markers)
+        if (fs::exists(out / m, ec)) return true;
+    std::string names;
+    for (const auto& m : markers) names += (names.empty() ? "" : ", ") + m;
+    throw InputError("--force replaces only " + kind + ", and " + out.string() +
+                     (markers.size() == 1 ? " holds no " + names : " holds none of " + names));
 }
 
 }  // namespace vgr::io

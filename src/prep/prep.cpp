@@ -319,10 +319,7 @@ void run_prep(const PrepOptions& o) {
     if (o.output.empty()) throw InputError("prep needs an output folder (-o SCENE_DIR)");
     const fs::path out = fs::absolute(o.output);
     std::error_code ec;
-    if (fs::exists(out, ec)) {
-        if (!fs::is_directory(out, ec)) throw InputError("output " + out.string() + " exists and is not a folder");
-        if (!fs::is_empty(out, ec)) throw InputError("output folder " + out.string() + " exists and is not empty");
-    }
+    const bool replace = io::check_output_folder(out, o.force, {"scene.json"}, "output folder", "a scene folder");
     if (o.grid < 1 || o.grid > 256) throw InputError("--grid must be in 1..256");
     if (o.query_every < 0) throw InputError("--query-every must be >= 1");
     if (o.max_query_frames < 1 || o.max_query_frames > 100000) throw InputError("--max-query-frames must be in 1..100000");
@@ -572,7 +569,7 @@ void run_prep(const PrepOptions& o) {
     manifest["priors"] = priors;
     manifest["prep_seconds"] = std::chrono::duration<double>(clock::now() - t0).count();
     io::write_file_atomic((tmp / "scene.json").string(), manifest.dump(2) + "\n");
-    staged.commit("scene");
+    staged.commit("scene", replace);
     say("wrote " + out.string());
 }
 

@@ -27,6 +27,7 @@ struct PrepOptions {
     // Computed tracks end where the colour under them jumps by more than this CIE76 delta E between frames
     // (0: off; chain_tracks, docs/prep.md).
     float max_colour_jump = 0.f;
+    bool force = false;  // replace an existing scene folder (one holding scene.json; nothing else)
     bool quiet = false;
 };
 

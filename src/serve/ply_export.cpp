@@ -210,15 +210,6 @@ fs::path sequence_folder(const std::string& dir) {
     return p;
 }
 
-// Refuses a target that is a file, or a non-empty folder without `force`.
-void check_sequence_target(const fs::path& out, bool force) {
-    std::error_code ec;
-    if (!fs::exists(out, ec)) return;
-    if (!fs::is_directory(out, ec)) throw InputError("--ply-sequence " + out.string() + " exists and is not a folder");
-    if (!force && !fs::is_empty(out, ec))
-        throw InputError("--ply-sequence " + out.string() + " exists and is not empty (use --force to replace it)");
-}
-
 std::string times_json(const HostModel& m, const std::vector<double>& times, const std::vector<std::string>& names,
                        const MetricBox& box, double box_scale) {
     nlohmann::json j;
@@ -236,32 +227,12 @@ std::string times_json(const HostModel& m, const std::vector<double>& times, con
     return j.dump(2) + "\n";
 }
 
-// Renames the staged folder into `out`; an existing non-empty `out` (allowed by --force) is moved aside
-// first and removed only once the new folder is in place (put back if the rename fails).
-void commit_replacing(io::StagedFolder& staged, const fs::path& out) {
-    std::error_code ec;
-    const bool replace = fs::is_directory(out, ec) && !fs::is_empty(out, ec);
-    const fs::path old = out.parent_path() / ("." + out.filename().string() + ".old-" + std::to_string(::getpid()));
-    if (replace) {
-        fs::remove_all(old, ec);
-        fs::rename(out, old, ec);
-        if (ec) throw InputError("cannot replace " + out.string() + ": " + ec.message());
-    }
-    try {
-        staged.commit("PLY sequence");
-    } catch (...) {
-        if (replace) fs::rename(old, out, ec);
-        throw;
-    }
-    if (replace) fs::remove_all(old, ec);
-}
-
 }  // namespace
 
 void write_ply_sequence(const std::string& dir, const HostModel& m, const std::vector<double>& times,
                         double box_scale, bool force) {
     const fs::path out = sequence_folder(dir);
-    check_sequence_target(out, force);
+    const bool replace = io::check_output_folder(out, force, {"times.json"}, "--ply-sequence", "a PLY sequence");
     const MetricBox box = metric_box(m.config, box_scale);
     const std::vector<std::string> names = ply_sequence_names(times, m.config.frames);
     io::StagedFolder staged(out);
@@ -272,7 +243,7 @@ void write_ply_sequence(const std::string& dir, const HostModel& m, const std::v
         io::write_file_atomic((staged.path() / names[k]).string(),
                               ply_bytes(ply_rows(m, times[k], box), export_comments(m, times[k], box)));
     io::write_file_atomic((staged.path() / "times.json").string(), times_json(m, times, names, box, box_scale));
-    commit_replacing(staged, out);
+    staged.commit("PLY sequence", replace);
 }
 
 }  // namespace vgr::serve

@@ -122,6 +122,9 @@ Plan make_plan(const RenderOptions& o, const HostModel& m) {
         if (!empty_dir) throw InputError("-o " + o.output + " exists: use --force to replace it");
     }
     if (fs::is_directory(o.output, ec) && p.kind == Kind::Video) throw InputError("-o " + o.output + " is a folder");
+    if (p.kind != Kind::Video && fs::is_directory(o.output, ec) && !fs::is_empty(o.output, ec) &&
+        !fs::exists(fs::path(o.output) / "times.json", ec))  // --force replaces only a render's folder
+        throw InputError("--force replaces only a folder of rendered frames, and " + o.output + " holds no times.json");
     return p;
 }
 
@@ -196,8 +199,8 @@ public:
         }
         io::write_file_atomic((folder_->path() / "times.json").string(), manifest.dump(2) + "\n");
         std::error_code ec;
-        if (o_.force && fs::exists(o_.output, ec)) fs::remove_all(o_.output, ec);
-        folder_->commit("rendered frames");
+        if (o_.force && fs::is_regular_file(o_.output, ec)) fs::remove(o_.output, ec);
+        folder_->commit("rendered frames", o_.force);
     }
 
 private:

@@ -24,6 +24,9 @@
 namespace vgr {
 namespace fs = std::filesystem;
 
+// What makes a folder a fit's output (one of these is there from the first step on), for --force.
+constexpr const char* kFitFolderMarkers[] = {"log.jsonl", "model", "checkpoint", "checkpoint.old", "summary.json"};
+
 bool output_folder_free(const std::string& dir, const std::string& scene_dir) {
     std::error_code ec;
     if (!fs::exists(dir, ec)) return true;
@@ -55,6 +58,24 @@ void remove_leftovers(const fs::path& out) {
 
 }  // namespace
 
+bool check_fit_output(const std::string& dir, const std::string& scene_dir, bool resume, bool force) {
+    const fs::path out = fs::absolute(dir);
+    std::error_code ec;
+    if (resume && force)
+        throw InputError("--force and --resume do not go together: --resume continues the fit in " + out.string() +
+                         ", --force replaces it");
+    if (resume || output_folder_free(out.string(), scene_dir)) return false;
+    if (!force)
+        throw InputError("output folder " + out.string() +
+                         " exists and is not empty (use --resume to continue a fit, --force to replace it)");
+    bool fit_folder = false;
+    for (const char* m : kFitFolderMarkers) fit_folder = fit_folder || fs::exists(out / m, ec);
+    if (!fit_folder || !fs::is_directory(out, ec))
+        throw InputError("--force replaces only a fit's folder, and " + out.string() +
+                         " holds none of log.jsonl, model, checkpoint, checkpoint.old, summary.json");
+    return true;
+}
+
 FitSummary fit(const FitOptions& o) {
     using clock = std::chrono::steady_clock;
     const auto t_start = clock::now();
@@ -68,12 +89,11 @@ FitSummary fit(const FitOptions& o) {
     fs::path ckpt_dir;
     std::string resume_note;
     nlohmann::json ckpt_state;
+    const bool replace = check_fit_output(out.string(), o.scene_dir, o.resume, o.force);
     if (o.resume) {
         ckpt_dir = find_checkpoint(out, &resume_note);
         ckpt_state = read_checkpoint_state(ckpt_dir);
         check_resume_config(checkpoint_config(ckpt_state, ckpt_dir), cfg);
-    } else if (!output_folder_free(out.string(), o.scene_dir)) {
-        throw InputError("output folder " + out.string() + " exists and is not empty (use --resume to continue a fit)");
     }
     if (o.resume && ckpt_state.at("step").get<int>() > cfg.iters)
         throw InputError("--resume: " + (ckpt_dir / "state.json").string() + " is at step " + ckpt_state.at("step").dump() +
@@ -149,7 +169,19 @@ FitSummary fit(const FitOptions& o) {
     if (o.resume) restore_checkpoint(rt, st, resume_from);
 
     // The output folder, once everything is checked and initialised. log.jsonl: appended on resume (lines
-    // past the checkpoint's step are dropped first).
+    // past the checkpoint's step are dropped first). A fit's folder replaced with --force is emptied here,
+    // all but the scene being fitted when it lies inside.
+    if (replace) {
+        std::vector<fs::path> gone;
+        for (const auto& e : fs::directory_iterator(out, ec)) {
+            std::error_code eq;
+            if (o.scene_dir.empty() || !fs::equivalent(e.path(), o.scene_dir, eq)) gone.push_back(e.path());
+        }
+        for (const auto& p : gone) {
+            fs::remove_all(p, ec);
+            if (ec) throw InputError("--force: cannot remove " + p.string() + ": " + ec.message());
+        }
+    }
     fs::create_directories(out, ec);
     if (ec) throw InputError("cannot create " + out.string() + ": " + ec.message());
     if (o.resume) remove_leftovers(out);

@@ -19,6 +19,7 @@ struct FitOptions {
     std::string scene_dir, output_dir, device;
     TrainConfig config;
     bool resume = false;
+    bool force = false;  // replace an earlier fit's folder at -o (emptied once everything is checked)
     bool quiet = false;
     // Asked after every step but the last (with the number of steps done); true stops the fit there as a
     // SIGINT does (host/interrupt.hpp, once its handlers are installed): a checkpoint is written and fit()
@@ -44,5 +45,9 @@ FitSummary fit(const FitOptions& opts);
 // True when a fresh fit may write into `dir`: it does not exist, is empty, or holds nothing but the scene
 // folder being fitted (`vgr fit VIDEO -o DIR` prepares DIR/scene first).
 bool output_folder_free(const std::string& dir, const std::string& scene_dir);
+// Whether a fit may write into `dir` (see output_folder_free); InputError when it may not: --force with
+// --resume, a non-empty folder without --force, or with --force a folder that is no fit's output (nothing else
+// is ever deleted). True when `dir` is an earlier fit's folder that --force replaces.
+bool check_fit_output(const std::string& dir, const std::string& scene_dir, bool resume, bool force);
 
 }  // namespace vgr
