@@ -1011,6 +1011,7 @@ Group other_cases() {
     Sy("--substeps 0", " --substeps 0", "--substeps must be in 1..64");
     Sy("--frames 10000 --substeps 64", " --frames 10000 --substeps 64", "more than 10000 frames");
     Sy("--seed -1", " --seed -1", "--seed: must be >= 0, not -1");
+    Sy("--exact-prior 300", " --exact-prior 300", "--exact-prior must be in 1..256");
     Sy("-o exists and is not empty", "", "exists and is not empty", [](const Ctx& x) { put_bytes(x.d / "o" / "x", "x"); });
     v.back().out = "";
     Sy("-o is a file", "", "exists and is not a folder", [](const Ctx& x) { put_bytes(x.d / "o", "x"); });

@@ -205,6 +205,73 @@ TEST_CASE("synth: ground-truth tracks follow the texture from frame to frame") {
     }
 }
 
+TEST_CASE("synth: the exact prior starts on its grid, follows the texture, and vgr prep imports it") {
+    const auto s = eval::make_synth_scene(opts("layers", 160, 120, 12, 2));
+    const auto frames = render_all(s);
+    const auto prior = eval::synth_exact_prior(s, 8);
+    REQUIRE(prior.size() == 12);
+    double err_sum = 0, wrong_sum = 0;
+    int n_sum = 0, occluded = 0, all = 0;
+    for (const auto& tr : prior) {
+        REQUIRE(tr.points == 20 * 15);
+        REQUIRE(tr.rows.size() == (size_t)12 * tr.points * 4);
+        const int q = tr.query_frame;
+        // At its query frame each point is where the grid puts it, and visible.
+        for (int n = 0; n < tr.points; ++n) {
+            const float* r = &tr.rows[((size_t)q * tr.points + n) * 4];
+            CHECK(r[0] == doctest::Approx(4 + 8 * (n % 20)).epsilon(1e-5));
+            CHECK(r[1] == doctest::Approx(4 + 8 * (n / 20)).epsilon(1e-5));
+            CHECK(r[2] < 0);
+        }
+        // As a TrackSet: the colour under every visible position is the query's (as the ground truth's is).
+        eval::TrackSet ts;
+        ts.resize(tr.points, 12);
+        for (int n = 0; n < tr.points; ++n) {
+            ts.queries[3 * n] = (float)q;
+            ts.queries[3 * n + 1] = tr.rows[((size_t)q * tr.points + n) * 4];
+            ts.queries[3 * n + 2] = tr.rows[((size_t)q * tr.points + n) * 4 + 1];
+            for (int t = 0; t < 12; ++t) {
+                const float* r = &tr.rows[((size_t)t * tr.points + n) * 4];
+                ts.xy[((size_t)n * 12 + t) * 2] = r[0];
+                ts.xy[((size_t)n * 12 + t) * 2 + 1] = r[1];
+                ts.occluded[(size_t)n * 12 + t] = r[2] > 0;
+                occluded += r[2] > 0, ++all;
+            }
+        }
+        const auto [err, n] = track_colour_error(s, frames, ts, tr.layer, 0, 0);
+        const auto [wrong, n2] = track_colour_error(s, frames, ts, tr.layer, 2.0, -1.5);
+        err_sum += err * n, wrong_sum += wrong * n2, n_sum += n;
+    }
+    const double err = err_sum / n_sum;
+    MESSAGE("exact prior: mean colour error " << err << " over " << n_sum << " points, displaced "
+                                              << wrong_sum / n_sum << "; occluded " << occluded << " of " << all);
+    CHECK(n_sum > 5000);
+    CHECK(err < 0.006);
+    CHECK(wrong_sum / n_sum > 4 * err);
+    CHECK(occluded > all / 50);  // objects pass in front and points leave the frame
+    CHECK(occluded < all / 2);
+
+    auto d = test::scratch_dir("synth-exact");
+    auto o = opts("layers", 48, 36, 4, 3);
+    o.exact_prior = 6;
+    eval::write_synth(o, (d / "a").string());
+    CHECK(fs::exists(d / "a" / "bootstapir" / "3_0.npy"));
+    prep::PrepOptions p;
+    p.input = (d / "a").string();
+    p.output = (d / "scene").string();
+    p.quiet = true;
+    prep::run_prep(p);
+    std::ifstream sin(d / "scene" / "scene.json");
+    const auto m = nlohmann::json::parse(sin);
+    CHECK(m["priors"]["tracks"]["kind"] == "bootstapir");
+    CHECK(m["priors"]["tracks"]["query_frames"].size() == 4);
+    o.exact_prior = 300;
+    CHECK_THROWS_WITH_AS(eval::write_synth(o, (d / "b").string()), doctest::Contains("--exact-prior must be in 1..256"),
+                         InputError);
+    CHECK(!fs::exists(d / "b"));
+    fs::remove_all(d);
+}
+
 TEST_CASE("synth: occluded flags agree with the masks") {
     for (const std::string name : {"layers", "cross"}) {
         INFO(name);

@@ -22,6 +22,9 @@ void add_synth_command(CLI::App& app, Action& action) {
     cmd->add_option("--substeps", o.substeps, "Render K frames per clip frame: (frames - 1) K + 1 frames, for "
                                               "measuring frame interpolation")
         ->capture_default_str();
+    cmd->add_option("--exact-prior", o.exact_prior,
+                    "Also write the exact motion prior (bootstapir/, picked up by vgr prep): a query point every N px "
+                    "of every frame, followed exactly (an upper bound for what a better prior gives)");
     cmd->add_flag("--force", o.force, "Replace an existing synth folder (once the new one is written)");
     cmd->add_flag("-q,--quiet", quiet, "No summary line");
     cmd->callback([&action] {

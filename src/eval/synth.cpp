@@ -305,6 +305,45 @@ bool nearer_covers(const SynthScene& s, const Instant& in, size_t l, double x, d
     return false;
 }
 
+}  // namespace
+
+std::vector<ExactPriorTracks> synth_exact_prior(const SynthScene& s, int grid) {
+    const int W = s.options.width, H = s.options.height, T = s.output_frames();
+    if (grid < 1 || grid > 256) throw InputError("--exact-prior must be in 1..256 (pixels between query points)");
+    std::vector<Instant> instants;
+    for (int i = 0; i < T; ++i) instants.push_back(instant(s, s.u_of(i)));
+    const int Q = std::min(T, 50);
+    std::vector<ExactPriorTracks> out;
+    for (int k = 0; k < Q; ++k) {
+        const int q = Q == T ? k : (int)std::lround((double)k * (T - 1) / (Q - 1));
+        ExactPriorTracks tr;
+        tr.query_frame = q;
+        std::vector<std::array<double, 3>> pts;  // layer, layer-space x, y
+        for (int y = grid / 2; y < H; y += grid)
+            for (int x = grid / 2; x < W; x += grid) {
+                const size_t l = front_at(s, instants[q], x, y);
+                const auto p = instants[q].poses[l].to_layer(x, y);
+                pts.push_back({(double)l, p[0], p[1]});
+            }
+        tr.points = (int)pts.size();
+        for (const auto& p : pts) tr.layer.push_back((int)p[0]);
+        tr.rows.resize((size_t)T * tr.points * 4);
+        for (int t = 0; t < T; ++t)
+            for (int n = 0; n < tr.points; ++n) {
+                const size_t l = (size_t)pts[n][0];
+                const auto x = instants[t].poses[l].to_image(pts[n][1], pts[n][2]);
+                const bool inside = x[0] >= -0.5 && x[0] < W - 0.5 && x[1] >= -0.5 && x[1] < H - 0.5;
+                const bool occluded = !inside || nearer_covers(s, instants[t], l, x[0], x[1]);
+                float* r = &tr.rows[((size_t)t * tr.points + n) * 4];
+                r[0] = (float)x[0], r[1] = (float)x[1], r[2] = occluded ? 10.f : -10.f, r[3] = occluded ? 10.f : -10.f;
+            }
+        out.push_back(std::move(tr));
+    }
+    return out;
+}
+
+namespace {
+
 // Visible pixel-centre counts of every layer at the check times: [kCheckTimes][layers].
 std::vector<std::vector<int>> visible_counts(const SynthScene& s) {
     const int W = s.options.width, H = s.options.height;
@@ -674,6 +713,7 @@ TrackSet synth_tracks(const SynthScene& s, std::vector<int>* layer_of) {
 
 void write_synth(const SynthOptions& o, const std::string& output) {
     const SynthScene s = make_synth_scene(o);  // checks the options first
+    if (o.exact_prior < 0 || o.exact_prior > 256) throw InputError("--exact-prior must be in 1..256 (pixels between query points)");
     if (output.empty()) throw InputError("synth needs an output folder (-o DIR)");
     const fs::path out = fs::absolute(output);
     std::error_code ec;
@@ -715,6 +755,14 @@ void write_synth(const SynthOptions& o, const std::string& output) {
         layers.push_back(layer_json(s.layers[l], (int)std::count(layer_of.begin(), layer_of.end(), (int)l)));
     j["layers"] = layers;
     j["tracks"] = tracks.size();
+    if (o.exact_prior > 0) {
+        fs::create_directories(tmp / "bootstapir", ec);
+        for (const auto& tr : synth_exact_prior(s, o.exact_prior))
+            for (int t = 0; t < T; ++t)
+                io::write_npy((tmp / "bootstapir" / (std::to_string(tr.query_frame) + "_" + std::to_string(t) + ".npy")).string(),
+                              {(size_t)tr.points, 4}, &tr.rows[(size_t)t * tr.points * 4]);
+        j["exact_prior_grid"] = o.exact_prior;
+    }
     io::write_file_atomic((tmp / "synth.json").string(), j.dump(2) + "\n");
     staged.commit("clip", replace);
 }

@@ -19,6 +19,10 @@ struct SynthOptions {
     int frames = 24;    // T frames of the clip
     int substeps = 1;   // K: render the clip at K times the frame rate ((T - 1) K + 1 frames)
     uint64_t seed = 1;
+    // > 0: also write an exact motion prior, bootstapir/{q}_{t}.npy (the BootsTAPIR layout `vgr prep` picks
+    // up instead of computing one): a query point every `exact_prior` pixels of every query frame (every
+    // frame, or 50 spread evenly over longer clips), followed exactly, occluded as the ground truth is.
+    int exact_prior = 0;
     bool force = false;  // replace an existing synth folder (one holding synth.json; nothing else)
 };
 
@@ -115,6 +119,17 @@ SynthFrame render_synth_frame(const SynthScene& s, int i);
 // position is outside [-0.5, W - 0.5) x [-0.5, H - 0.5); tracks never visible are dropped; queries are
 // each track's first visible frame and its position there.
 TrackSet synth_tracks(const SynthScene& s, std::vector<int>* layer_of = nullptr);
+
+// The exact prior of SynthOptions::exact_prior: per query frame q, [T][N][4] rows (x, y, occlusion logit,
+// distance logit) of the N grid points of frame q (x, y = grid / 2 + k grid, pixel centres at integers),
+// each point followed on the layer in front of it at frame q; logits -10 where visible, +10 where occluded
+// or outside the frame.
+struct ExactPriorTracks {
+    int query_frame = 0, points = 0;
+    std::vector<float> rows;  // [T][points][4]
+    std::vector<int> layer;   // [points]: the layer each point is on (index into SynthScene::layers)
+};
+std::vector<ExactPriorTracks> synth_exact_prior(const SynthScene& s, int grid);
 
 // Writes the clip into `out` (must not exist, or be empty): images/, masks/, marigold/depth_npy/,
 // gt_tracks.npz, synth.json; through `.NAME.tmp-PID` beside it, renamed when complete. Throws InputError.
