@@ -50,6 +50,7 @@ say "podman $(podman --version | awk '{print $3}'), storage $("${PODMAN[@]}" inf
 # --- 2. base image ---------------------------------------------------------------------------------------
 if [ "${REBUILD_BASE:-0}" = 1 ] || ! "${PODMAN[@]}" image exists "$BASE_IMAGE"; then
   root="$(mktemp -d "${TMPDIR:-/var/tmp}/vgr-rootfs.XXXXXX")"
+  chmod 755 "$root"  # the image's / (mktemp makes it 0700: no other user could enter it)
   cleanup() {
     # debootstrap mounts proc and sys inside the root; never delete through a mount left behind.
     for m in proc sys dev/pts dev; do mountpoint -q "$root/$m" 2>/dev/null && umount -l "$root/$m" || true; done
