@@ -12,7 +12,8 @@ ARG BASE_IMAGE=localhost/vgr-debian12-base
 FROM ${BASE_IMAGE} AS build
 # Parallel compiles; 1 by default, for a shared 2-core machine (scripts/container.sh passes JOBS).
 ARG JOBS=1
-ENV DEBIAN_FRONTEND=noninteractive CCACHE_DISABLE=1
+ARG DEBIAN_FRONTEND=noninteractive
+ENV CCACHE_DISABLE=1
 WORKDIR /src/vgr
 # The dependencies first, so that a change of the sources does not install them again.
 COPY scripts/install-deps.sh scripts/
@@ -25,7 +26,7 @@ RUN BUILD_TYPE=Release CMAKE_ARGS=-DVGR_BUILD_TESTS=OFF JOBS="${JOBS}" scripts/b
 
 # --- runtime ---------------------------------------------------------------------------------------------
 FROM ${BASE_IMAGE} AS runtime
-ENV DEBIAN_FRONTEND=noninteractive
+ARG DEBIAN_FRONTEND=noninteractive
 # No manuals, info pages, translations or documentation in this image (the licences stay).
 RUN printf '%s\n' 'path-exclude=/usr/share/doc/*' 'path-include=/usr/share/doc/*/copyright' \
         'path-exclude=/usr/share/man/*' 'path-exclude=/usr/share/info/*' 'path-exclude=/usr/share/locale/*' \
@@ -37,6 +38,7 @@ RUN apt-get update -qq \
          ocl-icd-libopencl1 pocl-opencl-icd \
          libclblast1 libopenimageio2.4 zlib1g \
          libopencv-core406 libopencv-imgproc406 libopencv-video406 libopencv-videoio406 libopencv-contrib406 \
+         > /dev/null \
     && apt-get clean && rm -rf /var/lib/apt/lists/* /var/cache/debconf/*-old /var/log/apt /var/log/dpkg.log
 COPY --from=build /stage/usr/local/ /usr/local/
 # Kernels are compiled by the driver on first use and cached here (mount a volume to keep them).
