@@ -33,12 +33,14 @@ RUN printf '%s\n' 'path-exclude=/usr/share/doc/*' 'path-include=/usr/share/doc/*
         'path-include=/usr/share/locale/locale.alias' > /etc/dpkg/dpkg.cfg.d/vgr-runtime-excludes
 # The OpenCL ICD loader, PoCL's CPU device, and the packages of the libraries `readelf -d` lists for vgr
 # (OpenCV 4.6's optflow lives in libopencv-contrib406); their own dependencies come with them.
+# RUNTIME_EXTRA: more Debian packages, e.g. "mesa-opencl-icd clinfo" (rusticl; RUSTICL_ENABLE=llvmpipe).
+ARG RUNTIME_EXTRA=""
 RUN apt-get update -qq \
     && apt-get install -y -qq --no-install-recommends \
          ocl-icd-libopencl1 pocl-opencl-icd \
          libclblast1 libopenimageio2.4 zlib1g \
          libopencv-core406 libopencv-imgproc406 libopencv-video406 libopencv-videoio406 libopencv-contrib406 \
-         > /dev/null \
+         ${RUNTIME_EXTRA} > /dev/null \
     && apt-get clean && rm -rf /var/lib/apt/lists/* /var/cache/debconf/*-old /var/log/apt /var/log/dpkg.log
 COPY --from=build /stage/usr/local/ /usr/local/
 # Kernels are compiled by the driver on first use and cached here (mount a volume to keep them).

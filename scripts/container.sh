@@ -6,10 +6,13 @@
 #      the test stage running `vgr devices` and a tiny fit on PoCL inside the build;
 #   4. reports the sizes of the base and the final image.
 # Run as root (debootstrap and rootful podman). Exits non-zero when any step fails.
-# Environment: IMAGE (localhost/vgr), BASE_IMAGE (localhost/vgr-debian12-base), DEBIAN_MIRROR
-# (http://deb.debian.org/debian) and DEBIAN_SECURITY (http://deb.debian.org/debian-security), JOBS (1: parallel compiles in the build stage), NICE (10),
-# STORAGE_DRIVER (podman's own choice, or vfs where that does not work), REBUILD_BASE=1 (make the base
-# image again), TMPDIR (where the base's root file system is made; /var/tmp).
+# Environment (defaults in brackets):
+#   IMAGE [localhost/vgr], BASE_IMAGE [localhost/vgr-debian12-base], REBUILD_BASE=1 (make the base again)
+#   DEBIAN_MIRROR [http://deb.debian.org/debian], DEBIAN_SECURITY [http://deb.debian.org/debian-security]
+#   JOBS [1] parallel compiles in the build stage, NICE [10] niceness of the build
+#   RUNTIME_EXTRA [none] more Debian packages in the final image, e.g. "mesa-opencl-icd clinfo"
+#   STORAGE_DRIVER [podman's own choice, vfs where that does not work]
+#   TMPDIR [/var/tmp] where the base's root file system is made
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -98,7 +101,7 @@ fi
 say "building $IMAGE (JOBS=$JOBS, nice $NICE)"
 t0=$SECONDS
 nice -n "$NICE" "${PODMAN[@]}" build --isolation chroot --pull=never \
-  --build-arg BASE_IMAGE="$BASE_IMAGE" --build-arg JOBS="$JOBS" \
+  --build-arg BASE_IMAGE="$BASE_IMAGE" --build-arg JOBS="$JOBS" --build-arg RUNTIME_EXTRA="${RUNTIME_EXTRA:-}" \
   -t "$IMAGE" -f Dockerfile . || die "podman build failed"
 build_s=$((SECONDS - t0))
 
