@@ -11,7 +11,8 @@
 #   DEBIAN_MIRROR [http://deb.debian.org/debian], DEBIAN_SECURITY [http://deb.debian.org/debian-security]
 #   JOBS [1] parallel compiles in the build stage, NICE [10] niceness of the build
 #   RUNTIME_EXTRA [none] more Debian packages in the final image, e.g. "mesa-opencl-icd clinfo"
-#   STORAGE_DRIVER [podman's own choice, vfs where that does not work]
+#   STORAGE_DRIVER [podman's own choice, vfs where that does not work], in its own store STORAGE_ROOT
+#     [/var/lib/containers/storage-$STORAGE_DRIVER]; BASE_ONLY=1 stops after making the base image
 #   TMPDIR [/var/tmp] where the base's root file system is made
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -40,12 +41,15 @@ if [ "${#missing[@]}" -gt 0 ]; then
 fi
 
 # --- storage driver --------------------------------------------------------------------------------------
+# Another driver than the store's own needs a store of its own (podman refuses to open a store made with
+# another driver: "database configuration mismatch").
 PODMAN=(podman)
+if [ -z "${STORAGE_DRIVER:-}" ] && ! podman info >/dev/null 2>&1; then
+  say "podman's default storage does not work here: $(podman info 2>&1 | tail -1); using vfs"
+  STORAGE_DRIVER=vfs
+fi
 if [ -n "${STORAGE_DRIVER:-}" ]; then
-  PODMAN+=(--storage-driver "$STORAGE_DRIVER")
-elif ! podman info >/dev/null 2>&1; then
-  say "podman's default storage does not work here; using vfs"
-  PODMAN+=(--storage-driver vfs)
+  PODMAN+=(--storage-driver "$STORAGE_DRIVER" --root "${STORAGE_ROOT:-/var/lib/containers/storage-$STORAGE_DRIVER}")
 fi
 "${PODMAN[@]}" info >/dev/null || die "podman info fails: $("${PODMAN[@]}" info 2>&1 | tail -1)"
 say "podman $(podman --version | awk '{print $3}'), storage $("${PODMAN[@]}" info --format '{{.Store.GraphDriverName}}')"
@@ -95,6 +99,11 @@ EOF
   say "base image made in $((SECONDS - t0)) s"
 else
   say "base image $BASE_IMAGE exists (REBUILD_BASE=1 makes it again)"
+fi
+
+if [ "${BASE_ONLY:-0}" = 1 ]; then
+  say "base image $BASE_IMAGE: $("${PODMAN[@]}" image inspect --format '{{.Size}}' "$BASE_IMAGE") bytes (BASE_ONLY=1: no build)"
+  exit 0
 fi
 
 # --- 3. build --------------------------------------------------------------------------------------------
