@@ -511,3 +511,37 @@ TEST_CASE("prep: a chained track captured by an occluder ends where the colour u
     CHECK(visible(checked, 1, 5, 1));   // (4, 5): grey beside the object's edge (the 3x3 blur reaches x = 5)
     CHECK(visible(checked, 0, 5, 1));
 }
+
+TEST_CASE("prep: the motion-boundary criterion ends tracks where the flow is discontinuous, not where it is smooth") {
+    // 40x20: the left half still, the right half moving 2 px right (a step in the flow at x = 20), and a
+    // smooth rotation of 0.01 rad per frame about the centre; the backward flows make both pass the
+    // forward-backward check away from the step.
+    const int W = 40, H = 20;
+    cv::Mat step_f(H, W, CV_32FC2, cv::Scalar(0.f, 0.f)), step_b(H, W, CV_32FC2, cv::Scalar(0.f, 0.f));
+    step_f.colRange(20, W).setTo(cv::Scalar(2.f, 0.f));
+    step_b.colRange(22, W).setTo(cv::Scalar(-2.f, 0.f));
+    cv::Mat rot_f(H, W, CV_32FC2), rot_b(H, W, CV_32FC2);
+    const float a = 0.01f, cx = 19.5f, cy = 9.5f;
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+            const float dx = x - cx, dy = y - cy;
+            rot_f.at<cv::Vec2f>(y, x) = {std::cos(a) * dx - std::sin(a) * dy - dx, std::sin(a) * dx + std::cos(a) * dy - dy};
+            rot_b.at<cv::Vec2f>(y, x) = {std::cos(a) * dx + std::sin(a) * dy - dx, -std::sin(a) * dx + std::cos(a) * dy - dy};
+        }
+    prep::ConsistencyParams on;
+    on.motion_boundary = true;
+    const auto step_off = prep::forward_backward(step_f, step_b), step_on = prep::forward_backward(step_f, step_b, on);
+    const auto rot_on = prep::forward_backward(rot_f, rot_b, on);
+    auto occ = [](const prep::Consistency& c, int x, int y) { return c.occluded.at<uint8_t>(y, x) != 0; };
+    CHECK(!occ(step_off, 19, 10));  // the forward-backward check alone passes beside the step
+    CHECK(!occ(step_off, 20, 10));
+    CHECK(occ(step_on, 19, 10));    // |grad u|^2 = 1 there
+    CHECK(occ(step_on, 20, 10));
+    CHECK(!occ(step_on, 17, 10));   // two pixels away the flow is flat again
+    CHECK(!occ(step_on, 23, 10));
+    CHECK(step_on.confidence.at<float>(10, 19) == 0.f);
+    int rot_marked = 0;
+    for (int y = 1; y + 1 < H; ++y)
+        for (int x = 1; x + 1 < W; ++x) rot_marked += occ(rot_on, x, y);
+    CHECK(rot_marked == 0);  // a rigid rotation's gradient (2 a^2) is far below the threshold
+}

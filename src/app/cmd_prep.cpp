@@ -36,6 +36,8 @@ void add_prep_command(CLI::App& app, Action& action) {
     cmd->add_flag("--no-tracks", [](int64_t) { o.compute_tracks = false; }, "Do not compute a motion prior");
     cmd->add_flag("--no-mask-occlusion", [](int64_t) { o.mask_occlusion = false; },
                   "Computed tracks do not end where they land inside another object's mask");
+    cmd->add_flag("--motion-boundary,!--no-motion-boundary", o.motion_boundary,
+                  "Computed tracks end at motion boundaries (flow gradient above 0.01 |flow|^2 + 0.002)");
     cmd->add_option("--max-colour-jump", o.max_colour_jump,
                     "Computed tracks end where the colour under them jumps by more than this CIE delta E between "
                     "frames (0: off)")

@@ -119,6 +119,13 @@ Consistency forward_backward(const cv::Mat& fwd, const cv::Mat& bwd, const Consi
                 const float e2 = ex * ex + ey * ey;
                 const float m2 = f.dot(f) + b.dot(b);
                 occ = e2 > p.alpha * m2 + p.beta;
+                if (!occ && p.motion_boundary) {
+                    const cv::Vec2f gx = (fwd.at<cv::Vec2f>(y, std::min(x + 1, fwd.cols - 1)) -
+                                          fwd.at<cv::Vec2f>(y, std::max(x - 1, 0))) * 0.5f;
+                    const cv::Vec2f gy = (fwd.at<cv::Vec2f>(std::min(y + 1, fwd.rows - 1), x) -
+                                          fwd.at<cv::Vec2f>(std::max(y - 1, 0), x)) * 0.5f;
+                    occ = gx.dot(gx) + gy.dot(gy) > p.boundary_alpha * f.dot(f) + p.boundary_beta;
+                }
                 conf = occ ? 0.f : std::exp(-e2 / (2.0f * (float)(p.sigma * p.sigma)));
             }
             c.confidence.at<float>(y, x) = conf;

@@ -22,13 +22,18 @@ cv::Mat compute_flow(const cv::Mat& a_rgb8, const cv::Mat& b_rgb8, FlowMethod me
 
 // Forward-backward check of fwd (a->b) against bwd (b->a): per pixel of a, err = |fwd(p) + bwd(p + fwd(p))|;
 // occluded where err^2 > alpha (|fwd|^2 + |bwd|^2) + beta or p + fwd(p) leaves the image; confidence =
-// exp(-err^2 / (2 sigma^2)) where not occluded, 0 where occluded.
+// exp(-err^2 / (2 sigma^2)) where not occluded, 0 where occluded. With motion_boundary, also "occluded"
+// (a chained track ends) at motion boundaries, Sundaram et al.'s second criterion: where
+// |grad u|^2 + |grad v|^2 > boundary_alpha |fwd|^2 + boundary_beta (central differences of fwd), since
+// smoothed flow there carries points of one surface with the other.
 struct Consistency {
     cv::Mat confidence;  // CV_32F [H,W] in [0,1]
     cv::Mat occluded;    // CV_8U [H,W], 1 = occluded
 };
 struct ConsistencyParams {
     double alpha = 0.01, beta = 0.5, sigma = 1.0;
+    bool motion_boundary = false;
+    double boundary_alpha = 0.01, boundary_beta = 0.002;
 };
 Consistency forward_backward(const cv::Mat& fwd, const cv::Mat& bwd, const ConsistencyParams& p = {});
 

@@ -529,8 +529,10 @@ void run_prep(const PrepOptions& o) {
             fwd[t] = compute_flow(rgb[t], rgb[t + 1], method);
             check_interrupt();
             bwd[t] = compute_flow(rgb[t + 1], rgb[t], method);
-            cf[t] = forward_backward(fwd[t], bwd[t]);
-            cb[t] = forward_backward(bwd[t], fwd[t]);
+            ConsistencyParams cp;
+            cp.motion_boundary = o.motion_boundary;
+            cf[t] = forward_backward(fwd[t], bwd[t], cp);
+            cb[t] = forward_backward(bwd[t], fwd[t], cp);
         }
         const double flow_s = std::chrono::duration<double>(clock::now() - tf).count();
         const bool by_masks = o.mask_occlusion && (int)mask_ids.size() == T;
@@ -547,7 +549,7 @@ void run_prep(const PrepOptions& o) {
                       {"query_every", every}, {"flow_seconds", flow_s},
                       {"mean_occluded_fraction", T > 1 ? occl / (T - 1) : 0.0},
                       {"consistency", {{"alpha", 0.01}, {"beta", 0.5}, {"sigma", 1.0}}},
-                      {"mask_occlusion", by_masks}, {"max_colour_jump", o.max_colour_jump}};
+                      {"mask_occlusion", by_masks}, {"motion_boundary", o.motion_boundary}, {"max_colour_jump", o.max_colour_jump}};
         say("flow (" + flow_method_name(method) + ") for " + std::to_string(T - 1) + " frame pairs in " +
             std::to_string((int)std::lround(flow_s)) + " s");
     }
