@@ -545,3 +545,52 @@ TEST_CASE("prep: the motion-boundary criterion ends tracks where the flow is dis
         for (int x = 1; x + 1 < W; ++x) rot_marked += occ(rot_on, x, y);
     CHECK(rot_marked == 0);  // a rigid rotation's gradient (2 a^2) is far below the threshold
 }
+
+TEST_CASE("prep: Lucas-Kanade refinement takes chained tracks back to the true motion where the flow lags") {
+    // A smooth random texture moving (1.5, 0.5) px per frame, and dense flow that lags it by 10% (as dense
+    // flow's smoothing lags small objects): chained, the flow drifts 0.16 px per frame; refined from the
+    // flow's prediction, every step lands on the true position.
+    const int W = 64, H = 48, T = 5;
+    cv::Mat noise(H + 40, W + 40, CV_32F);
+    cv::RNG rng(3);
+    rng.fill(noise, cv::RNG::UNIFORM, 0.f, 255.f);
+    cv::GaussianBlur(noise, noise, cv::Size(0, 0), 1.5);
+    cv::normalize(noise, noise, 0, 255, cv::NORM_MINMAX);
+    std::vector<cv::Mat> grey;
+    for (int t = 0; t < T; ++t) {
+        const cv::Mat m = (cv::Mat_<double>(2, 3) << 1, 0, 20 - 1.5 * t, 0, 1, 20 - 0.5 * t);
+        cv::Mat warped, g;
+        cv::warpAffine(noise, warped, m, cv::Size(W, H), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
+        warped.convertTo(g, CV_8U);
+        grey.push_back(g);
+    }
+    std::vector<cv::Mat> fwd, bwd;
+    std::vector<prep::Consistency> cf, cb;
+    for (int t = 0; t + 1 < T; ++t) {
+        fwd.push_back(cv::Mat(H, W, CV_32FC2, cv::Scalar(1.35f, 0.45f)));
+        bwd.push_back(cv::Mat(H, W, CV_32FC2, cv::Scalar(-1.35f, -0.45f)));
+        cf.push_back(prep::forward_backward(fwd[t], bwd[t]));
+        cb.push_back(prep::forward_backward(bwd[t], fwd[t]));
+    }
+    const auto plain = prep::chain_tracks(2, 8, fwd, bwd, cf, cb);
+    const auto refined = prep::chain_tracks(2, 8, fwd, bwd, cf, cb, nullptr, nullptr, 0.f, &grey);
+    REQUIRE(plain.points == refined.points);
+    auto error = [&](const prep::QueryTracks& tr, int t) {  // mean over the points away from the border
+        double e = 0;
+        int n = 0;
+        for (int i = 0; i < tr.points; ++i) {
+            const float* q = &tr.data[((size_t)2 * tr.points + i) * 4];
+            const float* d = &tr.data[((size_t)t * tr.points + i) * 4];
+            if (q[0] < 12 || q[0] > W - 13 || q[1] < 12 || q[1] > H - 13 || d[2] < 0.5f) continue;
+            e += std::hypot(d[0] - (q[0] + 1.5 * (t - 2)), d[1] - (q[1] + 0.5 * (t - 2)));
+            ++n;
+        }
+        REQUIRE(n > 4);
+        return e / n;
+    };
+    for (int t : {0, 4}) {
+        INFO("frame " << t);
+        CHECK(error(plain, t) > 0.3);    // two lagging steps: 2 x 0.158 px
+        CHECK(error(refined, t) < 0.05);
+    }
+}

@@ -38,6 +38,8 @@ void add_prep_command(CLI::App& app, Action& action) {
                   "Computed tracks do not end where they land inside another object's mask");
     cmd->add_flag("--motion-boundary,!--no-motion-boundary", o.motion_boundary,
                   "Computed tracks end at motion boundaries (flow gradient above 0.01 |flow|^2 + 0.002)");
+    cmd->add_flag("--lk-refine,!--no-lk-refine", o.lk_refine,
+                  "Refine every chained step of the computed tracks by Lucas-Kanade from the flow's prediction");
     cmd->add_option("--max-colour-jump", o.max_colour_jump,
                     "Computed tracks end where the colour under them jumps by more than this CIE delta E between "
                     "frames (0: off)")

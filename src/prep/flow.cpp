@@ -146,11 +146,31 @@ bool inside_other(const cv::Mat& m, int xi, int yi, uint8_t own) {
     return true;
 }
 
+// One chained step refined by pyramidal Lucas-Kanade (11x11 window, one pyramid level) started at the
+// flow's prediction p1: the local window's translation estimate replaces the dense flow's, whose smoothing
+// lags small moving objects (measured: 5% of their motion per frame). A refinement is kept only where LK
+// converged, moved the prediction by less than 1 px, and tracks back from its result to within 0.1 px of
+// p0; elsewhere the flow's prediction stays.
+void refine_step(const cv::Mat& a, const cv::Mat& b, const std::vector<cv::Point2f>& p0, std::vector<cv::Point2f>& p1) {
+    std::vector<cv::Point2f> r = p1, back = p0;
+    std::vector<uint8_t> st, st_b;
+    std::vector<float> err;
+    const cv::Size win(11, 11);
+    const cv::TermCriteria crit(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.005);
+    cv::calcOpticalFlowPyrLK(a, b, p0, r, st, err, win, 1, crit, cv::OPTFLOW_USE_INITIAL_FLOW);
+    cv::calcOpticalFlowPyrLK(b, a, r, back, st_b, err, win, 1, crit, cv::OPTFLOW_USE_INITIAL_FLOW);
+    for (size_t k = 0; k < p0.size(); ++k) {
+        const cv::Point2f moved = r[k] - p1[k], round = back[k] - p0[k];
+        if (st[k] && st_b[k] && moved.dot(moved) < 1.f && round.dot(round) < 0.01f) p1[k] = r[k];
+    }
+}
+
 }  // namespace
 
 QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
                          const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd,
-                         const std::vector<cv::Mat>* ids, const std::vector<cv::Mat>* lab, float max_delta_e) {
+                         const std::vector<cv::Mat>* ids, const std::vector<cv::Mat>* lab, float max_delta_e,
+                         const std::vector<cv::Mat>* grey) {
     if (grid < 1) throw InputError("--grid must be >= 1 (a query point every --grid pixels), it is " + std::to_string(grid));
     const int T = (int)fwd.size() + 1;
     auto colour = [&](int t, float x, float y) {
@@ -176,41 +196,58 @@ QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const
         d[2] = vis ? 1.f : 0.f;
         d[3] = vis ? conf : 0.f;
     };
-    for (int i = 0; i < tr.points; ++i) {
+    const int N = tr.points;
+    const bool refine = grey && (int)grey->size() == T;
+    std::vector<uint8_t> own(N, 0);
+    for (int i = 0; i < N; ++i) {
         put(q, i, pts[i].x, pts[i].y, true, 1.f);
-        const uint8_t own = ids ? (*ids)[q].at<uint8_t>((int)pts[i].y, (int)pts[i].x) : 0;
-        for (int dir = -1; dir <= 1; dir += 2) {
-            float x = pts[i].x, y = pts[i].y, conf = 1.f;
-            bool alive = true;
-            cv::Vec3f last = by_colour ? colour(q, x, y) : cv::Vec3f();
-            for (int t = q + dir; t >= 0 && t < T; t += dir) {
-                if (alive) {
-                    const int from = t - dir;  // frame the step starts in
-                    const cv::Mat& f = dir > 0 ? fwd[from] : bwd[t];
-                    const Consistency& c = dir > 0 ? cons_fwd[from] : cons_bwd[t];
-                    // Occlusion and confidence at the nearest pixel of the current position.
-                    const int xi = std::min(std::max((int)std::lround(x), 0), W - 1);
-                    const int yi = std::min(std::max((int)std::lround(y), 0), H - 1);
-                    if (c.occluded.at<uint8_t>(yi, xi)) {
-                        alive = false;
-                    } else {
-                        const cv::Vec2f d = sample2(f, x, y);
-                        x += d[0];
-                        y += d[1];
-                        conf = std::min(conf, sample1(c.confidence, (float)xi, (float)yi));
-                        if (x < -0.5f || y < -0.5f || x > W - 0.5f || y > H - 0.5f) alive = false;
-                        else if (ids && inside_other((*ids)[t], std::min(std::max((int)std::lround(x), 0), W - 1),
-                                                     std::min(std::max((int)std::lround(y), 0), H - 1), own))
-                            alive = false;
-                        else if (by_colour) {
-                            const cv::Vec3f now = colour(t, x, y);
-                            if (cv::norm(now - last) > max_delta_e) alive = false;
-                            last = now;
-                        }
-                    }
+        if (ids) own[i] = (*ids)[q].at<uint8_t>((int)pts[i].y, (int)pts[i].x);
+    }
+    // Both directions from the query frame, all points a step at a time (the refinement runs per frame pair).
+    for (int dir = -1; dir <= 1; dir += 2) {
+        std::vector<float> x(N), y(N), conf(N, 1.f);
+        std::vector<uint8_t> alive(N, 1);
+        std::vector<cv::Vec3f> last(N);
+        for (int i = 0; i < N; ++i) {
+            x[i] = pts[i].x, y[i] = pts[i].y;
+            if (by_colour) last[i] = colour(q, x[i], y[i]);
+        }
+        for (int t = q + dir; t >= 0 && t < T; t += dir) {
+            const int from = t - dir;  // frame the step starts in
+            const cv::Mat& f = dir > 0 ? fwd[from] : bwd[t];
+            const Consistency& c = dir > 0 ? cons_fwd[from] : cons_bwd[t];
+            std::vector<int> moved;
+            std::vector<cv::Point2f> p0, p1;
+            for (int i = 0; i < N; ++i) {
+                if (!alive[i]) continue;
+                // Occlusion and confidence at the nearest pixel of the current position.
+                const int xi = std::min(std::max((int)std::lround(x[i]), 0), W - 1);
+                const int yi = std::min(std::max((int)std::lround(y[i]), 0), H - 1);
+                if (c.occluded.at<uint8_t>(yi, xi)) {
+                    alive[i] = 0;
+                    continue;
                 }
-                put(t, i, x, y, alive, conf);
+                const cv::Vec2f d = sample2(f, x[i], y[i]);
+                conf[i] = std::min(conf[i], sample1(c.confidence, (float)xi, (float)yi));
+                moved.push_back(i);
+                p0.emplace_back(x[i], y[i]);
+                p1.emplace_back(x[i] + d[0], y[i] + d[1]);
             }
+            if (refine && !p0.empty()) refine_step((*grey)[from], (*grey)[t], p0, p1);
+            for (size_t k = 0; k < moved.size(); ++k) {
+                const int i = moved[k];
+                x[i] = p1[k].x, y[i] = p1[k].y;
+                if (x[i] < -0.5f || y[i] < -0.5f || x[i] > W - 0.5f || y[i] > H - 0.5f) alive[i] = 0;
+                else if (ids && inside_other((*ids)[t], std::min(std::max((int)std::lround(x[i]), 0), W - 1),
+                                             std::min(std::max((int)std::lround(y[i]), 0), H - 1), own[i]))
+                    alive[i] = 0;
+                else if (by_colour) {
+                    const cv::Vec3f now = colour(t, x[i], y[i]);
+                    if (cv::norm(now - last[i]) > max_delta_e) alive[i] = 0;
+                    last[i] = now;
+                }
+            }
+            for (int i = 0; i < N; ++i) put(t, i, x[i], y[i], alive[i] != 0, conf[i]);
         }
     }
     return tr;

@@ -58,10 +58,12 @@ struct QueryTracks {
 // lab (optional, [T] CV_32FC3 CIE Lab frames, smoothed): a track also ends where the colour under it jumps
 // by more than max_delta_e (CIE76) from one frame to the next, the capture by an occluder that neither the
 // forward-backward check nor (without masks) the ids see.
+// grey (optional, [T] CV_8U frames): every step is refined by pyramidal Lucas-Kanade started at the flow's
+// prediction, kept where it converges, moves the prediction less than 1 px and tracks back within 0.1 px.
 QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
                          const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd,
                          const std::vector<cv::Mat>* ids = nullptr, const std::vector<cv::Mat>* lab = nullptr,
-                         float max_delta_e = 0.f);
+                         float max_delta_e = 0.f, const std::vector<cv::Mat>* grey = nullptr);
 // The smoothed Lab frames chain_tracks' colour check reads (3x3 box filter of the 8-bit RGB frames).
 std::vector<cv::Mat> lab_frames(const std::vector<cv::Mat>& rgb8);
 

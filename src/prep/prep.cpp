@@ -537,11 +537,19 @@ void run_prep(const PrepOptions& o) {
         const double flow_s = std::chrono::duration<double>(clock::now() - tf).count();
         const bool by_masks = o.mask_occlusion && (int)mask_ids.size() == T;
         const std::vector<cv::Mat> lab = o.max_colour_jump > 0 ? lab_frames(rgb) : std::vector<cv::Mat>();
+        std::vector<cv::Mat> grey;
+        if (o.lk_refine)
+            for (const auto& m : rgb) {
+                cv::Mat g;
+                cv::cvtColor(m, g, cv::COLOR_RGB2GRAY);
+                grey.push_back(g);
+            }
         const int every = o.query_every > 0 ? o.query_every : (T + o.max_query_frames - 1) / o.max_query_frames;
         for (int q = 0; q < T; q += every) {
             check_interrupt();
             tracks.push_back(chain_tracks(q, o.grid, fwd, bwd, cf, cb, by_masks ? &mask_ids : nullptr,
-                                          o.max_colour_jump > 0 ? &lab : nullptr, o.max_colour_jump));
+                                          o.max_colour_jump > 0 ? &lab : nullptr, o.max_colour_jump,
+                                          o.lk_refine ? &grey : nullptr));
         }
         double occl = 0;
         for (const auto& c : cf) occl += cv::mean(c.occluded)[0];
@@ -549,7 +557,7 @@ void run_prep(const PrepOptions& o) {
                       {"query_every", every}, {"flow_seconds", flow_s},
                       {"mean_occluded_fraction", T > 1 ? occl / (T - 1) : 0.0},
                       {"consistency", {{"alpha", 0.01}, {"beta", 0.5}, {"sigma", 1.0}}},
-                      {"mask_occlusion", by_masks}, {"motion_boundary", o.motion_boundary}, {"max_colour_jump", o.max_colour_jump}};
+                      {"mask_occlusion", by_masks}, {"motion_boundary", o.motion_boundary}, {"lk_refine", o.lk_refine}, {"max_colour_jump", o.max_colour_jump}};
         say("flow (" + flow_method_name(method) + ") for " + std::to_string(T - 1) + " frame pairs in " +
             std::to_string((int)std::lround(flow_s)) + " s");
     }
