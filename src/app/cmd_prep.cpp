@@ -37,9 +37,11 @@ void add_prep_command(CLI::App& app, Action& action) {
     cmd->add_flag("--no-mask-occlusion", [](int64_t) { o.mask_occlusion = false; },
                   "Computed tracks do not end where they land inside another object's mask");
     cmd->add_flag("--motion-boundary,!--no-motion-boundary", o.motion_boundary,
-                  "Computed tracks end at motion boundaries (flow gradient above 0.01 |flow|^2 + 0.002)");
+                  "Computed tracks end at motion boundaries (flow gradient above 0.01 |flow|^2 + 0.002; on by "
+                  "default, --no-motion-boundary switches it off)");
     cmd->add_flag("--lk-refine,!--no-lk-refine", o.lk_refine,
-                  "Refine every chained step of the computed tracks by Lucas-Kanade from the flow's prediction");
+                  "Refine every chained step of the computed tracks by Lucas-Kanade from the flow's prediction (on by "
+                  "default, --no-lk-refine switches it off)");
     cmd->add_option("--max-colour-jump", o.max_colour_jump,
                     "Computed tracks end where the colour under them jumps by more than this CIE delta E between "
                     "frames (0: off)")

@@ -25,10 +25,10 @@ struct PrepOptions {
     // Computed tracks end where they land inside another object's mask (chain_tracks, docs/prep.md).
     bool mask_occlusion = true;
     // Computed tracks end at motion boundaries (Sundaram et al.'s flow-gradient criterion; docs/prep.md).
-    bool motion_boundary = false;
+    bool motion_boundary = true;
     // Every chained step of a computed track is refined by Lucas-Kanade from the flow's prediction
     // (chain_tracks; docs/prep.md).
-    bool lk_refine = false;
+    bool lk_refine = true;
     // Computed tracks end where the colour under them jumps by more than this CIE76 delta E between frames
     // (0: off; chain_tracks, docs/prep.md).
     float max_colour_jump = 0.f;
