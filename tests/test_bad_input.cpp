@@ -222,9 +222,13 @@ Setup copy_syn(const std::function<void(const fs::path&)>& f = {}) {
         if (f) f(x.d / "in");
     };
 }
-Setup copy_scene(const std::function<void(const fs::path&)>& f) {
-    return [f](const Ctx& x) {
+// The cases break a scene's files as a hand edit or another tool would. The CRC-32s prep records ('files' in
+// scene.json) would name each such file damaged before its content is read, so the copies drop them (as
+// scenes written without them have none), except where a case is about the checksums.
+Setup copy_scene(const std::function<void(const fs::path&)>& f, bool keep_checksums = false) {
+    return [f, keep_checksums](const Ctx& x) {
         copy_tree(x.scene, x.d / "s");
+        if (!keep_checksums) edit_json(x.d / "s" / "scene.json", [](json& j) { j.erase("files"); });
         f(x.d / "s");
     };
 }
@@ -478,6 +482,24 @@ Group fit_cases() {
     Group g{"fit", true, {}};
     auto& v = g.cases;
     // the scene manifest
+    auto Sc = [&](const std::string& in, const std::string& needle, const std::function<void(const fs::path&)>& f) {
+        return F(in, "{d}/s", needle, copy_scene(f, true));
+    };
+    v.push_back(Sc("a frame PNG with one byte changed (its checksum)", "frames/00001.png: checksum mismatch", [](const fs::path& s) {
+        std::string b = file_bytes(s / "frames/00001.png");
+        b[b.size() / 2] ^= 0x10;
+        put_bytes(s / "frames/00001.png", b);
+    }));
+    v.push_back(Sc("a depth file with one byte changed (its checksum)", "depth/00002.npy: checksum mismatch", [](const fs::path& s) {
+        std::string b = file_bytes(s / "depth/00002.npy");
+        b[b.size() - 3] ^= 0x01;
+        put_bytes(s / "depth/00002.npy", b);
+    }));
+    v.push_back(Sc("a file listed in scene.json missing", "depth/00003.npy: listed in scene.json but missing",
+                   [](const fs::path& s) { fs::remove(s / "depth/00003.npy"); }));
+    v.push_back(Sc("a 'files' entry outside the folder", "is not a relative path with a crc32 string",
+                   [](const fs::path& s) { scene_json(s, [](json& j) { j["files"]["../x.npy"] = "00000000"; }); }));
+    v.push_back(Sc("'files' not an object", "'files' must be an object", [](const fs::path& s) { scene_json(s, [](json& j) { j["files"] = 3; }); }));
     v.push_back(S("scene.json not JSON", "scene.json: not valid JSON", [](const fs::path& s) { put_bytes(s / "scene.json", "{ width: 3"); }));
     v.push_back(S("scene.json cut in half", "scene.json: not valid JSON", [](const fs::path& s) { cut_file(s / "scene.json", 0.5); }));
     v.push_back(S("scene.json empty", "scene.json: not valid JSON", [](const fs::path& s) { put_bytes(s / "scene.json", ""); }));

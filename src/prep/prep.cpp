@@ -19,6 +19,7 @@
 #include "host/interrupt.hpp"
 #include "io/image_io.hpp"
 #include "io/atomic_file.hpp"
+#include "io/checksum.hpp"
 #include "io/npy.hpp"
 #include "io/paths.hpp"
 #include "io/video.hpp"
@@ -577,6 +578,16 @@ void run_prep(const PrepOptions& o) {
     }
     check_interrupt();
     manifest["priors"] = priors;
+    {  // the CRC-32 of every file written, verified by load_scene
+        nlohmann::json files = nlohmann::json::object();
+        std::vector<fs::path> all;
+        for (const auto& e : fs::recursive_directory_iterator(tmp))
+            if (e.is_regular_file()) all.push_back(e.path());
+        std::sort(all.begin(), all.end());
+        for (const auto& f : all)
+            files[f.lexically_relative(tmp).generic_string()] = io::crc32_hex(io::crc32_of(io::read_file(f.string())));
+        manifest["files"] = files;
+    }
     manifest["prep_seconds"] = std::chrono::duration<double>(clock::now() - t0).count();
     io::write_file_atomic((tmp / "scene.json").string(), manifest.dump(2) + "\n");
     staged.commit("scene", replace);

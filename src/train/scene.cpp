@@ -9,6 +9,8 @@
 
 #include "host/errors.hpp"
 #include "io/image_io.hpp"
+#include "io/atomic_file.hpp"
+#include "io/checksum.hpp"
 #include "io/json_fields.hpp"
 #include "io/npy.hpp"
 
@@ -50,6 +52,22 @@ Scene load_scene(const std::string& dir) {
     if (!j.contains("version") || !j["version"].is_number_integer() || j["version"] != kSceneVersion)
         throw InputError(src + ": scene format version " + (j.contains("version") ? io::json_excerpt(j["version"]) : "(none)") +
                          " is not one this vgr reads (" + std::to_string(kSceneVersion) + "); prepare the scene again with vgr prep");
+    // The CRC-32 of every file prep wrote ('files', {relative path: crc32 hex}; scenes written before it, or by
+    // hand, have none and are read as they are): a damaged or missing file is named before anything is read.
+    if (j.contains("files")) {
+        if (!j["files"].is_object()) throw InputError(src + ": 'files' must be an object of {path: crc32}");
+        for (auto it = j["files"].begin(); it != j["files"].end(); ++it) {
+            const fs::path rel(it.key());
+            bool safe = !rel.empty() && rel.is_relative();
+            for (const auto& part : rel) safe = safe && part != ".." && part != ".";
+            if (!safe || !it.value().is_string())
+                throw InputError(src + ": 'files' entry " + io::json_excerpt(nlohmann::json(it.key())) +
+                                 " is not a relative path with a crc32 string");
+            const fs::path f = root / rel;
+            if (!fs::is_regular_file(f, ec)) throw InputError(f.string() + ": listed in scene.json but missing");
+            io::check_crc32(f.string(), io::crc32_of(io::read_file(f.string())), it.value().get<std::string>());
+        }
+    }
     // Sizes the splatting engine renders; every field checked for its type (io/json_fields).
     s.width = (int)io::json_int(j, "width", 1, 16384, src);
     s.height = (int)io::json_int(j, "height", 1, 16384, src);
