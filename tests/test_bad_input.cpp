@@ -124,9 +124,17 @@ std::map<std::string, long long> listing(const fs::path& dir) {
 // Without Mesa's rusticl device (which tests/main.cpp exposes): no check here depends on which devices there
 // are, and starting it costs every command that lists the devices 0.3 s.
 // VGR_BAD_INPUT_CLI=PATH runs another vgr binary (e.g. an older build, to see which cases it fails).
+// Under AddressSanitizer (scripts/sanitize.sh: the CLI is sanitized too) there is no address-space limit:
+// ASan reserves terabytes of shadow memory up front and cannot start within one; its allocator refuses
+// impossible sizes itself.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr const char* kAddressLimit = "";
+#else
+constexpr const char* kAddressLimit = "ulimit -v 12000000; ";
+#endif
 FILE* start_vgr(const std::string& env, const std::string& args) {
     const char* cli = std::getenv("VGR_BAD_INPUT_CLI");
-    const std::string cmd = "ulimit -v 12000000; exec env -u RUSTICL_ENABLE " + env + " timeout -k 5 60 " +
+    const std::string cmd = std::string(kAddressLimit) + "exec env -u RUSTICL_ENABLE " + env + " timeout -k 5 60 " +
                             std::string(cli && *cli ? cli : VGR_CLI_PATH) + " " + args + " 2>&1 < /dev/null";
     return popen(cmd.c_str(), "r");
 }
