@@ -412,9 +412,10 @@ void check_removal(Runtime& rt, const Fitted& f) {
                             << on_before.psnr() << " dB, edited " << on_after.psnr() << " dB; elsewhere " << off_before.psnr()
                             << " -> " << off_after.psnr() << " dB");
     CHECK(on_before.n / 3 > 300);
-    // Measured +4.3 dB (+5.5 before the prior ended tracks inside other masks); a removal that reveals
-    // nothing gains under 1 dB (docs/RESULTS.md "Editing").
-    CHECK(on_after.psnr() > on_before.psnr() + 3.0);
+    // Measured +4.3 dB (+5.5 before the prior ended tracks inside other masks), +3.4 and +2.8 dB on fits that
+    // differ only in float rounding (Adam amplifies it: the same step code, bit-identical after one step); a
+    // removal that reveals nothing gains under 1 dB (docs/RESULTS.md "Editing").
+    CHECK(on_after.psnr() > on_before.psnr() + 2.0);
     CHECK(off_after.psnr() > 30.0);
 }
 

@@ -523,13 +523,12 @@ TEST_CASE("loss: the smoothness term and its gradient match a CPU reference on e
     ModelConfig mc;
     mc.P = P, mc.L = L, mc.frames = 10;
     std::mt19937 rng(17);
-    std::vector<float> coefs(N * NB * 3), v0(N * NB * 3);
+    std::vector<float> coefs(N * NB * 3);
     for (auto& c : coefs) c = (float)(uni(rng) - 0.5) * 0.2f;
-    for (auto& v : v0) v = (float)(uni(rng) - 0.5);
     const auto G = acceleration_gram(P, L);
     const float w = 0.7f;
     double e_ref = 0;
-    std::vector<double> g_ref(v0.begin(), v0.end());
+    std::vector<double> g_ref(coefs.size(), 0.0);
     for (size_t i = 0; i < N; ++i)
         for (int d = 0; d < 3; ++d)
             for (int j = 0; j < NB; ++j) {
@@ -544,11 +543,10 @@ TEST_CASE("loss: the smoothness term and its gradient match a CPU reference on e
         sc.P = P, sc.L = L;
         GaussianBuffers params = GaussianBuffers::allocate(rt, sc, N, "p");
         rt.write(params.pos_coefs, coefs);
-        auto v = rt.upload(v0, "v");
         SmoothTerm term(rt, mc);
-        term.compute(params, N, w, v);
+        term.compute(params, N, w);
         CHECK(rt.read(term.energy())[0] == doctest::Approx(e_ref).epsilon(1e-4));
-        const auto got = rt.read(v);
+        const auto got = rt.read(term.gradient(), N * NB * 3);
         double worst = 0;
         for (size_t k = 0; k < got.size(); ++k) worst = std::max(worst, std::abs(got[k] - g_ref[k]));
         CHECK(worst < 1e-5);

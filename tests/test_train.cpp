@@ -62,6 +62,22 @@ std::vector<double> random_vec(size_t n, uint32_t seed, double lo, double hi) {
 
 size_t wg_of(Runtime& rt) { return std::min<size_t>(64, rt.device().max_work_group_size); }
 
+// The gradients the trainer's Adam forms from gradients v1, v2 [n,3] on the positions at t1 and t2
+// (Adam::expand, kernels/optim/adam_traj.cl): the means' [n,3] (v1 + v2) and the coefficients' [n,NB,3].
+std::pair<std::vector<float>, std::vector<float>> expand_positions(Runtime& rt, const Buffer<float>& v1,
+                                                                   const Buffer<float>& v2, const Buffer<float>& b1,
+                                                                   const Buffer<float>& b2, int NB, size_t n) {
+    Adam adam(rt);
+    auto ones = rt.upload(std::vector<float>{1.f}, "ones");
+    auto means = rt.alloc<float>(3 * n, "v_means"), coefs = rt.alloc<float>(3 * n * NB, "v_coefs");
+    TrajGrad g;
+    g.ga = &v1, g.gb = &v2, g.wa = &ones, g.wb = &ones, g.nb = 1, g.comps = 3;
+    adam.expand(g, n, means);
+    g.wa = &b1, g.wb = &b2, g.nb = NB;
+    adam.expand(g, n, coefs);
+    return {rt.read(means), rt.read(coefs)};
+}
+
 std::string traj_defines(int P, int L) { return "-DTRAJ_P=" + std::to_string(P) + " -DTRAJ_L=" + std::to_string(L); }
 
 cl_float16 view16(const std::array<double, 9>& Rv, const std::array<double, 3>& tv) {
@@ -541,14 +557,23 @@ TEST_CASE("train: build_extras matches the reference and extras_backward is its 
             const auto b0 = build(std::vector<double>(xm.size(), 0.0), std::vector<double>(xc.size(), 0.0),
                                   std::vector<double>(xa.size(), 0.0));
             const auto bx = build(xm, xc, xa);
-            const auto pre_m = random_vec(xm.size(), 65, -1, 1), pre_c = random_vec(xc.size(), 66, -1, 1);
+            // The kernel adds to the gradient on the position at t2, which the trainer's Adam carries to the
+            // means and (through basis2) the coefficients: a gradient already there (pre_m) reaches them as
+            // pre_m and pre_c.
+            const auto pre_m = random_vec(xm.size(), 65, -1, 1);
+            std::vector<double> pre_c(xc.size());
+            for (int i = 0; i < n; ++i)
+                for (int j = 0; j < c.NB; ++j)
+                    for (int q = 0; q < 3; ++q)
+                        pre_c[((size_t)i * c.NB + j) * 3 + q] = (double)(float)c.basis2[j] * (float)pre_m[3 * i + q];
             auto vy = rt.upload(nonempty(to_f(y)), "v_extras");
-            auto vm = rt.upload(to_f(pre_m), "v_means");
-            auto vc = rt.upload(to_f(pre_c), "v_pos_coefs");
+            auto vm = rt.upload(to_f(pre_m), "v_mu2");
+            auto zero = rt.upload(std::vector<float>(xm.size(), 0.f), "v_mu1");
             auto va = rt.upload(nonempty(std::vector<float>(xa.size(), 123.f)), "v_attrs");
-            k_bwd.args((uint32_t)n, c.W, c.H, view, g.F, g.A, basis2, vy, vm, vc, va);
+            k_bwd.args((uint32_t)n, c.W, c.H, view, g.F, g.A, vy, vm, va);
             rt.launch(k_bwd, Range(round_up(n, wg)), Range(wg));
-            const auto gm = rt.read(vm), gc = rt.read(vc), ga = rt.read(va);
+            auto [gm, gc] = expand_positions(rt, zero, vm, basis2, basis2, c.NB, (size_t)n);
+            const auto ga = rt.read(va);
             double lhs = 0, rhs = 0, scale = 0;
             for (size_t i = 0; i < y.size(); ++i) {
                 lhs += ((double)bx[i] - (double)b0[i]) * y[i];
@@ -591,7 +616,7 @@ TEST_CASE("train: build_extras matches the reference and extras_backward is its 
             CHECK(worst <= 1e-6 * std::max(gscale, 1.0));
             if (g.F == 0) {  // no position channels: the position gradients are left as they were
                 CHECK(gm == to_f(pre_m));
-                CHECK(gc == to_f(pre_c));
+                CHECK(compare(pre_c, gc).max_abs <= 1e-6);
             }
         }
     });
@@ -685,8 +710,8 @@ struct ArapDev {
 // eval_positions + arap_knn (unless nbr is given), then the fit's ArapTerm with those nodes and neighbours
 // (energy, records sorted by Gaussian, scatter, total).
 ArapDev device_arap(Runtime& rt, int P, int L, const Traj& t, const std::vector<uint32_t>& nodes, float weight,
-                    float radius2, const std::vector<int32_t>* nbr_given, const std::vector<double>& pre_m,
-                    const std::vector<double>& pre_c) {
+                    float radius2, const std::vector<int32_t>* nbr_given, const std::vector<double>& pre1,
+                    const std::vector<double>& pre2) {
     const std::string defs = traj_defines(P, L);
     auto k_pos = rt.kernel("train/arap.cl", "eval_positions", defs);
     auto k_knn = rt.kernel("train/arap.cl", "arap_knn", defs);
@@ -700,8 +725,7 @@ ArapDev device_arap(Runtime& rt, int P, int L, const Traj& t, const std::vector<
     auto dnodes = rt.upload(nodes, "nodes");
     auto pos = rt.alloc<float>(3 * n, "positions");
     auto nbr = rt.alloc<int32_t>((size_t)m * kK, "nbr");
-    grads.means = rt.upload(to_f(pre_m), "v_means");
-    grads.pos_coefs = rt.upload(to_f(pre_c), "v_pos_coefs");
+    auto v1 = rt.upload(to_f(pre1), "v_mu1"), v2 = rt.upload(to_f(pre2), "v_mu2");
     k_pos.args(n, params.means, params.pos_coefs, b1, pos);
     rt.launch(k_pos, Range(round_up(n, wg)), Range(wg));
     if (nbr_given) rt.write(nbr, *nbr_given);
@@ -717,13 +741,12 @@ ArapDev device_arap(Runtime& rt, int P, int L, const Traj& t, const std::vector<
     cfg.w_arap = weight;
     ArapTerm term(rt, mc, cfg);
     REQUIRE(term.restore(nodes, rt.read(nbr), n));
-    term.compute(params, b1, b2, grads);
+    term.compute(params, b1, b2, v1, v2);
     ArapDev d;
     d.pos1 = rt.read(pos);
     d.nbr = rt.read(nbr);
     d.node_energy = rt.read(term.node_energy());
-    d.v_means = rt.read(grads.means);
-    d.v_coefs = rt.read(grads.pos_coefs);
+    std::tie(d.v_means, d.v_coefs) = expand_positions(rt, v1, v2, b1, b2, t.NB, (size_t)t.n);
     d.total = rt.read(term.energy())[0];
     return d;
 }
@@ -883,16 +906,20 @@ TEST_CASE("train: ARAP positions, neighbours, energy and gradient match the refe
         for (int k = 0; k < 3; ++k) REQUIRE(nbr[a * kK + k] >= 0);
     const double weight = 0.1;
     const auto r = ref::arap(nodes, nbr, kK, t.means, t.coefs, n, t.NB, t.basis1, t.basis2, weight);
-    const auto pre_m = random_vec(t.means.size(), 1, -1e-3, 1e-3), pre_c = random_vec(t.coefs.size(), 2, -1e-3, 1e-3);
+    // Gradients already there (on the positions at t1 and t2): the term adds to them.
+    const auto pre1 = random_vec(t.means.size(), 1, -1e-3, 1e-3), pre2 = random_vec(t.means.size(), 2, -1e-3, 1e-3);
     for_each_device([&](Runtime& rt) {
-        const auto d = device_arap(rt, P, L, t, nodes, (float)weight, (float)radius2, nullptr, pre_m, pre_c);
+        const auto d = device_arap(rt, P, L, t, nodes, (float)weight, (float)radius2, nullptr, pre1, pre2);
         CHECK(compare(p1, d.pos1).max_abs <= 1e-6);
         CHECK(std::vector<int>(d.nbr.begin(), d.nbr.end()) == nbr);
         double worst_node = 0;
         for (int a = 0; a < M; ++a) worst_node = std::max(worst_node, std::abs(d.node_energy[a] - r.node_energy[a]) / r.node_energy[a]);
-        std::vector<double> gm(pre_m.size()), gc(pre_c.size());
-        for (size_t i = 0; i < gm.size(); ++i) gm[i] = pre_m[i] + r.v_means[i];
-        for (size_t i = 0; i < gc.size(); ++i) gc[i] = pre_c[i] + r.v_pos_coefs[i];
+        std::vector<double> gm(pre1.size()), gc(r.v_pos_coefs);
+        for (size_t i = 0; i < gm.size(); ++i) gm[i] = pre1[i] + pre2[i] + r.v_means[i];
+        for (size_t i = 0; i < (size_t)t.n; ++i)
+            for (int j = 0; j < t.NB; ++j)
+                for (int c3 = 0; c3 < 3; ++c3)
+                    gc[(i * t.NB + j) * 3 + c3] += t.basis1[j] * pre1[3 * i + c3] + t.basis2[j] * pre2[3 * i + c3];
         const auto em = compare(gm, d.v_means), ec = compare(gc, d.v_coefs);
         const double gmax = std::max(max_abs(r.v_means), max_abs(r.v_pos_coefs));
         MESSAGE("energy " << r.energy << " device " << d.total << ", worst node rel err " << worst_node
@@ -946,9 +973,9 @@ TEST_CASE("train: ARAP of a rigid motion is zero and its rotation is the motion'
             }
         }
         CHECK(r.energy <= 1e-10 * edge2);
-        const auto zero_m = std::vector<double>(t.means.size(), 0.0), zero_c = std::vector<double>(t.coefs.size(), 0.0);
+        const auto zero_m = std::vector<double>(t.means.size(), 0.0);
         for_each_device([&](Runtime& rt) {
-            const auto d = device_arap(rt, P, L, t, nodes, 1.0f, 1.0f, &nbr32, zero_m, zero_c);
+            const auto d = device_arap(rt, P, L, t, nodes, 1.0f, 1.0f, &nbr32, zero_m, zero_m);
             MESSAGE(names[config] << ": device energy " << d.total << " (mean squared edge " << edge2 << ")");
             CHECK(d.total <= 1e-8 * edge2);
             CHECK(max_abs(to_d(d.v_means)) <= 1e-5);
@@ -969,13 +996,13 @@ TEST_CASE("train: ARAP neighbours match a brute-force search, the radius keeps t
     const auto t = trajectories(c.p1, c.p2, P, L, 0.0, 1.0, 15);
     const auto nodes = pick_nodes(n, 30, 16);
     const auto p1 = ref::positions(t.means, t.coefs, t.basis1, n);
-    const auto zero_m = std::vector<double>(t.means.size(), 0.0), zero_c = std::vector<double>(t.coefs.size(), 0.0);
+    const auto zero_m = std::vector<double>(t.means.size(), 0.0);
     for_each_device([&](Runtime& rt) {
         for (double radius : {1e-4, 0.15, 0.2, 10.0}) {
             INFO("radius " << radius);
             REQUIRE(distances_distinct(nodes, p1, radius * radius));
             const auto want = ref::knn(nodes, p1, n, kK, radius * radius);
-            const auto d = device_arap(rt, P, L, t, nodes, 1.0f, (float)(radius * radius), nullptr, zero_m, zero_c);
+            const auto d = device_arap(rt, P, L, t, nodes, 1.0f, (float)(radius * radius), nullptr, zero_m, zero_m);
             CHECK(std::vector<int>(d.nbr.begin(), d.nbr.end()) == want);
             const int dropped = (int)std::count(want.begin(), want.end(), -1);
             if (radius < 1e-3) CHECK(dropped == 2 * (int)nodes.size());  // only the first 3 kept
@@ -1215,6 +1242,62 @@ TEST_CASE("train: adam_rows matches a reference Adam with the learning rate by c
                 CHECK(std::abs(p1[c.width - 1] - p0[c.width - 1]) == doctest::Approx(3e-4).epsilon(1e-3));
             }
         }
+    });
+}
+
+TEST_CASE("train: Adam with the gradient in compact form matches a reference Adam on the full gradient") {
+    // The trainer's trajectory groups (kernels/optim/adam_traj.cl): element (r, j, d) of the gradient is
+    // wa[j] ga[r,d] + wb[j] gb[r,d] (+ gs), formed inside the update; the reference forms it on the host.
+    struct Case { int rows, nb, comps, split; bool b, s; };
+    const Case cases[] = {{41, 6, 3, 2, true, false}, {41, 6, 3, 2, true, true}, {33, 6, 4, 2, false, false},
+                          {29, 1, 3, 1, true, false}, {10, 5, 3, 0, true, true}};
+    for_each_device([&](Runtime& rt) {
+        Adam adam(rt);
+        for (const auto& c : cases) {
+            INFO(c.rows << " rows, nb " << c.nb << ", comps " << c.comps << ", split " << c.split << (c.b ? ", gb" : "")
+                        << (c.s ? ", gs" : ""));
+            const size_t n = (size_t)c.rows * c.nb * c.comps, width = (size_t)c.nb * c.comps;
+            auto p = random_vec(n, 1, -1, 1);
+            std::vector<double> m(n, 0.0), v(n, 0.0);
+            auto dp = rt.upload(to_f(p), "p");
+            auto dm = rt.upload(std::vector<float>(n, 0.f), "m");
+            auto dv = rt.upload(std::vector<float>(n, 0.f), "v");
+            auto dga = rt.alloc<float>((size_t)c.rows * c.comps, "ga"), dgb = rt.alloc<float>((size_t)c.rows * c.comps, "gb");
+            auto dwa = rt.alloc<float>((size_t)c.nb, "wa"), dwb = rt.alloc<float>((size_t)c.nb, "wb");
+            auto dgs = rt.alloc<float>(n, "gs"), full = rt.alloc<float>(n, "full");
+            TrajGrad tg;
+            tg.ga = &dga, tg.wa = &dwa, tg.nb = c.nb, tg.comps = c.comps;
+            if (c.b) tg.gb = &dgb, tg.wb = &dwb;
+            if (c.s) tg.gs = &dgs;
+            for (int t = 1; t <= 4; ++t) {
+                const auto ga = random_vec((size_t)c.rows * c.comps, 20 + t, -2, 2), gb = random_vec(ga.size(), 30 + t, -2, 2);
+                const auto wa = random_vec((size_t)c.nb, 40 + t, -1, 1), wb = random_vec((size_t)c.nb, 50 + t, -1, 1);
+                const auto gs = random_vec(n, 60 + t, -0.5, 0.5);
+                for (auto [b, h] : {std::pair{&dga, &ga}, {&dgb, &gb}, {&dwa, &wa}, {&dwb, &wb}, {&dgs, &gs}}) rt.write(*b, to_f(*h));
+                std::vector<double> g(n);
+                for (size_t i = 0; i < n; ++i) {
+                    const size_t r = i / width, j = (i % width) / c.comps, d = i % c.comps;
+                    const double ra = (float)wa[j] * (double)(float)ga[r * c.comps + d];
+                    const double rb = c.b ? (float)wb[j] * (double)(float)gb[r * c.comps + d] : 0.0;
+                    g[i] = ra + rb + (c.s ? (double)(float)gs[i] : 0.0);
+                }
+                adam.expand(tg, (size_t)c.rows, full);
+                CHECK(compare(g, rt.read(full)).max_abs <= 1e-6);  // the gradient the update forms
+                const float lr_a = (float)(1e-2 / t), lr_b = (float)(3e-4 / t);
+                ref::adam_rows_step(p, g, m, v, (int)width, c.split * c.comps, lr_a, lr_b, t, 0.9f, 0.999f, 1e-15f);
+                adam.step_traj(dp, tg, dm, dv, (size_t)c.rows, c.split, lr_a, lr_b, t);
+            }
+            const auto ep = compare(p, rt.read(dp)), em = compare(m, rt.read(dm)), ev = compare(v, rt.read(dv));
+            CHECK(ep.max_abs <= 1e-6);
+            CHECK(em.rel_l2 <= 1e-6);
+            CHECK(ev.rel_l2 <= 1e-6);
+        }
+        // A gradient buffer shorter than its rows is refused before the launch.
+        auto p = rt.alloc<float>(30, "p"), m = rt.alloc<float>(30, "m"), v = rt.alloc<float>(30, "v");
+        auto ga = rt.alloc<float>(9, "short_ga"), w = rt.alloc<float>(1, "w");
+        TrajGrad tg;
+        tg.ga = &ga, tg.wa = &w, tg.nb = 1, tg.comps = 3;
+        CHECK_THROWS_WITH_AS(adam.step_traj(p, tg, m, v, 10, 1, 1e-3f, 1e-3f, 1), doctest::Contains("short_ga"), LaunchError);
     });
 }
 
@@ -1869,7 +1952,7 @@ GflowCase gflow_case(int n, uint32_t seed, bool piecewise_constant = false) {
     return c;
 }
 struct GflowOut {
-    std::vector<float> stats, w, v_coefs;
+    std::vector<float> stats, w, v_coefs, v_means;
 };
 GflowOut device_gflow(Runtime& rt, const GflowCase& c, float weight) {
     const size_t n = c.means.size() / 3, wg = wg_of(rt);
@@ -1885,15 +1968,17 @@ GflowOut device_gflow(Runtime& rt, const GflowCase& c, float weight) {
     const size_t groups = (n + wg - 1) / wg;
     auto resid = rt.alloc<float>(2 * n, "resid"), w = rt.alloc<float>(n, "w"), partials = rt.alloc<float>(3 * groups, "partials");
     auto stats = rt.alloc<float>(2, "stats");
-    auto vc = rt.upload(std::vector<float>(c.coefs.size(), 0.f), "v_coefs");
+    auto v1 = rt.upload(std::vector<float>(3 * n, 0.f), "v_mu1"), v2 = rt.upload(std::vector<float>(3 * n, 0.f), "v_mu2");
     k_res.args((uint32_t)n, c.W, c.H, c.t1, c.t2, c.T, (uint32_t)c.npts, c.cell, c.gx, c.gy, (float)c.bg, (float)c.min_alpha,
                (float)c.z_margin, (float)c.max_spread, means, coefs, b1, b2, tr, cells, depth, alpha, resid, w, partials);
     rt.launch(k_res, Range(groups * wg), Range(wg));
     k_red.args((uint32_t)groups, c.W, c.H, partials, stats);
     rt.launch(k_red, Range(wg), Range(wg));
-    k_grad.args((uint32_t)n, c.W, c.H, weight, b1, b2, resid, w, stats, vc);
+    k_grad.args((uint32_t)n, c.W, c.H, weight, resid, w, stats, v1, v2);
     rt.launch(k_grad, Range(round_up(n, wg)), Range(wg));
-    return {rt.read(stats), rt.read(w), rt.read(vc)};
+    GflowOut o{rt.read(stats), rt.read(w), {}, {}};
+    std::tie(o.v_means, o.v_coefs) = expand_positions(rt, v1, v2, b1, b2, c.NB, n);
+    return o;
 }
 ref::GaussFlowResult ref_gflow(const GflowCase& c, const std::vector<double>& coefs, double weight = 1.0) {
     return ref::gauss_flow(c.means, coefs, c.NB, c.basis1, c.basis2, c.tracks, c.npts, c.cells, c.cell, c.gx, c.gy, c.depth,
@@ -1951,6 +2036,7 @@ TEST_CASE("train: Gaussian motion term matches the reference on every device, ex
         }
         CHECK(both >= r.count - 2);
         CHECK(worst <= 1e-4 * max_abs(r.grad_coefs));
+        CHECK(max_abs(to_d(o.v_means)) == 0.0);  // motion only: -g at t1 and +g at t2 cancel in the means
         if (o.stats[1] == (float)r.count) CHECK(std::abs(o.stats[0] - r.loss) <= 1e-4 * r.loss);
 
         // Every Gaussian moving exactly as the prior says where it sits: no loss, no gradient. One Gaussian,

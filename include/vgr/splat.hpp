@@ -39,6 +39,11 @@ struct SplatConfig {
     // Gaussian's depth (z) only, not its weights (opacity, position, shape). The trainer's setting: a depth
     // loss that moved weights fought the render loss (docs/training.md).
     bool depth_detached = false;
+    // The backward writes the trajectory coefficients' gradients. Off: it leaves grads.pos_coefs and
+    // grads.rot_coefs alone (they may be empty) and grads.means, grads.quats hold the gradients on the
+    // position and rotation at the render's time, from which the caller forms them (the trainer does it
+    // inside Adam, kernels/optim/adam_traj.cl: the [N, NB, 7] gradient is never stored).
+    bool coef_grads = true;
     int nb() const { return P + 2 * L; }
 };
 

@@ -129,13 +129,14 @@ __kernel void gflow_reduce(const uint groups, const int width, const int height,
 }
 
 // weight * dL/d(pos_coefs), added; the canonical means get none (u2 - u1 does not depend on them).
+// The gradient on the motion from t1 to t2 is -g on the position at t1 and +g on the position at t2: the
+// trainer's Adam carries both to the coefficients through the bases (b2 - b1) and to the means as g - g = 0.
 __kernel void gflow_grad(const uint n, const int width, const int height, const float weight,
-                         __global const float* basis1,     // [NB]
-                         __global const float* basis2,     // [NB]
                          __global const float* resid,      // [N,2]
                          __global const float* wts,        // [N]
                          __global const float* stats,      // [2] from gflow_reduce
-                         __global float* v_pos_coefs) {    // [N,NB,3] added to
+                         __global float* v_mu1,            // [N,3] added to
+                         __global float* v_mu2) {          // [N,3] added to
     const uint i = get_global_id(0);
     if (i >= n) return;
     const float w = wts[i], cnt = stats[1];
@@ -144,10 +145,8 @@ __kernel void gflow_grad(const uint n, const int width, const int height, const 
     const float g = weight * w * 0.5f / (cnt * (float)max(width, height));
     const float gu = g * (r.x > 0.f ? 1.f : (r.x < 0.f ? -1.f : 0.f)) * 0.5f * (float)width;
     const float gv = g * (r.y > 0.f ? 1.f : (r.y < 0.f ? -1.f : 0.f)) * 0.5f * (float)height;
-    for (int j = 0; j < TRAJ_NB; ++j) {
-        const float db = basis2[j] - basis1[j];
-        const uint k = (i * TRAJ_NB + j) * 3;
-        v_pos_coefs[k] += gu * db;
-        v_pos_coefs[k + 1] += gv * db;
-    }
+    v_mu1[3 * i] -= gu;
+    v_mu1[3 * i + 1] -= gv;
+    v_mu2[3 * i] += gu;
+    v_mu2[3 * i + 1] += gv;
 }

@@ -10,11 +10,12 @@
 #include "loss/group_sum.h"
 
 // One work-item per Gaussian (global round_up(n, WG), local WG). partials[g] (row 0 of [3,G]) <- the group's
-// sum of sum_d c_d^T G c_d; v_pos_coefs += grad_scale * 2 G c_d for every axis d.
+// sum of sum_d c_d^T G c_d; v_smooth <- grad_scale * 2 G c_d for every axis d (the trainer's Adam adds it to
+// the coefficients' gradient, kernels/optim/adam_traj.cl).
 __kernel void smooth_grad(const uint n, const float grad_scale,
                           __global const float* gram,       // [NB,NB]
                           __global const float* pos_coefs,  // [N,NB,3]
-                          __global float* v_pos_coefs,      // [N,NB,3] added to
+                          __global float* v_smooth,         // [N,NB,3] written
                           __global float* partials) {       // [3,G]
     __local float red[3][WG];
     const uint i = get_global_id(0), lid = get_local_id(0);
@@ -27,7 +28,7 @@ __kernel void smooth_grad(const uint n, const float grad_scale,
                 float gc = 0.f;
                 for (int k = 0; k < TRAJ_NB; ++k) gc += gram[j * TRAJ_NB + k] * c[k];
                 e += c[j] * gc;
-                v_pos_coefs[((size_t)i * TRAJ_NB + j) * 3 + d] += 2.f * grad_scale * gc;
+                v_smooth[((size_t)i * TRAJ_NB + j) * 3 + d] = 2.f * grad_scale * gc;
             }
         }
     }

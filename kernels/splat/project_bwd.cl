@@ -4,12 +4,18 @@
 // means, quats, log_scales, opacity_logits, colors, pos_coefs, rot_coefs, extras; plus the densification
 // statistic grad2d_norm. Recomputes the forward quantities from the parameters (nothing else saved).
 // Culled Gaussians get zero gradients. With accumulate != 0 the gradients are added to the outputs.
-// Defines: TRAJ_P, TRAJ_L, CHANNELS.
+// With COEF_GRADS 0 the trajectory coefficients' gradients are not written (v_pos_coefs, v_rot_coefs are not
+// touched): v_means and v_quats then are the gradients on the position and rotation at tau, from which the
+// caller forms them (the trainer, inside Adam: kernels/optim/adam_traj.cl).
+// Defines: TRAJ_P, TRAJ_L, CHANNELS, COEF_GRADS (default 1).
 #include "splat/projection.h"
 
 #define REC (VGR_REC_EXTRAS + CHANNELS)
 #ifndef GRAD_ATOMIC
 #define GRAD_ATOMIC 0
+#endif
+#ifndef COEF_GRADS
+#define COEF_GRADS 1
 #endif
 
 #define OUT(buf, idx, val) buf[idx] = (accumulate ? buf[idx] : 0.f) + (val)
@@ -131,6 +137,7 @@ __kernel void project_backward(const uint n, const int width, const int height, 
     OUT(v_colors, 3 * i + 1, r[VGR_REC_COLOR + 1]);
     OUT(v_colors, 3 * i + 2, r[VGR_REC_COLOR + 2]);
     for (int c = 0; c < CHANNELS; ++c) OUT(v_extras, i * CHANNELS + c, r[VGR_REC_EXTRAS + c]);
+#if COEF_GRADS
     for (int j = 0; j < TRAJ_NB; ++j) {
         const float b = basis[j];
         const uint pb = (i * TRAJ_NB + j) * 3, rb = (i * TRAJ_NB + j) * 4;
@@ -142,6 +149,7 @@ __kernel void project_backward(const uint n, const int width, const int height, 
         OUT(v_rot_coefs, rb + 2, b * v_q.s2);
         OUT(v_rot_coefs, rb + 3, b * v_q.s3);
     }
+#endif
     const float g2 = visible ? sqrt(vpx * vpx + vpy * vpy) : 0.f;
     OUT(grad2d_norm, i, g2);
 }

@@ -198,7 +198,6 @@ __kernel void arap_energy(const uint m, const float weight,
     energy[a] = E * scale;
 }
 
-// One work-item: adds every record into v_means and v_pos_coefs in (node, slot) order; sums the energy.
 // The Gaussian each gradient record (node a, slot s: 0 the node, 1..K its neighbours) belongs to, as a sort
 // key (~0 for an empty slot), with the record's index: sorted once per neighbour rebuild, so that the scatter
 // can sum each Gaussian's records in record order.
@@ -216,15 +215,14 @@ __kernel void arap_target_keys(const uint m,
 }
 
 // One work-item per position of the records sorted by Gaussian: the first of each Gaussian's run sums the
-// run's gradients (in record order) and adds them once to means and, through the bases, pos_coefs.
+// run's gradients (in record order) and adds them once to the gradients on the positions at t1 and t2 (the
+// trainer's Adam carries them to means and pos_coefs, kernels/optim/adam_traj.cl).
 __kernel void arap_scatter(const uint nrec,
                            __global const uint* keys,     // [M*(K+1)] sorted Gaussians (~0 last)
                            __global const uint* records,  // [M*(K+1)] record of each position
-                           __global const float* basis1,  // [NB]
-                           __global const float* basis2,  // [NB]
                            __global const float* rec,     // [M,K+1,6] dE/dp at t1, t2
-                           __global float* v_means,       // [N,3]
-                           __global float* v_pos_coefs) { // [N,NB,3]
+                           __global float* v_mu1,         // [N,3] added to
+                           __global float* v_mu2) {       // [N,3] added to
     const uint i = get_global_id(0);
     if (i >= nrec) return;
     const uint g = keys[i];
@@ -235,9 +233,6 @@ __kernel void arap_scatter(const uint nrec,
         g1 += vload3(0, r);
         g2 += vload3(0, r + 3);
     }
-    vstore3(vload3(g, v_means) + g1 + g2, g, v_means);
-    for (int j = 0; j < TRAJ_NB; ++j) {
-        const uint k = g * TRAJ_NB + j;
-        vstore3(vload3(k, v_pos_coefs) + basis1[j] * g1 + basis2[j] * g2, k, v_pos_coefs);
-    }
+    vstore3(vload3(g, v_mu1) + g1, g, v_mu1);
+    vstore3(vload3(g, v_mu2) + g2, g, v_mu2);
 }

@@ -25,13 +25,12 @@ __kernel void build_extras(const uint n, const int width, const int height, cons
     for (int a = 0; a < A; ++a) extras[i * C + F + a] = attrs[i * A + a];
 }
 
-// v_extras [N,F+A] from the engine -> v_means, v_pos_coefs (added) and v_attrs (written).
+// v_extras [N,F+A] from the engine -> v_mu2, the gradient on the position at t2 (added; the trainer's Adam
+// carries it to means and pos_coefs, kernels/optim/adam_traj.cl), and v_attrs (written).
 __kernel void extras_backward(const uint n, const int width, const int height, const float16 view,
                               const int F, const int A,
-                              __global const float* basis2,     // [NB]
                               __global const float* v_extras,   // [N,F+A]
-                              __global float* v_means,          // [N,3] accumulated
-                              __global float* v_pos_coefs,      // [N,NB,3] accumulated
+                              __global float* v_mu2,            // [N,3] accumulated
                               __global float* v_attrs) {        // [N,A]
     const uint i = get_global_id(0);
     if (i >= n) return;
@@ -40,11 +39,7 @@ __kernel void extras_backward(const uint n, const int width, const int height, c
         const float vx = v_extras[i * C + 0] * 0.5f * (float)width;
         const float vy = v_extras[i * C + 1] * 0.5f * (float)height;
         const float3 vmu = (float3)(view.s0 * vx + view.s3 * vy, view.s1 * vx + view.s4 * vy, view.s2 * vx + view.s5 * vy);
-        vstore3(vload3(i, v_means) + vmu, i, v_means);
-        for (int j = 0; j < TRAJ_NB; ++j) {
-            const uint k = i * TRAJ_NB + j;
-            vstore3(vload3(k, v_pos_coefs) + basis2[j] * vmu, k, v_pos_coefs);
-        }
+        vstore3(vload3(i, v_mu2) + vmu, i, v_mu2);
     }
     for (int a = 0; a < A; ++a) v_attrs[i * A + a] = v_extras[i * C + F + a];
 }

@@ -165,7 +165,8 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     const std::string red = std::string(" -DGRAD_ATOMIC=") + (reduce_ == GradReduce::Atomic ? "1" : "0") +
                             (cfg.depth_detached ? " -DDEPTH_DETACHED=1" : "");
     k_project_ = rt.kernel("splat/project.cl", "project_forward", traj);
-    k_project_bwd_ = rt.kernel("splat/project_bwd.cl", "project_backward", traj + ch + red);
+    k_project_bwd_ = rt.kernel("splat/project_bwd.cl", "project_backward",
+                               traj + ch + red + (cfg.coef_grads ? "" : " -DCOEF_GRADS=0"));
     k_gather_counts_ = rt.kernel("splat/intersect.cl", "gather_tile_counts");
     k_emit_ = rt.kernel("splat/intersect.cl", "emit_intersections");
     k_ranges_ = rt.kernel("splat/intersect.cl", "tile_ranges");
@@ -377,8 +378,10 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
     need(grads.log_scales.name(), grads.log_scales.size(), 3 * n);
     need(grads.opacity_logits.name(), grads.opacity_logits.size(), n);
     need(grads.colors.name(), grads.colors.size(), 3 * n);
-    need(grads.pos_coefs.name(), grads.pos_coefs.size(), nb * 3 * n);
-    need(grads.rot_coefs.name(), grads.rot_coefs.size(), nb * 4 * n);
+    if (cfg_.coef_grads) {
+        need(grads.pos_coefs.name(), grads.pos_coefs.size(), nb * 3 * n);
+        need(grads.rot_coefs.name(), grads.rot_coefs.size(), nb * 4 * n);
+    }
     need(grads.extras.name(), grads.extras.size(), (size_t)cfg_.C * n);
     need(grad2d_norm.name(), grad2d_norm.size(), n);
     const cl_float16 view = view_arg(cam_);
@@ -396,7 +399,8 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
     k_project_bwd_.args((uint32_t)n, cfg_.width, cfg_.height, (uint32_t)cap_m_, view, (int)(accumulate ? 1 : 0), g.means, g.quats,
                         g.log_scales, g.opacity_logits, g.pos_coefs, g.rot_coefs, basis_, ntiles_, gauss_offset_, records_,
                         grads.means, grads.quats, grads.log_scales, grads.opacity_logits, grads.colors,
-                        grads.pos_coefs, grads.rot_coefs, grads.extras, grad2d_norm);
+                        cfg_.coef_grads ? grads.pos_coefs : grads.means, cfg_.coef_grads ? grads.rot_coefs : grads.quats,
+                        grads.extras, grad2d_norm);
     rt_.launch(k_project_bwd_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
 }
 

@@ -1,5 +1,5 @@
-// Owns: the host side of the Adam step (bias corrections, checks, launch of kernels/optim/adam.cl) and
-// the exponential learning-rate schedule.
+// Owns: the host side of the Adam step (bias corrections, checks, launches of kernels/optim/adam_rows.cl and
+// adam_traj.cl) and the exponential learning-rate schedule.
 #include "train/adam.hpp"
 
 #include <algorithm>
@@ -43,6 +43,71 @@ void Adam::step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m,
     k_.args((uint32_t)n, width, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, g, m, v,
             slot < 0 ? -1 : slot, (float)t, flags_);
     rt_.launch(k_, Range(round_up(n, wg_)), Range(wg_));
+}
+
+std::pair<Kernel*, Kernel*> Adam::traj_kernels(const TrajGrad& g) {
+    const std::string opts = "-DNB=" + std::to_string(g.nb) + "u -DCOMPS=" + std::to_string(g.comps) +
+                             "u -DUSE_B=" + (g.gb ? "1" : "0") + " -DUSE_S=" + (g.gs ? "1" : "0");
+    auto it = k_traj_.find(opts);
+    if (it == k_traj_.end()) {
+        Kernel a = rt_.kernel("optim/adam_traj.cl", "adam_traj", opts);
+        Kernel e = rt_.kernel("optim/adam_traj.cl", "traj_grad_expand", opts);
+        it = k_traj_.emplace(opts, std::make_pair(std::move(a), std::move(e))).first;
+    }
+    return {&it->second.first, &it->second.second};
+}
+
+size_t Adam::check_traj(const TrajGrad& g, size_t rows) const {
+    if (!g.ga || !g.wa || (g.gb && !g.wb)) throw LaunchError("Adam: a compact gradient needs ga and wa (and wb with gb)");
+    if (g.nb < 1 || g.comps < 1) throw InputError("Adam: a compact gradient needs nb, comps >= 1");
+    const size_t n = rows * (size_t)g.nb * (size_t)g.comps;
+    if (n > 0xFFFFFFFFull) throw InputError("Adam: " + std::to_string(n) + " values exceed 2^32");
+    auto need = [](const Buffer<float>& b, size_t want) {
+        if (b.size() < want)
+            throw LaunchError("Adam: buffer '" + b.name() + "' holds " + std::to_string(b.size()) + " values, " +
+                              std::to_string(want) + " needed");
+    };
+    need(*g.ga, rows * (size_t)g.comps);
+    need(*g.wa, (size_t)g.nb);
+    if (g.gb) {
+        need(*g.gb, rows * (size_t)g.comps);
+        need(*g.wb, (size_t)g.nb);
+    }
+    if (g.gs) need(*g.gs, n);
+    return n;
+}
+
+void Adam::step_traj(Buffer<float>& p, const TrajGrad& g, Buffer<float>& m, Buffer<float>& v, size_t rows, int split,
+                     float lr_a, float lr_b, int t, int slot) {
+    if (slot >= kFlagSlots) throw LaunchError("Adam: flag slot " + std::to_string(slot) + " out of range");
+    if (t < 1) throw InputError("Adam: step " + std::to_string(t) + " (steps count from 1)");
+    const size_t n = check_traj(g, rows);
+    for (const auto* b : {&p, &m, &v})
+        if (b->size() < n)
+            throw LaunchError("Adam: buffer '" + b->name() + "' holds " + std::to_string(b->size()) + " values, " +
+                              std::to_string(n) + " needed");
+    if (n == 0) return;
+    const float bc1 = (float)(1.0 - std::pow((double)params_.beta1, t));
+    const float bc2 = (float)(1.0 - std::pow((double)params_.beta2, t));
+    // Unused inputs get a valid buffer that is never read.
+    Kernel& k = *traj_kernels(g).first;
+    k.args((uint32_t)n, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, *g.ga,
+           g.gb ? *g.gb : *g.ga, *g.wa, g.wb ? *g.wb : *g.wa, g.gs ? *g.gs : *g.ga, m, v, slot < 0 ? -1 : slot,
+           (float)t, flags_);
+    const size_t wg = std::max<size_t>(1, std::min(wg_, k.max_work_group()));
+    rt_.launch(k, Range(round_up(n, wg)), Range(wg));
+}
+
+void Adam::expand(const TrajGrad& g, size_t rows, Buffer<float>& out) {
+    const size_t n = check_traj(g, rows);
+    if (out.size() < n)
+        throw LaunchError("Adam: buffer '" + out.name() + "' holds " + std::to_string(out.size()) + " values, " +
+                          std::to_string(n) + " needed");
+    if (n == 0) return;
+    Kernel& k = *traj_kernels(g).second;
+    k.args((uint32_t)n, *g.ga, g.gb ? *g.gb : *g.ga, *g.wa, g.wb ? *g.wb : *g.wa, g.gs ? *g.gs : *g.ga, out);
+    const size_t wg = std::max<size_t>(1, std::min(wg_, k.max_work_group()));
+    rt_.launch(k, Range(round_up(n, wg)), Range(wg));
 }
 
 void adam_step(Runtime& rt, Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n,

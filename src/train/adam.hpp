@@ -2,6 +2,9 @@
 // learning-rate schedule exponential_lr (3DGS's expon_lr without the delay).
 #pragma once
 
+#include <map>
+#include <utility>
+
 #include "host/runtime.hpp"
 
 namespace vgr {
@@ -15,6 +18,19 @@ struct AdamParams {
 // Adam's first and second moments of one parameter array (the shape of the parameters).
 struct AdamMoments {
     Buffer<float> m, v;
+};
+
+// A gradient in the compact form a training step leaves for the trajectory groups
+// (kernels/optim/adam_traj.cl): element (r, j, d) of [rows, nb, comps] is
+// wa[j] ga[r, d] + wb[j] gb[r, d] (with gb) + gs[r, j, d] (with gs). The coefficients of positions: ga, gb the
+// gradients on the position at t1 and t2, wa, wb the bases there; the means: nb = 1 and weights 1.
+struct TrajGrad {
+    const Buffer<float>* ga = nullptr;  // [rows, comps]
+    const Buffer<float>* gb = nullptr;  // [rows, comps] or none
+    const Buffer<float>* wa = nullptr;  // [nb]
+    const Buffer<float>* wb = nullptr;  // [nb] (with gb)
+    const Buffer<float>* gs = nullptr;  // [rows, nb, comps] or none
+    int nb = 1, comps = 3;
 };
 
 // Holds the kernel; step() is what the trainer calls for each parameter group every step.
@@ -31,6 +47,12 @@ public:
                    int split, float lr_a, float lr_b, int t, int slot = -1);
     void step(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m, Buffer<float>& v, size_t n, float lr,
               int t, int slot = -1);
+    // The same for p [rows, nb, comps] with the gradient in compact form, formed inside the update (never
+    // stored); basis index j < split takes lr_a, the rest lr_b.
+    void step_traj(Buffer<float>& p, const TrajGrad& g, Buffer<float>& m, Buffer<float>& v, size_t rows, int split,
+                   float lr_a, float lr_b, int t, int slot = -1);
+    // out [rows, nb, comps] <- that gradient in full, as step_traj forms it (tests, FitState::gradients()).
+    void expand(const TrajGrad& g, size_t rows, Buffer<float>& out);
     const AdamParams& params() const { return params_; }
     static constexpr int kFlagSlots = 16;
     // [3 kFlagSlots]: per slot, the first step since clear_flags() with a non-finite value before the update,
@@ -41,7 +63,12 @@ public:
 private:
     Runtime& rt_;
     AdamParams params_;
+    // Checks g's buffers against rows and returns the number of floats, rows nb comps.
+    size_t check_traj(const TrajGrad& g, size_t rows) const;
+    // adam_traj and traj_grad_expand built for g's shape and inputs.
+    std::pair<Kernel*, Kernel*> traj_kernels(const TrajGrad& g);
     Kernel k_;
+    std::map<std::string, std::pair<Kernel, Kernel>> k_traj_;  // by build options
     size_t wg_;
     Buffer<float> flags_;
 };

@@ -70,11 +70,11 @@ void ArapTerm::sort_targets(uint32_t count) {
 }
 
 void ArapTerm::compute(const GaussianBuffers& params, const Buffer<float>& basis1, const Buffer<float>& basis2,
-                       GaussianBuffers& grads) {
+                       Buffer<float>& v_mu1, Buffer<float>& v_mu2) {
     k_energy_.args(m_, weight_, nodes_, nbr_, params.means, params.pos_coefs, basis1, basis2, rec_, energy_);
     rt_.launch(k_energy_, Range(round_up(m_, wg_)), Range(wg_));
     const uint32_t nrec = m_ * (kK + 1);
-    k_scatter_.args(nrec, tkeys_, trec_, basis1, basis2, rec_, grads.means, grads.pos_coefs);
+    k_scatter_.args(nrec, tkeys_, trec_, rec_, v_mu1, v_mu2);
     rt_.launch(k_scatter_, Range(round_up(std::max<uint32_t>(nrec, 1), wg_)), Range(wg_));
     k_total_.args(m_, 1.0f, energy_, total_);
     rt_.launch(k_total_, Range(red_wg_, 1), Range(red_wg_, 1));

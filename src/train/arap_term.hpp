@@ -1,6 +1,6 @@
 // Owns: the as-rigid-as-possible neighbour term as device work (kernels/train/arap.cl): the sampled nodes
 // and their K nearest neighbours at a frame t1 (rebuilt every arap_every steps and after densification),
-// the energy between t1 and t2 (weighted; energy()) and its gradient on means and pos_coefs.
+// the energy between t1 and t2 (weighted; energy()) and its gradient on the positions at t1 and t2.
 #pragma once
 
 #include <cstdint>
@@ -27,10 +27,11 @@ public:
     // [NB]) among the first `count` Gaussians of params (capacity `capacity`).
     void rebuild(const GaussianBuffers& params, size_t count, size_t capacity, const Buffer<float>& basis1,
                  std::mt19937& rng);
-    // energy() <- weight / (M K) sum ||e(t2) - R e(t1)||^2 over the current neighbours; gradient added to
-    // grads.means and grads.pos_coefs.
+    // energy() <- weight / (M K) sum ||e(t2) - R e(t1)||^2 over the current neighbours; its gradient on each
+    // Gaussian's position at t1 and t2 added to v_mu1, v_mu2 [N,3] (the trainer's Adam carries them to
+    // means and pos_coefs: adam_traj.cl).
     void compute(const GaussianBuffers& params, const Buffer<float>& basis1, const Buffer<float>& basis2,
-                 GaussianBuffers& grads);
+                 Buffer<float>& v_mu1, Buffer<float>& v_mu2);
     const Buffer<float>& energy() const { return total_; }  // [1], weight included
     const Buffer<float>& node_energy() const { return energy_; }  // [M] per node, weight included
 

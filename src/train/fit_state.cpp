@@ -36,6 +36,7 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
     sc.L = mc_.L;
     sc.C = C_;
     sc.depth_detached = cfg.depth_detached;
+    sc.coef_grads = false;  // formed inside Adam from the gradients at t1 and t2 (optimise())
     if (cfg.deterministic) sc.grad_reduce = GradReduce::Records;
     engine_ = std::make_unique<SplatEngine>(rt, sc);
     cam_.bg = {mc_.background[0], mc_.background[1], mc_.background[2]};
@@ -57,6 +58,7 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
     }
     zeros_ = rt.alloc<float>(2, "zeros");
     rt.fill(zeros_, 0.f);
+    ones_ = rt.upload(std::vector<float>{1.f}, "ones");
     wg_ = std::min<size_t>(64, rt.device().max_work_group_size);
 
     targets_ = std::make_unique<FrameTargets>(rt, s, mc_.labels, mc_.features > 0);
@@ -103,13 +105,19 @@ void FitState::set_model(const HostModel& m) {
     rebuild_views();
 }
 
-// The arrays a step needs per Gaussian besides the parameters and moments.
+// The arrays a step needs per Gaussian besides the parameters and moments. The gradients of the trajectory
+// coefficients are not stored (grads_.pos_coefs, rot_coefs stay empty): grads_.means and v_mu2_ hold the
+// gradients on the position at t1 and t2, grads_.quats the one on the rotation at t1, and Adam forms the
+// coefficients' gradients from them (kernels/optim/adam_traj.cl).
 void FitState::allocate_step_arrays(size_t cap) {
     SplatConfig sc;
-    sc.P = mc_.P;
-    sc.L = mc_.L;
+    sc.P = 0;
+    sc.L = 0;
     sc.C = A_;
     grads_ = GaussianBuffers::allocate(rt_, sc, cap, "grad");
+    v_mu2_ = rt_.alloc<float>(cap * 3, "grad.mu_t2");
+    rt_.fill(v_mu2_, 0.f);
+    full_grads_ = GaussianBuffers();
     extras_ = rt_.alloc<float>(cap * (size_t)C_, "extras");
     v_extras_ = rt_.alloc<float>(cap * (size_t)C_, "v_extras");
     grad2d_ = rt_.alloc<float>(cap, "grad2d");
@@ -177,26 +185,26 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
     if (backward) {
         StageScope stage(rt_, "render_backward");
         engine_->backward(render_in_, up_, render_grad_, grad2d_);
+        rt_.fill(v_mu2_, 0.f, 3 * (size_t)n);
         if (C_ > 0) {
-            k_extras_bwd_.args(n, s_.width, s_.height, view, F_, A_, basis2_, v_extras_, grads_.means, grads_.pos_coefs,
-                               grads_.extras);
+            k_extras_bwd_.args(n, s_.width, s_.height, view, F_, A_, v_extras_, v_mu2_, grads_.extras);
             rt_.launch(k_extras_bwd_, Range(round_up(std::max<size_t>(n, 1), wg_)), Range(wg_));
         }
     }
     if (gflow_ && tracks) {
         StageScope stage(rt_, "gauss_flow_loss");
         gflow_->compute(t1, t2, tracks_.at(t1), params_, count_, basis1_, basis2_, engine_->depth(), engine_->alpha(),
-                        cfg_.w_gflow, grads_.pos_coefs);
+                        cfg_.w_gflow, grads_.means, v_mu2_);
         ran.gflow = count_ > 0;
     }
     if (arap_runs()) {
         StageScope stage(rt_, "arap");
-        arap_->compute(params_, basis1_, basis2_, grads_);
+        arap_->compute(params_, basis1_, basis2_, grads_.means, v_mu2_);
         ran.arap = true;
     }
     if (smooth_ && count_ > 0) {
         StageScope stage(rt_, "smooth");
-        smooth_->compute(params_, count_, cfg_.w_smooth, grads_.pos_coefs);
+        smooth_->compute(params_, count_, cfg_.w_smooth);
         ran.smooth = true;
     }
     return ran;
@@ -233,7 +241,40 @@ void FitState::step(int it, std::mt19937& rng, std::vector<int>& order) {
 
 void FitState::gradient(int t1, int t2) {
     write_bases(t1, t2);
-    pass(t1, t2, true);
+    const Ran ran = pass(t1, t2, true);
+    // Every group's gradient in full, formed as optimise() forms it.
+    if (full_grads_.means.size() < grads_.means.size()) {
+        SplatConfig sc;
+        sc.P = mc_.P;
+        sc.L = mc_.L;
+        sc.C = A_;
+        full_grads_ = GaussianBuffers::allocate(rt_, sc, cap_, "grad.full");
+    }
+    full_grads_.count = count_;
+    for (const auto& g : param_groups(mc_)) {
+        const size_t len = count_ * (size_t)g.width;
+        if (len == 0) continue;
+        auto& out = group_buffer(full_grads_, g.group);
+        if (auto tg = traj_grad(g.group, ran.smooth)) adam_.expand(*tg, count_, out);
+        else rt_.copy(group_buffer(grads_, g.group), out, len);
+    }
+}
+
+std::optional<TrajGrad> FitState::traj_grad(Group g, bool smooth) const {
+    TrajGrad tg;
+    switch (g) {
+        case Group::Means:  // dL/dmean = dL/dmu(t1) + dL/dmu(t2)
+            tg.ga = &grads_.means, tg.gb = &v_mu2_, tg.wa = &ones_, tg.wb = &ones_, tg.nb = 1, tg.comps = 3;
+            return tg;
+        case Group::PosCoefs:
+            tg.ga = &grads_.means, tg.gb = &v_mu2_, tg.wa = &basis1_, tg.wb = &basis2_, tg.nb = mc_.nb(), tg.comps = 3;
+            if (smooth && smooth_) tg.gs = &smooth_->gradient();
+            return tg;
+        case Group::RotCoefs:  // the rotation is rendered at t1 only
+            tg.ga = &grads_.quats, tg.wa = &basis1_, tg.nb = mc_.nb(), tg.comps = 4;
+            return tg;
+        default: return std::nullopt;
+    }
 }
 
 void FitState::rebuild_arap(int t1, std::mt19937& rng) {
@@ -263,19 +304,22 @@ void FitState::optimise(int t) {
     const float lr_pos = (float)exponential_lr(cfg_.lr_pos0, cfg_.lr_pos1, t, cfg_.iters);
     const float lr_poly = (float)exponential_lr(cfg_.lr_poly0, cfg_.lr_poly1, t, cfg_.iters);
     const float lr_four = (float)exponential_lr(cfg_.lr_fourier0, cfg_.lr_fourier1, t, cfg_.iters);
+    const bool smooth = smooth_ && count_ > 0;
     for (const auto& g : param_groups(mc_)) {
         const size_t len = count_ * (size_t)g.width;
         if (len == 0) continue;
         auto& p = group_buffer(params_, g.group);
         const auto& gr = group_buffer(grads_, g.group);
+        const auto tg = traj_grad(g.group, smooth);
         AdamMoments& mo = moments(g.group);
         const int slot = (int)g.group;
         switch (g.group) {
             // Trajectory coefficients: polynomial columns (P rows of 3 or 4 components), then Fourier.
             // The group's numerical-guard slot is its Group value (flags(), docs/training.md).
-            case Group::PosCoefs: adam_.step_rows(p, gr, mo.m, mo.v, len, g.width, mc_.P * 3, lr_poly, lr_four, t, slot); break;
-            case Group::RotCoefs: adam_.step_rows(p, gr, mo.m, mo.v, len, g.width, mc_.P * 4, lr_poly, lr_four, t, slot); break;
-            case Group::Means: adam_.step(p, gr, mo.m, mo.v, len, lr_pos, t, slot); break;
+            // Their gradients in compact form (traj_grad()), formed inside the update.
+            case Group::PosCoefs:
+            case Group::RotCoefs: adam_.step_traj(p, *tg, mo.m, mo.v, count_, mc_.P, lr_poly, lr_four, t, slot); break;
+            case Group::Means: adam_.step_traj(p, *tg, mo.m, mo.v, count_, 1, lr_pos, lr_pos, t, slot); break;
             case Group::Quats: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_rot, t, slot); break;
             case Group::LogScales: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_scale, t, slot); break;
             case Group::Opacity: adam_.step(p, gr, mo.m, mo.v, len, cfg_.lr_opacity, t, slot); break;

@@ -58,7 +58,9 @@ public:
     void gradient(int t1, int t2);
     // The ARAP nodes and neighbours drawn from rng at t1, as a step does when they are due.
     void rebuild_arap(int t1, std::mt19937& rng);
-    const GaussianBuffers& gradients() const { return grads_; }
+    // Every group's gradient of the last gradient() in full (a step never stores the trajectory coefficients'
+    // gradients: Adam forms them, traj_grad()).
+    const GaussianBuffers& gradients() const { return full_grads_; }
 
     // Enqueues the copy of this step's loss terms and one non-blocking read.
     void request_losses();
@@ -101,6 +103,9 @@ private:
     void write_bases(int t1, int t2);
     // The forward render, every loss and (with backward) the gradient of the step at t1, t2 into grads_.
     Ran pass(int t1, int t2, bool backward);
+    // The gradient of a group a step leaves in compact form (means, pos_coefs, rot_coefs), with the smoothness
+    // term's gradient when it ran; none for the other groups (grads_ holds them).
+    std::optional<TrajGrad> traj_grad(Group g, bool smooth) const;
     bool arap_runs() const { return arap_ && count_ > (size_t)ArapTerm::kK + 1; }
     void optimise(int t);
     void allocate_step_arrays(size_t cap);
@@ -133,6 +138,8 @@ private:
     Buffer<float> basis_table_;               // [T, NB] the basis at every frame
     Buffer<float> basis1_, basis2_, zeros_;  // [NB] at t1 and t2; [2] the value of a term that is off
     GaussianBuffers params_, grads_, render_in_, render_grad_;
+    Buffer<float> v_mu2_, ones_;   // [N,3] the gradient on the position at t2; [1] = 1
+    GaussianBuffers full_grads_;   // gradients(), allocated by the first gradient()
     std::vector<AdamMoments> moments_;  // one per parameter group, in Group order
     Buffer<float> extras_, v_extras_, grad2d_;
     RenderGrads up_;

@@ -54,7 +54,7 @@ GaussFlowLoss::TrackCells GaussFlowLoss::track_cells(Runtime& rt, const Scene& s
 
 void GaussFlowLoss::compute(int t1, int t2, const Buffer<float>& tracks, const GaussianBuffers& params, size_t count,
                             const Buffer<float>& basis1, const Buffer<float>& basis2, const Buffer<float>& depth,
-                            const Buffer<float>& alpha, float weight, Buffer<float>& v_pos_coefs) {
+                            const Buffer<float>& alpha, float weight, Buffer<float>& v_mu1, Buffer<float>& v_mu2) {
     const uint32_t n = (uint32_t)count;
     if (n == 0) return;
     const TrackCells& c = cells_.at(t1);
@@ -66,7 +66,7 @@ void GaussFlowLoss::compute(int t1, int t2, const Buffer<float>& tracks, const G
     rt_.launch(k_res_, Range(groups * wg_), Range(wg_));
     k_red_.args((uint32_t)groups, W_, H_, partials_, stats_);
     rt_.launch(k_red_, Range(wg_), Range(wg_));
-    k_grad_.args(n, W_, H_, weight, basis1, basis2, resid_, wts_, stats_, v_pos_coefs);
+    k_grad_.args(n, W_, H_, weight, resid_, wts_, stats_, v_mu1, v_mu2);
     rt_.launch(k_grad_, Range(round_up(n, wg_)), Range(wg_));
 }
 

@@ -39,7 +39,7 @@ std::vector<double> acceleration_gram(int P, int L) {
     return G;
 }
 
-SmoothTerm::SmoothTerm(Runtime& rt, const ModelConfig& mc) : rt_(rt) {
+SmoothTerm::SmoothTerm(Runtime& rt, const ModelConfig& mc) : rt_(rt), nb_(mc.nb()) {
     wg_ = 64;
     while (wg_ > rt.device().max_work_group_size) wg_ /= 2;
     const std::string opts = "-DTRAJ_P=" + std::to_string(mc.P) + " -DTRAJ_L=" + std::to_string(mc.L) + " -DWG=" + std::to_string(wg_);
@@ -51,12 +51,13 @@ SmoothTerm::SmoothTerm(Runtime& rt, const ModelConfig& mc) : rt_(rt) {
     rt.fill(total_, 0.f);
 }
 
-void SmoothTerm::compute(const GaussianBuffers& params, size_t count, float weight, Buffer<float>& v_pos_coefs) {
+void SmoothTerm::compute(const GaussianBuffers& params, size_t count, float weight) {
     if (count == 0) return;
+    if (grad_.size() < count * (size_t)nb_ * 3) grad_ = rt_.alloc<float>(params.pos_coefs.size(), "smooth.grad");
     const size_t groups = (count + wg_ - 1) / wg_;
     if (partials_.size() < 3 * groups) partials_ = rt_.alloc<float>(3 * groups, "smooth.partials");
     const float scale = weight / (float)count;
-    k_grad_.args((uint32_t)count, scale, gram_, params.pos_coefs, v_pos_coefs, partials_);
+    k_grad_.args((uint32_t)count, scale, gram_, params.pos_coefs, grad_, partials_);
     rt_.launch(k_grad_, Range(groups * wg_), Range(wg_));
     k_reduce_.args((uint32_t)groups, scale, partials_, total_);
     rt_.launch(k_reduce_, Range(wg_, 1), Range(wg_, 1));

@@ -20,15 +20,17 @@ class SmoothTerm {
 public:
     SmoothTerm(Runtime& rt, const ModelConfig& mc);
     // energy() <- weight / count * sum_i sum_d c_id^T G c_id over the first `count` Gaussians;
-    // v_pos_coefs += its gradient. Nothing when count is 0.
-    void compute(const GaussianBuffers& params, size_t count, float weight, Buffer<float>& v_pos_coefs);
+    // gradient() <- its gradient on pos_coefs. Nothing when count is 0.
+    void compute(const GaussianBuffers& params, size_t count, float weight);
     const Buffer<float>& energy() const { return total_; }  // [1], weight included
+    const Buffer<float>& gradient() const { return grad_; }  // [count, NB, 3]
 
 private:
     Runtime& rt_;
     size_t wg_;
     Kernel k_grad_, k_reduce_;
-    Buffer<float> gram_, partials_, total_;  // [NB,NB], [3,G], [1]
+    int nb_;
+    Buffer<float> gram_, partials_, total_, grad_;  // [NB,NB], [3,G], [1], [N,NB,3]
 };
 
 }  // namespace vgr

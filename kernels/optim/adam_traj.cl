@@ -1,0 +1,85 @@
+// Owns: Adam for the parameter groups whose gradient a training step leaves in compact form, and the
+// kernel that writes that gradient out in full (for tests and the whole-step gradient check).
+// A trajectory coefficient's gradient is the basis at the step's times times a per-Gaussian vector: with
+// mu(t) = mean + sum_j b_j(t) c_j, dL/dc_j = b_j(t1) ga + b_j(t2) gb, where ga, gb [R,comps] are dL/dmu at
+// t1 and t2 (the render and every other term add there), and dL/dmean = ga + gb (nb = 1, weights 1). So the
+// step never stores the [R,NB,comps] gradient: it is formed here, float by float, from 10 floats per Gaussian.
+// traj_grad() is the one definition both kernels use. A term with no such form (trajectory smoothness) adds a
+// full array gs [R,NB,COMPS] (USE_S).
+// Numerical guard and bias corrections as in adam_rows.cl.
+// Defines: NB (basis values per row), COMPS (components per basis value), USE_B, USE_S (0/1: the gb and gs
+// inputs): constants, so that the index arithmetic is multiplications and the CPU build vectorises (with
+// run-time values it ran 2-3x slower than adam_rows over the full gradient).
+
+#ifndef NB
+#define NB 1u
+#endif
+#ifndef COMPS
+#define COMPS 3u
+#endif
+#ifndef USE_B
+#define USE_B 1
+#endif
+#ifndef USE_S
+#define USE_S 0
+#endif
+
+// Element i of [R, NB, COMPS]: wa[j] ga[r, d] (+ wb[j] gb[r, d]) (+ gs[i]).
+inline float traj_grad(const uint i, __global const float* ga, __global const float* gb,
+                       __global const float* wa, __global const float* wb, __global const float* gs) {
+    const uint r = i / (NB * COMPS), rem = i % (NB * COMPS);
+    const uint j = rem / COMPS, d = rem % COMPS;
+    const uint k = r * COMPS + d;
+    float g = wa[j] * ga[k];
+#if USE_B
+    g += wb[j] * gb[k];
+#endif
+#if USE_S
+    g += gs[i];
+#endif
+    return g;
+}
+
+// One work-item per float of p [R, NB, COMPS]; basis index j < split takes lr_a, the rest lr_b.
+__kernel void adam_traj(const uint n, const int split, const float lr_a,
+                        const float lr_b, const float beta1, const float beta2, const float eps, const float c1,
+                        const float c2,
+                        __global float* p,          // [R,NB,COMPS], n = R NB COMPS
+                        __global const float* ga,   // [R,COMPS] dL/d(value at t1)
+                        __global const float* gb,   // [R,COMPS] dL/d(value at t2) (USE_B)
+                        __global const float* wa,   // [NB] weights of ga (the basis at t1, or 1)
+                        __global const float* wb,   // [NB] weights of gb
+                        __global const float* gs,   // [n] added gradient (USE_S)
+                        __global float* m,          // [n]
+                        __global float* v,          // [n]
+                        const int slot, const float t,
+                        __global float* flags) {    // [3 * slots]
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const float gi = traj_grad(i, ga, gb, wa, wb, gs), pi = p[i];
+    const float mi = beta1 * m[i] + (1.f - beta1) * gi;
+    const float vi = beta2 * v[i] + (1.f - beta2) * gi * gi;
+    m[i] = mi;
+    v[i] = vi;
+    const float lr = ((int)((i / COMPS) % NB) < split) ? lr_a : lr_b;
+    const float pn = pi - lr * (mi / c1) / (sqrt(vi / c2) + eps);
+    p[i] = pn;
+    if (slot >= 0) {
+        if (!isfinite(pi) && flags[3 * slot] == 0.f) flags[3 * slot] = t;
+        if (!isfinite(gi) && flags[3 * slot + 1] == 0.f) flags[3 * slot + 1] = t;
+        if (!isfinite(pn) && flags[3 * slot + 2] == 0.f) flags[3 * slot + 2] = t;
+    }
+}
+
+// out [R, NB, COMPS] <- the gradient adam_traj forms (one work-item per float).
+__kernel void traj_grad_expand(const uint n,
+                               __global const float* ga,   // [R,COMPS]
+                               __global const float* gb,   // [R,COMPS] (USE_B)
+                               __global const float* wa,   // [NB]
+                               __global const float* wb,   // [NB]
+                               __global const float* gs,   // [n] (USE_S)
+                               __global float* out) {      // [n]
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    out[i] = traj_grad(i, ga, gb, wa, wb, gs);
+}
