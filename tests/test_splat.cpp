@@ -14,6 +14,7 @@ struct Case {
     ref::SceneSpec spec;
     ref::Camera cam;
     bool depth_detached = false;
+    int record_groups = 0;  // SplatConfig::record_groups
 };
 
 Case make_case(const char* name, int n, int W, int H, int P, int L, int C, uint32_t seed, bool view, double tau) {
@@ -72,7 +73,9 @@ void check_case(Runtime& rt, const Case& cs, const Expected& ex, RasterVariant v
 
     SplatConfig cfg{cs.spec.width, cs.spec.height, cs.spec.P, cs.spec.L, cs.spec.C, variant, reduce};
     cfg.depth_detached = cs.depth_detached;
+    cfg.record_groups = cs.record_groups;
     SplatEngine eng(rt, cfg);
+    if (reduce == GradReduce::Records && cs.record_groups > 0) CHECK(eng.record_groups() == cs.record_groups);
     auto params = upload_scene(rt, g, cfg);
     const auto cam = to_device_camera(cs.cam);
     eng.forward(params, cam, (float)tau);
@@ -213,6 +216,60 @@ TEST_CASE("splat: 32 extra channels") {
     const auto c = make_case("72x56, 1200 Gaussians, P=3 L=2 C=32", 1200, 72, 56, 3, 2, 32, 5, false, 0.0);
     const auto ex = expected(c);
     for_each_device([&](Runtime& rt) { check_case(rt, c, ex); });
+}
+
+TEST_CASE("splat: gradient records split in 3 buffers by channel groups") {
+    auto c = make_case("72x56, 1200 Gaussians, P=3 L=2 C=32, 3 record groups", 1200, 72, 56, 3, 2, 32, 5, false, 0.0);
+    c.record_groups = 3;  // 11, 11 and 10 channels
+    const auto ex = expected(c);
+    for_each_device([&](Runtime& rt) { check_case(rt, c, ex); });
+}
+
+TEST_CASE("splat: records past the device's largest allocation are split, with the same gradients bit for bit") {
+    SplatConfig sc;
+    sc.width = 96, sc.height = 64, sc.C = 20, sc.P = 2, sc.L = 1;
+    sc.grad_reduce = GradReduce::Records;
+    const auto host = random_gaussians(sc, 3000, 9);
+    for (auto info : test::test_devices()) {
+        // One engine with the device's limit, one with a limit that [M, 30] records pass but [M, 10 + 7] do not.
+        std::vector<std::vector<float>> got[2];
+        int groups[2] = {0, 0};
+        for (int k = 0; k < 2; ++k) {
+            if (k == 1) {
+                Runtime probe(info);
+                SplatEngine e0(probe, sc);
+                auto p0 = upload(probe, sc, host, "g");
+                e0.forward(p0, SplatCamera{}, 0.3f);
+                const size_t m = e0.intersections();
+                info.max_alloc_bytes = (unsigned long long)(m * 1.6) * 4 * 17;  // above 1.5 m rows of 17 floats
+            }
+            Runtime rt(info);
+            SplatEngine eng(rt, sc);
+            auto params = upload(rt, sc, host, "g");
+            eng.forward(params, SplatCamera{}, 0.3f);
+            RenderGrads up = RenderGrads::allocate(rt, sc);
+            const size_t hw = (size_t)sc.width * sc.height;
+            std::mt19937 rng(3);
+            std::uniform_real_distribution<float> u(-1, 1);
+            auto fill = [&](Buffer<float>& b, size_t n) {
+                std::vector<float> v(n);
+                for (auto& x : v) x = u(rng);
+                rt.write(b, v);
+            };
+            fill(up.color, 3 * hw), fill(up.depth, hw), fill(up.alpha, hw), fill(up.extras, (size_t)sc.C * hw);
+            auto grads = GaussianBuffers::allocate(rt, sc, host.n, "grad");
+            auto g2d = rt.alloc<float>(host.n, "g2d");
+            eng.backward(params, up, grads, g2d);
+            groups[k] = eng.record_groups();
+            for (const Buffer<float>* b : {&grads.means, &grads.quats, &grads.log_scales, &grads.opacity_logits, &grads.colors,
+                                  &grads.pos_coefs, &grads.rot_coefs, &grads.extras, &g2d})
+                got[k].push_back(rt.read(*b));
+        }
+        MESSAGE("record groups: " << groups[0] << " with the device's limit, " << groups[1] << " with the small one");
+        CHECK(groups[0] == 1);
+        CHECK(groups[1] == 3);  // 2 groups of 10 channels need 20 floats a row, 3 groups of 7 need 17
+        CHECK(got[0] == got[1]);
+    }
 }
 
 TEST_CASE("splat: empty scene and fully culled scene render the background") {

@@ -44,6 +44,10 @@ struct SplatConfig {
     // position and rotation at the render's time, from which the caller forms them (the trainer does it
     // inside Adam, kernels/optim/adam_traj.cl: the [N, NB, 7] gradient is never stored).
     bool coef_grads = true;
+    // Buffers the backward's gradient records are split into by extra-channel groups (1..4; records only):
+    // 0 picks the fewest whose largest buffer fits the device's largest allocation (1 unless [M, 10 + C]
+    // floats pass it, which many GPUs reach with feature channels). The gradients are the same for any split.
+    int record_groups = 0;
     int nb() const { return P + 2 * L; }
 };
 
@@ -121,6 +125,8 @@ public:
     // The next forward reads the intersection count back exactly (e.g. after an edit of the Gaussians).
     void sync_next() { sync_next_ = true; }
     int backward_batch() const { return bwd_batch_; }
+    // Buffers the gradient records are split into now (SplatConfig::record_groups).
+    int record_groups() const { return groups_; }
     // The rasterizer variant in use (never Auto).
     RasterVariant raster_variant() const { return raster_; }
     GradReduce grad_reduce() const { return reduce_; }
@@ -141,11 +147,18 @@ private:
     void launch_raster(const Kernel& k);
     void collect_pending_count();
     void ensure_intersections(size_t m);
+    // The fewest record groups (1..4) whose buffers hold `cap` intersections within the largest allocation
+    // (the configured number when set); 0 when none does.
+    int groups_for(size_t cap) const;
+    // (Re)builds the two kernels that read or write records for `groups` groups.
+    void build_record_kernels(int groups);
+    std::string raster_opts_, project_bwd_opts_;
 
     Runtime& rt_;
     SplatConfig cfg_;
     int tiles_x_ = 0, tiles_y_ = 0;
     int bwd_batch_ = 8;
+    int groups_ = 1, group_channels_ = 0;  // record groups and extra channels per group
     RasterVariant raster_ = RasterVariant::Pixel;
     GradReduce reduce_ = GradReduce::Records;
     size_t small_wg_ = 64;   // work-group of the per-Gaussian kernels
@@ -169,7 +182,8 @@ private:
     // Per intersection.
     size_t cap_m_ = 0;
     Buffer<uint32_t> isect_tile_, isect_k_, isect_gid_, isect_tile_tmp_, isect_k_tmp_;
-    Buffer<float> records_;
+    Buffer<float> records_;        // [M, 10 + CG] (group 0), or the accumulators [N, 10 + C]
+    Buffer<float> records_g_[3];   // [M, CG] groups 1..3 (record_groups > 1)
     // Scan/sort scratch and outputs.
     Buffer<uint32_t> ranges_;
     Buffer<float> basis_;

@@ -9,11 +9,8 @@
 // caller forms them (the trainer, inside Adam: kernels/optim/adam_traj.cl).
 // Defines: TRAJ_P, TRAJ_L, CHANNELS, COEF_GRADS (default 1).
 #include "splat/projection.h"
+#include "splat/grad_record.h"
 
-#define REC (VGR_REC_EXTRAS + CHANNELS)
-#ifndef GRAD_ATOMIC
-#define GRAD_ATOMIC 0
-#endif
 #ifndef COEF_GRADS
 #define COEF_GRADS 1
 #endif
@@ -31,7 +28,10 @@ __kernel void project_backward(const uint n, const int width, const int height, 
                               __global const float* basis,          // [NB] trajectory basis at tau
                                __global const uint* ntiles,          // [N]
                                __global const uint* gauss_offset,    // [N]
-                               __global const float* records,        // [M,REC], or [N,REC] with GRAD_ATOMIC
+                               __global const float* records,        // [M,REC0] (grad_record.h), or [N,REC] with GRAD_ATOMIC
+                               __global const float* records1,       // [M,REC_CG] channel groups 1..3
+                               __global const float* records2,       //   (REC_GROUPS > 1; else unused)
+                               __global const float* records3,
                                __global float* v_means,              // [N,3]
                                __global float* v_quats,              // [N,4]
                                __global float* v_log_scales,         // [N,3]
@@ -48,13 +48,12 @@ __kernel void project_backward(const uint n, const int width, const int height, 
     const uint cnt = ntiles[i];
 #if GRAD_ATOMIC
     if (cnt > 0)
-        for (int c = 0; c < REC; ++c) r[c] = records[(size_t)i * REC + c];
+        for (int c = 0; c < REC; ++c) r[c] = *REC_PTR(records, records1, records2, records3, i, c);
 #else
     if (cnt > 0) {
         const uint off = gauss_offset[i];
         for (uint e = 0; e < cnt && off + e < cap; ++e) {  // entries past the capacity were dropped
-            const __global float* rec = records + (size_t)(off + e) * REC;
-            for (int c = 0; c < REC; ++c) r[c] += rec[c];
+            for (int c = 0; c < REC; ++c) r[c] += *REC_PTR(records, records1, records2, records3, off + e, c);
         }
     }
 #endif

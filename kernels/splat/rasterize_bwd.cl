@@ -44,7 +44,10 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
                         __global const float* v_depth,         // [H,W]
                         __global const float* v_alpha,         // [H,W]
                         __global const float* v_extras,        // [C,H,W]
-                        __global float* records) {             // [M,REC] by emission index
+                        __global float* records,                // [M,REC0] by emission index (grad_record.h)
+                        __global float* records1,               // [M,REC_CG] channel groups 1..3
+                        __global float* records2,               //   (REC_GROUPS > 1; else unused)
+                        __global float* records3) {
     __local float2 l_uv[BWD_BATCH];
     __local float4 l_co[BWD_BATCH];  // conic a, b, c, opacity
     __local float4 l_cz[BWD_BATCH];  // colour, depth
@@ -186,24 +189,23 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
             const float4 co = l_co[b];
             const float m0 = cp[4 + CHANNELS], m1 = cp[5 + CHANNELS], m2 = cp[6 + CHANNELS];
             const float m3 = cp[7 + CHANNELS], m4 = cp[8 + CHANNELS], m5 = cp[9 + CHANNELS];
-            __global float* rec = GRAD_ATOMIC ? records + (size_t)g * REC : records + (size_t)k * REC;
-            PUT(rec, VGR_REC_UV + 0, -(co.x * m1 + co.y * m2));
-            PUT(rec, VGR_REC_UV + 1, -(co.y * m1 + co.z * m2));
-            PUT(rec, VGR_REC_CONIC + 0, 0.5f * m3);
-            PUT(rec, VGR_REC_CONIC + 1, m4);
-            PUT(rec, VGR_REC_CONIC + 2, 0.5f * m5);
-            PUT(rec, VGR_REC_OPACITY, co.w > 0.f ? -m0 / co.w : 0.f);
-            PUT(rec, VGR_REC_COLOR + 0, cp[0]);
-            PUT(rec, VGR_REC_COLOR + 1, cp[1]);
-            PUT(rec, VGR_REC_COLOR + 2, cp[2]);
-            PUT(rec, VGR_REC_DEPTH, cp[3]);
-            for (int c = 0; c < CHANNELS; ++c) PUT(rec, VGR_REC_EXTRAS + c, cp[4 + c]);
+            const size_t row = GRAD_ATOMIC ? (size_t)g : (size_t)k;
+            PUT(row, VGR_REC_UV + 0, -(co.x * m1 + co.y * m2));
+            PUT(row, VGR_REC_UV + 1, -(co.y * m1 + co.z * m2));
+            PUT(row, VGR_REC_CONIC + 0, 0.5f * m3);
+            PUT(row, VGR_REC_CONIC + 1, m4);
+            PUT(row, VGR_REC_CONIC + 2, 0.5f * m5);
+            PUT(row, VGR_REC_OPACITY, co.w > 0.f ? -m0 / co.w : 0.f);
+            PUT(row, VGR_REC_COLOR + 0, cp[0]);
+            PUT(row, VGR_REC_COLOR + 1, cp[1]);
+            PUT(row, VGR_REC_COLOR + 2, cp[2]);
+            PUT(row, VGR_REC_DEPTH, cp[3]);
+            for (int c = 0; c < CHANNELS; ++c) PUT(row, VGR_REC_EXTRAS + c, cp[4 + c]);
         }
     }
 
     // Entries no pixel walked get a zero record (the atomic accumulators start at zero).
     for (uint idx = walk + (uint)lid; !GRAD_ATOMIC && idx < n; idx += VGR_TILE_PIXELS) {
-        __global float* rec = records + (size_t)sorted_k[start + idx] * REC;
-        for (int c = 0; c < REC; ++c) rec[c] = 0.f;
+        ZERO_RECORD(sorted_k[start + idx]);
     }
 }

@@ -45,7 +45,10 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
                                       __global const float* v_depth,    // [H,W]
                                       __global const float* v_alpha,    // [H,W]
                                       __global const float* v_extras,   // [C,H,W]
-                                      __global float* records) {        // [M,REC]
+                                      __global float* records,                // [M,REC0] (grad_record.h)
+                                      __global float* records1,               // [M,REC_CG] channel groups 1..3
+                                      __global float* records2,               //   (REC_GROUPS > 1; else unused)
+                                      __global float* records3) {
     const int tx = get_global_id(0), ty = get_global_id(1);
     const int tiles_y = (height + TS - 1) / TS;
     if (tx >= tiles_x || ty >= tiles_y) return;
@@ -91,11 +94,11 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
         const uint g = isect_gid[k];
         const float2 mu = vload2(g, uv);
         const float2 ext = vload2(g, extent);
-        __global float* rec = GRAD_ATOMIC ? records + (size_t)g * REC : records + (size_t)k * REC;
+        const size_t row = GRAD_ATOMIC ? (size_t)g : (size_t)k;
         if (mu.x + ext.x < (float)x0 || mu.x - ext.x > (float)(x0 + TS - 1) || mu.y + ext.y < (float)y0 ||
             mu.y - ext.y > (float)(y0 + TS - 1)) {
             // No pixel of the tile can reach alpha >= 1/255.
-            for (int c = 0; !GRAD_ATOMIC && c < REC; ++c) rec[c] = 0.f;
+            if (!GRAD_ATOMIC) ZERO_RECORD(row);
             continue;
         }
         const int r_lo = max(0, (int)ceil(mu.y - ext.y) - y0), r_hi = min(rows, (int)floor(mu.y + ext.y) - y0 + 1);
@@ -159,22 +162,21 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
 #endif
         }
         const float M0 = hsum16(m0), M1 = hsum16(m1), M2 = hsum16(m2);
-        PUT(rec, VGR_REC_UV + 0, -(co.x * M1 + co.y * M2));
-        PUT(rec, VGR_REC_UV + 1, -(co.y * M1 + co.z * M2));
-        PUT(rec, VGR_REC_CONIC + 0, 0.5f * hsum16(m3));
-        PUT(rec, VGR_REC_CONIC + 1, hsum16(m4));
-        PUT(rec, VGR_REC_CONIC + 2, 0.5f * hsum16(m5));
-        PUT(rec, VGR_REC_OPACITY, op > 0.f ? -M0 / op : 0.f);
-        PUT(rec, VGR_REC_COLOR + 0, hsum16(s_r));
-        PUT(rec, VGR_REC_COLOR + 1, hsum16(s_g));
-        PUT(rec, VGR_REC_COLOR + 2, hsum16(s_b));
-        PUT(rec, VGR_REC_DEPTH, hsum16(s_d));
+        PUT(row, VGR_REC_UV + 0, -(co.x * M1 + co.y * M2));
+        PUT(row, VGR_REC_UV + 1, -(co.y * M1 + co.z * M2));
+        PUT(row, VGR_REC_CONIC + 0, 0.5f * hsum16(m3));
+        PUT(row, VGR_REC_CONIC + 1, hsum16(m4));
+        PUT(row, VGR_REC_CONIC + 2, 0.5f * hsum16(m5));
+        PUT(row, VGR_REC_OPACITY, op > 0.f ? -M0 / op : 0.f);
+        PUT(row, VGR_REC_COLOR + 0, hsum16(s_r));
+        PUT(row, VGR_REC_COLOR + 1, hsum16(s_g));
+        PUT(row, VGR_REC_COLOR + 2, hsum16(s_b));
+        PUT(row, VGR_REC_DEPTH, hsum16(s_d));
 #if CHANNELS > 0
-        for (int c = 0; c < CHANNELS; ++c) PUT(rec, VGR_REC_EXTRAS + c, hsum16(s_e[c]));
+        for (int c = 0; c < CHANNELS; ++c) PUT(row, VGR_REC_EXTRAS + c, hsum16(s_e[c]));
 #endif
     }
     for (uint idx = walk; !GRAD_ATOMIC && idx < n; ++idx) {
-        __global float* rec = records + (size_t)sorted_k[start + idx] * REC;
-        for (int c = 0; c < REC; ++c) rec[c] = 0.f;
+        ZERO_RECORD(sorted_k[start + idx]);
     }
 }

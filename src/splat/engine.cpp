@@ -165,19 +165,21 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     const std::string red = std::string(" -DGRAD_ATOMIC=") + (reduce_ == GradReduce::Atomic ? "1" : "0") +
                             (cfg.depth_detached ? " -DDEPTH_DETACHED=1" : "");
     k_project_ = rt.kernel("splat/project.cl", "project_forward", traj);
-    k_project_bwd_ = rt.kernel("splat/project_bwd.cl", "project_backward",
-                               traj + ch + red + (cfg.coef_grads ? "" : " -DCOEF_GRADS=0"));
+    project_bwd_opts_ = traj + ch + red + (cfg.coef_grads ? "" : " -DCOEF_GRADS=0");
     k_gather_counts_ = rt.kernel("splat/intersect.cl", "gather_tile_counts");
     k_emit_ = rt.kernel("splat/intersect.cl", "emit_intersections");
     k_ranges_ = rt.kernel("splat/intersect.cl", "tile_ranges");
     if (raster_ == RasterVariant::Tile) {
         k_fwd_ = rt.kernel("splat/rasterize_fwd_tile.cl", "rasterize_forward_tile", ch);
-        k_bwd_ = rt.kernel("splat/rasterize_bwd_tile.cl", "rasterize_backward_tile", ch + red);
+        raster_opts_ = ch + red;
     } else {
         k_fwd_ = rt.kernel("splat/rasterize_fwd.cl", "rasterize_forward", ch);
-        k_bwd_ = rt.kernel("splat/rasterize_bwd.cl", "rasterize_backward",
-                           ch + red + " -DBWD_BATCH=" + std::to_string(bwd_batch_));
+        raster_opts_ = ch + red + " -DBWD_BATCH=" + std::to_string(bwd_batch_);
     }
+    if (cfg.record_groups < 0 || cfg.record_groups > 4) throw InputError("record groups must be in 0..4");
+    if (cfg.record_groups > 1 && cfg.C < cfg.record_groups)
+        throw InputError("record groups: " + std::to_string(cfg.record_groups) + " groups need as many extra channels");
+    build_record_kernels(reduce_ == GradReduce::Records && cfg.record_groups > 0 ? cfg.record_groups : 1);
 
     const size_t hw = (size_t)cfg.width * cfg.height;
     color_ = rt.alloc<float>(3 * hw, "render.color");
@@ -220,22 +222,51 @@ void SplatEngine::ensure_gaussians(size_t n) {
     cap_n_ = cap;
 }
 
+void SplatEngine::build_record_kernels(int groups) {
+    groups_ = groups;
+    group_channels_ = groups > 1 ? (cfg_.C + groups - 1) / groups : cfg_.C;
+    const std::string rec = groups > 1 ? " -DREC_GROUPS=" + std::to_string(groups) + " -DREC_CG=" + std::to_string(group_channels_)
+                                       : std::string();
+    if (raster_ == RasterVariant::Tile) k_bwd_ = rt_.kernel("splat/rasterize_bwd_tile.cl", "rasterize_backward_tile", raster_opts_ + rec);
+    else k_bwd_ = rt_.kernel("splat/rasterize_bwd.cl", "rasterize_backward", raster_opts_ + rec);
+    k_project_bwd_ = rt_.kernel("splat/project_bwd.cl", "project_backward", project_bwd_opts_ + rec);
+}
+
+int SplatEngine::groups_for(size_t cap) const {
+    const unsigned long long limit = rt_.device().max_alloc_bytes;
+    auto fits = [&](int g) {
+        const size_t cg = g > 1 ? (size_t)(cfg_.C + g - 1) / g : (size_t)cfg_.C;
+        return limit == 0 || (unsigned long long)cap * 4 * (VGR_REC_EXTRAS + cg) <= limit;
+    };
+    if (cfg_.record_groups > 0) return fits(cfg_.record_groups) ? cfg_.record_groups : 0;
+    for (int g = 1; g <= std::min(4, std::max(cfg_.C, 1)); ++g)
+        if (fits(g)) return g;
+    return 0;
+}
+
 void SplatEngine::ensure_intersections(size_t m) {
     if (m <= cap_m_) return;
     size_t cap = std::max<size_t>(std::max<size_t>(m, 1024), cap_m_ + cap_m_ / 2);
-    // The largest buffer of a render: the backward's gradient records, one row of 10 + C floats per
-    // intersection. Checked against the device's largest allocation before anything is allocated, with what
-    // to change (the headroom is dropped first).
-    const size_t row = 4 * (size_t)(VGR_REC_EXTRAS + cfg_.C);
-    const unsigned long long limit = rt_.device().max_alloc_bytes;
-    if (reduce_ == GradReduce::Records && limit > 0 && (unsigned long long)cap * row > limit) {
-        if ((unsigned long long)m * row <= limit) cap = (size_t)(limit / row);
-        else
+    // The largest buffers of a render: the backward's gradient records, 10 + C floats per intersection,
+    // split by channel groups into up to 4 buffers when one would pass the device's largest allocation.
+    // Checked before anything is allocated, with what to change (the headroom is dropped first).
+    int groups = 1;
+    if (reduce_ == GradReduce::Records) {
+        groups = groups_for(cap);
+        if (groups == 0 && groups_for(m) > 0) {  // without the headroom
+            groups = groups_for(m);
+            const size_t cg = groups > 1 ? (size_t)(cfg_.C + groups - 1) / groups : (size_t)cfg_.C;
+            cap = (size_t)(rt_.device().max_alloc_bytes / (4 * (VGR_REC_EXTRAS + cg)));
+        }
+        if (groups == 0) {
+            const size_t row = 4 * (size_t)(VGR_REC_EXTRAS + cfg_.C);
             throw LaunchError("the render needs " + std::to_string(m) + " Gaussian-tile intersections, whose gradient records (" +
                               std::to_string((m * row) >> 20) + " MiB, " + std::to_string(VGR_REC_EXTRAS + cfg_.C) +
-                              " floats each) exceed the largest allocation of " + rt_.device().label() + " (" +
-                              std::to_string(limit >> 20) + " MiB): use a smaller size, fewer Gaussians "
+                              " floats each, in at most " + std::to_string(cfg_.record_groups > 0 ? cfg_.record_groups : 4) +
+                              " buffers) exceed the largest allocation of " + rt_.device().label() + " (" +
+                              std::to_string(rt_.device().max_alloc_bytes >> 20) + " MiB): use a smaller size, fewer Gaussians "
                               "(--max-gaussians) or fewer attribute channels (--no-features)");
+        }
     }
     if (cap > 0xFFFFFFFFull)
         throw LaunchError("the render needs " + std::to_string(m) + " intersections, past the 32-bit indices of the "
@@ -245,8 +276,14 @@ void SplatEngine::ensure_intersections(size_t m) {
     isect_gid_ = rt_.alloc<uint32_t>(cap, "isect.gid");
     isect_tile_tmp_ = rt_.alloc<uint32_t>(cap, "isect.tile_tmp");
     isect_k_tmp_ = rt_.alloc<uint32_t>(cap, "isect.k_tmp");
-    if (reduce_ == GradReduce::Records)
-        records_ = rt_.alloc<float>(cap * (size_t)(VGR_REC_EXTRAS + cfg_.C), "isect.records");
+    if (reduce_ == GradReduce::Records) {
+        if (groups != groups_) build_record_kernels(groups);
+        records_ = Buffer<float>();
+        for (auto& b : records_g_) b = Buffer<float>();
+        records_ = rt_.alloc<float>(cap * (size_t)(VGR_REC_EXTRAS + std::min(cfg_.C, group_channels_)), "isect.records");
+        for (int q = 1; q < groups_; ++q)
+            records_g_[q - 1] = rt_.alloc<float>(cap * (size_t)group_channels_, "isect.records." + std::to_string(q));
+    }
     cap_m_ = cap;
 }
 
@@ -388,17 +425,20 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
     const cl_float4 bg = bg_arg(cam_);
 
     if (reduce_ == GradReduce::Atomic) rt_.fill(records_, 0.0f, n * (size_t)(VGR_REC_EXTRAS + cfg_.C));
+    // The buffers of record groups 1..3 (group 0's where a group is not in use: never touched then).
+    auto rec = [&](int q) -> const Buffer<float>& { return q + 1 < groups_ ? records_g_[q] : records_; };
     if (raster_ == RasterVariant::Tile)
         k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, extent_,
-                    opacity_, g.colors, color_, depth_, T_, ncontrib_, up.color, up.depth, up.alpha, up.extras, records_);
+                    opacity_, g.colors, color_, depth_, T_, ncontrib_, up.color, up.depth, up.alpha, up.extras, records_,
+                    rec(0), rec(1), rec(2));
     else
         k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_,
                     opacity_, g.colors, color_, depth_, T_, ncontrib_, up.color, up.depth, up.alpha, up.extras,
-                    records_);
+                    records_, rec(0), rec(1), rec(2));
     launch_raster(k_bwd_);
     k_project_bwd_.args((uint32_t)n, cfg_.width, cfg_.height, (uint32_t)cap_m_, view, (int)(accumulate ? 1 : 0), g.means, g.quats,
                         g.log_scales, g.opacity_logits, g.pos_coefs, g.rot_coefs, basis_, ntiles_, gauss_offset_, records_,
-                        grads.means, grads.quats, grads.log_scales, grads.opacity_logits, grads.colors,
+                        rec(0), rec(1), rec(2), grads.means, grads.quats, grads.log_scales, grads.opacity_logits, grads.colors,
                         cfg_.coef_grads ? grads.pos_coefs : grads.means, cfg_.coef_grads ? grads.rot_coefs : grads.quats,
                         grads.extras, grad2d_norm);
     rt_.launch(k_project_bwd_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
@@ -442,6 +482,7 @@ long long SplatEngine::scratch_bytes() const {
     add(uv_), add(pdepth_), add(conic_), add(opacity_), add(extent_), add(rect_), add(ntiles_), add(depth_key_), add(depth_order_);
     add(key_tmp_), add(val_tmp_), add(counts_), add(offsets_), add(gauss_offset_);
     add(isect_tile_), add(isect_k_), add(isect_gid_), add(isect_tile_tmp_), add(isect_k_tmp_), add(records_);
+    for (const auto& r : records_g_) add(r);
     add(ranges_);
     add(color_), add(depth_), add(alpha_), add(extras_), add(T_), add(ncontrib_);
     return b;
