@@ -66,8 +66,14 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
     uint16 nc[TS];
     float16 T[TS], Ar[TS], Ag[TS], Ab[TS], Ad[TS];
     uint max_walk = 0;
+#if CHANNELS > 0 && CHANNELS <= 4
+    float16 vE[TS][CHANNELS];  // the extras' upstream rows, loaded once (few channels)
+#endif
     for (int r = 0; r < rows; ++r) {
         const int py = y0 + r;
+#if CHANNELS > 0 && CHANNELS <= 4
+        for (int c = 0; c < CHANNELS; ++c) vE[r][c] = load_row(v_extras + c * hw, py, x0, width, full);
+#endif
         Tf[r] = load_row(out_T, py, x0, width, full);
         vCr[r] = load_row(v_color, py, x0, width, full);
         vCg[r] = load_row(v_color + hw, py, x0, width, full);
@@ -156,7 +162,9 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
             m3 += vsdx * dx;
             m4 += vsdx * dy;
             m5 += vs * (dy * dy);
-#if CHANNELS > 0
+#if CHANNELS > 0 && CHANNELS <= 4
+            for (int c = 0; c < CHANNELS; ++c) s_e[c] += w * vE[r][c];
+#elif CHANNELS > 0
             for (int c = 0; c < CHANNELS; ++c)
                 s_e[c] += w * load_row(v_extras + c * hw, y0 + r, x0, width, full);
 #endif
