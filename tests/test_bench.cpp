@@ -168,6 +168,8 @@ TEST_CASE("bench: step, fps, sweep and --compare end to end, and their refusals"
     CHECK(j["step_ms"].get<double>() > 0);
     CHECK(j["host_waits_per_step"].get<double>() == 0);
     CHECK(j["device_bytes_per_gaussian"].get<double>() > 0);
+    CHECK(j["record_groups"].get<int>() == 1);  // a small render's records fit one buffer
+    CHECK(j["max_alloc_bytes"].get<unsigned long long>() > 0);
     std::set<std::string> stages;
     for (const auto& s : j["stages"]) stages.insert(s["stage"].get<std::string>());
     for (const char* s : {"render", "render_backward", "image_loss", "flow_loss", "arap", "adam", "gauss_flow_loss"})

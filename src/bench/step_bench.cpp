@@ -247,6 +247,8 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
         j["host_waits_per_step"] = (double)waits / w.repeats;
         j["device_bytes"] = device_bytes;
         j["device_bytes_per_gaussian"] = (double)device_bytes / (double)w.gaussians;
+        j["record_groups"] = st.engine().record_groups();
+        j["max_alloc_bytes"] = rt.device().max_alloc_bytes;
         rusage ru{};
         getrusage(RUSAGE_SELF, &ru);
         j["host_peak_bytes"] = (long long)ru.ru_maxrss * 1024;  // of the process so far (Linux: KiB)
