@@ -1610,6 +1610,49 @@ TEST_CASE("train: initialisation lifts the tracks and fits their trajectories on
     });
 }
 
+TEST_CASE("train: initialisation carries a short track on at its velocity outside its visible frames") {
+    // 48x32, 12 frames, no depth prior: one track moving 2 px a frame to the right, visible at frames 4-6
+    // only; one static track visible at frames 0-2. With init_extrapolate the moving one goes on at 2 px a
+    // frame before and after (a held one would leave its colour standing where the object was); the static
+    // one (below 0.25 px a frame) is held.
+    Scene s;
+    s.width = 48, s.height = 32, s.frames = 12;
+    const size_t hw = (size_t)s.width * s.height;
+    for (int t = 0; t < s.frames; ++t) s.images.push_back(to_f(random_vec(3 * hw, 70 + t, 0, 1)));
+    s.track_points = 2;
+    std::vector<float> tr((size_t)s.frames * 2 * 4, 0.f);
+    for (int t = 0; t < s.frames; ++t) {
+        float* a = &tr[((size_t)t * 2 + 0) * 4];
+        a[0] = 10.f + 2.f * t, a[1] = 12.f, a[2] = (t >= 4 && t <= 6) ? 1.f : 0.f, a[3] = 1.f;
+        float* b = &tr[((size_t)t * 2 + 1) * 4];
+        b[0] = 30.f + 0.1f * t, b[1] = 20.f, b[2] = t <= 2 ? 1.f : 0.f, b[3] = 1.f;
+    }
+    s.tracks[5] = tr;
+    TrainConfig cfg;
+    cfg.P = 3, cfg.L = 0, cfg.init_gaussians = 100, cfg.use_labels = cfg.use_features = false;
+    for_each_device([&](Runtime& rt) {
+        for (bool extrapolate : {true, false}) {
+            cfg.init_extrapolate = extrapolate;
+            const auto m = initialise_model(rt, s, cfg);
+            REQUIRE(m.count == 1);  // the static track is not visible at query frame 5
+            auto x_at = [&](int t) {
+                const auto b = trajectory_basis(3, 0, m.config.tau(t));
+                double v = m.means[0];
+                for (int j = 0; j < 3; ++j) v += b[j] * m.pos_coefs[j * 3];
+                return (v + 1) * s.width / 2 - 0.5;
+            };
+            INFO("extrapolate " << extrapolate << ": x at frames 0, 5, 11: " << x_at(0) << " " << x_at(5) << " " << x_at(11));
+            CHECK(std::abs(x_at(5) - 20.0) < 1.0);
+            if (extrapolate) {  // within the ridge's pull towards the mean (measured 1.9 px at frame 0)
+                CHECK(std::abs(x_at(0) - 10.0) < 2.5);
+                CHECK(std::abs(x_at(11) - 32.0) < 2.5);
+            } else {
+                CHECK(x_at(11) - x_at(5) < 3.0);  // held near frame 6's 22 px
+            }
+        }
+    });
+}
+
 TEST_CASE("train: fit options survive JSON, validate rejects bad values") {
     TrainConfig a;
     a.iters = 123, a.seed = 7, a.P = 3, a.L = 2, a.w_flow = 0.5f, a.use_arap = false, a.max_gaussians = 4242;

@@ -50,6 +50,9 @@ struct TrainConfig {
     // default: +2 dB between frames on clips with moving objects, but at short fits the moving objects are
     // drawn worse and removing one no longer reveals the background it hid (docs/training.md).
     bool init_depth_hold = false;
+    // Initialisation: a lifted track goes on at its first / last visible velocity outside its visible span
+    // (held in place when off; docs/training.md).
+    bool init_extrapolate = true;
     // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
     float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
     float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;

@@ -152,6 +152,26 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             const auto& sd = seeds[i];
             const auto& tr = s.tracks.at(sd.t);
             auto at = [&](int t) { return &tr[((size_t)t * s.track_points + sd.point) * 4]; };
+            auto visible = [&](int t) { return at(t)[2] > 0.5f; };
+            // Before its first and after its last visible frame a track goes on at the velocity of its first /
+            // last visible frames (up to 3 frames apart; below 0.25 px a frame: held) with init_extrapolate:
+            // held there, a short track of a moving object leaves a static trail of its colour in front.
+            int f0 = -1, f1 = -1;
+            for (int t = 0; t < T; ++t)
+                if (visible(t)) f1 = t, f0 = f0 < 0 ? t : f0;
+            float v0[2] = {0, 0}, v1[2] = {0, 0};
+            if (cfg.init_extrapolate && f0 >= 0) {
+                auto velocity = [&](int a, int dir, float* v) {
+                    int b = -1;
+                    for (int k = 1; k <= 3; ++k)
+                        if (a + dir * k >= 0 && a + dir * k < T && visible(a + dir * k)) b = a + dir * k;
+                    if (b < 0) return;
+                    for (int c = 0; c < 2; ++c) v[c] = (at(b)[c] - at(a)[c]) / (float)(b - a);
+                    if (std::hypot(v[0], v[1]) < 0.25f) v[0] = v[1] = 0.f;
+                };
+                velocity(f0, +1, v0);
+                velocity(f1, -1, v1);
+            }
             for (int t = 0; t < T; ++t) {
                 int u = t;
                 if (at(u)[2] <= 0.5f) {  // nearest visible frame
@@ -163,8 +183,11 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                     u = best;
                 }
                 const float* d = at(u);
-                X[(size_t)t * 3 * n + 3 * i + 0] = (float)ndc_x(d[0]);
-                X[(size_t)t * 3 * n + 3 * i + 1] = (float)ndc_y(d[1]);
+                float px = d[0], py = d[1];
+                if (t < f0) px += v0[0] * (float)(t - f0), py += v0[1] * (float)(t - f0);
+                if (t > f1) px += v1[0] * (float)(t - f1), py += v1[1] * (float)(t - f1);
+                X[(size_t)t * 3 * n + 3 * i + 0] = (float)ndc_x(px);
+                X[(size_t)t * 3 * n + 3 * i + 1] = (float)ndc_y(py);
                 X[(size_t)t * 3 * n + 3 * i + 2] = dm.z(s, u, d[0], d[1]);
             }
             if (cfg.init_depth_hold) hold_depth_jumps(X, T, n, i, sd.t, kMaxDepthStep);
