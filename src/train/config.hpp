@@ -51,8 +51,9 @@ struct TrainConfig {
     // drawn worse and removing one no longer reveals the background it hid (docs/training.md).
     bool init_depth_hold = false;
     // Initialisation: a lifted track goes on at its first / last visible velocity outside its visible span
-    // (held in place when off; docs/training.md).
-    bool init_extrapolate = true;
+    // (held in place when off). Off by default: +0.04 AJ on the synthetic scenes (whose objects move at
+    // constant velocity), but libby's mask adherence fell from 0.444 to 0.340 (docs/training.md).
+    bool init_extrapolate = false;
     // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
     float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
     float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;
