@@ -5,6 +5,8 @@
 // step t at which a parameter was non-finite before the update sets flags[3 slot], a gradient flags[3 slot + 1],
 // an updated value flags[3 slot + 2] (0 = never; within a launch every writer writes the same t, later
 // launches keep the first, so no atomics; the host clears them).
+#include "optim/adam_update.h"
+
 __kernel void adam_rows(const uint n, const int width, const int split, const float lr_a, const float lr_b,
                         const float beta1, const float beta2, const float eps, const float c1, const float c2,
                         __global float* p,         // [n]
@@ -15,17 +17,6 @@ __kernel void adam_rows(const uint n, const int width, const int split, const fl
                         __global float* flags) {   // [3 * slots]
     const uint i = get_global_id(0);
     if (i >= n) return;
-    const float gi = g[i], pi = p[i];
-    const float mi = beta1 * m[i] + (1.f - beta1) * gi;
-    const float vi = beta2 * v[i] + (1.f - beta2) * gi * gi;
-    m[i] = mi;
-    v[i] = vi;
     const float lr = ((int)(i % (uint)width) < split) ? lr_a : lr_b;
-    const float pn = pi - lr * (mi / c1) / (sqrt(vi / c2) + eps);
-    p[i] = pn;
-    if (slot >= 0) {
-        if (!isfinite(pi) && flags[3 * slot] == 0.f) flags[3 * slot] = t;
-        if (!isfinite(gi) && flags[3 * slot + 1] == 0.f) flags[3 * slot + 1] = t;
-        if (!isfinite(pn) && flags[3 * slot + 2] == 0.f) flags[3 * slot + 2] = t;
-    }
+    adam_update(i, g[i], lr, beta1, beta2, eps, c1, c2, p, m, v, slot, t, flags);
 }

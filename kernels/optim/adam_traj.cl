@@ -6,10 +6,12 @@
 // step never stores the [R,NB,comps] gradient: it is formed here, float by float, from 10 floats per Gaussian.
 // traj_grad() is the one definition both kernels use. A term with no such form (trajectory smoothness) adds a
 // full array gs [R,NB,COMPS] (USE_S).
-// Numerical guard and bias corrections as in adam_rows.cl.
+// The update and the numerical guard: optim/adam_update.h, as adam_rows.cl.
 // Defines: NB (basis values per row), COMPS (components per basis value), USE_B, USE_S (0/1: the gb and gs
 // inputs): constants, so that the index arithmetic is multiplications and the CPU build vectorises (with
 // run-time values it ran 2-3x slower than adam_rows over the full gradient).
+
+#include "optim/adam_update.h"
 
 #ifndef NB
 #define NB 1u
@@ -56,19 +58,8 @@ __kernel void adam_traj(const uint n, const int split, const float lr_a,
                         __global float* flags) {    // [3 * slots]
     const uint i = get_global_id(0);
     if (i >= n) return;
-    const float gi = traj_grad(i, ga, gb, wa, wb, gs), pi = p[i];
-    const float mi = beta1 * m[i] + (1.f - beta1) * gi;
-    const float vi = beta2 * v[i] + (1.f - beta2) * gi * gi;
-    m[i] = mi;
-    v[i] = vi;
     const float lr = ((int)((i / COMPS) % NB) < split) ? lr_a : lr_b;
-    const float pn = pi - lr * (mi / c1) / (sqrt(vi / c2) + eps);
-    p[i] = pn;
-    if (slot >= 0) {
-        if (!isfinite(pi) && flags[3 * slot] == 0.f) flags[3 * slot] = t;
-        if (!isfinite(gi) && flags[3 * slot + 1] == 0.f) flags[3 * slot + 1] = t;
-        if (!isfinite(pn) && flags[3 * slot + 2] == 0.f) flags[3 * slot + 2] = t;
-    }
+    adam_update(i, traj_grad(i, ga, gb, wa, wb, gs), lr, beta1, beta2, eps, c1, c2, p, m, v, slot, t, flags);
 }
 
 // out [R, NB, COMPS] <- the gradient adam_traj forms (one work-item per float).
