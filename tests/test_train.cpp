@@ -1653,6 +1653,84 @@ TEST_CASE("train: initialisation carries a short track on at its velocity outsid
     });
 }
 
+TEST_CASE("train: initialisation carries a short track on with the tracks that moved with it, holds it where none did") {
+    // 48x32, 12 frames, no depth prior, every frame a query frame with 4 points: A and B move 2 px a frame to
+    // the right and each query frame's tracks of them are visible only at the frames beside it (short,
+    // overlapping chains, as on small fast objects); C moves 2 px a frame to the left and is never seen after
+    // frame 6 (an object gone behind something); D stands still and is seen everywhere. With init_neighbours
+    // a seed of A or B goes on with the other query frames' tracks over the whole clip; one of C is carried up
+    // to frame 6 and held after it (nothing seen moved with it); D stays put (A and C pass within the search
+    // radius of D but do not move with it). Held (off), A's and B's seeds barely move outside their 3 frames.
+    Scene s;
+    s.width = 48, s.height = 32, s.frames = 12;
+    const int T = s.frames;
+    const size_t hw = (size_t)s.width * s.height;
+    for (int t = 0; t < T; ++t) s.images.push_back(to_f(random_vec(3 * hw, 90 + t, 0, 1)));
+    s.track_points = 4;
+    for (int q = 0; q < T; ++q) {
+        std::vector<float> tr((size_t)T * 4 * 4, 0.f);
+        for (int t = 0; t < T; ++t) {
+            const bool beside = std::abs(t - q) <= 1;
+            const float pts[4][3] = {{8.f + 2 * t, 10.f, beside ? 1.f : 0.f},
+                                     {8.f + 2 * t, 14.f, beside ? 1.f : 0.f},
+                                     {40.f - 2 * t, 26.f, beside && t <= 6 && q <= 6 ? 1.f : 0.f},
+                                     {24.f, 20.f, 1.f}};
+            for (int p = 0; p < 4; ++p) {
+                float* d = &tr[((size_t)t * 4 + p) * 4];
+                d[0] = pts[p][0], d[1] = pts[p][1], d[2] = pts[p][2], d[3] = 1.f;
+            }
+        }
+        s.tracks[q] = tr;
+    }
+    TrainConfig cfg;
+    cfg.P = 3, cfg.L = 0, cfg.init_gaussians = 1000, cfg.use_labels = cfg.use_features = false;
+    for_each_device([&](Runtime& rt) {
+        for (bool neighbours : {true, false}) {
+            cfg.init_neighbours = neighbours;
+            const auto m = initialise_model(rt, s, cfg);
+            REQUIRE(m.count == 12 + 12 + 7 + 12);  // A, B at every query frame, C at 0-6, D everywhere
+            auto at = [&](size_t i, int t, int c) {
+                const auto b = trajectory_basis(3, 0, m.config.tau(t));
+                double v = m.means[3 * i + c];
+                for (int j = 0; j < 3; ++j) v += b[j] * m.pos_coefs[(i * 3 + j) * 3 + c];
+                return (v + 1) * (c == 0 ? s.width : s.height) / 2 - 0.5;
+            };
+            int seen[3] = {0, 0, 0};
+            double worst_ab = 0, worst_d = 0, least_ab_motion = 1e9, c_after6 = 0, c_x0 = 1e9;
+            for (size_t i = 0; i < m.count; ++i) {
+                const double y = at(i, 5, 1);
+                if (y < 17) {  // A or B
+                    ++seen[0];
+                    least_ab_motion = std::min(least_ab_motion, at(i, 11, 0) - at(i, 0, 0));
+                    for (int t = 0; t < T; ++t) worst_ab = std::max(worst_ab, std::abs(at(i, t, 0) - (8.0 + 2 * t)));
+                } else if (y > 23) {  // C
+                    ++seen[1];
+                    c_after6 = std::max(c_after6, std::abs(at(i, 11, 0) - at(i, 6, 0)));
+                    c_x0 = std::min(c_x0, at(i, 0, 0));
+                } else {  // D
+                    ++seen[2];
+                    for (int t = 0; t < T; ++t) worst_d = std::max(worst_d, std::abs(at(i, t, 0) - 24.0));
+                }
+            }
+            INFO("neighbours " << neighbours << ": A/B worst " << worst_ab << " px, least motion " << least_ab_motion
+                               << " px; C x(0) " << c_x0 << ", |x(11) - x(6)| " << c_after6 << "; D worst " << worst_d);
+            CHECK(seen[0] == 24);
+            CHECK(seen[1] == 7);
+            CHECK(seen[2] == 12);
+            CHECK(worst_d < 1e-3);
+            if (neighbours) {
+                // Least squares with the ridge and P = 3 (measured: 1.9 px off on A and B, C 37.6 at frame 0 and
+                // 3.7 px of motion after frame 6, for a path standing still there).
+                CHECK(worst_ab < 2.5);
+                CHECK(c_x0 > 36.0);     // carried back to frame 0's x = 40 (held, C's seed of query frame 6 starts at 30)
+                CHECK(c_after6 < 5.0);  // held after frame 6 (carried on, 10 px)
+            } else {
+                CHECK(least_ab_motion < 8.0);  // held: 4 px of seen motion
+            }
+        }
+    });
+}
+
 TEST_CASE("train: fit options survive JSON, validate rejects bad values") {
     TrainConfig a;
     a.iters = 123, a.seed = 7, a.P = 3, a.L = 2, a.w_flow = 0.5f, a.use_arap = false, a.max_gaussians = 4242;

@@ -54,6 +54,10 @@ struct TrainConfig {
     // (held in place when off). Off by default: +0.04 AJ on the synthetic scenes (whose objects move at
     // constant velocity), but libby's mask adherence fell from 0.444 to 0.340 (docs/training.md).
     bool init_extrapolate = false;
+    // Initialisation: outside its visible frames a lifted track is carried on, a frame at a time, by the
+    // median motion of the prior's other tracks near it that moved with it over the frames before
+    // (co-moving neighbours); held where none is seen (docs/training.md).
+    bool init_neighbours = false;
     // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
     float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
     float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <random>
 #include <Eigen/Dense>
 
@@ -72,6 +73,110 @@ void hold_depth_jumps(std::vector<float>& X, int T, size_t n, size_t i, int q, f
             last = z(t);
         }
     }
+}
+
+// Every track of the scene's prior (all query frames) and, per frame, its visible ones binned on a grid of
+// `cell` px: where a seed track is not visible, the tracks near it that moved with it carry it on.
+class TrackIndex {
+public:
+    TrackIndex(const Scene& s, float cell) : T_(s.frames), N_(s.track_points), cell_(cell) {
+        cw_ = (int)std::ceil((s.width + 1.0f) / cell) + 1;
+        ch_ = (int)std::ceil((s.height + 1.0f) / cell) + 1;
+        for (const auto& [q, tr] : s.tracks)
+            for (int p = 0; p < N_; ++p) base_.push_back(tr.data() + (size_t)p * 4);
+        start_.resize(T_);
+        ids_.resize(T_);
+        std::vector<std::pair<int, uint32_t>> binned;
+        for (int t = 0; t < T_; ++t) {
+            binned.clear();
+            for (size_t k = 0; k < base_.size(); ++k) {
+                const float* d = at(k, t);
+                if (d[2] > 0.5f) binned.emplace_back(cell_of(d[0], d[1]), (uint32_t)k);
+            }
+            std::sort(binned.begin(), binned.end());
+            auto& st = start_[t];
+            st.assign((size_t)cw_ * ch_ + 1, 0);
+            for (const auto& b : binned) ++st[(size_t)b.first + 1];
+            for (size_t c = 1; c < st.size(); ++c) st[c] += st[c - 1];
+            ids_[t].resize(binned.size());
+            for (size_t j = 0; j < binned.size(); ++j) ids_[t][j] = binned[j].second;
+        }
+    }
+    // x, y, visible, confidence of track k at frame t.
+    const float* at(size_t k, int t) const { return base_[k] + (size_t)t * N_ * 4; }
+    // Calls f(k) for every track visible at frame t in the 3x3 cells around (x, y).
+    template <class F> void near(int t, float x, float y, F&& f) const {
+        const int cx = std::clamp((int)std::floor((x + 0.5f) / cell_), 0, cw_ - 1);
+        const int cy = std::clamp((int)std::floor((y + 0.5f) / cell_), 0, ch_ - 1);
+        for (int yy = std::max(cy - 1, 0); yy <= std::min(cy + 1, ch_ - 1); ++yy) {
+            const size_t c0 = (size_t)yy * cw_ + std::max(cx - 1, 0), c1 = (size_t)yy * cw_ + std::min(cx + 1, cw_ - 1);
+            for (uint32_t j = start_[t][c0]; j < start_[t][c1 + 1]; ++j) f((size_t)ids_[t][j]);
+        }
+    }
+
+private:
+    int cell_of(float x, float y) const {
+        const int cx = std::clamp((int)std::floor((x + 0.5f) / cell_), 0, cw_ - 1);
+        const int cy = std::clamp((int)std::floor((y + 0.5f) / cell_), 0, ch_ - 1);
+        return cy * cw_ + cx;
+    }
+    int T_, N_;
+    float cell_;
+    int cw_ = 0, ch_ = 0;
+    std::vector<const float*> base_;             // per track: its point's row at frame 0
+    std::vector<std::vector<uint32_t>> start_;  // [T][cells + 1] offsets into ids_[t]
+    std::vector<std::vector<uint32_t>> ids_;    // [T][visible tracks] sorted by cell
+};
+
+// Co-moving neighbours: how many earlier frames of the path a neighbour's motion is compared over, and the
+// largest difference of its displacement from the path's, per frame apart (px).
+constexpr int kCoMovingFrames = 3;
+constexpr float kCoMovingTolerance = 0.75f;
+
+// Fills the frames of a path (x, y [T], known [T]: the seed's visible frames) that are not known, a frame at a
+// time outward from known ones: the step from frame a to b = a + dir is the median step of the tracks
+// visible at a and b within `radius` px of the path at a whose displacements from each of the up to
+// kCoMovingFrames known frames before a (against dir) match the path's within kCoMovingTolerance px per
+// frame, at least one such frame compared. A frame without such a neighbour stays unknown.
+void carry_by_neighbours(const TrackIndex& idx, int T, float radius, std::vector<float>& x, std::vector<float>& y,
+                         std::vector<uint8_t>& known) {
+    std::vector<float> sx, sy;
+    auto step = [&](int a, int b) {
+        const int dir = b - a;
+        sx.clear(), sy.clear();
+        idx.near(a, x[a], y[a], [&](size_t k) {
+            const float* pa = idx.at(k, a);
+            const float* pb = idx.at(k, b);
+            if (pb[2] <= 0.5f) return;
+            if (std::hypot(pa[0] - x[a], pa[1] - y[a]) > radius) return;
+            int compared = 0;
+            for (int m = 1; m <= kCoMovingFrames; ++m) {
+                const int c = a - dir * m;
+                if (c < 0 || c >= T || !known[c]) break;
+                const float* pc = idx.at(k, c);
+                if (pc[2] <= 0.5f) break;
+                const float ex = (pa[0] - pc[0]) - (x[a] - x[c]), ey = (pa[1] - pc[1]) - (y[a] - y[c]);
+                if (std::hypot(ex, ey) > kCoMovingTolerance * (float)m) return;
+                ++compared;
+            }
+            if (compared == 0) return;
+            sx.push_back(pb[0] - pa[0]);
+            sy.push_back(pb[1] - pa[1]);
+        });
+        if (sx.empty()) return false;
+        auto median = [](std::vector<float>& v) {
+            std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+            return v[v.size() / 2];
+        };
+        x[b] = x[a] + median(sx);
+        y[b] = y[a] + median(sy);
+        known[b] = 1;
+        return true;
+    };
+    for (int t = 1; t < T; ++t)
+        if (!known[t] && known[t - 1]) step(t - 1, t);
+    for (int t = T - 2; t >= 0; --t)
+        if (!known[t] && known[t + 1]) step(t + 1, t);
 }
 
 }  // namespace
@@ -148,47 +253,61 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
         // Positions of every seed track at every frame (held at the nearest visible frame outside its
         // visible span), X [T, 3n]; trajectory [mean, coefs] = M X with M = (A^T A + lambda D)^-1 A^T.
         std::vector<float> X((size_t)T * 3 * n);
+        // Co-moving neighbours are looked for within two grid spacings of the prior's query points.
+        const float spacing = (float)std::sqrt((double)hw / std::max(s.track_points, 1));
+        const float radius = 2.f * spacing;
+        std::unique_ptr<TrackIndex> index;
+        if (cfg.init_neighbours) index = std::make_unique<TrackIndex>(s, radius);
+        std::vector<float> px(T), py(T);
+        std::vector<uint8_t> known(T);
         for (size_t i = 0; i < n; ++i) {
             const auto& sd = seeds[i];
             const auto& tr = s.tracks.at(sd.t);
             auto at = [&](int t) { return &tr[((size_t)t * s.track_points + sd.point) * 4]; };
-            auto visible = [&](int t) { return at(t)[2] > 0.5f; };
-            // Before its first and after its last visible frame a track goes on at the velocity of its first /
-            // last visible frames (up to 3 frames apart; below 0.25 px a frame: held) with init_extrapolate:
-            // held there, a short track of a moving object leaves a static trail of its colour in front.
+            for (int t = 0; t < T; ++t) {
+                known[t] = at(t)[2] > 0.5f;
+                px[t] = at(t)[0], py[t] = at(t)[1];
+            }
+            // Outside its visible frames a track is carried on by its co-moving neighbours (init_neighbours),
+            // then, where still unknown, held at its nearest known position or, with init_extrapolate, goes on
+            // at the velocity of its first / last known frames (up to 3 frames apart; below 0.25 px a frame:
+            // held): held, a short track of a moving object leaves a static trail of its colour in front.
+            if (index) carry_by_neighbours(*index, T, radius, px, py, known);
             int f0 = -1, f1 = -1;
             for (int t = 0; t < T; ++t)
-                if (visible(t)) f1 = t, f0 = f0 < 0 ? t : f0;
+                if (known[t]) f1 = t, f0 = f0 < 0 ? t : f0;
             float v0[2] = {0, 0}, v1[2] = {0, 0};
             if (cfg.init_extrapolate && f0 >= 0) {
                 auto velocity = [&](int a, int dir, float* v) {
                     int b = -1;
                     for (int k = 1; k <= 3; ++k)
-                        if (a + dir * k >= 0 && a + dir * k < T && visible(a + dir * k)) b = a + dir * k;
+                        if (a + dir * k >= 0 && a + dir * k < T && known[a + dir * k]) b = a + dir * k;
                     if (b < 0) return;
-                    for (int c = 0; c < 2; ++c) v[c] = (at(b)[c] - at(a)[c]) / (float)(b - a);
+                    v[0] = (px[b] - px[a]) / (float)(b - a);
+                    v[1] = (py[b] - py[a]) / (float)(b - a);
                     if (std::hypot(v[0], v[1]) < 0.25f) v[0] = v[1] = 0.f;
                 };
                 velocity(f0, +1, v0);
                 velocity(f1, -1, v1);
             }
-            for (int t = 0; t < T; ++t) {
-                int u = t;
-                if (at(u)[2] <= 0.5f) {  // nearest visible frame
-                    int best = sd.t;
-                    for (int dd = 1; dd < T; ++dd) {
-                        if (t - dd >= 0 && at(t - dd)[2] > 0.5f) { best = t - dd; break; }
-                        if (t + dd < T && at(t + dd)[2] > 0.5f) { best = t + dd; break; }
-                    }
-                    u = best;
+            auto nearest = [&](int t, auto&& ok) {  // nearest frame to t where ok, else the query frame
+                if (ok(t)) return t;
+                for (int dd = 1; dd < T; ++dd) {
+                    if (t - dd >= 0 && ok(t - dd)) return t - dd;
+                    if (t + dd < T && ok(t + dd)) return t + dd;
                 }
-                const float* d = at(u);
-                float px = d[0], py = d[1];
-                if (t < f0) px += v0[0] * (float)(t - f0), py += v0[1] * (float)(t - f0);
-                if (t > f1) px += v1[0] * (float)(t - f1), py += v1[1] * (float)(t - f1);
-                X[(size_t)t * 3 * n + 3 * i + 0] = (float)ndc_x(px);
-                X[(size_t)t * 3 * n + 3 * i + 1] = (float)ndc_y(py);
-                X[(size_t)t * 3 * n + 3 * i + 2] = dm.z(s, u, d[0], d[1]);
+                return sd.t;
+            };
+            for (int t = 0; t < T; ++t) {
+                const int u = nearest(t, [&](int f) { return known[f] != 0; });
+                float x = px[u], y = py[u];
+                if (t < f0) x += v0[0] * (float)(t - f0), y += v0[1] * (float)(t - f0);
+                if (t > f1) x += v1[0] * (float)(t - f1), y += v1[1] * (float)(t - f1);
+                // The depth is the track's own surface's: lifted at its nearest visible frame.
+                const int w = nearest(t, [&](int f) { return at(f)[2] > 0.5f; });
+                X[(size_t)t * 3 * n + 3 * i + 0] = (float)ndc_x(x);
+                X[(size_t)t * 3 * n + 3 * i + 1] = (float)ndc_y(y);
+                X[(size_t)t * 3 * n + 3 * i + 2] = dm.z(s, w, at(w)[0], at(w)[1]);
             }
             if (cfg.init_depth_hold) hold_depth_jumps(X, T, n, i, sd.t, kMaxDepthStep);
             for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = colour(sd.t, sd.x, sd.y, c);
