@@ -21,6 +21,7 @@ if(CCACHE_PROGRAM)
 endif()
 
 add_compile_definitions(CL_TARGET_OPENCL_VERSION=300)
+find_package(Threads REQUIRED)
 find_package(OpenCL REQUIRED)
 find_package(CLBlast REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
@@ -56,7 +57,7 @@ file(GLOB_RECURSE VGR_SRC_SOURCES CONFIGURE_DEPENDS src/*.cpp)
 list(FILTER VGR_SRC_SOURCES EXCLUDE REGEX "/src/app/(cmd_|main)[^/]*$")
 add_library(vgr STATIC ${VGR_HOST_SOURCES} ${VGR_SRC_SOURCES} ${VGR_EMBEDDED})
 target_include_directories(vgr PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/include ${CMAKE_SOURCE_DIR}/src)
-target_link_libraries(vgr PUBLIC OpenCL::OpenCL clblast Eigen3::Eigen nlohmann_json::nlohmann_json ${OpenCV_LIBS} PkgConfig::OIIO ZLIB::ZLIB)
+target_link_libraries(vgr PUBLIC OpenCL::OpenCL clblast Eigen3::Eigen nlohmann_json::nlohmann_json ${OpenCV_LIBS} PkgConfig::OIIO ZLIB::ZLIB Threads::Threads)
 target_compile_options(vgr PRIVATE -Wall -Wextra)
 
 # --- command-line tool -------------------------------------------------------------------------------

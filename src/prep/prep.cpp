@@ -3,16 +3,20 @@
 #include "prep/prep.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 #include <random>
 #include <functional>
 #include <map>
+#include <mutex>
 #include <set>
+#include <thread>
 #include <unistd.h>
 
 #include "host/errors.hpp"
@@ -525,11 +529,34 @@ void run_prep(const PrepOptions& o) {
         std::vector<cv::Mat> rgb, fwd(T - 1), bwd(T - 1);
         for (const auto& f : frames) rgb.push_back(to_rgb8(f));
         std::vector<Consistency> cf(T - 1), cb(T - 1);
+        // The 2 (T - 1) flows are independent: one worker per core takes the next one (most of the methods
+        // run on one core); the first error or an interrupt stops the others and is rethrown here.
+        const int jobs = 2 * (T - 1);
+        std::atomic<int> next{0};
+        std::atomic<bool> failed{false};
+        std::exception_ptr error;
+        std::mutex error_mutex;
+        auto worker = [&] {
+            for (int j; !failed && (j = next++) < jobs;) {
+                try {
+                    check_interrupt();
+                    const int t = j / 2;
+                    if (j % 2 == 0) fwd[t] = compute_flow(rgb[t], rgb[t + 1], method);
+                    else bwd[t] = compute_flow(rgb[t + 1], rgb[t], method);
+                } catch (...) {
+                    std::lock_guard<std::mutex> lock(error_mutex);
+                    if (!error) error = std::current_exception();
+                    failed = true;
+                }
+            }
+        };
+        const int workers = std::clamp((int)std::thread::hardware_concurrency(), 1, std::min(jobs, 16));
+        std::vector<std::thread> pool;
+        for (int w = 1; w < workers; ++w) pool.emplace_back(worker);
+        worker();
+        for (auto& th : pool) th.join();
+        if (error) std::rethrow_exception(error);
         for (int t = 0; t + 1 < T; ++t) {
-            check_interrupt();
-            fwd[t] = compute_flow(rgb[t], rgb[t + 1], method);
-            check_interrupt();
-            bwd[t] = compute_flow(rgb[t + 1], rgb[t], method);
             ConsistencyParams cp;
             cp.motion_boundary = o.motion_boundary;
             cf[t] = forward_backward(fwd[t], bwd[t], cp);
