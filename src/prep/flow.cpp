@@ -1,6 +1,7 @@
 // Owns: the OpenCV optical-flow calls, the forward-backward check and track chaining of flow.hpp.
 #include "prep/flow.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/optflow.hpp>
@@ -64,7 +65,17 @@ cv::Mat compute_flow(const cv::Mat& a, const cv::Mat& b, FlowMethod method) {
             cv::calcOpticalFlowFarneback(ga, gb, flow, 0.5, 5, 15, 5, 7, 1.5, 0);
             break;
         case FlowMethod::DeepFlow: cv::optflow::createOptFlow_DeepFlow()->calc(ga, gb, flow); break;
-        case FlowMethod::DualTVL1: cv::optflow::DualTVL1OpticalFlow::create()->calc(ga, gb, flow); break;
+        case FlowMethod::DualTVL1: {
+            // Up to 10 pyramid levels at OpenCV's 0.8 step, the coarsest at least 16 px on its short side
+            // (OpenCV's default 5 reach 0.41 of the size: a 12 px translation was 2.3 px off, 29% of pixels
+            // past 3 px; with 10, 0.008 px; docs/prep.md).
+            int scales = 1;
+            while (scales < 10 && std::min(ga.cols, ga.rows) * std::pow(0.8, scales) >= 16.0) ++scales;
+            auto tv = cv::optflow::DualTVL1OpticalFlow::create();
+            tv->setScalesNumber(scales);
+            tv->calc(ga, gb, flow);
+            break;
+        }
         case FlowMethod::PCAFlow: cv::optflow::createOptFlow_PCAFlow()->calc(ga, gb, flow); break;
         case FlowMethod::SparseToDense: cv::optflow::calcOpticalFlowSparseToDense(ga, gb, flow); break;
         case FlowMethod::Rlof: {
