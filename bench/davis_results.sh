@@ -4,7 +4,10 @@
 # computed motion prior and fitted with the defaults; `vgr eval` reports PSNR, label IoU and mask adherence
 # (for the model, the Lucas-Kanade baseline and the prior). One table row per clip (docs/RESULTS.md).
 # Usage: bench/davis_results.sh [VGR_BINARY] [DEVICE] [OUT_DIR] [CLIPS]
+# PREP_FLAGS and FIT_FLAGS (environment) are added to every prep / fit, e.g. PREP_FLAGS="--flow tvl1"
+# FIT_FLAGS="--config neighbours.json" (use another OUT_DIR: prepared scenes and fits are kept).
 set -euo pipefail
+# shellcheck disable=SC2086
 VGR=${1:-build/vgr}
 DEV=${2:-pocl}
 OUT=${3:-out/davis-results}
@@ -18,13 +21,13 @@ for clip in $CLIPS; do
   scene="$OUT/$clip-scene"
   if [ "$clip" = vtest ]; then
     [ -f "$VTEST" ] || continue
-    [ -d "$scene" ] || "$VGR" prep "$VTEST" -o "$scene" --frames 0:29 --size 384x288 -q
+    [ -d "$scene" ] || "$VGR" prep "$VTEST" -o "$scene" --frames 0:29 --size 384x288 -q ${PREP_FLAGS:-}
   else
     [ -d "$DAVIS/$clip" ] || continue
-    [ -d "$scene" ] || "$VGR" prep "$DAVIS/$clip" -o "$scene" --size 427x240 -q
+    [ -d "$scene" ] || "$VGR" prep "$DAVIS/$clip" -o "$scene" --size 427x240 -q ${PREP_FLAGS:-}
   fi
   fit="$OUT/$clip-fit"
-  [ -f "$fit/summary.json" ] || { rm -rf "$fit"; "$VGR" fit "$scene" -o "$fit" --device "$DEV" -q > /dev/null; }
+  [ -f "$fit/summary.json" ] || { rm -rf "$fit"; "$VGR" fit "$scene" -o "$fit" --device "$DEV" -q ${FIT_FLAGS:-} > /dev/null; }
   [ -f "$fit/eval.json" ] || "$VGR" eval "$fit" --device "$DEV" --baseline lk,prior --json "$fit/eval.json" -q
   python3 - "$fit" "$clip" <<'PY'
 import json, sys

@@ -27,11 +27,13 @@ flags_of() {
     no-order) echo "--no-mask-depth" ;;  # the scene without its depth prior, and no layered depth either
     motion-only) echo "--no-depth --no-labels" ;;  # only the computed motion prior
     no-densify) echo "--config $OUT/no-densify.json" ;;
+    neighbours) echo "--config $OUT/neighbours.json" ;;  # short tracks carried on by co-moving neighbours
     depth-attached) echo "--config $OUT/depth-attached.json" ;;  # the depth loss also moves weights (before issue 8)
     *) echo "unknown variant $1" >&2; exit 2 ;;
   esac
 }
 echo '{"densify_from": 1000000}' > "$OUT/no-densify.json"
+echo '{"init_neighbours": true}' > "$OUT/neighbours.json"
 echo '{"depth_detached": false}' > "$OUT/depth-attached.json"
 echo "| scene | seed | variant | PSNR | AJ first | delta first | OA first | AJ strided | delta strided | OA strided | median px (first) | Gaussians | fit s |"
 echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
