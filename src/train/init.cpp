@@ -7,6 +7,7 @@
 #include <cmath>
 #include <memory>
 #include <random>
+#include <utility>
 #include <Eigen/Dense>
 
 #include "host/blas.hpp"
@@ -106,8 +107,7 @@ public:
     const float* at(size_t k, int t) const { return base_[k] + (size_t)t * N_ * 4; }
     // Calls f(k) for every track visible at frame t in the 3x3 cells around (x, y).
     template <class F> void near(int t, float x, float y, F&& f) const {
-        const int cx = std::clamp((int)std::floor((x + 0.5f) / cell_), 0, cw_ - 1);
-        const int cy = std::clamp((int)std::floor((y + 0.5f) / cell_), 0, ch_ - 1);
+        const auto [cx, cy] = cell_xy(x, y);
         for (int yy = std::max(cy - 1, 0); yy <= std::min(cy + 1, ch_ - 1); ++yy) {
             const size_t c0 = (size_t)yy * cw_ + std::max(cx - 1, 0), c1 = (size_t)yy * cw_ + std::min(cx + 1, cw_ - 1);
             for (uint32_t j = start_[t][c0]; j < start_[t][c1 + 1]; ++j) f((size_t)ids_[t][j]);
@@ -115,9 +115,13 @@ public:
     }
 
 private:
+    // The cell of a position, clamped to the grid (positions off the image fall in its border cells).
+    std::pair<int, int> cell_xy(float x, float y) const {
+        return {std::clamp((int)std::floor((x + 0.5f) / cell_), 0, cw_ - 1),
+                std::clamp((int)std::floor((y + 0.5f) / cell_), 0, ch_ - 1)};
+    }
     int cell_of(float x, float y) const {
-        const int cx = std::clamp((int)std::floor((x + 0.5f) / cell_), 0, cw_ - 1);
-        const int cy = std::clamp((int)std::floor((y + 0.5f) / cell_), 0, ch_ - 1);
+        const auto [cx, cy] = cell_xy(x, y);
         return cy * cw_ + cx;
     }
     int T_, N_;
@@ -250,8 +254,8 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = colour(sd.t, sd.x, sd.y, c);
         }
     } else {
-        // Positions of every seed track at every frame (held at the nearest visible frame outside its
-        // visible span), X [T, 3n]; trajectory [mean, coefs] = M X with M = (A^T A + lambda D)^-1 A^T.
+        // Positions of every seed track at every frame (outside its visible span carried on or held, below),
+        // X [T, 3n]; trajectory [mean, coefs] = M X with M = (A^T A + lambda D)^-1 A^T.
         std::vector<float> X((size_t)T * 3 * n);
         // Co-moving neighbours are looked for within two grid spacings of the prior's query points.
         const float spacing = (float)std::sqrt((double)hw / std::max(s.track_points, 1));
