@@ -1731,6 +1731,64 @@ TEST_CASE("train: initialisation carries a short track on with the tracks that m
     });
 }
 
+TEST_CASE("train: initialisation carries an object's short track with its mask, holds it where the mask is gone") {
+    // 48x32, 12 frames, no depth prior, one object (mask id 1): an 8x8 square whose left edge is at 6 + 2t
+    // (2 px a frame to the right) up to frame 8, then gone from view (no mask pixels). Its one track is
+    // visible at frames 4-6 only (query frame 5); a background track at (30, 24) is visible at frames 3-7.
+    // With init_mask_carry the object's seed follows the mask's centroid over frames 0-8 and stays at frame
+    // 8's place after it; the background seed is held as without it. Off, the object's seed is held.
+    Scene s;
+    s.width = 48, s.height = 32, s.frames = 12;
+    const int T = s.frames, W = s.width;
+    const size_t hw = (size_t)s.width * s.height;
+    s.objects = 1;
+    for (int t = 0; t < T; ++t) {
+        s.images.push_back(to_f(random_vec(3 * hw, 110 + t, 0, 1)));
+        std::vector<uint8_t> ids(hw, 0);
+        if (t <= 8)
+            for (int y = 8; y < 16; ++y)
+                for (int x = 6 + 2 * t; x < 14 + 2 * t; ++x) ids[(size_t)y * W + x] = 1;
+        s.label_ids.push_back(ids);
+    }
+    s.track_points = 2;
+    std::vector<float> tr((size_t)T * 2 * 4, 0.f);
+    for (int t = 0; t < T; ++t) {
+        float* a = &tr[((size_t)t * 2 + 0) * 4];
+        a[0] = 10.f + 2.f * t, a[1] = 12.f, a[2] = (t >= 4 && t <= 6) ? 1.f : 0.f, a[3] = 1.f;
+        float* b = &tr[((size_t)t * 2 + 1) * 4];
+        b[0] = 30.f, b[1] = 24.f, b[2] = (t >= 3 && t <= 7) ? 1.f : 0.f, b[3] = 1.f;
+    }
+    s.tracks[5] = tr;
+    TrainConfig cfg;
+    cfg.P = 3, cfg.L = 0, cfg.init_gaussians = 100, cfg.use_labels = cfg.use_features = false;
+    for_each_device([&](Runtime& rt) {
+        for (bool carry : {true, false}) {
+            cfg.init_mask_carry = carry;
+            const auto m = initialise_model(rt, s, cfg);
+            REQUIRE(m.count == 2);
+            auto at = [&](size_t i, int t, int c) {
+                const auto b = trajectory_basis(3, 0, m.config.tau(t));
+                double v = m.means[3 * i + c];
+                for (int j = 0; j < 3; ++j) v += b[j] * m.pos_coefs[(i * 3 + j) * 3 + c];
+                return (v + 1) * (c == 0 ? s.width : s.height) / 2 - 0.5;
+            };
+            const size_t obj = at(0, 5, 1) < 18 ? 0 : 1, bg = 1 - obj;
+            INFO("mask carry " << carry << ": object x at 0, 5, 8, 11: " << at(obj, 0, 0) << " " << at(obj, 5, 0) << " "
+                               << at(obj, 8, 0) << " " << at(obj, 11, 0) << "; background x at 0, 11: " << at(bg, 0, 0)
+                               << " " << at(bg, 11, 0));
+            CHECK(std::abs(at(obj, 5, 0) - 20.0) < 1.0);
+            for (int t = 0; t < T; ++t) CHECK(std::abs(at(bg, t, 0) - 30.0) < 1e-3);
+            if (carry) {  // within the cubic's and the ridge's pull (P = 3; measured 2.1 and 2.3 px; held: 8 and 4)
+                CHECK(std::abs(at(obj, 0, 0) - 10.0) < 3.0);
+                CHECK(std::abs(at(obj, 8, 0) - 26.0) < 3.0);
+                CHECK(at(obj, 11, 0) < 29.0);  // stays where the mask was last seen (carried on: 32)
+            } else {
+                CHECK(at(obj, 0, 0) > 15.0);  // held at frame 4's 18
+            }
+        }
+    });
+}
+
 TEST_CASE("train: fit options survive JSON, validate rejects bad values") {
     TrainConfig a;
     a.iters = 123, a.seed = 7, a.P = 3, a.L = 2, a.w_flow = 0.5f, a.use_arap = false, a.max_gaussians = 4242;

@@ -58,6 +58,11 @@ struct TrainConfig {
     // median motion of the prior's other tracks near it that moved with it over the frames before
     // (co-moving neighbours); held where none is seen (docs/training.md).
     bool init_neighbours = false;
+    // Initialisation: outside its visible frames a lifted track on an object (mask id > 0 at its query point)
+    // moves with the centroid of its object's mask, and stays where the mask was last seen once it is gone;
+    // background tracks as above. On by default: tracking and PSNR up on every clip measured, synthetic and
+    // DAVIS (docs/training.md). Scenes without masks are not affected.
+    bool init_mask_carry = true;
     // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
     float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
     float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;

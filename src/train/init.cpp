@@ -4,6 +4,7 @@
 #include "train/init.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <memory>
 #include <random>
@@ -183,6 +184,26 @@ void carry_by_neighbours(const TrackIndex& idx, int T, float radius, std::vector
         if (!known[t] && known[t + 1]) step(t + 1, t);
 }
 
+// Where each object's mask lies in each frame: the centroid of its pixels (x, y) and their count, [objects + 1]
+// [T] (index 0, the background, unused). An object's short track is carried outside its visible frames by
+// its mask's motion (init_mask_carry): for a rigid object in view the centroid moves with it.
+struct MaskCentroids {
+    std::vector<std::vector<std::array<double, 3>>> c;  // [id][t] = sum x, sum y, count
+    explicit MaskCentroids(const Scene& s) : c((size_t)s.objects + 1, std::vector<std::array<double, 3>>(s.frames, {0, 0, 0})) {
+        for (int t = 0; t < s.frames && !s.label_ids.empty(); ++t)
+            for (int y = 0; y < s.height; ++y)
+                for (int x = 0; x < s.width; ++x) {
+                    const int id = s.label_ids[t][(size_t)y * s.width + x];
+                    if (id <= 0 || id > s.objects) continue;
+                    auto& e = c[(size_t)id][t];
+                    e[0] += x, e[1] += y, e[2] += 1;
+                }
+    }
+    bool seen(int id, int t) const { return id > 0 && (size_t)id < c.size() && c[(size_t)id][t][2] > 0; }
+    double x(int id, int t) const { return c[(size_t)id][t][0] / c[(size_t)id][t][2]; }
+    double y(int id, int t) const { return c[(size_t)id][t][1] / c[(size_t)id][t][2]; }
+};
+
 }  // namespace
 
 HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, std::string* how) {
@@ -262,6 +283,8 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
         const float radius = 2.f * spacing;
         std::unique_ptr<TrackIndex> index;
         if (cfg.init_neighbours) index = std::make_unique<TrackIndex>(s, radius);
+        std::unique_ptr<MaskCentroids> centroids;
+        if (cfg.init_mask_carry && s.objects > 0 && (int)s.label_ids.size() == T) centroids = std::make_unique<MaskCentroids>(s);
         std::vector<float> px(T), py(T);
         std::vector<uint8_t> known(T);
         for (size_t i = 0; i < n; ++i) {
@@ -302,11 +325,24 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                 }
                 return sd.t;
             };
+            // The seed's object (its mask id at its query point; 0: the background, which is not carried).
+            const int obj = centroids ? s.label_ids[sd.t][(size_t)std::clamp((int)std::lround(sd.y), 0, H - 1) * W +
+                                                           std::clamp((int)std::lround(sd.x), 0, W - 1)]
+                                      : 0;
             for (int t = 0; t < T; ++t) {
                 const int u = nearest(t, [&](int f) { return known[f] != 0; });
                 float x = px[u], y = py[u];
-                if (t < f0) x += v0[0] * (float)(t - f0), y += v0[1] * (float)(t - f0);
-                if (t > f1) x += v1[0] * (float)(t - f1), y += v1[1] * (float)(t - f1);
+                if (obj > 0 && t != u && centroids->seen(obj, u)) {
+                    // Carried by its mask: the centroid's shift from u to the frame nearest t (from u's side) where
+                    // the object is seen, so that an object gone from view stays where it was last seen.
+                    int v = t;
+                    while (v != u && !centroids->seen(obj, v)) v += t > u ? -1 : 1;
+                    x += (float)(centroids->x(obj, v) - centroids->x(obj, u));
+                    y += (float)(centroids->y(obj, v) - centroids->y(obj, u));
+                } else {
+                    if (t < f0) x += v0[0] * (float)(t - f0), y += v0[1] * (float)(t - f0);
+                    if (t > f1) x += v1[0] * (float)(t - f1), y += v1[1] * (float)(t - f1);
+                }
                 // The depth is the track's own surface's: lifted at its nearest visible frame.
                 const int w = nearest(t, [&](int f) { return at(f)[2] > 0.5f; });
                 X[(size_t)t * 3 * n + 3 * i + 0] = (float)ndc_x(x);
