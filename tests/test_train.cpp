@@ -1764,8 +1764,10 @@ TEST_CASE("train: initialisation carries an object's short track with its mask, 
     for_each_device([&](Runtime& rt) {
         for (bool carry : {true, false}) {
             cfg.init_mask_carry = carry;
-            const auto m = initialise_model(rt, s, cfg);
+            std::string how;
+            const auto m = initialise_model(rt, s, cfg, &how);
             REQUIRE(m.count == 2);
+            CHECK((how.find("carried by their masks") != std::string::npos) == carry);  // fit's summary says so
             auto at = [&](size_t i, int t, int c) {
                 const auto b = trajectory_basis(3, 0, m.config.tau(t));
                 double v = m.means[3 * i + c];

@@ -282,9 +282,15 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
         const float spacing = (float)std::sqrt((double)hw / std::max(s.track_points, 1));
         const float radius = 2.f * spacing;
         std::unique_ptr<TrackIndex> index;
-        if (cfg.init_neighbours) index = std::make_unique<TrackIndex>(s, radius);
+        if (cfg.init_neighbours) {
+            index = std::make_unique<TrackIndex>(s, radius);
+            method += ", short tracks carried on by co-moving neighbours";
+        }
         std::unique_ptr<MaskCentroids> centroids;
-        if (cfg.init_mask_carry && s.objects > 0 && (int)s.label_ids.size() == T) centroids = std::make_unique<MaskCentroids>(s);
+        if (cfg.init_mask_carry && s.objects > 0 && (int)s.label_ids.size() == T) {
+            centroids = std::make_unique<MaskCentroids>(s);
+            method += ", objects' unseen frames carried by their masks";
+        }
         std::vector<float> px(T), py(T);
         std::vector<uint8_t> known(T);
         for (size_t i = 0; i < n; ++i) {
