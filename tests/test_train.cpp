@@ -1791,6 +1791,69 @@ TEST_CASE("train: initialisation carries an object's short track with its mask, 
     });
 }
 
+TEST_CASE("train: co-moving neighbours do not carry an object's seed off its mask") {
+    // 48x32, 12 frames, no depth prior, one object: an 8x8 square (rows 8-15) whose left edge is at 6 + 2t.
+    // Query frame 5 has a seed on it at (10 + 2t, 12) visible at frames 4-6 only, and two tracks beside it
+    // (y 11 and 13) seen everywhere that move with the square up to frame 6 and then also 2 px a frame down,
+    // off the object (as a prior's tracks do that slide onto the background). With init_neighbours and the
+    // masks the seed is carried with them while it stays on the square (frame 7) and by the mask after
+    // that; without masks the neighbours take it down with them.
+    Scene s;
+    s.width = 48, s.height = 32, s.frames = 12;
+    const int T = s.frames, W = s.width;
+    const size_t hw = (size_t)s.width * s.height;
+    s.objects = 1;
+    for (int t = 0; t < T; ++t) {
+        s.images.push_back(to_f(random_vec(3 * hw, 130 + t, 0, 1)));
+        std::vector<uint8_t> ids(hw, 0);
+        for (int y = 8; y < 16; ++y)
+            for (int x = 6 + 2 * t; x < 14 + 2 * t; ++x) ids[(size_t)y * W + x] = 1;
+        s.label_ids.push_back(ids);
+    }
+    s.track_points = 3;
+    std::vector<float> tr((size_t)T * 3 * 4, 0.f);
+    for (int t = 0; t < T; ++t) {
+        const float down = 2.f * (float)std::max(0, t - 6);
+        const float pts[3][3] = {{10.f + 2 * t, 12.f, (t >= 4 && t <= 6) ? 1.f : 0.f},
+                                 {10.f + 2 * t, 11.f + down, 1.f},
+                                 {10.f + 2 * t, 13.f + down, 1.f}};
+        for (int p = 0; p < 3; ++p) {
+            float* d = &tr[((size_t)t * 3 + p) * 4];
+            d[0] = pts[p][0], d[1] = pts[p][1], d[2] = pts[p][2], d[3] = 1.f;
+        }
+    }
+    s.tracks[5] = tr;
+    Scene bare = s;  // the same scene without its masks
+    bare.objects = 0;
+    bare.label_ids.clear();
+    TrainConfig cfg;
+    cfg.P = 3, cfg.L = 0, cfg.init_gaussians = 100, cfg.use_labels = cfg.use_features = false;
+    cfg.init_neighbours = true;
+    for_each_device([&](Runtime& rt) {
+        for (const Scene* sc : {&s, &bare}) {
+            const bool masks = sc == &s;
+            const auto m = initialise_model(rt, *sc, cfg);
+            REQUIRE(m.count == 3);
+            auto at = [&](size_t i, int t, int c) {
+                const auto b = trajectory_basis(3, 0, m.config.tau(t));
+                double v = m.means[3 * i + c];
+                for (int j = 0; j < 3; ++j) v += b[j] * m.pos_coefs[(i * 3 + j) * 3 + c];
+                return (v + 1) * (c == 0 ? s.width : s.height) / 2 - 0.5;
+            };
+            size_t seed = m.count;  // the Gaussian with the colour of the seed's query pixel (20, 12) at frame 5
+            for (size_t i = 0; i < m.count; ++i)
+                if (m.colors[3 * i] == s.images[5][(size_t)12 * W + 20]) seed = i;
+            REQUIRE(seed < m.count);
+            INFO("masks " << masks << ": the seed at frame 0 (" << at(seed, 0, 0) << ", " << at(seed, 0, 1) << "), 11 ("
+                          << at(seed, 11, 0) << ", " << at(seed, 11, 1) << ")");
+            CHECK(std::abs(at(seed, 0, 0) - 10.0) < 3.0);  // carried back with the square either way
+            CHECK(std::abs(at(seed, 11, 0) - 32.0) < 3.0);
+            if (masks) CHECK(at(seed, 11, 1) < 16.0);  // on the square (rows 8-15): frame 7's 14, then the mask's
+            else CHECK(at(seed, 11, 1) > 18.0);        // taken down with the neighbours (22)
+        }
+    });
+}
+
 TEST_CASE("train: fit options survive JSON, validate rejects bad values") {
     TrainConfig a;
     a.iters = 123, a.seed = 7, a.P = 3, a.L = 2, a.w_flow = 0.5f, a.use_arap = false, a.max_gaussians = 4242;

@@ -142,9 +142,11 @@ constexpr float kCoMovingTolerance = 0.75f;
 // time outward from known ones: the step from frame a to b = a + dir is the median step of the tracks
 // visible at a and b within `radius` px of the path at a whose displacements from each of the up to
 // kCoMovingFrames known frames before a (against dir) match the path's within kCoMovingTolerance px per
-// frame, at least one such frame compared. A frame without such a neighbour stays unknown.
+// frame, at least one such frame compared. A frame without such a neighbour stays unknown. With `stay_on`
+// (the scene's masks, and obj > 0 the seed's object), a step that lands inside the image off the object's
+// mask is not taken either (the neighbours belong to another surface there).
 void carry_by_neighbours(const TrackIndex& idx, int T, float radius, std::vector<float>& x, std::vector<float>& y,
-                         std::vector<uint8_t>& known) {
+                         std::vector<uint8_t>& known, const Scene* stay_on = nullptr, int obj = 0) {
     std::vector<float> sx, sy;
     auto step = [&](int a, int b) {
         const int dir = b - a;
@@ -173,8 +175,15 @@ void carry_by_neighbours(const TrackIndex& idx, int T, float radius, std::vector
             std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
             return v[v.size() / 2];
         };
-        x[b] = x[a] + median(sx);
-        y[b] = y[a] + median(sy);
+        const float nx = x[a] + median(sx), ny = y[a] + median(sy);
+        if (stay_on && obj > 0) {
+            const int xi = (int)std::lround(nx), yi = (int)std::lround(ny);
+            if (xi >= 0 && yi >= 0 && xi < stay_on->width && yi < stay_on->height &&
+                stay_on->label_ids[b][(size_t)yi * stay_on->width + xi] != obj)
+                return false;
+        }
+        x[b] = nx;
+        y[b] = ny;
         known[b] = 1;
         return true;
     };
@@ -286,8 +295,9 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             index = std::make_unique<TrackIndex>(s, radius);
             method += ", short tracks carried on by co-moving neighbours";
         }
+        const bool has_ids = s.objects > 0 && (int)s.label_ids.size() == T;
         std::unique_ptr<MaskCentroids> centroids;
-        if (cfg.init_mask_carry && s.objects > 0 && (int)s.label_ids.size() == T) {
+        if (cfg.init_mask_carry && has_ids) {
             centroids = std::make_unique<MaskCentroids>(s);
             method += ", objects' unseen frames carried by their masks";
         }
@@ -305,7 +315,11 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             // then, where still unknown, held at its nearest known position or, with init_extrapolate, goes on
             // at the velocity of its first / last known frames (up to 3 frames apart; below 0.25 px a frame:
             // held): held, a short track of a moving object leaves a static trail of its colour in front.
-            if (index) carry_by_neighbours(*index, T, radius, px, py, known);
+            // The seed's object (its mask id at its query point; 0: the background, which is not carried).
+            const int obj = has_ids ? s.label_ids[sd.t][(size_t)std::clamp((int)std::lround(sd.y), 0, H - 1) * W +
+                                                         std::clamp((int)std::lround(sd.x), 0, W - 1)]
+                                    : 0;
+            if (index) carry_by_neighbours(*index, T, radius, px, py, known, has_ids ? &s : nullptr, obj);
             int f0 = -1, f1 = -1;
             for (int t = 0; t < T; ++t)
                 if (known[t]) f1 = t, f0 = f0 < 0 ? t : f0;
@@ -331,14 +345,10 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                 }
                 return sd.t;
             };
-            // The seed's object (its mask id at its query point; 0: the background, which is not carried).
-            const int obj = centroids ? s.label_ids[sd.t][(size_t)std::clamp((int)std::lround(sd.y), 0, H - 1) * W +
-                                                           std::clamp((int)std::lround(sd.x), 0, W - 1)]
-                                      : 0;
             for (int t = 0; t < T; ++t) {
                 const int u = nearest(t, [&](int f) { return known[f] != 0; });
                 float x = px[u], y = py[u];
-                if (obj > 0 && t != u && centroids->seen(obj, u)) {
+                if (centroids && obj > 0 && t != u && centroids->seen(obj, u)) {
                     // Carried by its mask: the centroid's shift from u to the frame nearest t (from u's side) where
                     // the object is seen, so that an object gone from view stays where it was last seen.
                     int v = t;
