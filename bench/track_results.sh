@@ -27,7 +27,7 @@ flags_of() {
     no-order) echo "--no-mask-depth" ;;  # the scene without its depth prior, and no layered depth either
     motion-only) echo "--no-depth --no-labels" ;;  # only the computed motion prior
     no-densify) echo "--config $OUT/no-densify.json" ;;
-    neighbours) echo "--config $OUT/neighbours.json" ;;  # short tracks carried on by co-moving neighbours
+    neighbours) echo "--config $OUT/neighbours.json" ;;  # co-moving neighbours (the default since 2026-12-17: the same as defaults)
     depth-attached) echo "--config $OUT/depth-attached.json" ;;  # the depth loss also moves weights (before issue 8)
     *) echo "unknown variant $1" >&2; exit 2 ;;
   esac

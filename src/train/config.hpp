@@ -57,8 +57,9 @@ struct TrainConfig {
     // Initialisation: outside its visible frames a lifted track is carried on, a frame at a time, by the
     // median motion of the prior's other tracks near it that moved with it over the frames before
     // (co-moving neighbours), never off its object's mask where the scene has masks; held where none is
-    // seen (docs/training.md).
-    bool init_neighbours = false;
+    // seen. On by default since it keeps to the masks: with the mask carry the best tracking and PSNR
+    // measured on the synthetic and DAVIS clips (docs/training.md).
+    bool init_neighbours = true;
     // Initialisation: outside its visible frames a lifted track on an object (mask id > 0 at its query point)
     // moves with the centroid of its object's mask, and stays where the mask was last seen once it is gone;
     // background tracks as above. On by default: tracking and PSNR up on every clip measured, synthetic and
