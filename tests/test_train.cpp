@@ -1731,25 +1731,33 @@ TEST_CASE("train: initialisation carries a short track on with the tracks that m
     });
 }
 
+// 48x32, 12 frames of random colours (seeded by image_seed + t), one object (mask id 1): an 8x8 square in
+// rows 8-15 whose left edge is at 6 + 2t (2 px a frame to the right), in view up to frame `last` (no mask
+// pixels after it). No tracks yet.
+Scene moving_square_scene(uint32_t image_seed, int last) {
+    Scene s;
+    s.width = 48, s.height = 32, s.frames = 12;
+    const size_t hw = (size_t)s.width * s.height;
+    s.objects = 1;
+    for (int t = 0; t < s.frames; ++t) {
+        s.images.push_back(to_f(random_vec(3 * hw, image_seed + t, 0, 1)));
+        std::vector<uint8_t> ids(hw, 0);
+        if (t <= last)
+            for (int y = 8; y < 16; ++y)
+                for (int x = 6 + 2 * t; x < 14 + 2 * t; ++x) ids[(size_t)y * s.width + x] = 1;
+        s.label_ids.push_back(ids);
+    }
+    return s;
+}
+
 TEST_CASE("train: initialisation carries an object's short track with its mask, holds it where the mask is gone") {
     // 48x32, 12 frames, no depth prior, one object (mask id 1): an 8x8 square whose left edge is at 6 + 2t
     // (2 px a frame to the right) up to frame 8, then gone from view (no mask pixels). Its one track is
     // visible at frames 4-6 only (query frame 5); a background track at (30, 24) is visible at frames 3-7.
     // With init_mask_carry the object's seed follows the mask's centroid over frames 0-8 and stays at frame
     // 8's place after it; the background seed is held as without it. Off, the object's seed is held.
-    Scene s;
-    s.width = 48, s.height = 32, s.frames = 12;
-    const int T = s.frames, W = s.width;
-    const size_t hw = (size_t)s.width * s.height;
-    s.objects = 1;
-    for (int t = 0; t < T; ++t) {
-        s.images.push_back(to_f(random_vec(3 * hw, 110 + t, 0, 1)));
-        std::vector<uint8_t> ids(hw, 0);
-        if (t <= 8)
-            for (int y = 8; y < 16; ++y)
-                for (int x = 6 + 2 * t; x < 14 + 2 * t; ++x) ids[(size_t)y * W + x] = 1;
-        s.label_ids.push_back(ids);
-    }
+    Scene s = moving_square_scene(110, 8);
+    const int T = s.frames;
     s.track_points = 2;
     std::vector<float> tr((size_t)T * 2 * 4, 0.f);
     for (int t = 0; t < T; ++t) {
@@ -1798,18 +1806,8 @@ TEST_CASE("train: co-moving neighbours do not carry an object's seed off its mas
     // off the object (as a prior's tracks do that slide onto the background). With init_neighbours and the
     // masks the seed is carried with them while it stays on the square (frame 7) and by the mask after
     // that; without masks the neighbours take it down with them.
-    Scene s;
-    s.width = 48, s.height = 32, s.frames = 12;
+    Scene s = moving_square_scene(130, 11);
     const int T = s.frames, W = s.width;
-    const size_t hw = (size_t)s.width * s.height;
-    s.objects = 1;
-    for (int t = 0; t < T; ++t) {
-        s.images.push_back(to_f(random_vec(3 * hw, 130 + t, 0, 1)));
-        std::vector<uint8_t> ids(hw, 0);
-        for (int y = 8; y < 16; ++y)
-            for (int x = 6 + 2 * t; x < 14 + 2 * t; ++x) ids[(size_t)y * W + x] = 1;
-        s.label_ids.push_back(ids);
-    }
     s.track_points = 3;
     std::vector<float> tr((size_t)T * 3 * 4, 0.f);
     for (int t = 0; t < T; ++t) {
