@@ -594,3 +594,120 @@ TEST_CASE("prep: Lucas-Kanade refinement takes chained tracks back to the true m
         CHECK(error(refined, t) < 0.05);
     }
 }
+
+namespace {
+// A static textured background and a weakly textured disc (radius 14) moving (3, 1) px per frame: the frames
+// (8-bit grey) and the disc's id masks.
+void moving_disc(int T, int W, int H, std::vector<cv::Mat>& grey, std::vector<cv::Mat>& ids) {
+    cv::RNG rng(7);
+    cv::Mat bg(H, W, CV_32F), tex(64, 64, CV_32F);
+    rng.fill(bg, cv::RNG::UNIFORM, 0.f, 255.f);
+    cv::GaussianBlur(bg, bg, cv::Size(0, 0), 1.2);
+    rng.fill(tex, cv::RNG::UNIFORM, 0.f, 255.f);
+    cv::GaussianBlur(tex, tex, cv::Size(0, 0), 2.5);
+    cv::normalize(tex, tex, 150, 190, cv::NORM_MINMAX);
+    for (int t = 0; t < T; ++t) {
+        const double cx = 30 + 3.0 * t, cy = 34 + 1.0 * t;
+        cv::Mat f = bg.clone(), m(H, W, CV_8U, cv::Scalar(0));
+        for (int y = 0; y < H; ++y)
+            for (int x = 0; x < W; ++x)
+                if (std::hypot(x - cx, y - cy) <= 14.0) {
+                    f.at<float>(y, x) = tex.at<float>((int)std::lround(y - cy) + 32, (int)std::lround(x - cx) + 32);
+                    m.at<uint8_t>(y, x) = 1;
+                }
+        cv::Mat g;
+        f.convertTo(g, CV_8U);
+        grey.push_back(g);
+        ids.push_back(m);
+    }
+}
+}  // namespace
+
+TEST_CASE("prep: an object's registered motion replaces the flow's that lags it, in both directions") {
+    const int W = 96, H = 72;
+    std::vector<cv::Mat> grey, ids;
+    moving_disc(2, W, H, grey, ids);
+    // Dense flow smoothed towards the still background: 60% of the disc's motion inside it, 0 outside.
+    cv::Mat fwd(H, W, CV_32FC2, cv::Scalar(0.f, 0.f)), bwd = fwd.clone();
+    fwd.setTo(cv::Scalar(1.8f, 0.6f), ids[0]);
+    bwd.setTo(cv::Scalar(-1.8f, -0.6f), ids[1]);
+    const auto r = prep::register_objects(fwd, bwd, grey[0], grey[1], ids[0], ids[1]);
+    CHECK(r.objects == 1);
+    CHECK(r.registered == 1);
+    cv::Mat core0, core1;
+    cv::erode(ids[0], core0, cv::Mat(), cv::Point(-1, -1), 3);
+    cv::erode(ids[1], core1, cv::Mat(), cv::Point(-1, -1), 3);
+    const cv::Scalar f_in = cv::mean(fwd, core0), b_in = cv::mean(bwd, core1);
+    CHECK(f_in[0] == doctest::Approx(3.0).epsilon(0.05));
+    CHECK(f_in[1] == doctest::Approx(1.0).epsilon(0.15));
+    CHECK(b_in[0] == doctest::Approx(-3.0).epsilon(0.05));
+    CHECK(b_in[1] == doctest::Approx(-1.0).epsilon(0.15));
+    // Outside the object's masks the flow is untouched.
+    const cv::Mat outside = (ids[0] | ids[1]) == 0;
+    double lo, hi;
+    cv::Mat ch[2];
+    cv::split(fwd, ch);
+    cv::minMaxLoc(ch[0], &lo, &hi, nullptr, nullptr, outside);
+    CHECK(lo == 0.0);
+    CHECK(hi == 0.0);
+
+    // A mask that does not follow the pixels (the disc's mask in b put back where it was in a): the shift
+    // the registration finds does not carry the mask better than the flow does, and nothing changes.
+    cv::Mat f2(H, W, CV_32FC2, cv::Scalar(0.f, 0.f)), b2 = f2.clone();
+    const auto r2 = prep::register_objects(f2, b2, grey[0], grey[1], ids[0], ids[0]);
+    CHECK(r2.objects == 1);
+    CHECK(r2.registered == 0);
+    CHECK(cv::countNonZero(f2.reshape(1)) == 0);
+}
+
+TEST_CASE("prep: with masks the computed prior registers the objects' motion, and says so in scene.json") {
+    auto d = test::scratch_dir("prep-register");
+    const int T = 4, W = 96, H = 72;
+    std::vector<cv::Mat> grey, ids;
+    moving_disc(T, W, H, grey, ids);
+    fs::create_directories(d / "frames");
+    fs::create_directories(d / "masks");
+    for (int t = 0; t < T; ++t) {
+        char name[32];
+        std::snprintf(name, sizeof name, "%02d.png", t);
+        cv::Mat rgb;
+        cv::cvtColor(grey[t], rgb, cv::COLOR_GRAY2BGR);
+        cv::imwrite((d / "frames" / name).string(), rgb);
+        io::write_png_u8((d / "masks" / name).string(), W, H, 1, ids[t].data);
+    }
+    auto error_on_disc = [&](const fs::path& scene) {  // mean error of the disc's tracks from frame 0 at frame 3
+        const auto a = io::read_npy((scene / "tracks" / "q00000.npy").string());
+        const size_t N = a.shape[1];
+        double e = 0;
+        int n = 0;
+        for (size_t i = 0; i < N; ++i) {
+            const float* q = &a.data[i * 4];
+            const float* p = &a.data[((size_t)3 * N + i) * 4];
+            if (std::hypot(q[0] - 30, q[1] - 34) > 10 || p[2] < 0.5f) continue;
+            e += std::hypot(p[0] - (q[0] + 9), p[1] - (q[1] + 3));
+            ++n;
+        }
+        REQUIRE(n >= 3);
+        return e / n;
+    };
+    prep::PrepOptions o;
+    o.input = (d / "frames").string();
+    o.masks_dir = (d / "masks").string();
+    o.quiet = true;
+    o.output = (d / "plain").string();
+    o.register_objects = false;
+    prep::run_prep(o);
+    o.output = (d / "registered").string();
+    o.register_objects = true;
+    prep::run_prep(o);
+    const auto reg = manifest(d / "registered")["priors"]["tracks"]["object_registration"];
+    CHECK(reg["on"] == true);
+    CHECK(reg["pairs"] == T - 1);
+    CHECK(reg["registered"] >= 1);
+    CHECK(manifest(d / "plain")["priors"]["tracks"]["object_registration"]["on"] == false);
+    const double plain = error_on_disc(d / "plain"), registered = error_on_disc(d / "registered");
+    MESSAGE("disc tracks 3 frames on: plain " << plain << " px, registered " << registered << " px");
+    CHECK(registered < 0.5);
+    CHECK(registered <= plain);
+    fs::remove_all(d);
+}

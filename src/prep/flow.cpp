@@ -277,3 +277,122 @@ std::vector<cv::Mat> lab_frames(const std::vector<cv::Mat>& rgb8) {
 }
 
 }  // namespace vgr::prep
+
+namespace vgr::prep {
+
+namespace {
+// Least-squares affine map x -> x + flow(x) over the pixels of `sel` (CV_8U): 2x3 CV_32F, empty when the
+// pixels do not determine it.
+cv::Mat affine_of_flow(const cv::Mat& flow, const cv::Mat& sel) {
+    cv::Matx33d ata = cv::Matx33d::zeros();
+    cv::Matx32d atb = cv::Matx32d::zeros();
+    int n = 0;
+    for (int y = 0; y < sel.rows; ++y)
+        for (int x = 0; x < sel.cols; ++x) {
+            if (!sel.at<uint8_t>(y, x)) continue;
+            const cv::Vec2f d = flow.at<cv::Vec2f>(y, x);
+            const cv::Vec3d a(x, y, 1.0);
+            ata += a * a.t();
+            atb += a * cv::Matx12d(x + d[0], y + d[1]);
+            ++n;
+        }
+    if (n < 3) return {};
+    cv::Matx32d s;
+    if (!cv::solve(ata, atb, s, cv::DECOMP_SVD)) return {};
+    cv::Mat m(2, 3, CV_32F);
+    for (int r = 0; r < 2; ++r)
+        for (int c = 0; c < 3; ++c) m.at<float>(r, c) = (float)s(c, r);
+    return m;
+}
+
+// Soft IoU of two float masks in [0, 1]: sum of the minimum over sum of the maximum.
+double soft_iou(const cv::Mat& a, const cv::Mat& b) {
+    cv::Mat lo, hi;
+    cv::min(a, b, lo);
+    cv::max(a, b, hi);
+    const double u = cv::sum(hi)[0];
+    return u > 0 ? cv::sum(lo)[0] / u : 0.0;
+}
+
+cv::Point2d apply(const cv::Mat& m, cv::Point2d p) {
+    return {m.at<float>(0, 0) * p.x + m.at<float>(0, 1) * p.y + m.at<float>(0, 2),
+            m.at<float>(1, 0) * p.x + m.at<float>(1, 1) * p.y + m.at<float>(1, 2)};
+}
+
+// The shift that, added to `flow` (a -> b) on object mask in_a, makes the object's motion its registered one
+// (register_objects); false where the registration fails or carries the mask worse than the flow does.
+bool object_shift(const cv::Mat& flow, const cv::Mat& ga, const cv::Mat& gb, const cv::Mat& in_a, const cv::Mat& in_b,
+                  int min_pixels, cv::Point2d& delta) {
+    cv::Mat core;
+    cv::erode(in_a, core, cv::Mat(), cv::Point(-1, -1), 2);
+    if (cv::countNonZero(core) < min_pixels / 2) core = in_a;
+    const cv::Mat f = affine_of_flow(flow, core);
+    if (f.empty()) return false;
+    const cv::Moments ma = cv::moments(in_a, true), mb = cv::moments(in_b, true);
+    const cv::Point2d ca(ma.m10 / ma.m00, ma.m01 / ma.m00), cb(mb.m10 / mb.m00, mb.m01 / mb.m00);
+    // A translation, started where the flow's fit takes the object's centroid and where the centroid of b's
+    // mask is; the better correlation wins. Translation only: with rotation (MOTION_EUCLIDEAN) the synthetic
+    // objects' tracks were further off (docs/prep.md).
+    const cv::Point2d fc = apply(f, ca);
+    std::vector<cv::Mat> starts;
+    for (const cv::Point2d& to : {fc, cb}) starts.push_back((cv::Mat_<float>(2, 3) << 1, 0, to.x - ca.x, 0, 1, to.y - ca.y));
+    double best = -1;
+    cv::Mat w;
+    for (auto& st : starts) {
+        try {
+            const double rho = cv::findTransformECC(
+                ga, gb, st, cv::MOTION_TRANSLATION,
+                cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-5), in_b, 5);
+            if (rho > best) best = rho, w = st;
+        } catch (const cv::Exception&) {
+            // Diverged, or (OpenCV 4.6) a start at the exact answer, whose correction degenerates: either
+            // way this start gives nothing; the flow stays when no start does.
+        }
+    }
+    if (w.empty() || best < 0.5) return false;
+    delta = apply(w, ca) - fc;  // the registered motion of the centroid minus the flow's
+    // The shifted flow must carry the mask onto b's at least as well as the flow does (soft IoU).
+    cv::Mat fa, fb, by_f, by_w;
+    in_a.convertTo(fa, CV_32F, 1.0 / 255);
+    in_b.convertTo(fb, CV_32F, 1.0 / 255);
+    cv::warpAffine(fa, by_f, f, fa.size(), cv::INTER_LINEAR);
+    cv::Mat fs = f.clone();
+    fs.at<float>(0, 2) += (float)delta.x;
+    fs.at<float>(1, 2) += (float)delta.y;
+    cv::warpAffine(fa, by_w, fs, fa.size(), cv::INTER_LINEAR);
+    const double iou_f = soft_iou(by_f, fb), iou_w = soft_iou(by_w, fb);
+    return iou_w >= iou_f - 0.01;
+}
+
+void shift_inside(cv::Mat& flow, const cv::Mat& sel, cv::Point2d d) {
+    for (int y = 0; y < flow.rows; ++y)
+        for (int x = 0; x < flow.cols; ++x)
+            if (sel.at<uint8_t>(y, x)) flow.at<cv::Vec2f>(y, x) += cv::Vec2f((float)d.x, (float)d.y);
+}
+}  // namespace
+
+ObjectRegistration register_objects(cv::Mat& fwd, cv::Mat& bwd, const cv::Mat& grey_a, const cv::Mat& grey_b,
+                                    const cv::Mat& ids_a, const cv::Mat& ids_b, int min_pixels) {
+    ObjectRegistration out;
+    double lo, hi_a, hi_b;
+    cv::minMaxLoc(ids_a, &lo, &hi_a);
+    cv::minMaxLoc(ids_b, &lo, &hi_b);
+    cv::Mat ga, gb;
+    grey_a.convertTo(ga, CV_32F);
+    grey_b.convertTo(gb, CV_32F);
+    for (int k = 1; k <= (int)std::min(hi_a, hi_b); ++k) {
+        const cv::Mat in_a = ids_a == k, in_b = ids_b == k;
+        if (cv::countNonZero(in_a) < min_pixels || cv::countNonZero(in_b) < min_pixels) continue;
+        ++out.objects;
+        // Both directions or neither: a shift of one alone would fail the forward-backward check.
+        cv::Point2d df, db;
+        if (!object_shift(fwd, ga, gb, in_a, in_b, min_pixels, df) || !object_shift(bwd, gb, ga, in_b, in_a, min_pixels, db))
+            continue;
+        ++out.registered;
+        shift_inside(fwd, in_a, df);
+        shift_inside(bwd, in_b, db);
+    }
+    return out;
+}
+
+}  // namespace vgr::prep

@@ -64,6 +64,18 @@ QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const
                          const std::vector<Consistency>& cons_fwd, const std::vector<Consistency>& cons_bwd,
                          const std::vector<cv::Mat>* ids = nullptr, const std::vector<cv::Mat>* lab = nullptr,
                          float max_delta_e = 0.f, const std::vector<cv::Mat>* grey = nullptr);
+// Objects' motion registered (issue 8): for each object id k of ids_a (CV_8U, > 0) with at least min_pixels
+// pixels in both frames, the affine part of `flow` (a -> b) inside k's mask — its least-squares fit over the
+// mask eroded by 2 px — is replaced by the affine warp that aligns the object's pixels of grey_a with grey_b
+// (ECC, Evangelidis and Psarakis 2008, started at the flow's fit), where that warp carries k's mask onto
+// ids_b's at least as well as the flow's fit does (IoU). Dense flow smooths a small or weakly textured
+// object's motion towards its background's; the whole object's pixels register it. The flow's non-affine
+// part (deformation) stays. Returns how many objects were seen and corrected.
+struct ObjectRegistration {
+    int objects = 0, registered = 0;
+};
+ObjectRegistration register_objects(cv::Mat& fwd, cv::Mat& bwd, const cv::Mat& grey_a, const cv::Mat& grey_b,
+                                    const cv::Mat& ids_a, const cv::Mat& ids_b, int min_pixels = 64);
 // The smoothed Lab frames chain_tracks' colour check reads (3x3 box filter of the 8-bit RGB frames).
 std::vector<cv::Mat> lab_frames(const std::vector<cv::Mat>& rgb8);
 

@@ -556,6 +556,22 @@ void run_prep(const PrepOptions& o) {
         worker();
         for (auto& th : pool) th.join();
         if (error) std::rethrow_exception(error);
+        std::vector<cv::Mat> grey;
+        for (const auto& m : rgb) {
+            cv::Mat g;
+            cv::cvtColor(m, g, cv::COLOR_RGB2GRAY);
+            grey.push_back(g);
+        }
+        const bool registering = o.register_objects && (int)mask_ids.size() == T;
+        int seen = 0, reg = 0;
+        if (registering) {
+            for (int t = 0; t + 1 < T; ++t) {
+                const auto a = register_objects(fwd[t], bwd[t], grey[t], grey[t + 1], mask_ids[t], mask_ids[t + 1]);
+                seen += a.objects, reg += a.registered;
+            }
+            say("objects' motion registered in " + std::to_string(reg) + " of " + std::to_string(seen) +
+                " (object, frame pair)s");
+        }
         for (int t = 0; t + 1 < T; ++t) {
             ConsistencyParams cp;
             cp.motion_boundary = o.motion_boundary;
@@ -565,13 +581,6 @@ void run_prep(const PrepOptions& o) {
         const double flow_s = std::chrono::duration<double>(clock::now() - tf).count();
         const bool by_masks = o.mask_occlusion && (int)mask_ids.size() == T;
         const std::vector<cv::Mat> lab = o.max_colour_jump > 0 ? lab_frames(rgb) : std::vector<cv::Mat>();
-        std::vector<cv::Mat> grey;
-        if (o.lk_refine)
-            for (const auto& m : rgb) {
-                cv::Mat g;
-                cv::cvtColor(m, g, cv::COLOR_RGB2GRAY);
-                grey.push_back(g);
-            }
         const int every = o.query_every > 0 ? o.query_every : (T + o.max_query_frames - 1) / o.max_query_frames;
         for (int q = 0; q < T; q += every) {
             check_interrupt();
@@ -585,7 +594,8 @@ void run_prep(const PrepOptions& o) {
                       {"query_every", every}, {"flow_seconds", flow_s},
                       {"mean_occluded_fraction", T > 1 ? occl / (T - 1) : 0.0},
                       {"consistency", {{"alpha", 0.01}, {"beta", 0.5}, {"sigma", 1.0}}},
-                      {"mask_occlusion", by_masks}, {"motion_boundary", o.motion_boundary}, {"lk_refine", o.lk_refine}, {"max_colour_jump", o.max_colour_jump}};
+                      {"mask_occlusion", by_masks}, {"motion_boundary", o.motion_boundary}, {"lk_refine", o.lk_refine}, {"max_colour_jump", o.max_colour_jump},
+                      {"object_registration", {{"on", registering}, {"pairs", seen}, {"registered", reg}}}};
         say("flow (" + flow_method_name(method) + ") for " + std::to_string(T - 1) + " frame pairs in " +
             std::to_string((int)std::lround(flow_s)) + " s");
     }

@@ -29,6 +29,9 @@ struct PrepOptions {
     // Every chained step of a computed track is refined by Lucas-Kanade from the flow's prediction
     // (chain_tracks; docs/prep.md).
     bool lk_refine = true;
+    // With masks, each object's motion in the flow is registered between frames (register_objects,
+    // docs/prep.md) before the tracks are chained.
+    bool register_objects = true;
     // Computed tracks end where the colour under them jumps by more than this CIE76 delta E between frames
     // (0: off; chain_tracks, docs/prep.md).
     float max_colour_jump = 0.f;
