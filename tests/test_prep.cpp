@@ -709,5 +709,30 @@ TEST_CASE("prep: with masks the computed prior registers the objects' motion, an
     MESSAGE("disc tracks 3 frames on: plain " << plain << " px, registered " << registered << " px");
     CHECK(registered < 0.5);
     CHECK(registered <= plain);
+    // The registered translations reach the fit's initialisation through the scene (Scene::object_motion).
+    const Scene sc = load_scene((d / "registered").string());
+    REQUIRE(sc.object_motion.size() == 1);
+    REQUIRE(sc.object_motion[0].size() == (size_t)T - 1);
+    int given = 0;
+    for (const auto& m : sc.object_motion[0])
+        if (m[2] > 0.5f) {
+            ++given;
+            CHECK(m[0] == doctest::Approx(3.0).epsilon(0.05));
+            CHECK(m[1] == doctest::Approx(1.0).epsilon(0.15));
+        }
+    CHECK(given == reg["registered"].get<int>());
+    // A malformed entry is named, and the scene is not read.
+    auto j = manifest(d / "registered");
+    j["priors"]["tracks"]["object_registration"]["motion"][0][1] = "far";
+    std::ofstream((d / "registered" / "scene.json").string()) << j.dump();
+    try {
+        load_scene((d / "registered").string());
+        FAIL("a malformed registered motion was read");
+    } catch (const InputError& e) {
+        CHECK(std::string(e.what()).find("object_registration 'motion' of object 1 at pair 1") != std::string::npos);
+    }
+    j["priors"]["tracks"]["object_registration"]["motion"] = nlohmann::json::array({nlohmann::json::array()});
+    std::ofstream((d / "registered" / "scene.json").string()) << j.dump();
+    CHECK_THROWS_AS(load_scene((d / "registered").string()), InputError);
     fs::remove_all(d);
 }

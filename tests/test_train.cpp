@@ -1799,6 +1799,49 @@ TEST_CASE("train: initialisation carries an object's short track with its mask, 
     });
 }
 
+TEST_CASE("train: the mask carry follows the prep's registered motion where the border cuts the mask") {
+    // 48x32, 12 frames, one object: an 8x8 square (rows 8-15) whose left edge is at 26 + 3t, cut by the
+    // right border from frame 5 and gone from frame 8. Its one track (x 30 + 3t) is visible at frames 1-3.
+    // Carried by the visible mask's centroid the seed lags the square where the border cuts it (frame 7:
+    // the one column left moves the centroid 8.5 px from frame 3, the square 12); with the registered
+    // motion (Scene::object_motion, 3 px a frame) it stays on the square.
+    Scene s;
+    s.width = 48, s.height = 32, s.frames = 12, s.objects = 1;
+    const int T = s.frames, W = s.width;
+    const size_t hw = (size_t)W * s.height;
+    for (int t = 0; t < T; ++t) {
+        s.images.push_back(to_f(random_vec(3 * hw, 150 + t, 0, 1)));
+        std::vector<uint8_t> ids(hw, 0);
+        for (int y = 8; y < 16; ++y)
+            for (int x = 26 + 3 * t; x < 34 + 3 * t && x < W; ++x) ids[(size_t)y * W + x] = 1;
+        s.label_ids.push_back(ids);
+    }
+    s.track_points = 1;
+    std::vector<float> tr((size_t)T * 4, 0.f);
+    for (int t = 0; t < T; ++t) tr[4 * t] = 30.f + 3.f * t, tr[4 * t + 1] = 12.f, tr[4 * t + 2] = (t >= 1 && t <= 3) ? 1.f : 0.f, tr[4 * t + 3] = 1.f;
+    s.tracks[2] = tr;
+    Scene reg = s;
+    reg.object_motion.assign(1, std::vector<std::array<float, 3>>(T - 1, {0.f, 0.f, 0.f}));
+    for (int t = 0; t + 1 < 8; ++t) reg.object_motion[0][t] = {3.f, 0.f, 1.f};
+    TrainConfig cfg;
+    cfg.init_gaussians = 10, cfg.use_labels = cfg.use_features = false;  // P = L = 8
+    for_each_device([&](Runtime& rt) {
+        double x7[2];
+        for (int k = 0; k < 2; ++k) {
+            const auto m = initialise_model(rt, k ? reg : s, cfg);
+            REQUIRE(m.count == 1);
+            const int NB = m.config.nb();
+            const auto b = trajectory_basis(m.config.P, m.config.L, m.config.tau(7));
+            double v = m.means[0];
+            for (int j = 0; j < NB; ++j) v += b[j] * m.pos_coefs[j * 3];
+            x7[k] = (v + 1) * W / 2 - 0.5;
+        }
+        INFO("x at frame 7: centroid " << x7[0] << ", registered " << x7[1] << " (the square's point: 51)");
+        CHECK(std::abs(x7[1] - 51.0) < 1.5);
+        CHECK(x7[1] - x7[0] > 2.0);
+    });
+}
+
 TEST_CASE("train: co-moving neighbours do not carry an object's seed off its mask") {
     // 48x32, 12 frames, no depth prior, one object: an 8x8 square (rows 8-15) whose left edge is at 6 + 2t.
     // Query frame 5 has a seed on it at (10 + 2t, 12) visible at frames 4-6 only, and two tracks beside it

@@ -319,49 +319,65 @@ cv::Point2d apply(const cv::Mat& m, cv::Point2d p) {
             m.at<float>(1, 0) * p.x + m.at<float>(1, 1) * p.y + m.at<float>(1, 2)};
 }
 
-// The shift that, added to `flow` (a -> b) on object mask in_a, makes the object's motion its registered one
-// (register_objects); false where the registration fails or carries the mask worse than the flow does.
-bool object_shift(const cv::Mat& flow, const cv::Mat& ga, const cv::Mat& gb, const cv::Mat& in_a, const cv::Mat& in_b,
-                  int min_pixels, cv::Point2d& delta) {
+// One direction of an object's registration: the flow's least-squares affine fit over the object's mask
+// (eroded by 2 px), where it takes the mask's centroid, and the object's translation registered by ECC.
+struct Registered {
+    cv::Mat fit;                 // 2x3, the flow's affine fit
+    cv::Point2d centroid, to;    // the mask's centroid in a, and where the fit takes it
+    cv::Point2d translation;     // registered
+    bool ok = false;
+};
+
+Registered register_translation(const cv::Mat& flow, const cv::Mat& ga, const cv::Mat& gb, const cv::Mat& in_a,
+                                const cv::Mat& in_b, int min_pixels) {
+    Registered r;
     cv::Mat core;
     cv::erode(in_a, core, cv::Mat(), cv::Point(-1, -1), 2);
     if (cv::countNonZero(core) < min_pixels / 2) core = in_a;
-    const cv::Mat f = affine_of_flow(flow, core);
-    if (f.empty()) return false;
+    r.fit = affine_of_flow(flow, core);
+    if (r.fit.empty()) return r;
     const cv::Moments ma = cv::moments(in_a, true), mb = cv::moments(in_b, true);
-    const cv::Point2d ca(ma.m10 / ma.m00, ma.m01 / ma.m00), cb(mb.m10 / mb.m00, mb.m01 / mb.m00);
-    // A translation, started where the flow's fit takes the object's centroid and where the centroid of b's
-    // mask is; the better correlation wins. Translation only: with rotation (MOTION_EUCLIDEAN) the synthetic
+    r.centroid = {ma.m10 / ma.m00, ma.m01 / ma.m00};
+    const cv::Point2d cb(mb.m10 / mb.m00, mb.m01 / mb.m00);
+    r.to = apply(r.fit, r.centroid);
+    // Started where the flow's fit takes the centroid and where b's mask has its centroid; the better
+    // correlation wins (at least 0.5). Translation only: with rotation (MOTION_EUCLIDEAN) the synthetic
     // objects' tracks were further off (docs/prep.md).
-    const cv::Point2d fc = apply(f, ca);
-    std::vector<cv::Mat> starts;
-    for (const cv::Point2d& to : {fc, cb}) starts.push_back((cv::Mat_<float>(2, 3) << 1, 0, to.x - ca.x, 0, 1, to.y - ca.y));
     double best = -1;
-    cv::Mat w;
-    for (auto& st : starts) {
+    for (const cv::Point2d& to : {r.to, cb}) {
+        cv::Mat w = (cv::Mat_<float>(2, 3) << 1, 0, to.x - r.centroid.x, 0, 1, to.y - r.centroid.y);
         try {
             const double rho = cv::findTransformECC(
-                ga, gb, st, cv::MOTION_TRANSLATION,
+                ga, gb, w, cv::MOTION_TRANSLATION,
                 cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-5), in_b, 5);
-            if (rho > best) best = rho, w = st;
+            if (rho > best) best = rho, r.translation = {w.at<float>(0, 2), w.at<float>(1, 2)};
         } catch (const cv::Exception&) {
             // Diverged, or (OpenCV 4.6) a start at the exact answer, whose correction degenerates: either
             // way this start gives nothing; the flow stays when no start does.
         }
     }
-    if (w.empty() || best < 0.5) return false;
-    delta = apply(w, ca) - fc;  // the registered motion of the centroid minus the flow's
-    // The shifted flow must carry the mask onto b's at least as well as the flow does (soft IoU).
-    cv::Mat fa, fb, by_f, by_w;
+    r.ok = best >= 0.5;
+    return r;
+}
+
+// True when the flow's fit moved by `delta` carries mask in_a onto in_b at least as well as the fit does
+// (soft IoU of the linearly warped masks, within 0.01). Each IoU counts only the pixels of b that the warp
+// reaches from inside a's image: an object entering the frame shows parts in b that no warp of a's mask
+// can cover, which would otherwise favour a warp that stretches the mask towards the border.
+bool carries_mask(const Registered& r, cv::Point2d delta, const cv::Mat& in_a, const cv::Mat& in_b) {
+    cv::Mat fa, fb, ones(in_a.size(), CV_32F, cv::Scalar(1.f));
     in_a.convertTo(fa, CV_32F, 1.0 / 255);
     in_b.convertTo(fb, CV_32F, 1.0 / 255);
-    cv::warpAffine(fa, by_f, f, fa.size(), cv::INTER_LINEAR);
-    cv::Mat fs = f.clone();
-    fs.at<float>(0, 2) += (float)delta.x;
-    fs.at<float>(1, 2) += (float)delta.y;
-    cv::warpAffine(fa, by_w, fs, fa.size(), cv::INTER_LINEAR);
-    const double iou_f = soft_iou(by_f, fb), iou_w = soft_iou(by_w, fb);
-    return iou_w >= iou_f - 0.01;
+    auto iou = [&](const cv::Mat& m) {
+        cv::Mat warped, reach;
+        cv::warpAffine(fa, warped, m, fa.size(), cv::INTER_LINEAR);
+        cv::warpAffine(ones, reach, m, fa.size(), cv::INTER_NEAREST);
+        return soft_iou(warped, fb.mul(reach));
+    };
+    cv::Mat shifted = r.fit.clone();
+    shifted.at<float>(0, 2) += (float)delta.x;
+    shifted.at<float>(1, 2) += (float)delta.y;
+    return iou(shifted) >= iou(r.fit) - 0.01;
 }
 
 void shift_inside(cv::Mat& flow, const cv::Mat& sel, cv::Point2d d) {
@@ -384,11 +400,20 @@ ObjectRegistration register_objects(cv::Mat& fwd, cv::Mat& bwd, const cv::Mat& g
         const cv::Mat in_a = ids_a == k, in_b = ids_b == k;
         if (cv::countNonZero(in_a) < min_pixels || cv::countNonZero(in_b) < min_pixels) continue;
         ++out.objects;
-        // Both directions or neither: a shift of one alone would fail the forward-backward check.
-        cv::Point2d df, db;
-        if (!object_shift(fwd, ga, gb, in_a, in_b, min_pixels, df) || !object_shift(bwd, gb, ga, in_b, in_a, min_pixels, db))
-            continue;
+        // Registered both ways. Where the two agree within 1 px their mean is the object's motion both ways,
+        // so that the corrected directions pass the forward-backward check; where they do not, each direction
+        // takes its own (and the check ends the tracks it cannot confirm). Both directions or neither.
+        const Registered f = register_translation(fwd, ga, gb, in_a, in_b, min_pixels);
+        const Registered b = register_translation(bwd, gb, ga, in_b, in_a, min_pixels);
+        if (!f.ok || !b.ok) continue;
+        const cv::Point2d disagree = f.translation + b.translation;
+        const bool agree = disagree.dot(disagree) <= 1.0;
+        const cv::Point2d tf = agree ? 0.5 * (f.translation - b.translation) : f.translation;
+        const cv::Point2d tb = agree ? -tf : b.translation;
+        const cv::Point2d df = f.centroid + tf - f.to, db = b.centroid + tb - b.to;
+        if (!carries_mask(f, df, in_a, in_b) || !carries_mask(b, db, in_b, in_a)) continue;
         ++out.registered;
+        out.motion.emplace_back(k, tf);
         shift_inside(fwd, in_a, df);
         shift_inside(bwd, in_b, db);
     }

@@ -70,9 +70,11 @@ QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const
 // (ECC, Evangelidis and Psarakis 2008, started at the flow's fit), where that warp carries k's mask onto
 // ids_b's at least as well as the flow's fit does (IoU). Dense flow smooths a small or weakly textured
 // object's motion towards its background's; the whole object's pixels register it. The flow's non-affine
-// part (deformation) stays. Returns how many objects were seen and corrected.
+// part (deformation) stays. Returns how many objects were seen and corrected, and each corrected object's
+// registered translation.
 struct ObjectRegistration {
     int objects = 0, registered = 0;
+    std::vector<std::pair<int, cv::Point2d>> motion;  // (object id, its translation a -> b) where registered
 };
 ObjectRegistration register_objects(cv::Mat& fwd, cv::Mat& bwd, const cv::Mat& grey_a, const cv::Mat& grey_b,
                                     const cv::Mat& ids_a, const cv::Mat& ids_b, int min_pixels = 64);

@@ -564,10 +564,17 @@ void run_prep(const PrepOptions& o) {
         }
         const bool registering = o.register_objects && (int)mask_ids.size() == T;
         int seen = 0, reg = 0;
+        // [object id - 1][pair t]: the registered translation t -> t + 1, or null (init_mask_carry reads it).
+        nlohmann::json motion = nlohmann::json::array();
         if (registering) {
+            const int objects = priors["masks"]["objects"].get<int>();
+            for (int k = 0; k < objects; ++k) motion.push_back(nlohmann::json::array());
             for (int t = 0; t + 1 < T; ++t) {
                 const auto a = register_objects(fwd[t], bwd[t], grey[t], grey[t + 1], mask_ids[t], mask_ids[t + 1]);
                 seen += a.objects, reg += a.registered;
+                for (auto& m : motion) m.push_back(nullptr);
+                for (const auto& [k, d] : a.motion)
+                    if (k >= 1 && k <= objects) motion[k - 1][t] = {std::round(d.x * 1e4) / 1e4, std::round(d.y * 1e4) / 1e4};
             }
             say("objects' motion registered in " + std::to_string(reg) + " of " + std::to_string(seen) +
                 " (object, frame pair)s");
@@ -595,7 +602,7 @@ void run_prep(const PrepOptions& o) {
                       {"mean_occluded_fraction", T > 1 ? occl / (T - 1) : 0.0},
                       {"consistency", {{"alpha", 0.01}, {"beta", 0.5}, {"sigma", 1.0}}},
                       {"mask_occlusion", by_masks}, {"motion_boundary", o.motion_boundary}, {"lk_refine", o.lk_refine}, {"max_colour_jump", o.max_colour_jump},
-                      {"object_registration", {{"on", registering}, {"pairs", seen}, {"registered", reg}}}};
+                      {"object_registration", {{"on", registering}, {"pairs", seen}, {"registered", reg}, {"motion", motion}}}};
         say("flow (" + flow_method_name(method) + ") for " + std::to_string(T - 1) + " frame pairs in " +
             std::to_string((int)std::lround(flow_s)) + " s");
     }

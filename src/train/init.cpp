@@ -213,6 +213,35 @@ struct MaskCentroids {
     double y(int id, int t) const { return c[(size_t)id][t][1] / c[(size_t)id][t][2]; }
 };
 
+// How far object `id` moves from frame u to frame v (both seen): the sum of the prep's registered
+// translations of the pairs between them (Scene::object_motion), and over each run of pairs without one
+// the shift of the mask's centroid between the run's ends (when both are seen; else nothing). Without
+// registered motion that is the centroid's shift from u to v. A centroid lags where the visible mask is cut
+// by the border or an occluder; the registration follows the object's pixels.
+std::array<double, 2> object_shift(const Scene& s, const MaskCentroids& mc, int id, int u, int v) {
+    std::array<double, 2> d = {0, 0};
+    const int dir = v > u ? 1 : -1;
+    const auto* reg = id >= 1 && (size_t)id <= s.object_motion.size() ? &s.object_motion[(size_t)id - 1] : nullptr;
+    int run = -1;  // first frame of the current run of pairs without a registration
+    auto close_run = [&](int end) {
+        if (run >= 0 && mc.seen(id, run) && mc.seen(id, end))
+            d[0] += mc.x(id, end) - mc.x(id, run), d[1] += mc.y(id, end) - mc.y(id, run);
+        run = -1;
+    };
+    for (int a = u; a != v; a += dir) {
+        const int pair = dir > 0 ? a : a - 1;  // pair t holds the motion t -> t + 1
+        const auto* m = reg ? &(*reg)[(size_t)pair] : nullptr;
+        if (m && (*m)[2] > 0.5f) {
+            close_run(a);
+            d[0] += dir * (*m)[0], d[1] += dir * (*m)[1];
+        } else if (run < 0) {
+            run = a;
+        }
+    }
+    close_run(v);
+    return d;
+}
+
 }  // namespace
 
 HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, std::string* how) {
@@ -349,12 +378,12 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                 const int u = nearest(t, [&](int f) { return known[f] != 0; });
                 float x = px[u], y = py[u];
                 if (centroids && obj > 0 && t != u && centroids->seen(obj, u)) {
-                    // Carried by its mask: the centroid's shift from u to the frame nearest t (from u's side) where
-                    // the object is seen, so that an object gone from view stays where it was last seen.
+                    // Carried with its object from u to the frame nearest t (from u's side) where the object is
+                    // seen (object_shift), so that an object gone from view stays where it was last seen.
                     int v = t;
                     while (v != u && !centroids->seen(obj, v)) v += t > u ? -1 : 1;
-                    x += (float)(centroids->x(obj, v) - centroids->x(obj, u));
-                    y += (float)(centroids->y(obj, v) - centroids->y(obj, u));
+                    const auto d = object_shift(s, *centroids, obj, u, v);
+                    x += (float)d[0], y += (float)d[1];
                 } else {
                     if (t < f0) x += v0[0] * (float)(t - f0), y += v0[1] * (float)(t - f0);
                     if (t > f1) x += v1[0] * (float)(t - f1), y += v1[1] * (float)(t - f1);

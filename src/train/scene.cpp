@@ -174,6 +174,30 @@ Scene load_scene(const std::string& dir) {
             }
             s.tracks[q] = std::move(a.data);
         }
+        // Optional: [objects] arrays of T - 1 entries, each null or [dx, dy] (pixels).
+        if (tp.contains("object_registration") && tp["object_registration"].is_object() &&
+            tp["object_registration"].contains("motion")) {
+            const auto& mo = tp["object_registration"]["motion"];
+            const std::string what = "priors.tracks.object_registration 'motion'";
+            if (!mo.is_array() || (!mo.empty() && (int)mo.size() != s.objects))
+                throw InputError(src + ": " + what + " must be an array of one array per mask object (" + std::to_string(s.objects) + ")");
+            for (size_t k = 0; k < mo.size(); ++k) {
+                if (!mo[k].is_array() || (int)mo[k].size() != s.frames - 1)
+                    throw InputError(src + ": " + what + " entry " + std::to_string(k) + " must hold one entry per frame pair (" +
+                                     std::to_string(s.frames - 1) + ")");
+                std::vector<std::array<float, 3>> per(s.frames - 1, {0.f, 0.f, 0.f});
+                for (size_t t = 0; t < mo[k].size(); ++t) {
+                    const auto& e = mo[k][t];
+                    if (e.is_null()) continue;
+                    if (!e.is_array() || e.size() != 2 || !e[0].is_number() || !e[1].is_number() ||
+                        !(std::abs(e[0].get<double>()) <= kMaxTrackPixels) || !(std::abs(e[1].get<double>()) <= kMaxTrackPixels))
+                        throw InputError(src + ": " + what + " of object " + std::to_string(k + 1) + " at pair " + std::to_string(t) +
+                                         " is not null or [dx, dy] (pixels, within 1e6)");
+                    per[t] = {e[0].get<float>(), e[1].get<float>(), 1.f};
+                }
+                s.object_motion.push_back(std::move(per));
+            }
+        }
     }
     return s;
 }

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <array>
 #include <map>
 #include <string>
 #include <vector>
@@ -23,6 +24,9 @@ struct Scene {
     std::vector<std::vector<float>> features;    // [T] of [D,fh,fw]
     int track_points = 0;
     std::map<int, std::vector<float>> tracks;  // query frame -> [T,N,4]
+    // The objects' motion registered by prep (scene.json priors.tracks.object_registration.motion):
+    // [objects][T - 1] of dx, dy, registered (1, else 0) for frame pair t -> t + 1; empty when not given.
+    std::vector<std::vector<std::array<float, 3>>> object_motion;
     std::string depth_source = "prior";        // "prior", or "masks" (layered_depth_from_masks)
     bool has_depth() const { return !depth.empty(); }
     bool has_tracks() const { return !tracks.empty(); }
