@@ -720,7 +720,8 @@ TEST_CASE("prep: with masks the computed prior registers the objects' motion, an
             CHECK(m[0] == doctest::Approx(3.0).epsilon(0.05));
             CHECK(m[1] == doctest::Approx(1.0).epsilon(0.15));
         }
-    CHECK(given == reg["registered"].get<int>());
+    CHECK(given >= 1);  // reported where the correction was made and the translation carries the mask as the
+    CHECK(given <= reg["registered"].get<int>());  // centroids' shift does (docs/prep.md)
     // A malformed entry is named, and the scene is not read.
     auto j = manifest(d / "registered");
     j["priors"]["tracks"]["object_registration"]["motion"][0][1] = "far";

@@ -360,24 +360,20 @@ Registered register_translation(const cv::Mat& flow, const cv::Mat& ga, const cv
     return r;
 }
 
-// True when the flow's fit moved by `delta` carries mask in_a onto in_b at least as well as the fit does
-// (soft IoU of the linearly warped masks, within 0.01). Each IoU counts only the pixels of b that the warp
-// reaches from inside a's image: an object entering the frame shows parts in b that no warp of a's mask
-// can cover, which would otherwise favour a warp that stretches the mask towards the border.
-bool carries_mask(const Registered& r, cv::Point2d delta, const cv::Mat& in_a, const cv::Mat& in_b) {
-    cv::Mat fa, fb, ones(in_a.size(), CV_32F, cv::Scalar(1.f));
+// How well the flow's fit moved by `delta` carries mask in_a onto in_b: the soft IoU of the linearly warped
+// mask, over the pixels of b that the warp reaches from inside a's image (an object entering the frame shows
+// parts in b that no warp of a's mask can cover, which would otherwise favour a warp that stretches the
+// mask towards the border).
+double carried_iou(const Registered& r, cv::Point2d delta, const cv::Mat& in_a, const cv::Mat& in_b) {
+    cv::Mat fa, fb, ones(in_a.size(), CV_32F, cv::Scalar(1.f)), warped, reach;
     in_a.convertTo(fa, CV_32F, 1.0 / 255);
     in_b.convertTo(fb, CV_32F, 1.0 / 255);
-    auto iou = [&](const cv::Mat& m) {
-        cv::Mat warped, reach;
-        cv::warpAffine(fa, warped, m, fa.size(), cv::INTER_LINEAR);
-        cv::warpAffine(ones, reach, m, fa.size(), cv::INTER_NEAREST);
-        return soft_iou(warped, fb.mul(reach));
-    };
-    cv::Mat shifted = r.fit.clone();
-    shifted.at<float>(0, 2) += (float)delta.x;
-    shifted.at<float>(1, 2) += (float)delta.y;
-    return iou(shifted) >= iou(r.fit) - 0.01;
+    cv::Mat m = r.fit.clone();
+    m.at<float>(0, 2) += (float)delta.x;
+    m.at<float>(1, 2) += (float)delta.y;
+    cv::warpAffine(fa, warped, m, fa.size(), cv::INTER_LINEAR);
+    cv::warpAffine(ones, reach, m, fa.size(), cv::INTER_NEAREST);
+    return soft_iou(warped, fb.mul(reach));
 }
 
 void shift_inside(cv::Mat& flow, const cv::Mat& sel, cv::Point2d d) {
@@ -411,9 +407,16 @@ ObjectRegistration register_objects(cv::Mat& fwd, cv::Mat& bwd, const cv::Mat& g
         const cv::Point2d tf = agree ? 0.5 * (f.translation - b.translation) : f.translation;
         const cv::Point2d tb = agree ? -tf : b.translation;
         const cv::Point2d df = f.centroid + tf - f.to, db = b.centroid + tb - b.to;
-        if (!carries_mask(f, df, in_a, in_b) || !carries_mask(b, db, in_b, in_a)) continue;
+        // Kept where it carries the mask at least as well as the flow does (within 0.01), both ways.
+        const double iou_f = carried_iou(f, df, in_a, in_b), iou_b = carried_iou(b, db, in_b, in_a);
+        if (iou_f < carried_iou(f, {0, 0}, in_a, in_b) - 0.01 || iou_b < carried_iou(b, {0, 0}, in_b, in_a) - 0.01) continue;
         ++out.registered;
-        out.motion.emplace_back(k, tf);
+        // The motion is reported (for the fit's mask carry, which otherwise moves with the centroid) only
+        // where it also carries the mask as well as the centroids' shift does: on a deforming object (a
+        // running dog) the registered translation can beat the flow's and still trail the mask.
+        const bool report = iou_f >= carried_iou(f, b.centroid - f.to, in_a, in_b) - 0.01 &&
+                            iou_b >= carried_iou(b, f.centroid - b.to, in_b, in_a) - 0.01;
+        if (report) out.motion.emplace_back(k, tf);
         shift_inside(fwd, in_a, df);
         shift_inside(bwd, in_b, db);
     }

@@ -74,7 +74,9 @@ QueryTracks chain_tracks(int q, int grid, const std::vector<cv::Mat>& fwd, const
 // registered translation.
 struct ObjectRegistration {
     int objects = 0, registered = 0;
-    std::vector<std::pair<int, cv::Point2d>> motion;  // (object id, its translation a -> b) where registered
+    // (object id, its registered translation a -> b) where the correction was made and the translation
+    // also carries the mask as well as the centroids' shift does (register_objects)
+    std::vector<std::pair<int, cv::Point2d>> motion;
 };
 ObjectRegistration register_objects(cv::Mat& fwd, cv::Mat& bwd, const cv::Mat& grey_a, const cv::Mat& grey_b,
                                     const cv::Mat& ids_a, const cv::Mat& ids_b, int min_pixels = 64);
