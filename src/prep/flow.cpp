@@ -1,4 +1,5 @@
-// Owns: the OpenCV optical-flow calls, the forward-backward check and track chaining of flow.hpp.
+// Owns: the OpenCV optical-flow calls, the forward-backward check, track chaining and the objects' motion
+// registration of flow.hpp.
 #include "prep/flow.hpp"
 
 #include <algorithm>
@@ -409,7 +410,8 @@ ObjectRegistration register_objects(cv::Mat& fwd, cv::Mat& bwd, const cv::Mat& g
         const cv::Point2d df = f.centroid + tf - f.to, db = b.centroid + tb - b.to;
         // Kept where it carries the mask at least as well as the flow does (within 0.01), both ways.
         const double iou_f = carried_iou(f, df, in_a, in_b), iou_b = carried_iou(b, db, in_b, in_a);
-        if (iou_f < carried_iou(f, {0, 0}, in_a, in_b) - 0.01 || iou_b < carried_iou(b, {0, 0}, in_b, in_a) - 0.01) continue;
+        if (iou_f < carried_iou(f, {0, 0}, in_a, in_b) - 0.01 || iou_b < carried_iou(b, {0, 0}, in_b, in_a) - 0.01)
+            continue;
         ++out.registered;
         // The motion is reported (for the fit's mask carry, which otherwise moves with the centroid) only
         // where it also carries the mask as well as the centroids' shift does: on a deforming object (a
