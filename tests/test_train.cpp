@@ -1524,6 +1524,15 @@ TEST_CASE("train: with init_depth_hold a lifted track keeps its surface's depth 
     });
 }
 
+namespace {
+// Pixel coordinate c (0: x, 1: y) of Gaussian i of a model of scene s at frame t (docs/conventions.md).
+double pixel_at(const HostModel& m, const Scene& s, size_t i, int t, int c) {
+    double mu[3];
+    position_at(m, i, trajectory_basis(m.config.P, m.config.L, m.config.tau(t)), mu);
+    return (mu[c] + 1) * (c == 0 ? s.width : s.height) / 2 - 0.5;
+}
+}  // namespace
+
 TEST_CASE("train: initialisation lifts the tracks and fits their trajectories on every device") {
     // 40x30, 5 frames, one query frame with 24 tracks 5 px apart: half static (some hidden at some frames:
     // held at the nearest visible frame), half moving linearly; depth grows to the right.
@@ -1569,12 +1578,7 @@ TEST_CASE("train: initialisation lifts the tracks and fits their trajectories on
         for (size_t i = 0; i < m.count; ++i) {
             CHECK(m.quats[4 * i] == 1.f);
             CHECK(m.opacity_logits[i] == doctest::Approx(std::log(0.2 / 0.8)).epsilon(1e-6));
-            auto pixel_at = [&](int t, int c) {
-                const auto b = trajectory_basis(2, 1, m.config.tau(t));
-                double v = m.means[3 * i + c];
-                for (int j = 0; j < 4; ++j) v += b[j] * m.pos_coefs[(i * 4 + j) * 3 + c];
-                return c == 0 ? (v + 1) * s.width / 2 - 0.5 : (v + 1) * s.height / 2 - 0.5;
-            };
+            auto pixel_at = [&](int t, int c) { return ::pixel_at(m, s, i, t, c); };
             int best = -1;
             for (int n = 0; n < N; ++n)
                 if (std::abs(pixel_at(0, 0) - start[n][0]) < 1.5 && std::abs(pixel_at(0, 1) - start[n][1]) < 1.5) best = n;
@@ -1635,12 +1639,7 @@ TEST_CASE("train: initialisation carries a short track on at its velocity outsid
             cfg.init_extrapolate = extrapolate;
             const auto m = initialise_model(rt, s, cfg);
             REQUIRE(m.count == 1);  // the static track is not visible at query frame 5
-            auto x_at = [&](int t) {
-                const auto b = trajectory_basis(3, 0, m.config.tau(t));
-                double v = m.means[0];
-                for (int j = 0; j < 3; ++j) v += b[j] * m.pos_coefs[j * 3];
-                return (v + 1) * s.width / 2 - 0.5;
-            };
+            auto x_at = [&](int t) { return pixel_at(m, s, 0, t, 0); };
             INFO("extrapolate " << extrapolate << ": x at frames 0, 5, 11: " << x_at(0) << " " << x_at(5) << " " << x_at(11));
             CHECK(std::abs(x_at(5) - 20.0) < 1.0);
             if (extrapolate) {  // within the ridge's pull towards the mean (measured 1.9 px at frame 0)
@@ -1689,12 +1688,7 @@ TEST_CASE("train: initialisation carries a short track on with the tracks that m
             cfg.init_neighbours = neighbours;
             const auto m = initialise_model(rt, s, cfg);
             REQUIRE(m.count == 12 + 12 + 7 + 12);  // A, B at every query frame, C at 0-6, D everywhere
-            auto at = [&](size_t i, int t, int c) {
-                const auto b = trajectory_basis(3, 0, m.config.tau(t));
-                double v = m.means[3 * i + c];
-                for (int j = 0; j < 3; ++j) v += b[j] * m.pos_coefs[(i * 3 + j) * 3 + c];
-                return (v + 1) * (c == 0 ? s.width : s.height) / 2 - 0.5;
-            };
+            auto at = [&](size_t i, int t, int c) { return pixel_at(m, s, i, t, c); };
             int seen[3] = {0, 0, 0};
             double worst_ab = 0, worst_d = 0, least_ab_motion = 1e9, c_after6 = 0, c_x0 = 1e9;
             for (size_t i = 0; i < m.count; ++i) {
@@ -1776,12 +1770,7 @@ TEST_CASE("train: initialisation carries an object's short track with its mask, 
             const auto m = initialise_model(rt, s, cfg, &how);
             REQUIRE(m.count == 2);
             CHECK((how.find("carried by their masks") != std::string::npos) == carry);  // fit's summary says so
-            auto at = [&](size_t i, int t, int c) {
-                const auto b = trajectory_basis(3, 0, m.config.tau(t));
-                double v = m.means[3 * i + c];
-                for (int j = 0; j < 3; ++j) v += b[j] * m.pos_coefs[(i * 3 + j) * 3 + c];
-                return (v + 1) * (c == 0 ? s.width : s.height) / 2 - 0.5;
-            };
+            auto at = [&](size_t i, int t, int c) { return pixel_at(m, s, i, t, c); };
             const size_t obj = at(0, 5, 1) < 18 ? 0 : 1, bg = 1 - obj;
             INFO("mask carry " << carry << ": object x at 0, 5, 8, 11: " << at(obj, 0, 0) << " " << at(obj, 5, 0) << " "
                                << at(obj, 8, 0) << " " << at(obj, 11, 0) << "; background x at 0, 11: " << at(bg, 0, 0)
@@ -1830,11 +1819,7 @@ TEST_CASE("train: the mask carry follows the prep's registered motion where the 
         for (int k = 0; k < 2; ++k) {
             const auto m = initialise_model(rt, k ? reg : s, cfg);
             REQUIRE(m.count == 1);
-            const int NB = m.config.nb();
-            const auto b = trajectory_basis(m.config.P, m.config.L, m.config.tau(7));
-            double v = m.means[0];
-            for (int j = 0; j < NB; ++j) v += b[j] * m.pos_coefs[j * 3];
-            x7[k] = (v + 1) * W / 2 - 0.5;
+            x7[k] = pixel_at(m, s, 0, 7, 0);
         }
         INFO("x at frame 7: centroid " << x7[0] << ", registered " << x7[1] << " (the square's point: 51)");
         CHECK(std::abs(x7[1] - 51.0) < 1.5);
@@ -1875,12 +1860,7 @@ TEST_CASE("train: co-moving neighbours do not carry an object's seed off its mas
             const bool masks = sc == &s;
             const auto m = initialise_model(rt, *sc, cfg);
             REQUIRE(m.count == 3);
-            auto at = [&](size_t i, int t, int c) {
-                const auto b = trajectory_basis(3, 0, m.config.tau(t));
-                double v = m.means[3 * i + c];
-                for (int j = 0; j < 3; ++j) v += b[j] * m.pos_coefs[(i * 3 + j) * 3 + c];
-                return (v + 1) * (c == 0 ? s.width : s.height) / 2 - 0.5;
-            };
+            auto at = [&](size_t i, int t, int c) { return pixel_at(m, s, i, t, c); };
             size_t seed = m.count;  // the Gaussian with the colour of the seed's query pixel (20, 12) at frame 5
             for (size_t i = 0; i < m.count; ++i)
                 if (m.colors[3 * i] == s.images[5][(size_t)12 * W + 20]) seed = i;

@@ -277,10 +277,6 @@ std::vector<cv::Mat> lab_frames(const std::vector<cv::Mat>& rgb8) {
     return out;
 }
 
-}  // namespace vgr::prep
-
-namespace vgr::prep {
-
 namespace {
 // Least-squares affine map x -> x + flow(x) over the pixels of `sel` (CV_8U): 2x3 CV_32F, empty when the
 // pixels do not determine it.
