@@ -242,6 +242,20 @@ std::array<double, 2> object_shift(const Scene& s, const MaskCentroids& mc, int 
     return d;
 }
 
+// Per frame t, the nearest frame where ok is set (the earlier one of two as near), or `none` where ok is
+// nowhere set: two sweeps, O(T).
+std::vector<int> nearest_where(const std::vector<uint8_t>& ok, int none) {
+    const int T = (int)ok.size();
+    std::vector<int> before(T, -1), out(T, none);
+    for (int t = 0, last = -1; t < T; ++t) before[t] = last = ok[t] ? t : last;
+    for (int t = T - 1, next = -1; t >= 0; --t) {
+        next = ok[t] ? t : next;
+        const int b = before[t];
+        if (b >= 0 && (next < 0 || t - b <= next - t)) out[t] = b;
+        else if (next >= 0) out[t] = next;
+    }
+    return out;
+}
 }  // namespace
 
 HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, std::string* how) {
@@ -366,16 +380,11 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                 velocity(f0, +1, v0);
                 velocity(f1, -1, v1);
             }
-            auto nearest = [&](int t, auto&& ok) {  // nearest frame to t where ok, else the query frame
-                if (ok(t)) return t;
-                for (int dd = 1; dd < T; ++dd) {
-                    if (t - dd >= 0 && ok(t - dd)) return t - dd;
-                    if (t + dd < T && ok(t + dd)) return t + dd;
-                }
-                return sd.t;
-            };
+            std::vector<uint8_t> visible(T);
+            for (int t = 0; t < T; ++t) visible[t] = at(t)[2] > 0.5f;
+            const std::vector<int> near_known = nearest_where(known, sd.t), near_visible = nearest_where(visible, sd.t);
             for (int t = 0; t < T; ++t) {
-                const int u = nearest(t, [&](int f) { return known[f] != 0; });
+                const int u = near_known[t];
                 float x = px[u], y = py[u];
                 if (centroids && obj > 0 && t != u && centroids->seen(obj, u)) {
                     // Carried with its object from u to the frame nearest t (from u's side) where the object is
@@ -389,7 +398,7 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                     if (t > f1) x += v1[0] * (float)(t - f1), y += v1[1] * (float)(t - f1);
                 }
                 // The depth is the track's own surface's: lifted at its nearest visible frame.
-                const int w = nearest(t, [&](int f) { return at(f)[2] > 0.5f; });
+                const int w = near_visible[t];
                 X[(size_t)t * 3 * n + 3 * i + 0] = (float)ndc_x(x);
                 X[(size_t)t * 3 * n + 3 * i + 1] = (float)ndc_y(y);
                 X[(size_t)t * 3 * n + 3 * i + 2] = dm.z(s, w, at(w)[0], at(w)[1]);
