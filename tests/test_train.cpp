@@ -1610,7 +1610,42 @@ TEST_CASE("train: initialisation lifts the tracks and fits their trajectories on
         CHECK(static_xz.back().second > static_xz.front().second + 0.5);
         MESSAGE("trajectory fit: static tracks max error " << worst_static << " px, moving " << worst_moving << " px");
         CHECK(worst_static <= 1e-3);  // the ridge acts on the motion coefficients only
-        CHECK(worst_moving <= 0.35);  // the ridge's bias on a 6 px motion
+        CHECK(worst_moving <= 0.01);  // a linear motion: the ridge leaves the linear term free
+    });
+}
+
+TEST_CASE("train: the initial trajectory of a uniform motion is not pulled in at the clip's ends") {
+    // 64x48, 24 frames, the default basis (P = L = 8: 25 unknowns for 24 positions, so the ridge decides the
+    // solution): a track moving 2.5 px a frame to the right and 1 px a frame up, visible throughout. A ridge
+    // on every coefficient shares the motion among the Fourier terms, whose slope vanishes at the ends, and
+    // started the motion late (1.5 px at frame 1, measured on `vgr synth cross` 1's fastest object).
+    Scene s;
+    s.width = 64, s.height = 48, s.frames = 24;
+    const size_t hw = (size_t)s.width * s.height;
+    for (int t = 0; t < s.frames; ++t) s.images.push_back(to_f(random_vec(3 * hw, 90 + t, 0, 1)));
+    s.track_points = 1;
+    std::vector<float> tr((size_t)s.frames * 4);
+    for (int t = 0; t < s.frames; ++t) {
+        float* d = &tr[(size_t)t * 4];
+        d[0] = 4.f + 2.5f * t, d[1] = 40.f - 1.f * t, d[2] = 1.f, d[3] = 1.f;
+    }
+    s.tracks[0] = tr;
+    TrainConfig cfg;
+    cfg.init_gaussians = 10, cfg.use_labels = cfg.use_features = false;
+    REQUIRE(cfg.P == 8);
+    REQUIRE(cfg.L == 8);
+    for_each_device([&](Runtime& rt) {
+        const auto m = initialise_model(rt, s, cfg);
+        REQUIRE(m.count == 1);
+        double worst = 0;
+        for (int t = 0; t < s.frames; ++t) {
+            const double ex = std::abs(pixel_at(m, s, 0, t, 0) - tr[(size_t)t * 4]);
+            const double ey = std::abs(pixel_at(m, s, 0, t, 1) - tr[(size_t)t * 4 + 1]);
+            INFO("frame " << t << ": off by " << ex << ", " << ey << " px");
+            CHECK(std::max(ex, ey) < 0.05);
+            worst = std::max(worst, std::max(ex, ey));
+        }
+        MESSAGE("uniform motion, 24 frames, P = L = 8: worst initial error " << worst << " px");
     });
 }
 
@@ -1642,9 +1677,9 @@ TEST_CASE("train: initialisation carries a short track on at its velocity outsid
             auto x_at = [&](int t) { return pixel_at(m, s, 0, t, 0); };
             INFO("extrapolate " << extrapolate << ": x at frames 0, 5, 11: " << x_at(0) << " " << x_at(5) << " " << x_at(11));
             CHECK(std::abs(x_at(5) - 20.0) < 1.0);
-            if (extrapolate) {  // within the ridge's pull towards the mean (measured 1.9 px at frame 0)
-                CHECK(std::abs(x_at(0) - 10.0) < 2.5);
-                CHECK(std::abs(x_at(11) - 32.0) < 2.5);
+            if (extrapolate) {  // a uniform motion, fitted exactly (the ridge left the linear term free)
+                CHECK(std::abs(x_at(0) - 10.0) < 0.05);
+                CHECK(std::abs(x_at(11) - 32.0) < 0.05);
             } else {
                 CHECK(x_at(11) - x_at(5) < 3.0);  // held near frame 6's 22 px
             }
@@ -1824,6 +1859,56 @@ TEST_CASE("train: the mask carry follows the prep's registered motion where the 
         INFO("x at frame 7: centroid " << x7[0] << ", registered " << x7[1] << " (the square's point: 51)");
         CHECK(std::abs(x7[1] - 51.0) < 1.5);
         CHECK(x7[1] - x7[0] > 2.0);
+    });
+}
+
+TEST_CASE("train: the mask carry turns an object's short track with its mask") {
+    // 64x48, 12 frames, one object: an ellipse with half-axes 14 and 5 px, its centre at (20 + t, 24), its
+    // long axis turned 4 degrees a frame. Its one track, 10 px along the long axis from the centre, is
+    // visible at frame 0 only. With init_mask_turn the seed turns with the mask's axes about its centroid;
+    // without, it only moves with the centroid (7.5 px off by frame 11).
+    Scene s;
+    s.width = 64, s.height = 48, s.frames = 12, s.objects = 1;
+    const int T = s.frames;
+    const size_t hw = (size_t)s.width * s.height;
+    const double deg = 3.14159265358979323846 / 180;
+    auto truth = [&](int t, int c) {
+        const double cx = 20.0 + t, cy = 24.0, a = 4.0 * t * deg;
+        return c == 0 ? cx + 10 * std::cos(a) : cy + 10 * std::sin(a);
+    };
+    for (int t = 0; t < T; ++t) {
+        s.images.push_back(to_f(random_vec(3 * hw, 130 + t, 0, 1)));
+        std::vector<uint8_t> ids(hw, 0);
+        const double cx = 20.0 + t, cy = 24.0, a = 4.0 * t * deg;
+        for (int y = 0; y < s.height; ++y)
+            for (int x = 0; x < s.width; ++x) {
+                const double u = (x - cx) * std::cos(a) + (y - cy) * std::sin(a);
+                const double v = -(x - cx) * std::sin(a) + (y - cy) * std::cos(a);
+                if ((u / 14) * (u / 14) + (v / 5) * (v / 5) <= 1) ids[(size_t)y * s.width + x] = 1;
+            }
+        s.label_ids.push_back(ids);
+    }
+    s.track_points = 1;
+    std::vector<float> tr((size_t)T * 4, 0.f);
+    for (int t = 0; t < T; ++t) tr[(size_t)t * 4] = (float)truth(t, 0), tr[(size_t)t * 4 + 1] = (float)truth(t, 1);
+    tr[2] = 1.f, tr[3] = 1.f;  // visible at frame 0 only
+    s.tracks[0] = tr;
+    TrainConfig cfg;
+    cfg.P = 3, cfg.L = 0, cfg.init_gaussians = 10, cfg.init_neighbours = false, cfg.use_labels = cfg.use_features = false;
+    for_each_device([&](Runtime& rt) {
+        for (bool turn : {true, false}) {
+            cfg.init_mask_turn = turn;
+            std::string how;
+            const auto m = initialise_model(rt, s, cfg, &how);
+            REQUIRE(m.count == 1);
+            CHECK((how.find("turning with them") != std::string::npos) == turn);
+            double worst = 0;
+            for (int t = 0; t < T; ++t)
+                worst = std::max(worst, std::hypot(pixel_at(m, s, 0, t, 0) - truth(t, 0), pixel_at(m, s, 0, t, 1) - truth(t, 1)));
+            MESSAGE("init_mask_turn " << turn << ": worst distance from the turning point " << worst << " px");
+            if (turn) CHECK(worst < 1.0);
+            else CHECK(worst > 4.0);
+        }
     });
 }
 

@@ -193,53 +193,124 @@ void carry_by_neighbours(const TrackIndex& idx, int T, float radius, std::vector
         if (!known[t] && known[t + 1]) step(t + 1, t);
 }
 
-// Where each object's mask lies in each frame: the centroid of its pixels (x, y) and their count, [objects + 1]
-// [T] (index 0, the background, unused). An object's short track is carried outside its visible frames by
-// its mask's motion (init_mask_carry): for a rigid object in view the centroid moves with it.
-struct MaskCentroids {
-    std::vector<std::vector<std::array<double, 3>>> c;  // [id][t] = sum x, sum y, count
-    explicit MaskCentroids(const Scene& s) : c((size_t)s.objects + 1, std::vector<std::array<double, 3>>(s.frames, {0, 0, 0})) {
+// Where each object's mask lies in each frame: the sums of its pixels' x, y, x^2, xy, y^2, their count,
+// and whether one touches the image border, [objects + 1][T] (index 0, the background, unused). An object's
+// short track is carried outside its visible frames by its mask's motion (init_mask_carry): for a rigid
+// object in view the centroid moves with it, and the mask's principal axes turn with it.
+struct MaskMoments {
+    std::vector<std::vector<std::array<double, 7>>> c;  // [id][t] = sum x, y, xx, xy, yy, count, border
+    explicit MaskMoments(const Scene& s) : c((size_t)s.objects + 1, std::vector<std::array<double, 7>>(s.frames)) {
+        for (auto& per : c) for (auto& e : per) e.fill(0.0);
         for (int t = 0; t < s.frames && !s.label_ids.empty(); ++t)
             for (int y = 0; y < s.height; ++y)
                 for (int x = 0; x < s.width; ++x) {
                     const int id = s.label_ids[t][(size_t)y * s.width + x];
                     if (id <= 0 || id > s.objects) continue;
                     auto& e = c[(size_t)id][t];
-                    e[0] += x, e[1] += y, e[2] += 1;
+                    e[0] += x, e[1] += y, e[2] += (double)x * x, e[3] += (double)x * y, e[4] += (double)y * y, e[5] += 1;
+                    if (x == 0 || y == 0 || x == s.width - 1 || y == s.height - 1) e[6] = 1;
                 }
     }
-    bool seen(int id, int t) const { return id > 0 && (size_t)id < c.size() && c[(size_t)id][t][2] > 0; }
-    double x(int id, int t) const { return c[(size_t)id][t][0] / c[(size_t)id][t][2]; }
-    double y(int id, int t) const { return c[(size_t)id][t][1] / c[(size_t)id][t][2]; }
+    bool seen(int id, int t) const { return id > 0 && (size_t)id < c.size() && c[(size_t)id][t][5] > 0; }
+    double count(int id, int t) const { return c[(size_t)id][t][5]; }
+    double x(int id, int t) const { return c[(size_t)id][t][0] / count(id, t); }
+    double y(int id, int t) const { return c[(size_t)id][t][1] / count(id, t); }
+    bool on_border(int id, int t) const { return c[(size_t)id][t][6] > 0; }
+    // The mask's principal axis (radians, mod pi) and the ratio of its second moments along the two axes.
+    std::pair<double, double> axis(int id, int t) const {
+        const auto& e = c[(size_t)id][t];
+        const double n = e[5], cx = e[0] / n, cy = e[1] / n;
+        const double sxx = e[2] / n - cx * cx, sxy = e[3] / n - cx * cy, syy = e[4] / n - cy * cy;
+        const double half = 0.5 * (sxx + syy), r = std::hypot(0.5 * (sxx - syy), sxy);
+        return {0.5 * std::atan2(2 * sxy, sxx - syy), (half + r) / std::max(half - r, 1e-9)};
+    }
 };
 
-// How far object `id` moves from frame u to frame v (both seen): the sum of the prep's registered
-// translations of the pairs between them (Scene::object_motion), and over each run of pairs without one
-// the shift of the mask's centroid between the run's ends (when both are seen; else nothing). Without
-// registered motion that is the centroid's shift from u to v. A centroid lags where the visible mask is cut
-// by the border or an occluder; the registration follows the object's pixels.
-std::array<double, 2> object_shift(const Scene& s, const MaskCentroids& mc, int id, int u, int v) {
-    std::array<double, 2> d = {0, 0};
+// An object's motion from frame t to t + 1 about its mask's centroid c in t: x' = c + d + A (x - c), with A
+// a rotation times a scale (the identity where the masks do not show one).
+struct PairMotion {
+    double a[4] = {1, 0, 0, 1};
+    std::array<double, 2> apply(std::array<double, 2> p, const double c[2], const double d[2]) const {
+        const double ux = p[0] - c[0], uy = p[1] - c[1];
+        return {c[0] + d[0] + a[0] * ux + a[1] * uy, c[1] + d[1] + a[2] * ux + a[3] * uy};
+    }
+    std::array<double, 2> inverse(std::array<double, 2> q, const double c[2], const double d[2]) const {
+        const double ux = q[0] - c[0] - d[0], uy = q[1] - c[1] - d[1], det = a[0] * a[3] - a[1] * a[2];
+        return {c[0] + (a[3] * ux - a[1] * uy) / det, c[1] + (-a[2] * ux + a[0] * uy) / det};
+    }
+};
+
+// Per object and frame pair, the turn (and, away from the border, the change of size) of its mask's
+// principal axes where both masks have a clear axis (second moments >= 1.5 : 1), neither touches the
+// border nor changes its area by more than a tenth, and the turned mask covers the next one at least as
+// well as the shifted one does (IoU); else the identity. [objects + 1][T - 1].
+std::vector<std::vector<PairMotion>> mask_turns(const Scene& s, const MaskMoments& mm) {
+    const int T = s.frames, W = s.width, H = s.height;
+    std::vector<std::vector<PairMotion>> out((size_t)s.objects + 1, std::vector<PairMotion>((size_t)std::max(T - 1, 0)));
+    constexpr double kMinElongation = 1.5, kMaxScaleStep = 0.05;
+    for (int id = 1; id <= s.objects; ++id)
+        for (int t = 0; t + 1 < T; ++t) {
+            if (mm.count(id, t) < 20 || mm.count(id, t + 1) < 20) continue;
+            const auto [th0, e0] = mm.axis(id, t);
+            const auto [th1, e1] = mm.axis(id, t + 1);
+            if (e0 < kMinElongation || e1 < kMinElongation) continue;
+            const double turn = std::remainder(th1 - th0, 3.14159265358979323846);  // axes are mod pi
+            // A mask that grows or shrinks by more than a tenth in a frame is being covered or uncovered
+            // (or cut by the border), not turning: its axes say nothing of the object's.
+            const double scale = std::sqrt(mm.count(id, t + 1) / mm.count(id, t));
+            if (std::abs(scale - 1.0) > kMaxScaleStep || mm.on_border(id, t) || mm.on_border(id, t + 1)) continue;
+            PairMotion m;
+            m.a[0] = scale * std::cos(turn), m.a[1] = -scale * std::sin(turn);
+            m.a[2] = scale * std::sin(turn), m.a[3] = scale * std::cos(turn);
+            const double c[2] = {mm.x(id, t), mm.y(id, t)};
+            const double d[2] = {mm.x(id, t + 1) - c[0], mm.y(id, t + 1) - c[1]};
+            // The overlap of frame t's mask moved by the motion with frame t + 1's: the pixels of t + 1's mask
+            // whose preimage (nearest pixel) lies in t's.
+            auto iou = [&](const PairMotion& pm) {
+                double hit = 0;
+                for (int y = 0; y < H; ++y)
+                    for (int x = 0; x < W; ++x) {
+                        if (s.label_ids[t + 1][(size_t)y * W + x] != id) continue;
+                        const auto q = pm.inverse({(double)x, (double)y}, c, d);
+                        const int qx = (int)std::lround(q[0]), qy = (int)std::lround(q[1]);
+                        if (qx >= 0 && qy >= 0 && qx < W && qy < H && s.label_ids[t][(size_t)qy * W + qx] == id) ++hit;
+                    }
+                return hit / (mm.count(id, t) + mm.count(id, t + 1) - hit);
+            };
+            if (iou(m) >= iou(PairMotion{})) out[(size_t)id][(size_t)t] = m;
+        }
+    return out;
+}
+
+// Where object `id`'s point p at frame u is at frame v (both seen): moved pair by pair by the prep's
+// registered translation (Scene::object_motion) where the pair has one, else by the shift of the mask's
+// centroid, across frames without the mask from the last frame with it to the next; and turned about the
+// centroid by the pair's `turns` (mask_turns; none: translation only). Without registered motion or turns
+// that is p plus the centroid's shift from u to v. A centroid lags where the visible mask is cut by the
+// border or an occluder; the registration follows the object's pixels.
+std::array<double, 2> object_carry(const Scene& s, const MaskMoments& mm, const std::vector<PairMotion>* turns, int id,
+                                   int u, int v, std::array<double, 2> p) {
     const int dir = v > u ? 1 : -1;
     const auto* reg = id >= 1 && (size_t)id <= s.object_motion.size() ? &s.object_motion[(size_t)id - 1] : nullptr;
-    int run = -1;  // first frame of the current run of pairs without a registration
-    auto close_run = [&](int end) {
-        if (run >= 0 && mc.seen(id, run) && mc.seen(id, end))
-            d[0] += mc.x(id, end) - mc.x(id, run), d[1] += mc.y(id, end) - mc.y(id, run);
-        run = -1;
-    };
+    int last = u;  // the last frame passed where the object is seen
     for (int a = u; a != v; a += dir) {
-        const int pair = dir > 0 ? a : a - 1;  // pair t holds the motion t -> t + 1
+        const int b = a + dir, pair = dir > 0 ? a : b;  // pair t holds the motion t -> t + 1
         const auto* m = reg ? &(*reg)[(size_t)pair] : nullptr;
-        if (m && (*m)[2] > 0.5f) {
-            close_run(a);
-            d[0] += dir * (*m)[0], d[1] += dir * (*m)[1];
-        } else if (run < 0) {
-            run = a;
+        const bool registered = m && (*m)[2] > 0.5f;
+        if (!registered && !mm.seen(id, b)) continue;  // bridged from `last` to the next frame with the mask
+        if (!registered && last != a) {
+            p[0] += mm.x(id, b) - mm.x(id, last), p[1] += mm.y(id, b) - mm.y(id, last);
+            last = b;
+            continue;
         }
+        const double c[2] = {mm.x(id, pair), mm.y(id, pair)};
+        const double d[2] = {registered ? (*m)[0] : mm.x(id, pair + 1) - c[0],
+                             registered ? (*m)[1] : mm.y(id, pair + 1) - c[1]};
+        const PairMotion pm = turns ? (*turns)[(size_t)pair] : PairMotion{};
+        p = dir > 0 ? pm.apply(p, c, d) : pm.inverse(p, c, d);
+        last = b;
     }
-    close_run(v);
-    return d;
+    return p;
 }
 
 // Per frame t, the nearest frame where ok is set (the earlier one of two as near), or `none` where ok is
@@ -339,10 +410,15 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             method += ", short tracks carried on by co-moving neighbours";
         }
         const bool has_ids = s.objects > 0 && (int)s.label_ids.size() == T;
-        std::unique_ptr<MaskCentroids> centroids;
+        std::unique_ptr<MaskMoments> centroids;
+        std::vector<std::vector<PairMotion>> turns;
         if (cfg.init_mask_carry && has_ids) {
-            centroids = std::make_unique<MaskCentroids>(s);
+            centroids = std::make_unique<MaskMoments>(s);
             method += ", objects' unseen frames carried by their masks";
+            if (cfg.init_mask_turn) {
+                turns = mask_turns(s, *centroids);
+                method += " (turning with them)";
+            }
         }
         std::vector<float> px(T), py(T);
         std::vector<uint8_t> known(T);
@@ -388,11 +464,11 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                 float x = px[u], y = py[u];
                 if (centroids && obj > 0 && t != u && centroids->seen(obj, u)) {
                     // Carried with its object from u to the frame nearest t (from u's side) where the object is
-                    // seen (object_shift), so that an object gone from view stays where it was last seen.
+                    // seen (object_carry), so that an object gone from view stays where it was last seen.
                     int v = t;
                     while (v != u && !centroids->seen(obj, v)) v += t > u ? -1 : 1;
-                    const auto d = object_shift(s, *centroids, obj, u, v);
-                    x += (float)d[0], y += (float)d[1];
+                    const auto q = object_carry(s, *centroids, turns.empty() ? nullptr : &turns[(size_t)obj], obj, u, v, {x, y});
+                    x = (float)q[0], y = (float)q[1];
                 } else {
                     if (t < f0) x += v0[0] * (float)(t - f0), y += v0[1] * (float)(t - f0);
                     if (t > f1) x += v1[0] * (float)(t - f1), y += v1[1] * (float)(t - f1);
@@ -414,7 +490,11 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             for (int j = 0; j < NB; ++j) Am(t, 1 + j) = b[j];
         }
         Eigen::MatrixXd N = Am.transpose() * Am;
-        for (int j = 1; j < K; ++j) N(j, j) += 1e-2 * T;  // ridge on the coefficients, not the mean
+        // A ridge on the coefficients, not on the mean, and on the linear term only enough to keep a one-frame
+        // clip solvable: with 25 unknowns for a 24-frame clip the ridge chooses the solution, and with its
+        // full weight on the linear term it shared a uniform motion among the Fourier terms, whose slope
+        // vanishes at the clip's ends (a fast object's start lagged 3 px; docs/RESULTS.md).
+        for (int j = 1; j < K; ++j) N(j, j) += (j == 1 && m.config.P >= 1 ? 1e-6 : 1e-2) * T;
         const Eigen::MatrixXd M = N.ldlt().solve(Am.transpose());  // [K, T]
         std::vector<float> Mf((size_t)K * T);
         for (int r = 0; r < K; ++r)
