@@ -45,7 +45,7 @@ for scene in $SCENES; do
     [ -d "$base-scene" ] || "$VGR" prep "$base-synth" -o "$base-scene" -q ${PREP_FLAGS:-}
     if [ ! -d "$base-scene-nodepth" ]; then  # the same scene without its depth prior
       cp -r "$base-scene" "$base-scene-nodepth.tmp" && rm -rf "$base-scene-nodepth.tmp/depth"
-      python3 -c "import json,sys; p=sys.argv[1]+'/scene.json'; j=json.load(open(p)); j['priors'].pop('depth',None); json.dump(j,open(p,'w'),indent=2)" "$base-scene-nodepth.tmp"
+      python3 -c "import json,sys; p=sys.argv[1]+'/scene.json'; j=json.load(open(p)); j['priors'].pop('depth',None); j['files']={k:v for k,v in j.get('files',{}).items() if not k.startswith('depth/')}; json.dump(j,open(p,'w'),indent=2)" "$base-scene-nodepth.tmp"
       mv "$base-scene-nodepth.tmp" "$base-scene-nodepth"
     fi
     for v in $VARIANTS; do
