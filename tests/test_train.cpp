@@ -1531,6 +1531,14 @@ double pixel_at(const HostModel& m, const Scene& s, size_t i, int t, int c) {
     position_at(m, i, trajectory_basis(m.config.P, m.config.L, m.config.tau(t)), mu);
     return (mu[c] + 1) * (c == 0 ? s.width : s.height) / 2 - 0.5;
 }
+
+// A W x H scene of T frames of uniform noise (frame t drawn with seed image_seed + t), nothing else yet.
+Scene noise_scene(int W, int H, int T, uint32_t image_seed) {
+    Scene s;
+    s.width = W, s.height = H, s.frames = T;
+    for (int t = 0; t < T; ++t) s.images.push_back(to_f(random_vec(3 * (size_t)W * H, image_seed + t, 0, 1)));
+    return s;
+}
 }  // namespace
 
 TEST_CASE("train: initialisation lifts the tracks and fits their trajectories on every device") {
@@ -1619,10 +1627,7 @@ TEST_CASE("train: the initial trajectory of a uniform motion is not pulled in at
     // solution): a track moving 2.5 px a frame to the right and 1 px a frame up, visible throughout. A ridge
     // on every coefficient shares the motion among the Fourier terms, whose slope vanishes at the ends, and
     // started the motion late (1.5 px at frame 1, measured on `vgr synth cross` 1's fastest object).
-    Scene s;
-    s.width = 64, s.height = 48, s.frames = 24;
-    const size_t hw = (size_t)s.width * s.height;
-    for (int t = 0; t < s.frames; ++t) s.images.push_back(to_f(random_vec(3 * hw, 90 + t, 0, 1)));
+    Scene s = noise_scene(64, 48, 24, 90);
     s.track_points = 1;
     std::vector<float> tr((size_t)s.frames * 4);
     for (int t = 0; t < s.frames; ++t) {
@@ -1654,10 +1659,7 @@ TEST_CASE("train: initialisation carries a short track on at its velocity outsid
     // only; one static track visible at frames 0-2. With init_extrapolate the moving one goes on at 2 px a
     // frame before and after (a held one would leave its colour standing where the object was); the static
     // one (below 0.25 px a frame) is held.
-    Scene s;
-    s.width = 48, s.height = 32, s.frames = 12;
-    const size_t hw = (size_t)s.width * s.height;
-    for (int t = 0; t < s.frames; ++t) s.images.push_back(to_f(random_vec(3 * hw, 70 + t, 0, 1)));
+    Scene s = noise_scene(48, 32, 12, 70);
     s.track_points = 2;
     std::vector<float> tr((size_t)s.frames * 2 * 4, 0.f);
     for (int t = 0; t < s.frames; ++t) {
@@ -1695,11 +1697,9 @@ TEST_CASE("train: initialisation carries a short track on with the tracks that m
     // a seed of A or B goes on with the other query frames' tracks over the whole clip; one of C is carried up
     // to frame 6 and held after it (nothing seen moved with it); D stays put (A and C pass within the search
     // radius of D but do not move with it). Held (off), A's and B's seeds barely move outside their 3 frames.
-    Scene s;
-    s.width = 48, s.height = 32, s.frames = 12;
+    Scene s = noise_scene(48, 32, 12, 90);
     const int T = s.frames;
     const size_t hw = (size_t)s.width * s.height;
-    for (int t = 0; t < T; ++t) s.images.push_back(to_f(random_vec(3 * hw, 90 + t, 0, 1)));
     s.track_points = 4;
     for (int q = 0; q < T; ++q) {
         std::vector<float> tr((size_t)T * 4 * 4, 0.f);
@@ -1764,12 +1764,10 @@ TEST_CASE("train: initialisation carries a short track on with the tracks that m
 // rows 8-15 whose left edge is at 6 + 2t (2 px a frame to the right), in view up to frame `last` (no mask
 // pixels after it). No tracks yet.
 Scene moving_square_scene(uint32_t image_seed, int last) {
-    Scene s;
-    s.width = 48, s.height = 32, s.frames = 12;
+    Scene s = noise_scene(48, 32, 12, image_seed);
     const size_t hw = (size_t)s.width * s.height;
     s.objects = 1;
     for (int t = 0; t < s.frames; ++t) {
-        s.images.push_back(to_f(random_vec(3 * hw, image_seed + t, 0, 1)));
         std::vector<uint8_t> ids(hw, 0);
         if (t <= last)
             for (int y = 8; y < 16; ++y)
@@ -1867,8 +1865,8 @@ TEST_CASE("train: the mask carry turns an object's short track with its mask") {
     // long axis turned 4 degrees a frame. Its one track, 10 px along the long axis from the centre, is
     // visible at frame 0 only. With init_mask_turn the seed turns with the mask's axes about its centroid;
     // without, it only moves with the centroid (7.5 px off by frame 11).
-    Scene s;
-    s.width = 64, s.height = 48, s.frames = 12, s.objects = 1;
+    Scene s = noise_scene(64, 48, 12, 130);
+    s.objects = 1;
     const int T = s.frames;
     const size_t hw = (size_t)s.width * s.height;
     const double deg = 3.14159265358979323846 / 180;
@@ -1877,7 +1875,6 @@ TEST_CASE("train: the mask carry turns an object's short track with its mask") {
         return c == 0 ? cx + 10 * std::cos(a) : cy + 10 * std::sin(a);
     };
     for (int t = 0; t < T; ++t) {
-        s.images.push_back(to_f(random_vec(3 * hw, 130 + t, 0, 1)));
         std::vector<uint8_t> ids(hw, 0);
         const double cx = 20.0 + t, cy = 24.0, a = 4.0 * t * deg;
         for (int y = 0; y < s.height; ++y)

@@ -200,7 +200,6 @@ void carry_by_neighbours(const TrackIndex& idx, int T, float radius, std::vector
 struct MaskMoments {
     std::vector<std::vector<std::array<double, 7>>> c;  // [id][t] = sum x, y, xx, xy, yy, count, border
     explicit MaskMoments(const Scene& s) : c((size_t)s.objects + 1, std::vector<std::array<double, 7>>(s.frames)) {
-        for (auto& per : c) for (auto& e : per) e.fill(0.0);
         for (int t = 0; t < s.frames && !s.label_ids.empty(); ++t)
             for (int y = 0; y < s.height; ++y)
                 for (int x = 0; x < s.width; ++x) {
