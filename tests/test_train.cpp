@@ -1892,6 +1892,7 @@ TEST_CASE("train: the mask carry turns an object's short track with its mask") {
     s.tracks[0] = tr;
     TrainConfig cfg;
     cfg.P = 3, cfg.L = 0, cfg.init_gaussians = 10, cfg.init_neighbours = false, cfg.use_labels = cfg.use_features = false;
+    cfg.init_mask_snap = false;  // the turn alone: the unturned seed leaves the ellipse, and the snap would mend it
     for_each_device([&](Runtime& rt) {
         for (bool turn : {true, false}) {
             cfg.init_mask_turn = turn;
@@ -1905,6 +1906,56 @@ TEST_CASE("train: the mask carry turns an object's short track with its mask") {
             MESSAGE("init_mask_turn " << turn << ": worst distance from the turning point " << worst << " px");
             if (turn) CHECK(worst < 1.0);
             else CHECK(worst > 4.0);
+        }
+    });
+}
+
+TEST_CASE("train: a carried target that lands on the background is kept on its object's mask") {
+    // 48x32, 12 frames, one object in two parts: a still bar (columns 8-9, rows 4-27) and an 8x8 square
+    // (rows 12-19) whose left edge is at 16 + 2t. The mask's centroid moves 64 / 112 x 2 px a frame with the
+    // square, so a seed on the bar visible at frame 0 only is carried off the bar onto the background (x 20.6
+    // by frame 11). With init_mask_snap each such target moves to the nearest pixel of the mask, the bar; a
+    // background seed (36, 28), visible at frame 0 only, is held where it was either way.
+    Scene s = noise_scene(48, 32, 12, 140);
+    s.objects = 1;
+    const int T = s.frames, W = s.width;
+    const size_t hw = (size_t)W * s.height;
+    for (int t = 0; t < T; ++t) {
+        std::vector<uint8_t> ids(hw, 0);
+        for (int y = 4; y < 28; ++y) ids[(size_t)y * W + 8] = ids[(size_t)y * W + 9] = 1;
+        for (int y = 12; y < 20; ++y)
+            for (int x = 16 + 2 * t; x < 24 + 2 * t; ++x) ids[(size_t)y * W + x] = 1;
+        s.label_ids.push_back(ids);
+    }
+    s.track_points = 2;
+    std::vector<float> tr((size_t)T * 2 * 4, 0.f);
+    for (int t = 0; t < T; ++t) {
+        float* a = &tr[((size_t)t * 2 + 0) * 4];
+        a[0] = 8.f, a[1] = 6.f, a[2] = t == 0 ? 1.f : 0.f, a[3] = 1.f;
+        float* b = &tr[((size_t)t * 2 + 1) * 4];
+        b[0] = 36.f, b[1] = 28.f, b[2] = t == 0 ? 1.f : 0.f, b[3] = 1.f;
+    }
+    s.tracks[0] = tr;
+    TrainConfig cfg;
+    cfg.P = 3, cfg.L = 0, cfg.init_gaussians = 10, cfg.init_neighbours = false, cfg.init_mask_turn = false;
+    cfg.use_labels = cfg.use_features = false;
+    for_each_device([&](Runtime& rt) {
+        for (bool snap : {true, false}) {
+            cfg.init_mask_snap = snap;
+            std::string how;
+            const auto m = initialise_model(rt, s, cfg, &how);
+            REQUIRE(m.count == 2);
+            CHECK((how.find("kept on their masks") != std::string::npos) == snap);
+            const size_t bar = pixel_at(m, s, 0, 0, 0) < 20 ? 0 : 1, bg = 1 - bar;
+            double worst = 0;
+            for (int t = 0; t < T; ++t) {
+                worst = std::max(worst, std::abs(pixel_at(m, s, bar, t, 0) - 8.5));
+                CHECK(std::abs(pixel_at(m, s, bg, t, 0) - 36.0) < 1e-3);
+            }
+            MESSAGE("init_mask_snap " << snap << ": the bar seed's x at frame 11 " << pixel_at(m, s, bar, 11, 0)
+                                      << ", farthest from the bar's middle " << worst << " px");
+            if (snap) CHECK(worst < 1.5);
+            else CHECK(pixel_at(m, s, bar, 11, 0) > 15.0);
         }
     });
 }

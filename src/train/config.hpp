@@ -68,6 +68,9 @@ struct TrainConfig {
     // With init_mask_carry: the carried track also turns (and, away from the border, scales) with its
     // object's mask where the mask's principal axes show the turn (docs/training.md).
     bool init_mask_turn = true;
+    // With init_mask_carry: an object's target that lands on the background (mask id 0) in a frame where
+    // its object is seen moves to the nearest pixel of its object's mask (docs/training.md).
+    bool init_mask_snap = true;
     // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
     float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
     float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;

@@ -10,6 +10,7 @@
 #include <random>
 #include <utility>
 #include <Eigen/Dense>
+#include <opencv2/imgproc.hpp>
 
 #include "host/blas.hpp"
 #include "host/errors.hpp"
@@ -312,6 +313,52 @@ std::array<double, 2> object_carry(const Scene& s, const MaskMoments& mm, const 
     return p;
 }
 
+// Where an object's target lands on the background (mask id 0) in a frame where the object is seen, it
+// moves to the centre of the nearest pixel of that object's mask (init_mask_snap): the masks say the
+// object is there, and a layered background cannot hide it. Targets inside another object's region (an
+// occluder) or outside the image stay. X [T, 3n] in NDC, obj [n] (0: a background seed, untouched).
+// Returns how many targets moved. One object and frame at a time: O(HW) memory.
+size_t snap_to_masks(const Scene& s, const MaskMoments& mm, const std::vector<int>& obj, std::vector<float>& X, size_t n) {
+    const int T = s.frames, W = s.width, H = s.height;
+    size_t moved = 0;
+    cv::Mat outside(H, W, CV_8U), dist, nearest;
+    std::vector<int> where;  // nearest-pixel label -> pixel index
+    for (int t = 0; t < T; ++t) {
+        const auto& ids = s.label_ids[t];
+        for (int k = 1; k <= s.objects; ++k) {
+            if (!mm.seen(k, t)) continue;
+            bool any = false;
+            for (size_t i = 0; i < n && !any; ++i) any = obj[i] == k;
+            if (!any) continue;
+            bool built = false;
+            for (size_t i = 0; i < n; ++i) {
+                if (obj[i] != k) continue;
+                float* p = &X[(size_t)t * 3 * n + 3 * i];
+                const double x = (p[0] + 1.0) * 0.5 * W - 0.5, y = (p[1] + 1.0) * 0.5 * H - 0.5;
+                const int xi = (int)std::lround(x), yi = (int)std::lround(y);
+                if (xi < 0 || yi < 0 || xi >= W || yi >= H || ids[(size_t)yi * W + xi] != 0) continue;
+                if (!built) {
+                    // Zeros at k's pixels; each pixel's label names its nearest zero pixel.
+                    for (int v = 0; v < H; ++v)
+                        for (int u = 0; u < W; ++u) outside.at<uint8_t>(v, u) = ids[(size_t)v * W + u] == k ? 0 : 1;
+                    cv::distanceTransform(outside, dist, nearest, cv::DIST_L2, cv::DIST_MASK_5, cv::DIST_LABEL_PIXEL);
+                    where.assign((size_t)W * H + 1, -1);
+                    for (int v = 0; v < H; ++v)
+                        for (int u = 0; u < W; ++u)
+                            if (ids[(size_t)v * W + u] == k) where[(size_t)nearest.at<int>(v, u)] = v * W + u;
+                    built = true;
+                }
+                const int j = where[(size_t)nearest.at<int>(yi, xi)];
+                if (j < 0) continue;
+                p[0] = (float)(((j % W) + 0.5) / (0.5 * W) - 1.0);
+                p[1] = (float)(((j / W) + 0.5) / (0.5 * H) - 1.0);
+                ++moved;
+            }
+        }
+    }
+    return moved;
+}
+
 // Per frame t, the nearest frame where ok is set (the earlier one of two as near), or `none` where ok is
 // nowhere set: two sweeps, O(T).
 std::vector<int> nearest_where(const std::vector<uint8_t>& ok, int none) {
@@ -418,9 +465,11 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                 turns = mask_turns(s, *centroids);
                 method += " (turning with them)";
             }
+            if (cfg.init_mask_snap) method += ", objects' targets kept on their masks";
         }
         std::vector<float> px(T), py(T);
         std::vector<uint8_t> known(T);
+        std::vector<int> seed_obj(n);  // each seed's object (0: the background)
         for (size_t i = 0; i < n; ++i) {
             const auto& sd = seeds[i];
             const auto& tr = s.tracks.at(sd.t);
@@ -437,6 +486,7 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             const int obj = has_ids ? s.label_ids[sd.t][(size_t)std::clamp((int)std::lround(sd.y), 0, H - 1) * W +
                                                          std::clamp((int)std::lround(sd.x), 0, W - 1)]
                                     : 0;
+            seed_obj[i] = obj;
             if (index) carry_by_neighbours(*index, T, radius, px, py, known, has_ids ? &s : nullptr, obj);
             int f0 = -1, f1 = -1;
             for (int t = 0; t < T; ++t)
@@ -481,6 +531,7 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             if (cfg.init_depth_hold) hold_depth_jumps(X, T, n, i, sd.t, kMaxDepthStep);
             for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = colour(sd.t, sd.x, sd.y, c);
         }
+        if (centroids && cfg.init_mask_snap) snap_to_masks(s, *centroids, seed_obj, X, n);
         const int K = 1 + NB;
         Eigen::MatrixXd Am(T, K);
         for (int t = 0; t < T; ++t) {
