@@ -371,3 +371,38 @@ TEST_CASE("track: vgr track writes CSV, npz and a video, bad input gets one line
     refused("track " + fit + " --grid 8 --grid-frame 7" + o, "--grid-frame");
     refused("track " + fit + " --grid 8 -o " + (d / "bad.txt").string(), "bad.txt");
 }
+
+TEST_CASE("track: with label channels a query follows the object the model labels there, not the depth median") {
+    // 64x48, 5 frames, one label channel. At frame 0 two Gaussians share a pixel: A in front (z 0.8,
+    // opacity 0.4, label 1.0) moving 8 px a frame, B behind (z 1.5, opacity 0.98, label 0.3) still. B holds
+    // the larger weight (0.59 against 0.4), so the depth median picks B; the blended label (0.58 of 0.99)
+    // says the pixel shows the object, whose one Gaussian is A.
+    HostModel m;
+    m.config.width = 64, m.config.height = 48, m.config.frames = 5, m.config.P = 1, m.config.L = 0, m.config.labels = 1;
+    m.resize(2);
+    const float z[2] = {0.8f, 1.5f}, vel[2] = {1.0f, 0.f}, opacity[2] = {0.4f, 0.98f}, label[2] = {1.0f, 0.3f};
+    for (int i = 0; i < 2; ++i) {
+        m.means[3 * i] = -0.5f, m.means[3 * i + 1] = 0.f, m.means[3 * i + 2] = z[i];
+        m.pos_coefs[3 * i] = vel[i];
+        for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = 0.5f;
+        m.quats[4 * i] = 1;
+        m.log_scales[3 * i] = std::log(2.0f / 32), m.log_scales[3 * i + 1] = std::log(2.0f / 24);
+        m.log_scales[3 * i + 2] = std::log(0.05f);
+        m.opacity_logits[i] = logit(opacity[i]);
+        m.attributes[i] = label[i];
+    }
+    const auto q = queries_at(m, {{0, 0}});
+    for_each_device([&](Runtime& rt) {
+        eval::TrackOptions by_depth;
+        by_depth.label_surface = false;
+        const auto labelled = eval::track_model(rt, m, q, {}), depth = eval::track_model(rt, m, q, by_depth);
+        const float step = labelled.tracks.xy[2 * 4] - labelled.tracks.xy[0], still = depth.tracks.xy[2 * 4] - depth.tracks.xy[0];
+        MESSAGE("label surface: moved " << step << " px over 4 frames; depth median alone: " << still << " px");
+        CHECK(std::abs(step - 32.f) < 0.05f);
+        CHECK(std::abs(still) < 0.05f);
+        HostModel unlabelled = m;  // a label below 0.5 on both: the background's, where depth decides as before
+        unlabelled.attributes[0] = 0.2f;
+        const auto bg = eval::track_model(rt, unlabelled, q, {});
+        CHECK(std::abs(bg.tracks.xy[2 * 4] - bg.tracks.xy[0]) < 0.05f);
+    });
+}

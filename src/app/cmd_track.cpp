@@ -33,6 +33,8 @@ void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occl
                     "Also occluded where less than this share of the weight drawn at the tracked position is the query's own "
                     "Gaussians (0: off)")
         ->capture_default_str();
+    cmd->add_flag_function("--no-label-surface", [&o](int64_t) { o.label_surface = false; },
+                  "Choose the surface a query pixel shows by depth alone, not by the model's label channels");
     cmd->add_option("--gate", o.gate,
                     "Average only the Gaussians within this fraction of the depth span of the surface a query pixel shows (< 0: all)")
         ->capture_default_str();

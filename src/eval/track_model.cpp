@@ -23,6 +23,41 @@ float depth_span(const HostModel& m) {
     return (float)(z[(size_t)(0.98 * (z.size() - 1))] - z[(size_t)(0.02 * (z.size() - 1))]);
 }
 
+// Which of a query pixel's Gaussians (ids hid, weights hw, [K] in compositing order, 0xffffffff ends them)
+// show the surface the model labels there (TrackOptions::label_surface): the pixel's blended label
+// channels name an object (the largest channel, if above half the pixel's weight) or the background; kept
+// are the Gaussians whose own largest label is that object's and above 0.5, or, on the background, those
+// with no label above 0.5. Where the kept ones hold less than a fifth of the weight, or the model has no
+// labels, all are kept. Returns the kept weight.
+float label_surface(const HostModel& m, const uint32_t* hid, const float* hw, int K, float total, std::vector<uint8_t>& keep) {
+    keep.assign((size_t)K, 1);
+    const int NL = m.config.labels, A = m.config.attributes();
+    if (NL <= 0) return total;
+    auto label_of = [&](uint32_t i, float* value) {  // a Gaussian's largest label channel and its value
+        const float* a = &m.attributes[(size_t)i * A];
+        int best = 0;
+        for (int j = 1; j < NL; ++j)
+            if (a[j] > a[best]) best = j;
+        *value = a[best];
+        return best;
+    };
+    std::vector<float> blended((size_t)NL, 0.f);
+    for (int e = 0; e < K && hid[e] != 0xffffffffu; ++e)
+        for (int j = 0; j < NL; ++j) blended[(size_t)j] += hw[e] * m.attributes[(size_t)hid[e] * A + j];
+    const int obj = (int)(std::max_element(blended.begin(), blended.end()) - blended.begin());
+    const bool on_object = blended[(size_t)obj] > 0.5f * total;
+    float kept = 0.f;
+    for (int e = 0; e < K && hid[e] != 0xffffffffu; ++e) {
+        float v = 0.f;
+        const int j = label_of(hid[e], &v);
+        keep[(size_t)e] = on_object ? (j == obj && v > 0.5f) : !(v > 0.5f);
+        if (keep[(size_t)e]) kept += hw[e];
+    }
+    if (kept >= 0.2f * total) return kept;
+    keep.assign((size_t)K, 1);
+    return total;
+}
+
 }  // namespace
 
 void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float min_share) {
@@ -108,10 +143,13 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
                 float total = 0.f;
                 for (int e = 0; e < K; ++e) total += hw[k * K + e];
                 r.support[n] = total;
+                std::vector<uint8_t> keep((size_t)K, 1);
+                const float shown = o.label_surface ? label_surface(m, &hid[k * K], &hw[k * K], K, total, keep) : total;
                 float zstar = 0.f, cum = 0.f;
                 for (int e = 0; e < K && hid[k * K + e] != 0xffffffffu; ++e) {
+                    if (!keep[(size_t)e]) continue;
                     cum += hw[k * K + e];
-                    if (cum >= 0.5f * total) {
+                    if (cum >= 0.5f * shown) {
                         zstar = z_of(hid[k * K + e]);
                         break;
                     }
@@ -119,7 +157,7 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
                 const float gate = o.gate >= 0 ? o.gate * std::max(r.depth_span, 1e-6f) : -1.f;
                 for (int e = 0; e < K && hid[k * K + e] != 0xffffffffu; ++e) {
                     const uint32_t i = hid[k * K + e];
-                    if (gate >= 0 && std::abs(z_of(i) - zstar) > gate) continue;
+                    if (!keep[(size_t)e] || (gate >= 0 && std::abs(z_of(i) - zstar) > gate)) continue;
                     ids[n * K + e] = i;
                     wts[n * K + e] = hw[k * K + e];
                 }

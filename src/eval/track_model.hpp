@@ -37,6 +37,10 @@ struct TrackOptions {
     // Depth gate: only the Gaussians within gate x span of the depth where the pixel's weight reaches half
     // are averaged (an edge pixel blends two surfaces moving apart); < 0 averages every Gaussian drawn there.
     float gate = 0.05f;
+    // With label channels, only the Gaussians of the object (or the background) that the model's blended
+    // labels show at a query pixel are averaged, and the gate's depth is theirs: a semi-transparent object
+    // over a background Gaussian of its colour is tracked as the object (docs/tracking.md).
+    bool label_surface = true;
     int max_gaussians = 64;  // per query pixel, in compositing order (the weights pass's K)
     // Also occluded where less than this share of what is drawn at the tracked position is the query's own
     // Gaussians (0: off; the depth rule alone).
