@@ -350,8 +350,9 @@ size_t snap_to_masks(const Scene& s, const MaskMoments& mm, const std::vector<in
                 }
                 const int j = where[(size_t)nearest.at<int>(yi, xi)];
                 if (j < 0) continue;
-                p[0] = (float)(((j % W) + 0.5) / (0.5 * W) - 1.0);
-                p[1] = (float)(((j / W) + 0.5) / (0.5 * H) - 1.0);
+                // Onto that pixel, keeping the target's offset within its own (targets snapped to one pixel stay apart).
+                p[0] = (float)(((j % W) + (x - xi) + 0.5) / (0.5 * W) - 1.0);
+                p[1] = (float)(((j / W) + (y - yi) + 0.5) / (0.5 * H) - 1.0);
                 ++moved;
             }
         }
