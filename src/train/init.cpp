@@ -317,19 +317,15 @@ std::array<double, 2> object_carry(const Scene& s, const MaskMoments& mm, const 
 // moves to the centre of the nearest pixel of that object's mask (init_mask_snap): the masks say the
 // object is there, and a layered background cannot hide it. Targets inside another object's region (an
 // occluder) or outside the image stay. X [T, 3n] in NDC, obj [n] (0: a background seed, untouched).
-// Returns how many targets moved. One object and frame at a time: O(HW) memory.
-size_t snap_to_masks(const Scene& s, const MaskMoments& mm, const std::vector<int>& obj, std::vector<float>& X, size_t n) {
+// One object and frame at a time, the nearest-pixel map built only where a target moves: O(HW) memory.
+void snap_to_masks(const Scene& s, const MaskMoments& mm, const std::vector<int>& obj, std::vector<float>& X, size_t n) {
     const int T = s.frames, W = s.width, H = s.height;
-    size_t moved = 0;
     cv::Mat outside(H, W, CV_8U), dist, nearest;
     std::vector<int> where;  // nearest-pixel label -> pixel index
     for (int t = 0; t < T; ++t) {
         const auto& ids = s.label_ids[t];
         for (int k = 1; k <= s.objects; ++k) {
             if (!mm.seen(k, t)) continue;
-            bool any = false;
-            for (size_t i = 0; i < n && !any; ++i) any = obj[i] == k;
-            if (!any) continue;
             bool built = false;
             for (size_t i = 0; i < n; ++i) {
                 if (obj[i] != k) continue;
@@ -353,11 +349,9 @@ size_t snap_to_masks(const Scene& s, const MaskMoments& mm, const std::vector<in
                 // Onto that pixel, keeping the target's offset within its own (targets snapped to one pixel stay apart).
                 p[0] = (float)(((j % W) + (x - xi) + 0.5) / (0.5 * W) - 1.0);
                 p[1] = (float)(((j / W) + (y - yi) + 0.5) / (0.5 * H) - 1.0);
-                ++moved;
             }
         }
     }
-    return moved;
 }
 
 // Per frame t, the nearest frame where ok is set (the earlier one of two as near), or `none` where ok is
