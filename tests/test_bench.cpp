@@ -172,7 +172,7 @@ TEST_CASE("bench: step, fps, sweep and --compare end to end, and their refusals"
     CHECK(j["max_alloc_bytes"].get<unsigned long long>() > 0);
     std::set<std::string> stages;
     for (const auto& s : j["stages"]) stages.insert(s["stage"].get<std::string>());
-    for (const char* s : {"render", "render_backward", "image_loss", "flow_loss", "arap", "adam", "gauss_flow_loss"})
+    for (const char* s : {"render", "render_backward", "image_loss", "flow_loss", "arap", "adam", "gauss_flow_loss", "gauss_mask_loss"})
         CHECK(stages.count(s) == 1);
     CHECK(!j["kernels"].empty());
     out = test::run_cli("bench step" + small + "--gaussians 600 --no-stages --json " + b.string(), &code);

@@ -45,9 +45,10 @@ struct Setup {
     double tol = 0.02;  // the median of the four directions' relative errors; each within 2.5 tol
 };
 
-void only(TrainConfig& c, float render, float depth, float flow, float gflow, float arap, float label, float smooth = 0) {
+void only(TrainConfig& c, float render, float depth, float flow, float gflow, float arap, float label, float smooth = 0,
+          float gmask = 0) {
     c.w_render = render, c.w_depth = depth, c.w_flow = flow, c.w_gflow = gflow, c.w_arap = arap, c.w_label = label;
-    c.w_smooth = smooth;
+    c.w_smooth = smooth, c.w_gmask = gmask;
 }
 
 TrainConfig step_config() {
@@ -100,6 +101,11 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             std::mt19937 jr(5);
             for (size_t i = 0; i < start.count; ++i) start.means[3 * i + 2] += (float)(0.04 * (jr() / 4294967296.0 - 0.5));
         }
+        {  // Labels start at 0 and take hundreds of steps to pass 0.5: label a third of the Gaussians (most off
+           // the disc's mask), so that the mask term has Gaussians to pull.
+            const int A = start.config.attributes();
+            for (size_t i = 0; i < start.count; i += 3) start.attributes[i * A] = 0.9f;
+        }
         const size_t n = start.count;
         const auto groups = param_groups(start.config);
         const auto b1 = trajectory_basis(start.config.P, start.config.L, start.config.tau(t1));
@@ -118,6 +124,8 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             {"ARAP", Dirs::All, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0.1f, 0); }},
             {"flow", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 2, 0, 0, 0); }},
             {"Gaussian motion", Dirs::Motion, 0.1, [](TrainConfig& c) { only(c, 0, 0, 0, 2, 0, 0); }},
+            // The mask term at t2 (its labels detached: piecewise constant in them).
+            {"Gaussian mask", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 0, 0, 2); }},
             {"labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); }},
             {"smooth trajectories", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 0, 1.f); }},
         };
@@ -153,7 +161,7 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             CHECK(l0.total() > 0);                          // the term ran
             CHECK(st.loss(t1, t2).total() == l0.total());  // no state changed
             MESSAGE(std::string(su.name) << ": loss " << l0.total() << " (render " << l0.render << " depth " << l0.depth << " flow "
-                            << l0.flow << " gflow " << l0.gflow << " arap " << l0.arap << " label " << l0.label << " smooth " << l0.smooth << ")");
+                            << l0.flow << " gflow " << l0.gflow << " gmask " << l0.gmask << " arap " << l0.arap << " label " << l0.label << " smooth " << l0.smooth << ")");
             std::mt19937 dr(101);
             std::vector<double> errors;
             for (int k = 0; k < 4; ++k) {

@@ -28,7 +28,9 @@
 #include "train_scene.hpp"
 #include "train/adam.hpp"
 #include "train/arap_term.hpp"
+#include "train/fit_state.hpp"
 #include "train/flow_loss.hpp"
+#include "train/gauss_mask_loss.hpp"
 #include "train/image_loss.hpp"
 #include "train/trainer.hpp"
 
@@ -2462,5 +2464,207 @@ TEST_CASE("train: Gaussian motion term matches the reference on every device, ex
         // The same Gaussian behind the rendered surface by more than the margin is not counted.
         e.means[2] = 1.0 + 2 * e.z_margin;
         CHECK(device_gflow(rt, e, 1.0f).stats[1] == 0.f);
+    });
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Per-Gaussian mask term (kernels/loss/gauss_mask.cl)
+namespace {
+struct GmaskCase {
+    int W = 40, H = 30, T = 4, t = 2, NB = 4, K = 2, A = 3;
+    Scene scene;  // the masks (label_ids) only
+    std::vector<uint16_t> dist;
+    std::vector<double> means, coefs, basis, attrs;
+    double range = 8.0;
+};
+// Object 1 a disc at (12, 15) radius 6, object 2 a rectangle x 25..34, y 5..20, absent from frame 1.
+GmaskCase gmask_case(int n, uint32_t seed) {
+    GmaskCase c;
+    c.scene.width = c.W, c.scene.height = c.H, c.scene.frames = c.T, c.scene.objects = c.K;
+    for (int t = 0; t < c.T; ++t) {
+        std::vector<uint8_t> ids((size_t)c.W * c.H, 0);
+        for (int y = 0; y < c.H; ++y)
+            for (int x = 0; x < c.W; ++x) {
+                const double dx = x - 12.0 - t, dy = y - 15.0;
+                if (dx * dx + dy * dy <= 36.0) ids[(size_t)y * c.W + x] = 1;
+                if (t != 1 && x >= 25 && x <= 34 && y >= 5 && y <= 20) ids[(size_t)y * c.W + x] = 2;
+            }
+        c.scene.label_ids.push_back(ids);
+    }
+    c.dist = mask_distance_field(c.scene);
+    c.means = random_vec((size_t)n * 3, seed + 1, -1.1, 1.1);
+    c.coefs = random_vec((size_t)n * c.NB * 3, seed + 2, -0.05, 0.05);
+    c.basis = random_vec(c.NB, seed + 3, -1, 1);
+    c.attrs = random_vec((size_t)n * c.A, seed + 4, 0, 1);
+    return c;
+}
+ref::GaussMaskResult ref_gmask(const GmaskCase& c, const std::vector<double>& means, const std::vector<double>& coefs,
+                               int t, double weight = 1.0) {
+    return ref::gauss_mask(means, coefs, c.NB, c.basis, c.attrs, c.A, c.K, c.dist, c.W, c.H, t, c.T, c.range, weight);
+}
+struct GmaskOut {
+    std::vector<float> stats, v_means, v_coefs;
+};
+GmaskOut device_gmask(Runtime& rt, const GmaskCase& c, int t, float weight) {
+    const size_t n = c.means.size() / 3, wg = wg_of(rt);
+    const std::string opts = "-DTRAJ_P=" + std::to_string(c.NB) + " -DTRAJ_L=0 -DWG=" + std::to_string(wg);
+    auto k_res = rt.kernel("loss/gauss_mask.cl", "gmask_residuals", opts);
+    auto k_red = rt.kernel("loss/gauss_mask.cl", "gmask_reduce", opts);
+    auto k_grad = rt.kernel("loss/gauss_mask.cl", "gmask_grad", opts);
+    auto means = rt.upload(to_f(c.means), "means"), coefs = rt.upload(to_f(c.coefs), "coefs");
+    auto b = rt.upload(to_f(c.basis), "basis"), attrs = rt.upload(to_f(c.attrs), "attrs");
+    auto dist = rt.upload(c.dist, "dist");
+    const size_t groups = (n + wg - 1) / wg;
+    auto dpix = rt.alloc<float>(2 * n, "dpix"), partials = rt.alloc<float>(3 * groups, "partials");
+    auto stats = rt.alloc<float>(2, "stats");
+    auto zero = rt.upload(std::vector<float>(3 * n, 0.f), "v_zero"), v = rt.upload(std::vector<float>(3 * n, 0.f), "v_mu");
+    k_res.args((uint32_t)n, c.W, c.H, t, c.T, c.K, c.A, (float)c.range, means, coefs, b, attrs, dist, dpix, partials);
+    rt.launch(k_res, Range(groups * wg), Range(wg));
+    k_red.args((uint32_t)groups, c.W, c.H, partials, stats);
+    rt.launch(k_red, Range(wg), Range(wg));
+    k_grad.args((uint32_t)n, c.W, c.H, weight, dpix, stats, v);
+    rt.launch(k_grad, Range(round_up(n, wg)), Range(wg));
+    GmaskOut o{rt.read(stats), {}, {}};
+    std::tie(o.v_means, o.v_coefs) = expand_positions(rt, zero, v, b, b, c.NB, n);
+    return o;
+}
+}  // namespace
+
+TEST_CASE("train: the masks' distance field is exact on the mask, Euclidean off it, and marks unseen objects") {
+    const auto c = gmask_case(1, 1);
+    const size_t hw = (size_t)c.W * c.H;
+    auto at = [&](int k, int t, int x, int y) { return c.dist[((size_t)k * c.T + t) * hw + (size_t)y * c.W + x]; };
+    CHECK(at(0, 0, 12, 15) == 0);                          // inside the disc
+    CHECK(at(0, 0, 12 + 6, 15) == 0);                      // on its edge
+    CHECK(std::abs(at(0, 0, 22, 15) / 32.0 - 4.0) < 0.05);  // 4 px right of the edge pixel (18, 15)
+    CHECK(std::abs(at(1, 0, 20, 5) / 32.0 - 5.0) < 0.05);   // 5 px left of the rectangle
+    for (size_t p = 0; p < hw; ++p) CHECK(c.dist[((size_t)1 * c.T + 1) * hw + p] == GaussMaskLoss::kUnseen);
+}
+
+TEST_CASE("train: reference Gaussian mask term gradient matches central finite differences") {
+    const auto c = gmask_case(400, 31);
+    const auto r = ref_gmask(c, c.means, c.coefs, c.t, 2.0);
+    int outside = 0;
+    for (size_t i = 0; i < r.counted.size(); ++i) outside += r.counted[i] && std::abs(r.grad_means[3 * i]) + std::abs(r.grad_means[3 * i + 1]) > 0;
+    MESSAGE("mask term: " << r.count << " of 400 counted, " << outside << " off their masks");
+    REQUIRE(r.count > 60);
+    REQUIRE(r.count < 300);  // unlabelled and off-image Gaussians are left out
+    REQUIRE(outside > 30);
+    const double h = 1e-7, gmax = std::max(max_abs(r.grad_coefs), max_abs(r.grad_means));
+    double worst = 0;
+    int checked = 0;
+    for (size_t i = 0; i < r.counted.size() && checked < 60; ++i) {
+        if (!r.counted[i]) continue;
+        for (int e = 0; e < c.NB * 3 + 3; ++e) {
+            auto mp = c.means, mm = c.means, cp = c.coefs, cm = c.coefs;
+            const bool mean = e >= c.NB * 3;
+            const size_t k = mean ? 3 * i + (size_t)(e - c.NB * 3) : i * c.NB * 3 + (size_t)e;
+            (mean ? mp : cp)[k] += h;
+            (mean ? mm : cm)[k] -= h;
+            const auto rp = ref_gmask(c, mp, cp, c.t), rm = ref_gmask(c, mm, cm, c.t);
+            if (rp.count != r.count || rm.count != r.count) continue;
+            const double fd = 2.0 * (rp.loss - rm.loss) / (2 * h);
+            worst = std::max(worst, std::abs(fd - (mean ? r.grad_means : r.grad_coefs)[k]));
+        }
+        ++checked;
+    }
+    MESSAGE("max |fd - grad| " << worst << " (max |grad| " << gmax << ")");
+    CHECK(checked == 60);
+    CHECK(worst <= 1e-4 * gmax);
+    for (size_t i = 0; i < r.counted.size(); ++i) CHECK(r.grad_means[3 * i + 2] == 0.0);  // x and y only
+}
+
+TEST_CASE("train: Gaussian mask term matches the reference on every device, a Gaussian on its mask costs nothing") {
+    for_each_device([&](Runtime& rt) {
+        const auto c = gmask_case(500, 41);
+        for (int t : {c.t, 1}) {  // frame 1: object 2 is not seen, its Gaussians are not counted
+            const auto r = ref_gmask(c, c.means, c.coefs, t, 2.0);
+            const auto o = device_gmask(rt, c, t, 2.0f);
+            MESSAGE("frame " << t << ": counted " << r.count << " (device " << o.stats[1] << "), loss " << r.loss << " (device " << o.stats[0] << ")");
+            REQUIRE(o.stats[1] == (float)r.count);
+            CHECK(std::abs(o.stats[0] - r.loss) <= 1e-4 * r.loss);
+            double worst = 0;
+            for (size_t k = 0; k < r.grad_coefs.size(); ++k) worst = std::max(worst, std::abs(o.v_coefs[k] - r.grad_coefs[k]));
+            for (size_t k = 0; k < r.grad_means.size(); ++k) worst = std::max(worst, std::abs(o.v_means[k] - r.grad_means[k]));
+            CHECK(worst <= 1e-4 * max_abs(r.grad_coefs));
+        }
+        const auto r1 = ref_gmask(c, c.means, c.coefs, 1), r2 = ref_gmask(c, c.means, c.coefs, c.t);
+        CHECK(r1.count < r2.count);
+
+        // One Gaussian labelled object 1 at the disc's centre: counted, no loss, no gradient; labelled object 2
+        // at the same place (4+ px off the rectangle), pulled; with no label above 0.5, not counted.
+        GmaskCase e = c;
+        e.means = {(12.0 + 2 + 0.5) / (0.5 * e.W) - 1, (15.0 + 0.5) / (0.5 * e.H) - 1, 1.0};
+        e.coefs.assign((size_t)e.NB * 3, 0.0);
+        e.attrs = {0.9, 0.1, 0.3};
+        auto o = device_gmask(rt, e, e.t, 1.0f);
+        CHECK(o.stats[1] == 1.f);
+        CHECK(o.stats[0] == 0.f);
+        CHECK(max_abs(to_d(o.v_means)) == 0.0);
+        e.attrs = {0.1, 0.9, 0.3};
+        o = device_gmask(rt, e, e.t, 1.0f);
+        CHECK(o.stats[1] == 1.f);
+        CHECK(o.stats[0] > 0.f);
+        CHECK(o.v_means[0] < 0.f);  // the rectangle is to the right: a step against the gradient moves right
+        e.attrs = {0.4, 0.45, 0.9};
+        CHECK(device_gmask(rt, e, e.t, 1.0f).stats[1] == 0.f);
+    });
+}
+
+TEST_CASE("train: the Gaussian mask term brings labelled Gaussians that lie off their object back onto its mask") {
+    auto d = test::scratch_dir("gmask-fit");
+    const Scene s = load_scene(make_scene(d, 6, 48, 32).string());
+    REQUIRE(s.objects == 1);
+    const auto field = mask_distance_field(s);
+    const size_t hw = (size_t)s.width * s.height;
+    for_each_device([&](Runtime& rt) {
+        TrainConfig cfg;
+        cfg.P = 2, cfg.L = 2, cfg.init_gaussians = 600, cfg.iters = 150;
+        cfg.lr_poly0 = cfg.lr_poly1 = 3e-3f;  // a short run: faster, and no decay
+        HostModel m = initialise_model(rt, s, cfg);
+        // The field's nearest-pixel distance (px) of Gaussian i from the disc's mask at frame t (-1 off the image).
+        auto dist_at = [&](const HostModel& h, size_t i, int t) {
+            const auto b = trajectory_basis(h.config.P, h.config.L, h.config.tau(t));
+            double x = h.means[3 * i], y = h.means[3 * i + 1];
+            for (int j = 0; j < h.config.nb(); ++j)
+                x += b[j] * h.pos_coefs[(i * h.config.nb() + j) * 3], y += b[j] * h.pos_coefs[(i * h.config.nb() + j) * 3 + 1];
+            const int u = (int)std::lround((x + 1) * 0.5 * s.width - 0.5), v = (int)std::lround((y + 1) * 0.5 * s.height - 0.5);
+            if (u < 0 || v < 0 || u >= s.width || v >= s.height) return -1.0;
+            return field[(size_t)t * hw + (size_t)v * s.width + u] / (double)GaussMaskLoss::kScale;
+        };
+        // The Gaussians on the disc at frame 0 labelled as the disc (labels start at 0: the label loss learns
+        // them), then moved 4 px right (most now off the disc, whose radius is 6 px, in every frame).
+        const int A = m.config.attributes();
+        std::vector<size_t> disc;
+        for (size_t i = 0; i < m.count; ++i)
+            if (dist_at(m, i, 0) == 0.0) disc.push_back(i);
+        REQUIRE(disc.size() > 20);
+        for (size_t i : disc) m.attributes[i * A] = 1.f, m.means[3 * i] += 4.f * 2.f / s.width;
+        // Their mean distance from the mask over the frames.
+        auto off = [&](const HostModel& h) {
+            double sum = 0;
+            int cnt = 0;
+            for (int t = 0; t < s.frames; ++t)
+                for (size_t i : disc)
+                    if (const double dd = dist_at(h, i, t); dd >= 0) sum += dd, ++cnt;
+            return sum / std::max(cnt, 1);
+        };
+        const double before = off(m);
+        auto run = [&](float w) {
+            TrainConfig c = cfg;
+            c.w_render = c.w_depth = c.w_flow = c.w_gflow = c.w_arap = c.w_label = c.w_feature = 0.f;
+            c.w_gmask = w;
+            FitState st(rt, s, c, m);
+            std::mt19937 rng(3);
+            std::vector<int> order;
+            for (int it = 0; it < c.iters; ++it) st.step(it, rng, order);
+            return off(download_model(rt, st.params(), st.model_config()));
+        };
+        const double with = run(2.f), without = run(0.f);
+        MESSAGE(disc.size() << " disc Gaussians, mean px off the mask: moved " << before << ", after 150 steps of the mask term "
+                            << with << ", of no term " << without);
+        CHECK(before > 1.0);
+        CHECK(without == doctest::Approx(before).epsilon(0.01));
+        CHECK(with < 0.3 * before);
     });
 }

@@ -229,7 +229,8 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
         j["track_points"] = scene.track_points;
         j["P"] = mc.P;
         j["L"] = mc.L;
-        j["terms"] = {{"flow", cfg.use_flow}, {"gauss_flow", cfg.use_gflow}, {"arap", cfg.use_arap},
+        j["terms"] = {{"flow", cfg.use_flow}, {"gauss_flow", cfg.use_gflow},
+                      {"gauss_mask", cfg.use_gmask && cfg.w_gmask > 0 && mc.labels > 0}, {"arap", cfg.use_arap},
                       {"depth", w.depth}, {"labels", mc.labels > 0}, {"features", mc.features > 0},
                       {"smooth", cfg.w_smooth > 0}};
         j["warmup"] = w.warmup;

@@ -48,6 +48,24 @@ GaussFlowResult gauss_flow(const std::vector<double>& means, const std::vector<d
                            double bg_depth, double min_alpha, double z_margin, double max_spread, int W, int H,
                            int t1, int t2, int T, double weight = 1.0);
 
+// ---- per-Gaussian mask term (kernels/loss/gauss_mask.cl) ----------------------------------------------
+// Gaussian i is labelled object k when its largest of the K label channels (attrs [N,A], labels first) is
+// k's and above 0.5. At frame t its pixel (u, v) = ((x + 1) W/2 - 0.5, (y + 1) H/2 - 0.5) counts when
+// 0 <= u <= W - 1, 0 <= v <= H - 1 and none of the four field values around it is unseen (65535); d is the
+// bilinear interpolation of dist [K,T,H,W] / 32 (cell x0 = min(floor u, W - 2)), rho = R (1 - exp(-d / R)).
+// L = sum rho / (count max(W, H)); grad_means [N,3] and grad_coefs [N,NB,3] = weight dL/d(...).
+struct GaussMaskResult {
+    double loss = 0;
+    int count = 0;
+    std::vector<int> counted;        // [N] 1 when counted
+    std::vector<double> grad_means;  // [N,3]
+    std::vector<double> grad_coefs;  // [N,NB,3]
+};
+GaussMaskResult gauss_mask(const std::vector<double>& means, const std::vector<double>& coefs, int NB,
+                           const std::vector<double>& basis, const std::vector<double>& attrs, int A, int K,
+                           const std::vector<uint16_t>& dist, int W, int H, int t, int T, double range,
+                           double weight = 1.0);
+
 // ---- attribute (label / feature) MSE -----------------------------------------------------------------
 // L = mean over the K planes [c0, c0 + K) of extras [C,H,W] and the pixels of (extras - target)^2, target
 // [K,H,W]; grad [C,H,W] = weight * dL/dextras (0 outside the planes).

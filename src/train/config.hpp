@@ -42,6 +42,12 @@ struct TrainConfig {
     float w_gflow = 2.f;
     bool use_gflow = true;
     float gflow_margin = 0.05f, gflow_max_spread = 2.f;
+    // Per-Gaussian mask term (kernels/loss/gauss_mask.cl): a Gaussian labelled as an object stays inside that
+    // object's mask in every frame where the mask shows it; range: px scale of the saturating penalty (a
+    // Gaussian far outside, occluded or mislabelled, is pulled less).
+    float w_gmask = 2.f;
+    bool use_gmask = true;
+    float gmask_range = 32.f;
     // Smooth trajectories (kernels/loss/smooth.cl): weight of each Gaussian's squared acceleration integrated
     // over the clip (mean over Gaussians). Off by default: at 1e-3 it cost 0.03-0.045 AJ (first) on the
     // synthetic clips for +0.1 to +1 dB between frames (docs/training.md).
@@ -71,6 +77,9 @@ struct TrainConfig {
     // With init_mask_carry: an object's target that lands on the background (mask id 0) in a frame where
     // its object is seen moves to the nearest pixel of its object's mask (docs/training.md).
     bool init_mask_snap = true;
+    // Initialisation: a seed on an object (its mask id at its query point) starts with that object's label
+    // channel at 1 (the others 0); otherwise every label starts at 0 (docs/training.md).
+    bool init_labels = true;
     // Learning rates (METHOD.md, public config): start -> end with exponential decay where two are given.
     float lr_pos0 = 6e-5f, lr_pos1 = 1.6e-6f;
     float lr_color = 2.5e-3f, lr_scale = 5e-3f, lr_rot = 1e-3f, lr_opacity = 5e-2f, lr_attr = 1e-3f;

@@ -82,6 +82,9 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
         const float z_margin = s.has_depth() ? cfg.gflow_margin * 1.5f : 1e30f;
         gflow_.emplace(rt, s, mc_, cfg.flow_min_alpha, z_margin, cfg.gflow_max_spread);
     }
+    // The mask term reads the model's labels: on where the scene's masks are the label channels.
+    if (cfg.use_gmask && cfg.w_gmask > 0 && mc_.labels > 0 && mc_.labels == s.objects && !s.label_ids.empty())
+        gmask_.emplace(rt, s, mc_, cfg.gmask_range);
     if (cfg.w_smooth > 0 && s.frames > 1 && mc_.nb() > 0) smooth_.emplace(rt, mc_);
     up_ = RenderGrads::allocate(rt, sc);
     set_model(init);
@@ -122,6 +125,7 @@ void FitState::allocate_step_arrays(size_t cap) {
     v_extras_ = rt_.alloc<float>(cap * (size_t)C_, "v_extras");
     grad2d_ = rt_.alloc<float>(cap, "grad2d");
     if (gflow_) gflow_->reserve(cap);
+    if (gmask_) gmask_->reserve(cap);
 }
 
 // The engine's argument sets: the model's arrays with the assembled extra channels.
@@ -196,6 +200,12 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
         gflow_->compute(t1, t2, tracks_.at(t1), params_, count_, basis1_, basis2_, engine_->depth(), engine_->alpha(),
                         cfg_.w_gflow, grads_.means, v_mu2_);
         ran.gflow = count_ > 0;
+    }
+    if (gmask_ && count_ > 0) {
+        // At t2, a frame drawn on every step: the rendered frame t1 already holds the label loss.
+        StageScope stage(rt_, "gauss_mask_loss");
+        gmask_->compute(t2, params_, count_, basis2_, cfg_.w_gmask, v_mu2_);
+        ran.gmask = true;
     }
     if (arap_runs()) {
         StageScope stage(rt_, "arap");
@@ -292,6 +302,7 @@ StepLoss FitState::loss(int t1, int t2) {
     if (use_depth_) l.depth = cfg_.w_depth * (double)rt_.read(depth_loss_.terms(), 1)[0];
     if (ran.flow) l.flow = cfg_.w_flow * (double)rt_.read(flow_->stats(), 1)[0];
     if (ran.gflow) l.gflow = cfg_.w_gflow * (double)rt_.read(gflow_->stats(), 1)[0];
+    if (ran.gmask) l.gmask = cfg_.w_gmask * (double)rt_.read(gmask_->stats(), 1)[0];
     const auto attr = rt_.read(attr_loss_.values());
     if (mc_.labels > 0 && cfg_.w_label > 0) l.label = cfg_.w_label * (double)attr[0];
     if (mc_.features > 0 && cfg_.w_feature > 0) l.feature = cfg_.w_feature * (double)attr[1];
@@ -337,6 +348,7 @@ void FitState::request_losses() {
     sums_.gather(arap_ ? arap_->energy() : zeros_, 1);
     sums_.gather(gflow_ ? gflow_->stats() : zeros_, 1);
     sums_.gather(smooth_ ? smooth_->energy() : zeros_, 1);
+    sums_.gather(gmask_ ? gmask_->stats() : zeros_, 1);
     sums_.gather(adam_.flags(), 3 * kGroupCount);
     sums_.start_read();
 }
@@ -379,8 +391,8 @@ std::string describe_flags(const std::vector<float>& flags, const ModelConfig& m
 
 std::string FitState::numeric_problem() const {
     if (auto f = describe_flags(flags_, mc_); !f.empty()) return f;
-    static const char* names[] = {"l1", "ssim", "mse", "depth", "flow", "label", "feature", "arap", "gflow", "smooth"};
-    for (size_t i = 0; i < losses_.size() && i < 10; ++i)
+    static const char* names[] = {"l1", "ssim", "mse", "depth", "flow", "label", "feature", "arap", "gflow", "smooth", "gmask"};
+    for (size_t i = 0; i < losses_.size() && i < 11; ++i)
         if (!std::isfinite(losses_[i])) return std::string("a non-finite loss term '") + names[i] + "'";
     return {};
 }

@@ -556,6 +556,18 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             }
     }
     for (size_t i = 0; i < n * (size_t)A; ++i) m.attributes[i] = 0.f;
+    // A seed on an object (its mask id at its query pixel) starts labelled as it, one-hot, so that the
+    // per-Gaussian mask term holds it from the first step; the label loss refines the labels from there.
+    if (cfg.init_labels && m.config.labels > 0 && (int)s.label_ids.size() == T) {
+        size_t labelled = 0;
+        for (size_t i = 0; i < seeds.size() && i < n; ++i) {
+            const auto& sd = seeds[i];
+            const int obj = s.label_ids[sd.t][(size_t)std::clamp((int)std::lround(sd.y), 0, H - 1) * W +
+                                              std::clamp((int)std::lround(sd.x), 0, W - 1)];
+            if (obj > 0 && obj <= m.config.labels) m.attributes[i * A + (size_t)(obj - 1)] = 1.f, ++labelled;
+        }
+        if (labelled) method += ", labels from the masks";
+    }
     if (how) *how = method + " (" + std::to_string(n) + " Gaussians)";
     return m;
 }
