@@ -2538,6 +2538,9 @@ TEST_CASE("train: the masks' distance field is exact on the mask, Euclidean off 
     CHECK(at(0, 0, 12 + 6, 15) == 0);                      // on its edge
     CHECK(std::abs(at(0, 0, 22, 15) / 32.0 - 4.0) < 0.05);  // 4 px right of the edge pixel (18, 15)
     CHECK(std::abs(at(1, 0, 20, 5) / 32.0 - 5.0) < 0.05);   // 5 px left of the rectangle
+    CHECK(at(0, 0, 30, 12) == GaussMaskLoss::kOther);      // on the rectangle: the disc may be behind it
+    CHECK(at(1, 0, 12, 15) == GaussMaskLoss::kOther);      // and the rectangle's field on the disc
+    CHECK(at(0, 1, 30, 12) / 32.0 > 10.0);                 // frame 1 has no rectangle: a distance again
     for (size_t p = 0; p < hw; ++p) CHECK(c.dist[((size_t)1 * c.T + 1) * hw + p] == GaussMaskLoss::kUnseen);
 }
 
@@ -2592,7 +2595,8 @@ TEST_CASE("train: Gaussian mask term matches the reference on every device, a Ga
         CHECK(r1.count < r2.count);
 
         // One Gaussian labelled object 1 at the disc's centre: counted, no loss, no gradient; labelled object 2
-        // at the same place (4+ px off the rectangle), pulled; with no label above 0.5, not counted.
+        // there, not counted (it may be behind the disc); on the background 4 px left of the rectangle, pulled;
+        // with no label above 0.5, not counted.
         GmaskCase e = c;
         e.means = {(12.0 + 2 + 0.5) / (0.5 * e.W) - 1, (15.0 + 0.5) / (0.5 * e.H) - 1, 1.0};
         e.coefs.assign((size_t)e.NB * 3, 0.0);
@@ -2602,11 +2606,17 @@ TEST_CASE("train: Gaussian mask term matches the reference on every device, a Ga
         CHECK(o.stats[0] == 0.f);
         CHECK(max_abs(to_d(o.v_means)) == 0.0);
         e.attrs = {0.1, 0.9, 0.3};
+        CHECK(device_gmask(rt, e, e.t, 1.0f).stats[1] == 0.f);
+        e.means = {(21.0 + 0.5) / (0.5 * e.W) - 1, (10.0 + 0.5) / (0.5 * e.H) - 1, 1.0};
         o = device_gmask(rt, e, e.t, 1.0f);
         CHECK(o.stats[1] == 1.f);
         CHECK(o.stats[0] > 0.f);
         CHECK(o.v_means[0] < 0.f);  // the rectangle is to the right: a step against the gradient moves right
         e.attrs = {0.4, 0.45, 0.9};
+        CHECK(device_gmask(rt, e, e.t, 1.0f).stats[1] == 0.f);
+        // Labelled as the disc on the rectangle (another object, which may hide it): not counted.
+        e.attrs = {0.9, 0.1, 0.3};
+        e.means = {(30.0 + 0.5) / (0.5 * e.W) - 1, (12.0 + 0.5) / (0.5 * e.H) - 1, 1.0};
         CHECK(device_gmask(rt, e, e.t, 1.0f).stats[1] == 0.f);
     });
 }

@@ -1,10 +1,11 @@
 // Owns: the per-Gaussian mask term (docs/training.md, "Gaussian mask term"). A Gaussian the model labels as
 // object k (its largest label channel is k's and above 0.5, labels detached) should be inside k's mask in
 // every frame where the mask shows k: at frame t its centre's pixel p is scored by the distance d(p) from
-// k's mask at t (0 inside; bilinear between pixel centres of a distance field [K,T,H,W] in 1/32 px, 65535
-// where k is not seen at t), with a saturating penalty rho(d) = R (1 - exp(-d / R)), R = range px: a
-// Gaussian far outside (occluded, or wrongly labelled) is pulled less and less. It counts when k is seen at
-// t and p lies within the pixel centres. L = sum rho / (counted Gaussians max(W, H)). The gradient reaches
+// k's mask at t (0 inside; bilinear between pixel centres of a distance field [K,T,H,W] in 1/32 px; 65534 on
+// another object's mask, where k may be hidden; 65535 where k is not seen at t), with a saturating penalty
+// rho(d) = R (1 - exp(-d / R)), R = range px: a Gaussian far outside (occluded by the background, or
+// wrongly labelled) is pulled less and less. It counts when k is seen at t, p lies within the pixel centres
+// and none of the four field values around p is another object's. L = sum rho / (counted Gaussians max(W, H)). The gradient reaches
 // the position at t (canonical mean and trajectory coefficients), in x and y only.
 // Three launches: residuals (and per-group sums), the total (fixed order), the gradient.
 // Defines: TRAJ_P, TRAJ_L, WG (work-group size of gmask_residuals).
@@ -15,7 +16,7 @@
 #endif
 #include "loss/group_sum.h"
 
-#define GMASK_UNSEEN 65535
+#define GMASK_OTHER 65534  // this value and above: not counted
 #define GMASK_SCALE 32.f
 
 inline float3 gmask_position(const uint i, __global const float* means, __global const float* pos_coefs,
@@ -31,7 +32,7 @@ __kernel void gmask_residuals(const uint n, const int width, const int height, c
                               __global const float* pos_coefs,  // [N,NB,3]
                               __global const float* basis,      // [NB] at t
                               __global const float* attrs,      // [N,A] label channels first
-                              __global const ushort* dist,      // [K,T,H,W] 1/32 px, 65535: k not seen
+                              __global const ushort* dist,      // [K,T,H,W] 1/32 px; 65534 other object, 65535 k not seen
                               __global float* dpix,             // [N,2] d rho / d(u, v), 0 when not counted
                               __global float* partials) {       // [3,G] sum rho, count, 0
     __local float red[3][WG];
@@ -54,7 +55,7 @@ __kernel void gmask_residuals(const uint n, const int width, const int height, c
                 const size_t base = ((size_t)k * frames + t) * (size_t)height * width;
                 const uint q00 = dist[base + (size_t)y0 * width + x0], q01 = dist[base + (size_t)y0 * width + x1];
                 const uint q10 = dist[base + (size_t)y1 * width + x0], q11 = dist[base + (size_t)y1 * width + x1];
-                if (q00 != GMASK_UNSEEN && q01 != GMASK_UNSEEN && q10 != GMASK_UNSEEN && q11 != GMASK_UNSEEN) {
+                if (q00 < GMASK_OTHER && q01 < GMASK_OTHER && q10 < GMASK_OTHER && q11 < GMASK_OTHER) {
                     const float d00 = (float)q00 / GMASK_SCALE, d01 = (float)q01 / GMASK_SCALE;
                     const float d10 = (float)q10 / GMASK_SCALE, d11 = (float)q11 / GMASK_SCALE;
                     const float d = (1.f - ay) * ((1.f - ax) * d00 + ax * d01) + ay * ((1.f - ax) * d10 + ax * d11);

@@ -96,7 +96,7 @@ GaussMaskResult gauss_mask(const std::vector<double>& means, const std::vector<d
         const int x1 = std::min(x0 + 1, W - 1), y1 = std::min(y0 + 1, H - 1);
         const uint16_t* f = &dist[((size_t)k * T + t) * hw];
         const uint16_t q[4] = {f[(size_t)y0 * W + x0], f[(size_t)y0 * W + x1], f[(size_t)y1 * W + x0], f[(size_t)y1 * W + x1]};
-        if (q[0] == 65535 || q[1] == 65535 || q[2] == 65535 || q[3] == 65535) continue;
+        if (q[0] >= 65534 || q[1] >= 65534 || q[2] >= 65534 || q[3] >= 65534) continue;
         const double d00 = q[0] / 32.0, d01 = q[1] / 32.0, d10 = q[2] / 32.0, d11 = q[3] / 32.0;
         const double ax = u - x0, ay = v - y0;
         const double d = (1 - ay) * ((1 - ax) * d00 + ax * d01) + ay * ((1 - ax) * d10 + ax * d11);

@@ -51,7 +51,8 @@ GaussFlowResult gauss_flow(const std::vector<double>& means, const std::vector<d
 // ---- per-Gaussian mask term (kernels/loss/gauss_mask.cl) ----------------------------------------------
 // Gaussian i is labelled object k when its largest of the K label channels (attrs [N,A], labels first) is
 // k's and above 0.5. At frame t its pixel (u, v) = ((x + 1) W/2 - 0.5, (y + 1) H/2 - 0.5) counts when
-// 0 <= u <= W - 1, 0 <= v <= H - 1 and none of the four field values around it is unseen (65535); d is the
+// 0 <= u <= W - 1, 0 <= v <= H - 1 and none of the four field values around it is another object's (65534)
+// or unseen (65535); d is the
 // bilinear interpolation of dist [K,T,H,W] / 32 (cell x0 = min(floor u, W - 2)), rho = R (1 - exp(-d / R)).
 // L = sum rho / (count max(W, H)); grad_means [N,3] and grad_coefs [N,NB,3] = weight dL/d(...).
 struct GaussMaskResult {

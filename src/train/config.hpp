@@ -45,7 +45,7 @@ struct TrainConfig {
     // Per-Gaussian mask term (kernels/loss/gauss_mask.cl): a Gaussian labelled as an object stays inside that
     // object's mask in every frame where the mask shows it; range: px scale of the saturating penalty (a
     // Gaussian far outside, occluded or mislabelled, is pulled less).
-    float w_gmask = 2.f;
+    float w_gmask = 8.f;
     bool use_gmask = true;
     float gmask_range = 32.f;
     // Smooth trajectories (kernels/loss/smooth.cl): weight of each Gaussian's squared acceleration integrated

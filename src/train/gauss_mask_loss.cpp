@@ -30,8 +30,10 @@ std::vector<uint16_t> mask_distance_field(const Scene& s) {
             uint16_t* o = &out[((size_t)k * T + t) * hw];
             for (int y = 0; y < H; ++y)
                 for (int x = 0; x < W; ++x) {
+                    const size_t p = (size_t)y * W + x;
                     const float d = std::round(dist.at<float>(y, x) * GaussMaskLoss::kScale);
-                    o[(size_t)y * W + x] = (uint16_t)std::min(d, (float)(GaussMaskLoss::kUnseen - 1));
+                    o[p] = ids[p] != 0 && ids[p] != k + 1 ? GaussMaskLoss::kOther
+                                                          : (uint16_t)std::min(d, (float)(GaussMaskLoss::kOther - 1));
                 }
         }
     return out;

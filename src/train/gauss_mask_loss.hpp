@@ -14,12 +14,13 @@
 namespace vgr {
 
 // The distance field the term reads: [objects, T, H, W] of the distance in px from object k's mask at frame t
-// (0 on the mask) in units of 1/32 px, at most 65534; 65535 everywhere in frames where k is not seen.
+// (0 on the mask) in units of 1/32 px, at most 65533; 65534 on another object's mask (k may be hidden behind
+// it there: no pull); 65535 everywhere in frames where k is not seen.
 std::vector<uint16_t> mask_distance_field(const Scene& s);
 
 class GaussMaskLoss {
 public:
-    static constexpr uint16_t kUnseen = 65535;
+    static constexpr uint16_t kUnseen = 65535, kOther = 65534;
     static constexpr float kScale = 32.f;  // field units per px
     // range: px scale of the saturating penalty (docs/training.md).
     GaussMaskLoss(Runtime& rt, const Scene& s, const ModelConfig& mc, float range);
