@@ -105,27 +105,12 @@ __kernel void gflow_residuals(const uint n, const int width, const int height, c
     group_sum3(red, get_local_id(0), wr, cnt, 0.f, get_num_groups(0), get_group_id(0), partials);
 }
 
-// One work-item: out[0] = sum w r / (count max(W, H)), out[1] = count (fixed order over the groups).
-// One work-group of WG: each work-item sums a strided slice of the partials, work-item 0 the WG slices in
-// order (fixed order: repeatable).
+// One work-group of WG: out[0] = sum w r / (count max(W, H)), out[1] = count (fixed order: repeatable).
 __kernel void gflow_reduce(const uint groups, const int width, const int height,
                            __global const float* partials,  // [3,G]
                            __global float* out) {           // [2]
     __local float rs[WG], rc[WG];
-    const uint l = get_local_id(0);
-    float s = 0.f, c = 0.f;
-    for (uint g = l; g < groups; g += WG) {
-        s += partials[g];
-        c += partials[groups + g];
-    }
-    rs[l] = s;
-    rc[l] = c;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    if (l != 0) return;
-    s = 0.f, c = 0.f;
-    for (int k = 0; k < WG; ++k) s += rs[k], c += rc[k];
-    out[0] = c > 0.f ? s / (c * (float)max(width, height)) : 0.f;
-    out[1] = c;
+    per_gaussian_mean(groups, width, height, partials, out, rs, rc);
 }
 
 // weight * dL/d(pos_coefs), added; the canonical means get none (u2 - u1 does not depend on them).

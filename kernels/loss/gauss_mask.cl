@@ -77,20 +77,7 @@ __kernel void gmask_reduce(const uint groups, const int width, const int height,
                            __global const float* partials,  // [3,G]
                            __global float* out) {           // [2]
     __local float rs[WG], rc[WG];
-    const uint l = get_local_id(0);
-    float s = 0.f, c = 0.f;
-    for (uint g = l; g < groups; g += WG) {
-        s += partials[g];
-        c += partials[groups + g];
-    }
-    rs[l] = s;
-    rc[l] = c;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    if (l != 0) return;
-    s = 0.f, c = 0.f;
-    for (int k = 0; k < WG; ++k) s += rs[k], c += rc[k];
-    out[0] = c > 0.f ? s / (c * (float)max(width, height)) : 0.f;
-    out[1] = c;
+    per_gaussian_mean(groups, width, height, partials, out, rs, rc);
 }
 
 // weight * dL/d(position at t), added to v_mu [N,3] (x and y; the trainer's Adam carries it to the mean and

@@ -1,6 +1,7 @@
 // Owns: the loss kernels' deterministic work-group reduction: three values per work-item summed into
 // partials[k*G + g] with one barrier and a fixed-order sum by work-item 0 (a barrier tree costs more on
-// CPU devices). WG (the work-group size) is defined by the including file.
+// CPU devices), and the per-Gaussian terms' total from those partials. WG (the work-group size) is defined
+// by the including file.
 #ifndef VGR_GROUP_SUM_H
 #define VGR_GROUP_SUM_H
 
@@ -21,6 +22,27 @@ inline void group_sum3(__local float (*red)[WG], const uint lid, float a, float 
         partials[G + g] = s1;
         partials[2 * G + g] = s2;
     }
+}
+
+// The total of a per-Gaussian term from group_sum3's partials, by one work-group of WG (each work-item a
+// strided slice, work-item 0 the WG slices in order: repeatable): out[0] = sum / (count max(W, H)),
+// out[1] = count. rs, rc: __local [WG] of the calling kernel.
+inline void per_gaussian_mean(const uint groups, const int width, const int height, __global const float* partials,
+                          __global float* out, __local float* rs, __local float* rc) {
+    const uint l = get_local_id(0);
+    float s = 0.f, c = 0.f;
+    for (uint g = l; g < groups; g += WG) {
+        s += partials[g];
+        c += partials[groups + g];
+    }
+    rs[l] = s;
+    rc[l] = c;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (l != 0) return;
+    s = 0.f, c = 0.f;
+    for (int k = 0; k < WG; ++k) s += rs[k], c += rc[k];
+    out[0] = c > 0.f ? s / (c * (float)max(width, height)) : 0.f;
+    out[1] = c;
 }
 
 #endif
