@@ -2678,3 +2678,48 @@ TEST_CASE("train: the Gaussian mask term brings labelled Gaussians that lie off 
         CHECK(with < 0.3 * before);
     });
 }
+
+TEST_CASE("train: with init_labels a seed on an object starts labelled as it, the others at 0") {
+    auto d = test::scratch_dir("init-labels");
+    const Scene s = load_scene(make_scene(d, 6, 48, 32).string());
+    REQUIRE(s.objects == 1);
+    for_each_device([&](Runtime& rt) {
+        TrainConfig cfg;
+        cfg.P = 2, cfg.L = 2, cfg.init_gaussians = 600;
+        std::string how;
+        const HostModel m = initialise_model(rt, s, cfg, &how);
+        const int A = m.config.attributes();
+        REQUIRE(A >= 1);
+        // A labelled Gaussian's seed lay on the disc at its query frame: its initial trajectory (fitted to
+        // targets kept on the disc's mask) is on the mask in most frames; an unlabelled one's in few.
+        auto on_disc = [&](size_t i) {
+            int on = 0;
+            for (int t = 0; t < s.frames; ++t) {
+                const auto b = trajectory_basis(m.config.P, m.config.L, m.config.tau(t));
+                double x = m.means[3 * i], y = m.means[3 * i + 1];
+                for (int j = 0; j < m.config.nb(); ++j)
+                    x += b[j] * m.pos_coefs[(i * m.config.nb() + j) * 3], y += b[j] * m.pos_coefs[(i * m.config.nb() + j) * 3 + 1];
+                const int u = std::clamp((int)std::lround((x + 1) * 0.5 * s.width - 0.5), 0, s.width - 1);
+                const int v = std::clamp((int)std::lround((y + 1) * 0.5 * s.height - 0.5), 0, s.height - 1);
+                on += s.label_ids[(size_t)t][(size_t)v * s.width + u] == 1;
+            }
+            return on >= s.frames / 2;
+        };
+        int labelled = 0, labelled_on = 0, other = 0, other_on = 0;
+        for (size_t i = 0; i < m.count; ++i) {
+            const float a = m.attributes[i * A];
+            CHECK((a == 0.f || a == 1.f));
+            (a == 1.f ? labelled : other) += 1;
+            (a == 1.f ? labelled_on : other_on) += on_disc(i);
+        }
+        MESSAGE(labelled << " seeds labelled (" << labelled_on << " on the disc in most frames), " << other << " not ("
+                         << other_on << ")");
+        CHECK(how.find("labels from the masks") != std::string::npos);
+        CHECK(labelled > 20);
+        CHECK(labelled_on >= 0.9 * labelled);
+        CHECK(other_on <= 0.05 * other);
+        cfg.init_labels = false;
+        const HostModel z = initialise_model(rt, s, cfg);
+        CHECK(max_abs(to_d(z.attributes)) == 0.0);
+    });
+}
