@@ -21,13 +21,6 @@ inline float2 gflow_pixel(const float3 mu, const int width, const int height) {
     return (float2)((mu.x + 1.f) * 0.5f * (float)width - 0.5f, (mu.y + 1.f) * 0.5f * (float)height - 0.5f);
 }
 
-inline float3 gflow_position(const uint i, __global const float* means, __global const float* pos_coefs,
-                             __global const float* basis) {
-    float3 mu = vload3(i, means);
-    for (int j = 0; j < TRAJ_NB; ++j) mu += basis[j] * vload3(i * TRAJ_NB + j, pos_coefs);
-    return mu;
-}
-
 __kernel void gflow_residuals(const uint n, const int width, const int height, const int t1, const int t2,
                               const int frames, const uint npts, const int cell, const int gx, const int gy,
                               const float bg_depth, const float min_alpha, const float z_margin,
@@ -47,8 +40,8 @@ __kernel void gflow_residuals(const uint n, const int width, const int height, c
     const uint i = get_global_id(0);
     float wr = 0.f, cnt = 0.f, w = 0.f, du = 0.f, dv = 0.f;
     if (i < n) {
-        const float3 mu1 = gflow_position(i, means, pos_coefs, basis1);
-        const float3 mu2 = gflow_position(i, means, pos_coefs, basis2);
+        const float3 mu1 = position_at(i, means, pos_coefs, basis1);
+        const float3 mu2 = position_at(i, means, pos_coefs, basis2);
         const float2 p1 = gflow_pixel(mu1, width, height), p2 = gflow_pixel(mu2, width, height);
         const int px = (int)rint(p1.x), py = (int)rint(p1.y);
         if (px >= 0 && py >= 0 && px < width && py < height) {

@@ -19,13 +19,6 @@
 #define GMASK_OTHER 65534  // this value and above: not counted
 #define GMASK_SCALE 32.f
 
-inline float3 gmask_position(const uint i, __global const float* means, __global const float* pos_coefs,
-                             __global const float* basis) {
-    float3 mu = vload3(i, means);
-    for (int j = 0; j < TRAJ_NB; ++j) mu += basis[j] * vload3(i * TRAJ_NB + j, pos_coefs);
-    return mu;
-}
-
 __kernel void gmask_residuals(const uint n, const int width, const int height, const int t, const int frames,
                               const int objects, const int attr_width, const float range,
                               __global const float* means,      // [N,3]
@@ -46,7 +39,7 @@ __kernel void gmask_residuals(const uint n, const int width, const int height, c
             if (a > best) best = a, k = j;
         }
         if (best > 0.5f) {
-            const float3 mu = gmask_position(i, means, pos_coefs, basis);
+            const float3 mu = position_at(i, means, pos_coefs, basis);
             const float u = (mu.x + 1.f) * 0.5f * (float)width - 0.5f, v = (mu.y + 1.f) * 0.5f * (float)height - 0.5f;
             if (u >= 0.f && v >= 0.f && u <= (float)(width - 1) && v <= (float)(height - 1)) {
                 const int x0 = min((int)u, max(width - 2, 0)), y0 = min((int)v, max(height - 2, 0));

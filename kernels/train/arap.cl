@@ -12,13 +12,6 @@
 #define ARAP_K 5
 #endif
 
-inline float3 position_at(uint g, __global const float* means, __global const float* pos_coefs,
-                          __global const float* basis) {
-    float3 p = vload3(g, means);
-    for (int j = 0; j < TRAJ_NB; ++j) p += basis[j] * vload3(g * TRAJ_NB + j, pos_coefs);
-    return p;
-}
-
 __kernel void eval_positions(const uint n,
                              __global const float* means,      // [N,3]
                              __global const float* pos_coefs,  // [N,NB,3]
