@@ -86,13 +86,19 @@ constexpr double kFdRelTol = 1e-5;
 // Central finite differences of dot(up, render(g)) against vjp() for every element of every parameter
 // array. An entry whose estimates with steps h and h/2 disagree is taken to straddle a discontinuity
 // (a threshold crossed inside the step) and skipped; the number of skipped entries is checked.
-void check_vjp_by_finite_differences(const Gaussians& g0, const Camera& cam, double tau, const Image& up) {
-    const Grads an = vjp(g0, cam, tau, up);
+void check_vjp_by_finite_differences(const Gaussians& g0, const Camera& cam, double tau, const Image& up,
+                                     int att_first = 0, int att_count = 0) {
+    const Grads an = vjp(g0, cam, tau, up, false, att_first, att_count);
     // Extras are blended with opacity detached, so vjp() is the derivative of the colour/depth/alpha part
     // of the loss for every array but `extras`, and of the whole loss for `extras` (the only array the
-    // extras maps depend on once opacity is detached; they are linear in it).
+    // extras maps depend on once opacity is detached; they are linear in it). Attached channels
+    // [att_first, att_first + att_count) are part of the loss for every array.
     Image up_no_extras = up;
-    std::fill(up_no_extras.extras.begin(), up_no_extras.extras.end(), 0.0);
+    const size_t plane = static_cast<size_t>(cam.width) * cam.height;
+    for (size_t i = 0; i < up_no_extras.extras.size(); ++i) {
+        const int c = static_cast<int>(i / plane);
+        if (c < att_first || c >= att_first + att_count) up_no_extras.extras[i] = 0.0;
+    }
     int total = 0, skipped = 0;
     double worst = 0;
     for (const ArrayRef& arr : kArrays) {
@@ -224,6 +230,27 @@ TEST_CASE("reference vjp matches finite differences: 12 Gaussians, rotated and t
     cam.bg_depth = 1.5;
     const Gaussians g = random_scene(s, cam);
     check_vjp_by_finite_differences(g, cam, s.tau, random_upstream(s.width, s.height, s.C, 102));
+}
+
+TEST_CASE("reference vjp matches finite differences: attached extra channels reach opacity, position and shape") {
+    SceneSpec s = small_spec(12, 15, 0.4);
+    s.C = 4;
+    s.frac_culled = 0.1;
+    Camera cam = make_camera(s.width, s.height);
+    cam.bg[0] = 0.2, cam.bg[1] = 0.5, cam.bg[2] = 0.7;
+    const Gaussians g = random_scene(s, cam);
+    const Image up = random_upstream(s.width, s.height, s.C, 105);
+    check_vjp_by_finite_differences(g, cam, s.tau, up, 1, 2);
+    // With an upstream on the attached channels only, opacity gets a gradient; detached, it gets none.
+    Image only = up;
+    std::fill(only.color.begin(), only.color.end(), 0.0);
+    std::fill(only.depth.begin(), only.depth.end(), 0.0);
+    std::fill(only.alpha.begin(), only.alpha.end(), 0.0);
+    double att = 0, det = 0;
+    for (double v : vjp(g, cam, s.tau, only, false, 1, 2).opacity_logits) att = std::max(att, std::abs(v));
+    for (double v : vjp(g, cam, s.tau, only).opacity_logits) det = std::max(det, std::abs(v));
+    CHECK(att > 0);
+    CHECK(det == 0.0);
 }
 
 TEST_CASE("reference vjp matches finite differences: 20 Gaussians with degenerate ones") {

@@ -15,6 +15,7 @@ struct Case {
     ref::Camera cam;
     bool depth_detached = false;
     int record_groups = 0;  // SplatConfig::record_groups
+    int att_first = 0, att_count = 0;  // SplatConfig::attached_first, attached_count
 };
 
 Case make_case(const char* name, int n, int W, int H, int P, int L, int C, uint32_t seed, bool view, double tau) {
@@ -57,7 +58,7 @@ Expected expected(const Case& cs) {
     e.g = ref::random_scene(cs.spec, cs.cam);
     e.fr = ref::render(e.g, cs.cam, cs.spec.tau);
     e.up = random_upstream(cs.spec.width, cs.spec.height, cs.spec.C, cs.spec.seed + 101);
-    e.rg = ref::vjp(e.g, cs.cam, cs.spec.tau, e.up, cs.depth_detached);
+    e.rg = ref::vjp(e.g, cs.cam, cs.spec.tau, e.up, cs.depth_detached, cs.att_first, cs.att_count);
     return e;
 }
 
@@ -74,6 +75,8 @@ void check_case(Runtime& rt, const Case& cs, const Expected& ex, RasterVariant v
     SplatConfig cfg{cs.spec.width, cs.spec.height, cs.spec.P, cs.spec.L, cs.spec.C, variant, reduce};
     cfg.depth_detached = cs.depth_detached;
     cfg.record_groups = cs.record_groups;
+    cfg.attached_first = cs.att_first;
+    cfg.attached_count = cs.att_count;
     SplatEngine eng(rt, cfg);
     if (reduce == GradReduce::Records && cs.record_groups > 0) CHECK(eng.record_groups() == cs.record_groups);
     auto params = upload_scene(rt, g, cfg);
@@ -215,6 +218,20 @@ TEST_CASE("splat: depth detached — the depth map's gradient reaches each Gauss
 TEST_CASE("splat: 32 extra channels") {
     const auto c = make_case("72x56, 1200 Gaussians, P=3 L=2 C=32", 1200, 72, 56, 3, 2, 32, 5, false, 0.0);
     const auto ex = expected(c);
+    for_each_device([&](Runtime& rt) { check_case(rt, c, ex); });
+}
+
+TEST_CASE("splat: attached extra channels — their gradient reaches the weights, as the reference's") {
+    auto c = make_case("96x64, 1500 Gaussians, P=2 L=2 C=5, channels 2-4 attached", 1500, 96, 64, 2, 2, 5, 31, false, 0.45);
+    c.att_first = 2;
+    c.att_count = 3;
+    const auto ex = expected(c);
+    // The attachment changes the reference's gradients (else the device check below says nothing about it).
+    const auto detached = ref::vjp(ex.g, c.cam, c.spec.tau, ex.up, false);
+    double diff = 0;
+    for (size_t i = 0; i < detached.opacity_logits.size(); ++i)
+        diff = std::max(diff, std::abs(detached.opacity_logits[i] - ex.rg.opacity_logits[i]));
+    CHECK(diff > 1e-3);
     for_each_device([&](Runtime& rt) { check_case(rt, c, ex); });
 }
 

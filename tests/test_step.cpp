@@ -31,11 +31,13 @@ using Direction = std::map<Group, std::vector<double>>;
 //   weights and divides by alpha, both detached (kernels/splat/rasterize_bwd.cl, loss/flow.cl), and the
 //   Gaussian motion term holds its interpolated target fixed (loss/gauss_flow.cl): their gradients are
 //   complete only where the render at t1 does not move;
-// Attributes — the label / feature values (their channels are blended with detached weights too).
+// Attributes — the label / feature values;
+// Opacity — the opacity logits alone (the labels are blended with attached weights, TrainConfig::labels_attached:
+//   the label term's gradient is complete along them; opacity moves no pixel, so no rasterizer jump);
 // Colors — the colours alone (the render term: its geometric derivatives are swamped, at any step size
 //   tried, by the rasterizer's jumps — the 1/255 alpha cut, the 3-sigma extents — and the L1 kinks);
 // Total — Motion + Colors + Attributes together, for the sum of every term.
-enum class Dirs { All, Depth, Motion, Attributes, Colors, Total };
+enum class Dirs { All, Depth, Motion, Attributes, Opacity, Colors, Total };
 
 struct Setup {
     const char* name;
@@ -127,6 +129,10 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             // The mask term at t2 (its labels detached: piecewise constant in them).
             {"Gaussian mask", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 0, 0, 2); }},
             {"labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); }},
+            // Attached: the label term also reaches the weights (with the labels detached this is off by 100%).
+            // A negligible flow weight keeps the flow's two position channels ahead of the labels, so that the
+            // attached range must be the labels' (extras.cl), not the first channels.
+            {"labels through opacity", Dirs::Opacity, 1.0, [](TrainConfig& c) { only(c, 0, 0, 1e-6f, 0, 0, 1); }},
             {"smooth trajectories", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 0, 1.f); }},
         };
         for (const auto& su : setups) {
@@ -206,6 +212,7 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
                     v[Group::PosCoefs] = pc;
                     v[Group::Means] = mu;
                 }
+                if (su.dirs == Dirs::Opacity) v[Group::Opacity] = scaled(Group::Opacity, rademacher(n));
                 if (su.dirs == Dirs::Colors || su.dirs == Dirs::Total)
                     v[Group::Colors] = scaled(Group::Colors, rademacher(n * 3));
                 if (su.dirs == Dirs::Attributes || su.dirs == Dirs::Total)

@@ -26,6 +26,8 @@ enum class RasterVariant { Auto, Pixel, Tile };
 //           $VGR_GRAD_REDUCE=records|atomic overrides it.
 enum class GradReduce { Auto, Records, Atomic };
 
+constexpr int kMaxAttached = 8;
+
 // Sizes fixed for an engine: image size, trajectory basis, extra channels.
 struct SplatConfig {
     int width = 0;
@@ -39,6 +41,12 @@ struct SplatConfig {
     // Gaussian's depth (z) only, not its weights (opacity, position, shape). The trainer's setting: a depth
     // loss that moved weights fought the render loss (docs/training.md).
     bool depth_detached = false;
+    // Extra channels [attached_first, attached_first + attached_count) blended with opacity attached: their
+    // gradient also reaches each Gaussian's weights (opacity, position, shape), as colour's does; the other
+    // extra channels' reaches only the channel values. The trainer attaches the label channels
+    // (TrainConfig::labels_attached). At most kMaxAttached.
+    int attached_first = 0;
+    int attached_count = 0;
     // The backward writes the trajectory coefficients' gradients. Off: it leaves grads.pos_coefs and
     // grads.rot_coefs alone (they may be empty) and grads.means, grads.quats hold the gradients on the
     // position and rotation at the render's time, from which the caller forms them (the trainer does it

@@ -15,6 +15,15 @@
 #ifndef GRAD_ATOMIC
 #define GRAD_ATOMIC 0
 #endif
+// The attached extra channels [ATT0, ATT0 + NATT) of both backward rasterizers (SplatConfig::attached_*;
+// NATT1: an array size that is never 0).
+#ifndef ATT0
+#define ATT0 0
+#endif
+#ifndef NATT
+#define NATT 0
+#endif
+#define NATT1 (NATT > 0 ? NATT : 1)
 #define REC (VGR_REC_EXTRAS + CHANNELS)
 #ifndef REC_GROUPS
 #define REC_GROUPS 1

@@ -9,14 +9,17 @@
 //     and six moments of v_sigma (1, dx, dy, dx^2, dx dy, dy^2), into l_comp [B, NCOMP].
 //  3. work-item b < B turns them into the entry's gradient record (v_uv, v_conic, v_opacity, v_colour,
 //     v_depth, v_extras; kernels/common/splat_constants.h) and writes it at the entry's emission index.
-// Extras are blended with opacity detached: they add nothing to v_sigma.
+// Extras are blended with opacity detached: they add nothing to v_sigma — except channels [ATT0, ATT0 + NATT)
+// (attached: labels in the trainer), whose gradient reaches the weights as colour's does (their background is 0:
+// R_e = S_e - A_e from the forward's extras output).
 // Default (GRAD_ATOMIC=0), no atomics: every entry's record is written exactly once, and project_backward
 // sums each Gaussian's records in a fixed order, so gradients are deterministic on every device. With
 // GRAD_ATOMIC=1 the records are added into per-Gaussian accumulators instead (atomics.h), which needs no
 // [M,REC] buffer; the host picks that where the device has native float atomics.
 // Defines: CHANNELS (C), BWD_BATCH (B, a power of two dividing 256; chosen from the device's local memory),
 // DEPTH_DETACHED (1: the depth map's gradient reaches each Gaussian's depth only, not its weights — depth
-// blended with opacity detached, like the extra channels; docs/conventions.md).
+// blended with opacity detached, like the extra channels; docs/conventions.md), ATT0 and NATT (the attached
+// extra channels; NATT 0: none, at most 8).
 #ifndef DEPTH_DETACHED
 #define DEPTH_DETACHED 0
 #endif
@@ -36,10 +39,12 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
                         __global const float* conic,           // [N,3]
                         __global const float* opacity,         // [N]
                         __global const float* colors,          // [N,3]
+                        __global const float* extras,          // [N,C] (read for the attached channels only)
                         __global const float* out_color,       // [3,H,W] forward output
                         __global const float* out_depth,       // [H,W]   forward output
                         __global const float* out_T,           // [H,W]   forward output
                         __global const uint* out_ncontrib,     // [H,W]   forward output
+                        __global const float* out_extras,      // [C,H,W] forward output (attached channels)
                         __global const float* v_color,         // [3,H,W]
                         __global const float* v_depth,         // [H,W]
                         __global const float* v_alpha,         // [H,W]
@@ -51,6 +56,7 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
     __local float2 l_uv[BWD_BATCH];
     __local float4 l_co[BWD_BATCH];  // conic a, b, c, opacity
     __local float4 l_cz[BWD_BATCH];  // colour, depth
+    __local float l_ea[BWD_BATCH * NATT1];  // attached extras
     __local float l_w[BWD_BATCH * VGR_TILE_PIXELS];
     __local float l_vs[BWD_BATCH * VGR_TILE_PIXELS];
     __local float4 l_up[VGR_TILE_PIXELS];  // upstream v_colour, v_depth per pixel (0 outside the image)
@@ -82,6 +88,12 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
         S = (float3)(out_color[pix], out_color[hw + pix], out_color[2 * hw + pix]) - T_final * background.xyz;
         S_d = out_depth[pix] - T_final * background.w;
     }
+    float S_e[NATT1], A_e[NATT1], vE_a[NATT1];
+    for (int c = 0; c < NATT; ++c) {
+        S_e[c] = inside ? out_extras[(ATT0 + c) * hw + pix] : 0.f;
+        vE_a[c] = inside ? v_extras[(ATT0 + c) * hw + pix] : 0.f;
+        A_e[c] = 0.f;
+    }
     l_up[lid] = (float4)(vC, vD);
     if (lid == 0) l_max = 0;
     barrier(CLK_LOCAL_MEM_FENCE);
@@ -103,7 +115,9 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
                 l_uv[lid] = vload2(g, uv);
                 l_co[lid] = (float4)(vload3(g, conic), opacity[g]);
                 l_cz[lid] = (float4)(vload3(g, colors), depth[g]);
+                for (int c = 0; c < NATT; ++c) l_ea[lid * NATT1 + c] = extras[(size_t)g * CHANNELS + ATT0 + c];
             } else {
+                for (int c = 0; c < NATT; ++c) l_ea[lid * NATT1 + c] = 0.f;
                 l_uv[lid] = (float2)(0.f, 0.f);
                 l_co[lid] = (float4)(0.f, 0.f, 0.f, 0.f);
                 l_cz[lid] = (float4)(0.f, 0.f, 0.f, 0.f);
@@ -131,11 +145,16 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
                         const float R_d = S_d - A_d + T_final * background.w;
 #if DEPTH_DETACHED
                         (void)R_d;
-                        const float v_al = dot(vC, cz.xyz * T - R * inv) + vA * T_final * inv;
+                        float v_al = dot(vC, cz.xyz * T - R * inv) + vA * T_final * inv;
 #else
-                        const float v_al = dot(vC, cz.xyz * T - R * inv) + vD * (cz.w * T - R_d * inv) +
-                                           vA * T_final * inv;
+                        float v_al = dot(vC, cz.xyz * T - R * inv) + vD * (cz.w * T - R_d * inv) +
+                                     vA * T_final * inv;
 #endif
+                        for (int c = 0; c < NATT; ++c) {
+                            const float e = l_ea[j * NATT1 + c];
+                            A_e[c] += w * e;
+                            v_al += vE_a[c] * (e * T - (S_e[c] - A_e[c]) * inv);
+                        }
                         vs = a0 < VGR_MAX_ALPHA ? -v_al * alpha : 0.f;
                         T *= (1.f - alpha);
                     }

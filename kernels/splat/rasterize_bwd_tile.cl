@@ -3,7 +3,7 @@
 // float16 (lane = column), and sums each entry's gradient components over the tile in SIMD registers; it
 // then writes the entry's record (kernels/common/splat_constants.h) at its emission index. Same records
 // as rasterize_backward (rasterize_bwd.cl), no barriers, no local memory; GRAD_ATOMIC as there.
-// Defines: CHANNELS, DEPTH_DETACHED (as rasterize_bwd.cl).
+// Defines: CHANNELS, DEPTH_DETACHED, ATT0, NATT (the attached extra channels; as rasterize_bwd.cl).
 #ifndef DEPTH_DETACHED
 #define DEPTH_DETACHED 0
 #endif
@@ -37,10 +37,12 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
                                       __global const float* extent,     // [N,2]
                                       __global const float* opacity,    // [N]
                                       __global const float* colors,     // [N,3]
+                                      __global const float* extras,     // [N,C] (attached channels only)
                                       __global const float* out_color,  // [3,H,W] forward output
                                       __global const float* out_depth,  // [H,W]
                                       __global const float* out_T,      // [H,W]
                                       __global const uint* out_ncontrib,// [H,W]
+                                      __global const float* out_extras, // [C,H,W] forward output (attached)
                                       __global const float* v_color,    // [3,H,W]
                                       __global const float* v_depth,    // [H,W]
                                       __global const float* v_alpha,    // [H,W]
@@ -65,6 +67,9 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
     float16 Tf[TS], vCr[TS], vCg[TS], vCb[TS], vD[TS], vA[TS], Sr[TS], Sg[TS], Sb[TS], Sd[TS];
     uint16 nc[TS];
     float16 T[TS], Ar[TS], Ag[TS], Ab[TS], Ad[TS];
+#if NATT > 0
+    float16 Se[TS][NATT], Ae[TS][NATT], vEa[TS][NATT];  // attached channels: forward sum, front sum, upstream
+#endif
     uint max_walk = 0;
 #if CHANNELS > 0 && CHANNELS <= 4
     float16 vE[TS][CHANNELS];  // the extras' upstream rows, loaded once (few channels)
@@ -92,6 +97,13 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
         nc[r] = vload16(0, w);
         T[r] = (float16)(1.f);
         Ar[r] = Ag[r] = Ab[r] = Ad[r] = (float16)(0.f);
+#if NATT > 0
+        for (int c = 0; c < NATT; ++c) {
+            Se[r][c] = load_row(out_extras + (ATT0 + c) * hw, py, x0, width, full);
+            vEa[r][c] = load_row(v_extras + (ATT0 + c) * hw, py, x0, width, full);
+            Ae[r][c] = (float16)(0.f);
+        }
+#endif
     }
     const uint walk = min(max_walk, n);
 
@@ -112,6 +124,10 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
         const float op = opacity[g];
         const float3 col = vload3(g, colors);
         const float z = depth[g];
+#if NATT > 0
+        float ea[NATT];
+        for (int c = 0; c < NATT; ++c) ea[c] = extras[(size_t)g * CHANNELS + ATT0 + c];
+#endif
         const float16 dx = xs - mu.x;
         const float16 adx2 = 0.5f * co.x * dx * dx;
         const float16 bdx = co.y * dx;
@@ -142,12 +158,18 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
             const float16 Rd = Sd[r] - Ad[r] + Tf[r] * background.w;
 #if DEPTH_DETACHED
             (void)Rd;
-            const float16 v_al = vCr[r] * (col.x * T[r] - Rr * inv) + vCg[r] * (col.y * T[r] - Rg * inv) +
-                                 vCb[r] * (col.z * T[r] - Rb * inv) + vA[r] * Tf[r] * inv;
+            float16 v_al = vCr[r] * (col.x * T[r] - Rr * inv) + vCg[r] * (col.y * T[r] - Rg * inv) +
+                           vCb[r] * (col.z * T[r] - Rb * inv) + vA[r] * Tf[r] * inv;
 #else
-            const float16 v_al = vCr[r] * (col.x * T[r] - Rr * inv) + vCg[r] * (col.y * T[r] - Rg * inv) +
-                                 vCb[r] * (col.z * T[r] - Rb * inv) + vD[r] * (z * T[r] - Rd * inv) +
-                                 vA[r] * Tf[r] * inv;
+            float16 v_al = vCr[r] * (col.x * T[r] - Rr * inv) + vCg[r] * (col.y * T[r] - Rg * inv) +
+                           vCb[r] * (col.z * T[r] - Rb * inv) + vD[r] * (z * T[r] - Rd * inv) +
+                           vA[r] * Tf[r] * inv;
+#endif
+#if NATT > 0
+            for (int c = 0; c < NATT; ++c) {
+                Ae[r][c] += w * ea[c];
+                v_al += vEa[r][c] * (ea[c] * T[r] - (Se[r][c] - Ae[r][c]) * inv);
+            }
 #endif
             const float16 vs = select((float16)(0.f), -v_al * alpha, ok & (a0 < VGR_MAX_ALPHA));
             T[r] = select(T[r], T[r] * (1.f - alpha), ok);

@@ -307,7 +307,8 @@ Forward render(const Gaussians& g, const Camera& cam, double tau) {
     return fw;
 }
 
-Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up, bool depth_detached) {
+Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up, bool depth_detached, int att_first,
+          int att_count) {
     const Forward fw = render(g, cam, tau);
     const Projected& pr = fw.proj;
     const int n = g.n, nb = g.nb(), W = cam.width, H = cam.height, C = g.C;
@@ -334,7 +335,8 @@ Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up,
             const double upD = up.depth[pix], upA = up.alpha[pix];
 
             // L_pixel = sum_i alpha_i T_i f_i + T_final f_bg + (extras, opacity detached), with
-            // f_i = upC . color_i + upD depth_i and f_bg = upC . bg + upD bg_depth - upA (alpha_out = 1 - T).
+            // f_i = upC . color_i + upD depth_i (+ upE . extras_i over the attached channels) and
+            // f_bg = upC . bg + upD bg_depth - upA (alpha_out = 1 - T; the extras' background is 0).
             // With depth detached the depth map's weights are constants: upD enters only through v_depth.
             const double upDw = depth_detached ? 0.0 : upD;
             const double f_bg = upC[0] * cam.bg[0] + upC[1] * cam.bg[1] + upC[2] * cam.bg[2] +
@@ -350,8 +352,10 @@ Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up,
                 v_depth[gi] += w * upD;
                 for (int c = 0; c < C; ++c) out.extras[static_cast<size_t>(gi) * C + c] += w * up.extras[c * plane + pix];
 
-                const double f = upC[0] * g.colors[3 * gi] + upC[1] * g.colors[3 * gi + 1] +
-                                 upC[2] * g.colors[3 * gi + 2] + upDw * pr.depth[gi];
+                double f = upC[0] * g.colors[3 * gi] + upC[1] * g.colors[3 * gi + 1] +
+                           upC[2] * g.colors[3 * gi + 2] + upDw * pr.depth[gi];
+                for (int c = att_first; c < att_first + att_count; ++c)
+                    f += up.extras[c * plane + pix] * g.extras[static_cast<size_t>(gi) * C + c];
                 const double dL_dalpha = h.T * f - suffix / (1 - h.alpha);
                 suffix += w * f;
 

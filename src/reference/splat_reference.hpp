@@ -75,8 +75,10 @@ struct Grads {
 
 Projected project(const Gaussians& g, const Camera& cam, double tau);
 Forward render(const Gaussians& g, const Camera& cam, double tau);
-// depth_detached: the depth map's upstream reaches each Gaussian's depth only (SplatConfig::depth_detached).
-Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up, bool depth_detached = false);
+// depth_detached: the depth map's upstream reaches each Gaussian's depth only (SplatConfig::depth_detached);
+// extra channels [att_first, att_first + att_count) are blended with opacity attached (SplatConfig::attached_*).
+Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up, bool depth_detached = false,
+          int att_first = 0, int att_count = 0);
 
 // sum over every map of up * render(g) — the scalar whose gradient vjp() returns; used by the
 // finite-difference self-check.

@@ -177,6 +177,11 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
         raster_opts_ = ch + red + " -DBWD_BATCH=" + std::to_string(bwd_batch_);
     }
     if (cfg.record_groups < 0 || cfg.record_groups > 4) throw InputError("record groups must be in 0..4");
+    if (cfg.attached_count < 0 || cfg.attached_count > kMaxAttached || cfg.attached_first < 0 ||
+        cfg.attached_first + cfg.attached_count > cfg.C)
+        throw InputError("attached extra channels [" + std::to_string(cfg.attached_first) + ", " +
+                         std::to_string(cfg.attached_first + cfg.attached_count) + ") must lie in the " +
+                         std::to_string(cfg.C) + " extra channels, at most " + std::to_string(kMaxAttached));
     if (cfg.record_groups > 1 && cfg.C < cfg.record_groups)
         throw InputError("record groups: " + std::to_string(cfg.record_groups) + " groups need as many extra channels");
     build_record_kernels(reduce_ == GradReduce::Records && cfg.record_groups > 0 ? cfg.record_groups : 1);
@@ -225,8 +230,10 @@ void SplatEngine::ensure_gaussians(size_t n) {
 void SplatEngine::build_record_kernels(int groups) {
     groups_ = groups;
     group_channels_ = groups > 1 ? (cfg_.C + groups - 1) / groups : cfg_.C;
-    const std::string rec = groups > 1 ? " -DREC_GROUPS=" + std::to_string(groups) + " -DREC_CG=" + std::to_string(group_channels_)
-                                       : std::string();
+    std::string rec = groups > 1 ? " -DREC_GROUPS=" + std::to_string(groups) + " -DREC_CG=" + std::to_string(group_channels_)
+                                 : std::string();
+    if (cfg_.attached_count > 0)
+        rec += " -DATT0=" + std::to_string(cfg_.attached_first) + " -DNATT=" + std::to_string(cfg_.attached_count);
     if (raster_ == RasterVariant::Tile) k_bwd_ = rt_.kernel("splat/rasterize_bwd_tile.cl", "rasterize_backward_tile", raster_opts_ + rec);
     else k_bwd_ = rt_.kernel("splat/rasterize_bwd.cl", "rasterize_backward", raster_opts_ + rec);
     k_project_bwd_ = rt_.kernel("splat/project_bwd.cl", "project_backward", project_bwd_opts_ + rec);
@@ -429,12 +436,12 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
     auto rec = [&](int q) -> const Buffer<float>& { return q + 1 < groups_ ? records_g_[q] : records_; };
     if (raster_ == RasterVariant::Tile)
         k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, extent_,
-                    opacity_, g.colors, color_, depth_, T_, ncontrib_, up.color, up.depth, up.alpha, up.extras, records_,
-                    rec(0), rec(1), rec(2));
+                    opacity_, g.colors, g.extras, color_, depth_, T_, ncontrib_, extras_, up.color, up.depth, up.alpha,
+                    up.extras, records_, rec(0), rec(1), rec(2));
     else
         k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_,
-                    opacity_, g.colors, color_, depth_, T_, ncontrib_, up.color, up.depth, up.alpha, up.extras,
-                    records_, rec(0), rec(1), rec(2));
+                    opacity_, g.colors, g.extras, color_, depth_, T_, ncontrib_, extras_, up.color, up.depth, up.alpha,
+                    up.extras, records_, rec(0), rec(1), rec(2));
     launch_raster(k_bwd_);
     k_project_bwd_.args((uint32_t)n, cfg_.width, cfg_.height, (uint32_t)cap_m_, view, (int)(accumulate ? 1 : 0), g.means, g.quats,
                         g.log_scales, g.opacity_logits, g.pos_coefs, g.rot_coefs, basis_, ntiles_, gauss_offset_, records_,

@@ -23,6 +23,11 @@ struct TrainConfig {
     // The depth loss moves each Gaussian's depth only, not its opacity, position or shape (the rendered depth
     // blended with opacity detached, SplatConfig::depth_detached; docs/training.md has the measurement).
     bool depth_detached = true;
+    // The label channels blended with opacity attached (SplatConfig::attached_*): the label loss also moves
+    // the Gaussians' opacity, position and shape, so an object's pixels come to be drawn by Gaussians
+    // labelled as it rather than by semi-transparent ones over the background (docs/training.md). Up to
+    // kMaxAttached (8) objects; with more the labels stay detached.
+    bool labels_attached = true;
     // Bit-identical fits on a device (--deterministic): the render's gradients summed through per-entry
     // records in a fixed order even where float atomics exist (every other reduction of a step is ordered
     // anyway). Costs the atomic path's speed on GPUs (docs/training.md).

@@ -36,6 +36,10 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
     sc.L = mc_.L;
     sc.C = C_;
     sc.depth_detached = cfg.depth_detached;
+    if (cfg.labels_attached && mc_.labels > 0 && mc_.labels <= kMaxAttached && cfg.use_labels) {
+        sc.attached_first = F_;  // the label channels follow the flow's position channels (train/extras.cl)
+        sc.attached_count = mc_.labels;
+    }
     sc.coef_grads = false;  // formed inside Adam from the gradients at t1 and t2 (optimise())
     if (cfg.deterministic) sc.grad_reduce = GradReduce::Records;
     engine_ = std::make_unique<SplatEngine>(rt, sc);
