@@ -26,7 +26,7 @@ struct TrainConfig {
     // The label channels blended with opacity attached (SplatConfig::attached_*): the label loss also moves
     // the Gaussians' opacity, position and shape, so an object's pixels come to be drawn by Gaussians
     // labelled as it rather than by semi-transparent ones over the background (docs/training.md). Up to
-    // kMaxAttached (8) objects; with more the labels stay detached.
+    // kMaxAttached (8) objects; with more the labels stay detached (the fit says so).
     bool labels_attached = true;
     // Bit-identical fits on a device (--deterministic): the render's gradients summed through per-entry
     // records in a fixed order even where float atomics exist (every other reduction of a step is ordered

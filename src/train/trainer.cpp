@@ -129,6 +129,9 @@ FitSummary fit(const FitOptions& o) {
     };
     say("scene " + o.scene_dir + ": " + std::to_string(scene.frames) + " frames at " + std::to_string(scene.width) + "x" +
         std::to_string(scene.height) + " on " + rt.device().label());
+    if (cfg.labels_attached && cfg.use_labels && mc.labels > kMaxAttached)
+        say("note: " + std::to_string(mc.labels) + " objects, more than the " + std::to_string(kMaxAttached) +
+            " label channels the engine blends with opacity attached: the label loss moves label values only");
     if (cfg.use_depth && cfg.depth_from_masks && layered_depth_from_masks(scene))
         say("no depth prior: a layered depth from the masks (objects in front of the background)");
     else if (!scene.has_depth() || !cfg.use_depth)
