@@ -175,9 +175,18 @@ TEST_CASE("bench: step, fps, sweep and --compare end to end, and their refusals"
     for (const char* s : {"render", "render_backward", "image_loss", "flow_loss", "arap", "adam", "gauss_flow_loss", "gauss_mask_loss"})
         CHECK(stages.count(s) == 1);
     CHECK(!j["kernels"].empty());
-    out = test::run_cli("bench step" + small + "--gaussians 600 --no-stages --json " + b.string(), &code);
+    CHECK(j["config"].empty());
+    CHECK(j["terms"]["arap"] == true);
+    const auto cfg = dir / "cfg.json", bad_cfg = dir / "bad_cfg.json";
+    {
+        std::ofstream(cfg) << R"({"use_arap": false, "labels_attached": false})";
+        std::ofstream(bad_cfg) << R"({"use_arap": 3})";
+    }
+    out = test::run_cli("bench step" + small + "--gaussians 600 --no-stages --config " + cfg.string() + " --json " + b.string(), &code);
     REQUIRE(code == 0);
     CHECK(read_json(b)["stages"].empty());
+    CHECK(read_json(b)["config"]["use_arap"] == false);
+    CHECK(read_json(b)["terms"]["arap"] == false);  // the options reach the step
     out = test::run_cli("bench --compare " + a.string() + " " + b.string(), &code);
     CHECK(code == 0);
     CHECK(out.find("step_ms") != std::string::npos);
@@ -202,6 +211,8 @@ TEST_CASE("bench: step, fps, sweep and --compare end to end, and their refusals"
     test::check_refused("bench step --frames 1 --json " + none.string(), "--frames", none);
     test::check_refused("bench fps --repeats 0 --json " + none.string(), "--repeats", none);
     test::check_refused("bench step --devices 9:9 --json " + none.string(), "9:9", none);
+    test::check_refused("bench step --config " + bad_cfg.string() + " --json " + none.string(), "use_arap", none);
+    test::check_refused("bench step --config " + (dir / "missing_cfg.json").string() + " --json " + none.string(), "cannot read", none);
     test::check_refused("bench sweep --gaussians-list 10,abc --json " + none.string(), "--gaussians-list", none);
     test::check_refused("bench sweep --gaussians-list 100 --json " + none.string(), "two points", none);
     test::check_refused("bench --compare " + a.string() + " " + f.string(), "'step' result", none);

@@ -133,6 +133,11 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             // A negligible flow weight keeps the flow's two position channels ahead of the labels, so that the
             // attached range must be the labels' (extras.cl), not the first channels.
             {"labels through opacity", Dirs::Opacity, 1.0, [](TrainConfig& c) { only(c, 0, 0, 1e-6f, 0, 0, 1); }},
+            // The disc's pixels weighed as much in total as the rest (TrainConfig::label_balance), along the
+            // labels and along opacity (attached).
+            {"balanced labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); c.label_balance = 1.f; }},
+            {"balanced labels through opacity", Dirs::Opacity, 1.0,
+             [](TrainConfig& c) { only(c, 0, 0, 1e-6f, 0, 0, 1); c.label_balance = 1.f; }},
             {"smooth trajectories", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 0, 1.f); }},
         };
         for (const auto& su : setups) {
@@ -165,6 +170,14 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             const double median_norm = norms.empty() ? 0 : norms[norms.size() / 2];
             const StepLoss l0 = st.loss(t1, t2);
             CHECK(l0.total() > 0);                          // the term ran
+            if (cfg.label_balance > 0) {  // the balance reaches the step: the label loss differs from the plain one
+                TrainConfig plain = cfg;
+                plain.label_balance = 0.f;
+                FitState sp(rt, s, plain, start);
+                const double l_plain = sp.loss(t1, t2).label;
+                MESSAGE(std::string(su.name) << ": label loss " << l0.label << ", unbalanced " << l_plain);
+                CHECK(std::abs(l0.label - l_plain) > 0.05 * l_plain);
+            }
             CHECK(st.loss(t1, t2).total() == l0.total());  // no state changed
             MESSAGE(std::string(su.name) << ": loss " << l0.total() << " (render " << l0.render << " depth " << l0.depth << " flow "
                             << l0.flow << " gflow " << l0.gflow << " gmask " << l0.gmask << " arap " << l0.arap << " label " << l0.label << " smooth " << l0.smooth << ")");
@@ -234,7 +247,7 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             // few percent off: the median of the four within 2%, each within 5% (measured: at most 0.9% of
             // the scale; the depth term: see its setup). A term whose gradient is not added is off by about 100%.
             std::sort(errors.begin(), errors.end());
-            INFO(su.name << ": relative errors " << errors[0] << " " << errors[1] << " " << errors[2] << " " << errors[3]);
+            INFO(std::string(su.name) << ": relative errors " << errors[0] << " " << errors[1] << " " << errors[2] << " " << errors[3]);
             CHECK(0.5 * (errors[1] + errors[2]) < su.tol);
             CHECK(errors[3] < 2.5 * su.tol);
         }

@@ -357,18 +357,47 @@ TEST_CASE("train: flow loss sums the gradient of points that share a query pixel
 TEST_CASE("train: reference attribute MSE gradient matches central finite differences") {
     const int W = 9, H = 7, C = 5, c0 = 2, K = 3;
     const auto ex = random_vec((size_t)C * W * H, 3, -1, 2), tg = random_vec((size_t)K * W * H, 4, 0, 1);
-    const auto r = ref::attr_mse(ex, C, W, H, c0, K, tg, 1.5);
+    const auto pw = random_vec(2 * (size_t)K, 6, 0.2, 3);  // pixel weights on (target > 0.5, else)
+    const auto r = ref::attr_mse(ex, C, W, H, c0, K, tg, 1.5, pw);
     const double h = 1e-6;
     double worst = 0;
     for (size_t i = 0; i < ex.size(); ++i) {
         auto xp = ex, xm = ex;
         xp[i] += h;
         xm[i] -= h;
-        const double fd = 1.5 * (ref::attr_mse(xp, C, W, H, c0, K, tg).loss - ref::attr_mse(xm, C, W, H, c0, K, tg).loss) / (2 * h);
+        const double fd =
+            1.5 * (ref::attr_mse(xp, C, W, H, c0, K, tg, 1, pw).loss - ref::attr_mse(xm, C, W, H, c0, K, tg, 1, pw).loss) / (2 * h);
         worst = std::max(worst, std::abs(fd - r.grad[i]));
         if (i < (size_t)c0 * W * H) CHECK(r.grad[i] == 0.0);
     }
     CHECK(worst <= 1e-7 * max_abs(r.grad));
+}
+
+TEST_CASE("train: label pixel weights balance an object against the rest of its frame") {
+    // A 10 x 10 frame: object 1 on 4 pixels, object 2 on 16, object 3 absent.
+    std::vector<uint8_t> ids(100, 0);
+    for (int i = 0; i < 4; ++i) ids[(size_t)i] = 1;
+    for (int i = 10; i < 26; ++i) ids[(size_t)i] = 2;
+    const auto none = label_pixel_weights(ids, 3, 0.f);
+    for (float w : none) CHECK(w == 1.f);
+    const auto full = label_pixel_weights(ids, 3, 1.f);
+    REQUIRE(full.size() == 6);
+    // balance 1: the object's pixels and the rest carry equal totals, the mean weight is 1.
+    CHECK(std::abs(4 * full[0] - 96 * full[1]) < 1e-4);
+    CHECK(std::abs(4 * full[0] + 96 * full[1] - 100) < 1e-3);
+    CHECK(std::abs(16 * full[2] - 84 * full[3]) < 1e-4);
+    CHECK(full[4] == 1.f);  // not in the frame
+    CHECK(full[5] == 1.f);
+    const auto half = label_pixel_weights(ids, 3, 0.5f);
+    CHECK(half[0] > 1.f);
+    CHECK(half[0] < full[0]);
+    CHECK(std::abs(4 * half[0] + 96 * half[1] - 100) < 1e-3);
+    // A one-pixel object of a large frame: capped.
+    std::vector<uint8_t> big(1000000, 0);
+    big[0] = 1;
+    const auto cap = label_pixel_weights(big, 1, 1.f);
+    CHECK(cap[0] / cap[1] <= kMaxLabelWeight * 2.0 + 1e-3);
+    CHECK(label_pixel_weights({}, 2, 1.f) == std::vector<float>(4, 1.f));
 }
 
 TEST_CASE("train: attribute MSE value and gradient match the reference on every device") {
@@ -384,15 +413,17 @@ TEST_CASE("train: attribute MSE value and gradient match the reference on every 
             const auto ex = random_vec((size_t)c.C * hw, 10 + c.W, -0.5, 1.5);
             const auto tg = random_vec((size_t)c.K * hw, 20 + c.W, 0, 1);
             const double weight = 3.0;
-            const auto r = ref::attr_mse(ex, c.C, c.W, c.H, c.c0, c.K, tg, weight);
+            const auto pw = random_vec(2 * (size_t)c.K, 30 + c.W, 0.2, 3);
+            const auto r = ref::attr_mse(ex, c.C, c.W, c.H, c.c0, c.K, tg, weight, pw);
             const auto pre = random_vec(ex.size(), 5, -1e-3, 1e-3);
             auto dex = rt.upload(to_f(ex), "extras");
             auto dtg = rt.upload(to_f(tg), "target");
+            auto dpw = rt.upload(to_f(pw), "pix_w");
             auto vex = rt.upload(to_f(pre), "v_extras");
             auto partials = rt.alloc<float>(groups, "partials");
             auto out = rt.alloc<float>(2, "out");
             rt.fill(out, -7.f);
-            k_mse.args((uint32_t)hw, c.c0, c.K, (float)weight, dex, dtg, vex, partials, Local{wg * sizeof(float)});
+            k_mse.args((uint32_t)hw, c.c0, c.K, (float)weight, dex, dtg, dpw, vex, partials, Local{wg * sizeof(float)});
             rt.launch(k_mse, Range(groups * wg), Range(wg));
             k_red.args((uint32_t)groups, 1u, partials, out);
             rt.launch(k_red, Range(wg), Range(wg));

@@ -1,10 +1,13 @@
 // Owns: the label and feature losses: mean squared error between rendered extra-channel planes
 // [c0, c0 + K) of extras [C,H,W] and target planes [K,H,W], over the pixels, and its gradient (times a
-// weight) added to v_extras. Per-work-group partial sums, summed in a fixed order by attr_reduce.
+// weight) added to v_extras. Each plane k weighs its pixels by pix_w[2k] where the target is above 0.5 and
+// by pix_w[2k + 1] elsewhere (the labels' class balance; all ones for features). Per-work-group partial
+// sums, summed in a fixed order by attr_reduce.
 
 __kernel void attr_mse(const uint hw, const int c0, const int K, const float weight,
                        __global const float* extras,   // [C,H,W]
                        __global const float* target,   // [K,H,W]
+                       __global const float* pix_w,    // [K,2] pixel weight on (target > 0.5, else)
                        __global float* v_extras,       // [C,H,W] added to
                        __global float* partials,       // [groups]
                        __local float* scratch) {       // [work-group size]
@@ -14,9 +17,10 @@ __kernel void attr_mse(const uint hw, const int c0, const int K, const float wei
         const float inv = 1.f / ((float)hw * (float)K);
         for (int k = 0; k < K; ++k) {
             const size_t e = (size_t)(c0 + k) * hw + p;
-            const float d = extras[e] - target[(size_t)k * hw + p];
-            s += d * d;
-            v_extras[e] += weight * 2.f * d * inv;
+            const float g = target[(size_t)k * hw + p];
+            const float d = extras[e] - g, w = pix_w[2 * k + (g > 0.5f ? 0 : 1)];
+            s += w * d * d;
+            v_extras[e] += weight * 2.f * w * d * inv;
         }
         s *= inv;
     }

@@ -54,6 +54,18 @@ std::vector<double> parse_times(const std::string& text, const std::string& opti
     return out;
 }
 
+nlohmann::json read_json_file(const std::string& path, const std::string& option) {
+    std::ifstream in(path);
+    if (!in) throw InputError("cannot read " + option + " " + path);
+    nlohmann::json j;
+    try {
+        j = nlohmann::json::parse(in);
+    } catch (const std::exception&) {
+        throw InputError(path + ": not valid JSON");
+    }
+    return j;
+}
+
 void write_file_atomic(const std::string& path, const std::string& text) { io::write_file_atomic(path, text); }
 
 long long parse_count(const std::string& text, const std::string& option) {

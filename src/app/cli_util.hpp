@@ -4,6 +4,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 namespace vgr::app {
 
 // "640x480" -> (640, 480); throws InputError naming the option otherwise.
@@ -15,6 +17,9 @@ void parse_size(const std::string& text, const std::string& option, int& w, int&
 std::vector<double> parse_times(const std::string& text, const std::string& option, int frames);
 // A count "250000", "250k" or "1M" (> 0, at most 1e10); throws InputError naming the option otherwise.
 long long parse_count(const std::string& text, const std::string& option);
+// The JSON in the file of option `option` (e.g. --config); throws InputError naming the file when it cannot
+// be read or is not valid JSON.
+nlohmann::json read_json_file(const std::string& path, const std::string& option);
 // Writes `text` to `path` through a temporary file and a rename, so no half-written file is left.
 void write_file_atomic(const std::string& path, const std::string& text);
 

@@ -386,9 +386,15 @@ void add_bench_command(CLI::App& app, Action& action) {
     add_workload_options(st, so, true);
     static bool no_stages = false;
     st->add_flag("--no-stages", no_stages, "Skip the second run that times each stage");
+    static std::string step_config;
+    st->add_option("--config", step_config, "JSON file of fit options over the bench's (names as in docs/training.md)");
     st->callback([&action] {
         action = [] {
             parse_size(so.size, "--size", so.w.width, so.w.height);
+            if (!step_config.empty()) {
+                so.w.config = read_json_file(step_config, "--config");
+                (void)bench::bench_train_config(so.w);  // a bad option fails here, before any device work
+            }
             bench::check_workload(so.w);
             return run_on_devices(so, "step", [](const std::string& d) { return bench::bench_step(d, so.w, !no_stages); },
                                   print_step);

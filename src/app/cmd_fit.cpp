@@ -4,6 +4,7 @@
 #include <fstream>
 #include <unistd.h>
 
+#include "app/cli_util.hpp"
 #include "app/commands.hpp"
 #include "host/device.hpp"
 #include "host/errors.hpp"
@@ -77,17 +78,7 @@ void add_fit_command(CLI::App& app, Action& action) {
                 const fs::path dir = find_checkpoint(out);
                 base = checkpoint_config(read_checkpoint_state(dir), dir);
             }
-            if (!config_file.empty()) {
-                std::ifstream in(config_file);
-                if (!in) throw InputError("cannot read --config " + config_file);
-                nlohmann::json j;
-                try {
-                    j = nlohmann::json::parse(in);
-                } catch (const std::exception&) {
-                    throw InputError(config_file + ": not valid JSON");
-                }
-                base.apply_json(j, config_file);
-            }
+            if (!config_file.empty()) base.apply_json(read_json_file(config_file, "--config"), config_file);
             auto* me = cmd_ptr;
             auto keep = [&](const char* opt, auto field) {
                 if (me->get_option(opt)->count() > 0) base.*field = c.*field;

@@ -168,6 +168,7 @@ TrainConfig bench_train_config(const StepWorkload& w) {
     TrainConfig cfg;
     cfg.iters = 1000000;  // learning rates near their start for the whole bench
     cfg.seed = w.seed;
+    if (!w.config.empty()) cfg.apply_json(w.config, "--config");
     return cfg;
 }
 
@@ -233,6 +234,7 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
                       {"gauss_mask", cfg.use_gmask && cfg.w_gmask > 0 && mc.labels > 0}, {"arap", cfg.use_arap},
                       {"depth", w.depth}, {"labels", mc.labels > 0}, {"features", mc.features > 0},
                       {"smooth", cfg.w_smooth > 0}};
+        j["config"] = w.config;
         j["warmup"] = w.warmup;
         j["repeats"] = w.repeats;
         j["step_ms"] = s.median;

@@ -28,6 +28,7 @@ struct StepWorkload {
     int max_query_frames = 50;
     uint32_t seed = 1;
     int warmup = 3, repeats = 10;
+    nlohmann::json config = nlohmann::json::object();  // fit options over the bench's (vgr bench step --config)
 };
 
 // The query-frame spacing of the workload's tracks.
@@ -39,7 +40,8 @@ void check_workload(const StepWorkload& w);
 // tracks of the background grid (hidden where the disc covers them), depth, the disc's mask, smooth features.
 Scene synthetic_scene(const StepWorkload& w);
 
-// The training configuration the bench uses: the fit's defaults (flow, Gaussian motion, ARAP on).
+// The training configuration the bench uses: the fit's defaults (flow, Gaussian motion, ARAP on), then the
+// workload's `config` (TrainConfig::apply_json; InputError on an unknown or bad option).
 TrainConfig bench_train_config(const StepWorkload& w);
 
 // Times whole training steps on rt (which must have been made with profiling on to get per-kernel times).

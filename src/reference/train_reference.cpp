@@ -195,9 +195,10 @@ GaussFlowResult gauss_flow(const std::vector<double>& means, const std::vector<d
 }
 
 AttrResult attr_mse(const std::vector<double>& extras, int C, int W, int H, int c0, int K,
-                    const std::vector<double>& target, double weight) {
+                    const std::vector<double>& target, double weight, const std::vector<double>& pix_w) {
     const size_t hw = (size_t)W * H;
-    if (extras.size() != (size_t)C * hw || target.size() != (size_t)K * hw || c0 < 0 || c0 + K > C)
+    if (extras.size() != (size_t)C * hw || target.size() != (size_t)K * hw || c0 < 0 || c0 + K > C ||
+        (!pix_w.empty() && pix_w.size() != 2 * (size_t)K))
         throw std::invalid_argument("attr_mse: sizes");
     AttrResult r;
     r.grad.assign(extras.size(), 0.0);
@@ -206,9 +207,10 @@ AttrResult attr_mse(const std::vector<double>& extras, int C, int W, int H, int 
     for (int k = 0; k < K; ++k)
         for (size_t p = 0; p < hw; ++p) {
             const size_t e = (size_t)(c0 + k) * hw + p;
-            const double d = extras[e] - target[(size_t)k * hw + p];
-            s += d * d;
-            r.grad[e] = weight * 2.0 * d / n;
+            const double g = target[(size_t)k * hw + p];
+            const double d = extras[e] - g, w = pix_w.empty() ? 1.0 : pix_w[2 * (size_t)k + (g > 0.5 ? 0 : 1)];
+            s += w * d * d;
+            r.grad[e] = weight * 2.0 * w * d / n;
         }
     r.loss = s / n;
     return r;

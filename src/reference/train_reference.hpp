@@ -68,14 +68,15 @@ GaussMaskResult gauss_mask(const std::vector<double>& means, const std::vector<d
                            double weight = 1.0);
 
 // ---- attribute (label / feature) MSE -----------------------------------------------------------------
-// L = mean over the K planes [c0, c0 + K) of extras [C,H,W] and the pixels of (extras - target)^2, target
-// [K,H,W]; grad [C,H,W] = weight * dL/dextras (0 outside the planes).
+// L = mean over the K planes [c0, c0 + K) of extras [C,H,W] and the pixels of w (extras - target)^2, target
+// [K,H,W], w = pix_w[2k] where the target is above 0.5, pix_w[2k + 1] elsewhere (pix_w [K,2]; empty: 1);
+// grad [C,H,W] = weight * dL/dextras (0 outside the planes).
 struct AttrResult {
     double loss = 0;
     std::vector<double> grad;
 };
 AttrResult attr_mse(const std::vector<double>& extras, int C, int W, int H, int c0, int K,
-                    const std::vector<double>& target, double weight = 1.0);
+                    const std::vector<double>& target, double weight = 1.0, const std::vector<double>& pix_w = {});
 
 // ---- extra render channels ---------------------------------------------------------------------------
 // Per Gaussian [F + A]: with F = 2, the pixel (u, v) of p = Rv mu(t2) + tv, mu(t2) = means + sum_j basis2_j

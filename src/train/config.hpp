@@ -51,6 +51,9 @@ struct TrainConfig {
     // object's mask in every frame where the mask shows it; range: px scale of the saturating penalty (a
     // Gaussian far outside, occluded or mislabelled, is pulled less).
     float w_gmask = 8.f;
+    // Label loss's class balance (attribute_loss.hpp, label_pixel_weights): 0 weighs every pixel alike, 1
+    // gives an object's pixels as much weight in total as the rest of the frame's.
+    float label_balance = 0.f;
     bool use_gmask = true;
     float gmask_range = 32.f;
     // Smooth trajectories (kernels/loss/smooth.cl): weight of each Gaussian's squared acceleration integrated

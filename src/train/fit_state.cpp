@@ -66,6 +66,13 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
     wg_ = std::min<size_t>(64, rt.device().max_work_group_size);
 
     targets_ = std::make_unique<FrameTargets>(rt, s, mc_.labels, mc_.features > 0);
+    if (mc_.labels > 0)
+        for (int t = 0; t < s.frames; ++t) {
+            const auto w = label_pixel_weights(s.label_ids.empty() ? std::vector<uint8_t>{} : s.label_ids[(size_t)t],
+                                               mc_.labels, cfg.label_balance);
+            label_w_.push_back(rt.upload(w, "label.pix_w"));
+        }
+    if (mc_.features > 0) feature_w_ = rt.upload(std::vector<float>(2 * (size_t)mc_.features, 1.f), "feature.pix_w");
     use_depth_ = cfg.use_depth && cfg.w_depth > 0 && s.has_depth();
     if (use_depth_)
         for (int t = 0; t < s.frames; ++t) {
@@ -183,10 +190,10 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
     if (A_ > 0) {
         StageScope stage(rt_, "attribute_loss");
         if (mc_.labels > 0 && cfg_.w_label > 0)
-            attr_loss_.compute(engine_->extras(), F_, mc_.labels, targets_->labels(t1), cfg_.w_label, AttributeLoss::Labels,
-                               up_.extras);
+            attr_loss_.compute(engine_->extras(), F_, mc_.labels, targets_->labels(t1), label_w_.at((size_t)t1), cfg_.w_label,
+                               AttributeLoss::Labels, up_.extras);
         if (mc_.features > 0 && cfg_.w_feature > 0)
-            attr_loss_.compute(engine_->extras(), F_ + mc_.labels, mc_.features, targets_->features(t1), cfg_.w_feature,
+            attr_loss_.compute(engine_->extras(), F_ + mc_.labels, mc_.features, targets_->features(t1), feature_w_, cfg_.w_feature,
                                AttributeLoss::Features, up_.extras);
     }
 

@@ -141,6 +141,10 @@ private:
     Buffer<float> basis1_, basis2_, zeros_;  // [NB] at t1 and t2; [2] the value of a term that is off
     GaussianBuffers params_, grads_, render_in_, render_grad_;
     Buffer<float> v_mu2_, ones_;   // [N,3] the gradient on the position at t2; [1] = 1
+    // The label loss's pixel weights per frame ([T] of [labels,2]: on the object, elsewhere; label_balance)
+    // and the features' (all ones, [features,2]).
+    std::vector<Buffer<float>> label_w_;
+    Buffer<float> feature_w_;
     GaussianBuffers full_grads_;   // gradients(), allocated by the first gradient()
     std::vector<AdamMoments> moments_;  // one per parameter group, in Group order
     Buffer<float> extras_, v_extras_, grad2d_;
