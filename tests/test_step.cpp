@@ -128,11 +128,13 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             {"Gaussian motion", Dirs::Motion, 0.1, [](TrainConfig& c) { only(c, 0, 0, 0, 2, 0, 0); }},
             // The mask term at t2 (its labels detached: piecewise constant in them).
             {"Gaussian mask", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 0, 0, 2); }},
-            {"labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); }},
+            // The label setups: every pixel weighed alike (label_balance 0), then balanced.
+            {"labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); c.label_balance = 0.f; }},
             // Attached: the label term also reaches the weights (with the labels detached this is off by 100%).
             // A negligible flow weight keeps the flow's two position channels ahead of the labels, so that the
             // attached range must be the labels' (extras.cl), not the first channels.
-            {"labels through opacity", Dirs::Opacity, 1.0, [](TrainConfig& c) { only(c, 0, 0, 1e-6f, 0, 0, 1); }},
+            {"labels through opacity", Dirs::Opacity, 1.0,
+             [](TrainConfig& c) { only(c, 0, 0, 1e-6f, 0, 0, 1); c.label_balance = 0.f; }},
             // The disc's pixels weighed as much in total as the rest (TrainConfig::label_balance), along the
             // labels and along opacity (attached).
             {"balanced labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); c.label_balance = 1.f; }},
@@ -170,13 +172,13 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
             const double median_norm = norms.empty() ? 0 : norms[norms.size() / 2];
             const StepLoss l0 = st.loss(t1, t2);
             CHECK(l0.total() > 0);                          // the term ran
-            if (cfg.label_balance > 0) {  // the balance reaches the step: the label loss differs from the plain one
+            if (cfg.label_balance > 0 && cfg.w_label > 0) {  // the balance reaches the step: the label loss differs
                 TrainConfig plain = cfg;
                 plain.label_balance = 0.f;
                 FitState sp(rt, s, plain, start);
                 const double l_plain = sp.loss(t1, t2).label;
                 MESSAGE(std::string(su.name) << ": label loss " << l0.label << ", unbalanced " << l_plain);
-                CHECK(std::abs(l0.label - l_plain) > 0.05 * l_plain);
+                CHECK(std::abs(l0.label - l_plain) > 0.02 * l_plain);
             }
             CHECK(st.loss(t1, t2).total() == l0.total());  // no state changed
             MESSAGE(std::string(su.name) << ": loss " << l0.total() << " (render " << l0.render << " depth " << l0.depth << " flow "

@@ -52,8 +52,9 @@ struct TrainConfig {
     // Gaussian far outside, occluded or mislabelled, is pulled less).
     float w_gmask = 8.f;
     // Label loss's class balance (attribute_loss.hpp, label_pixel_weights): 0 weighs every pixel alike, 1
-    // gives an object's pixels as much weight in total as the rest of the frame's.
-    float label_balance = 0.f;
+    // gives an object's pixels as much weight in total as the rest of the frame's; 0.5 measured best of 0,
+    // 0.5, 1 (docs/RESULTS.md).
+    float label_balance = 0.5f;
     bool use_gmask = true;
     float gmask_range = 32.f;
     // Smooth trajectories (kernels/loss/smooth.cl): weight of each Gaussian's squared acceleration integrated
