@@ -181,6 +181,7 @@ TEST_CASE("bench: step, fps, sweep and --compare end to end, and their refusals"
     {
         std::ofstream(cfg) << R"({"use_arap": false, "labels_attached": false})";
         std::ofstream(bad_cfg) << R"({"use_arap": 3})";
+        std::ofstream(dir / "list_cfg.json") << "[]";
     }
     out = test::run_cli("bench step" + small + "--gaussians 600 --no-stages --config " + cfg.string() + " --json " + b.string(), &code);
     REQUIRE(code == 0);
@@ -212,6 +213,7 @@ TEST_CASE("bench: step, fps, sweep and --compare end to end, and their refusals"
     test::check_refused("bench fps --repeats 0 --json " + none.string(), "--repeats", none);
     test::check_refused("bench step --devices 9:9 --json " + none.string(), "9:9", none);
     test::check_refused("bench step --config " + bad_cfg.string() + " --json " + none.string(), "use_arap", none);
+    test::check_refused("bench step --config " + (dir / "list_cfg.json").string() + " --json " + none.string(), "JSON object", none);
     test::check_refused("bench step --config " + (dir / "missing_cfg.json").string() + " --json " + none.string(), "cannot read", none);
     test::check_refused("bench sweep --gaussians-list 10,abc --json " + none.string(), "--gaussians-list", none);
     test::check_refused("bench sweep --gaussians-list 100 --json " + none.string(), "two points", none);

@@ -168,7 +168,7 @@ TrainConfig bench_train_config(const StepWorkload& w) {
     TrainConfig cfg;
     cfg.iters = 1000000;  // learning rates near their start for the whole bench
     cfg.seed = w.seed;
-    if (!w.config.empty()) cfg.apply_json(w.config, "--config");
+    if (!(w.config.is_object() && w.config.empty())) cfg.apply_json(w.config, "--config");  // refuses a non-object
     return cfg;
 }
 
