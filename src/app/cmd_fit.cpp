@@ -1,7 +1,6 @@
 // Owns: `vgr fit SCENE -o MODEL_DIR` — the command-line face of src/train/trainer.hpp. SCENE is a scene
 // folder from `vgr prep`, or a video / frame folder, which is prepared into MODEL_DIR/scene first.
 #include <filesystem>
-#include <fstream>
 #include <unistd.h>
 
 #include "app/cli_util.hpp"
