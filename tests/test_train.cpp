@@ -30,6 +30,7 @@
 #include "train/arap_term.hpp"
 #include "train/fit_state.hpp"
 #include "train/flow_loss.hpp"
+#include "train/gauss_layer_loss.hpp"
 #include "train/gauss_mask_loss.hpp"
 #include "train/image_loss.hpp"
 #include "train/trainer.hpp"
@@ -2707,6 +2708,153 @@ TEST_CASE("train: the Gaussian mask term brings labelled Gaussians that lie off 
         CHECK(before > 1.0);
         CHECK(without == doctest::Approx(before).epsilon(0.01));
         CHECK(with < 0.3 * before);
+    });
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Per-Gaussian layer term (kernels/loss/gauss_layer.cl), on the mask term's case.
+namespace {
+// The layers' depths: the depth loss's terms [loss, median D, scale D, n] and the prior's offsets.
+struct LayerDepths {
+    double median = 1.4, scale = 0.05, pb = 0.0, pg = 10.0;  // z_bg 1.4, gap 0.5
+    double z_bg() const { return median + scale * pb; }
+    double gap() const { return scale * pg; }
+};
+ref::GaussMaskResult ref_glayer(const GmaskCase& c, const std::vector<double>& means, const std::vector<double>& coefs,
+                                int t, const LayerDepths& ld, double weight = 1.0) {
+    return ref::gauss_layer(means, coefs, c.NB, c.basis, c.attrs, c.A, c.K, c.dist, c.W, c.H, t, c.T, ld.z_bg(), ld.gap(),
+                            0.5, 4.0, weight);
+}
+GmaskOut device_glayer(Runtime& rt, const GmaskCase& c, int t, const LayerDepths& ld, float weight) {
+    const size_t n = c.means.size() / 3, wg = wg_of(rt);
+    const std::string opts = "-DTRAJ_P=" + std::to_string(c.NB) + " -DTRAJ_L=0 -DWG=" + std::to_string(wg);
+    auto k_res = rt.kernel("loss/gauss_layer.cl", "glayer_residuals", opts);
+    auto k_red = rt.kernel("loss/gauss_layer.cl", "glayer_reduce", opts);
+    auto k_grad = rt.kernel("loss/gauss_layer.cl", "glayer_grad", opts);
+    auto means = rt.upload(to_f(c.means), "means"), coefs = rt.upload(to_f(c.coefs), "coefs");
+    auto b = rt.upload(to_f(c.basis), "basis"), attrs = rt.upload(to_f(c.attrs), "attrs");
+    auto dist = rt.upload(c.dist, "dist");
+    auto dterms = rt.upload(std::vector<float>{0.f, (float)ld.median, (float)ld.scale, 0.f}, "dterms");
+    const size_t groups = (n + wg - 1) / wg;
+    auto dz = rt.alloc<float>(n, "dz"), partials = rt.alloc<float>(3 * groups, "partials");
+    auto stats = rt.alloc<float>(2, "stats");
+    auto zero = rt.upload(std::vector<float>(3 * n, 0.f), "v_zero"), v = rt.upload(std::vector<float>(3 * n, 0.f), "v_mu");
+    k_res.args((uint32_t)n, c.W, c.H, t, c.T, c.K, c.A, (float)ld.pb, (float)ld.pg, 0.5f, 4.0f, means, coefs, b, attrs,
+               dist, dterms, dz, partials);
+    rt.launch(k_res, Range(groups * wg), Range(wg));
+    k_red.args((uint32_t)groups, (float)ld.pg, partials, dterms, stats);
+    rt.launch(k_red, Range(wg), Range(wg));
+    k_grad.args((uint32_t)n, weight, (float)ld.pg, dz, dterms, stats, v);
+    rt.launch(k_grad, Range(round_up(n, wg)), Range(wg));
+    GmaskOut o{rt.read(stats), {}, {}};
+    std::tie(o.v_means, o.v_coefs) = expand_positions(rt, zero, v, b, b, c.NB, n);
+    return o;
+}
+// The mask term's case with depths spread around the background's (z_bg 1.4, gap 0.5).
+GmaskCase glayer_case(int n, uint32_t seed) {
+    GmaskCase c = gmask_case(n, seed);
+    const auto z = random_vec((size_t)n, seed + 9, 0.6, 2.2);
+    for (int i = 0; i < n; ++i) c.means[3 * (size_t)i + 2] = z[(size_t)i];
+    return c;
+}
+}  // namespace
+
+TEST_CASE("train: layer offsets place the background and the layers' separation in a normalised prior") {
+    // A frame with an object on a tenth of it: median 1.0, mean deviation 0.05.
+    const auto [pb, pg] = layer_offsets(1.0f, 0.05f);
+    CHECK(pb == 0.f);
+    CHECK(pg == doctest::Approx(10.0));
+    // An object on most of it: median 0.5, the background 1.0 above.
+    const auto [pb2, pg2] = layer_offsets(0.5f, 0.2f);
+    CHECK(pb2 == doctest::Approx(2.5));
+    CHECK(pg2 == doctest::Approx(2.5));
+    // No layers in the frame (one depth everywhere): nothing to order by.
+    CHECK(layer_offsets(1.0f, 0.f).second == 0.f);
+}
+
+TEST_CASE("train: reference Gaussian layer term gradient in z matches central finite differences") {
+    const auto c = glayer_case(400, 51);
+    const LayerDepths ld;
+    const auto r = ref_glayer(c, c.means, c.coefs, c.t, ld, 2.0);
+    int front = 0, behind = 0;
+    for (size_t i = 0; i < r.counted.size(); ++i) front += r.grad_means[3 * i + 2] > 0, behind += r.grad_means[3 * i + 2] < 0;
+    MESSAGE("layer term: " << r.count << " of 400 counted, " << front << " pulled in front, " << behind << " pushed behind");
+    REQUIRE(r.count > 60);
+    REQUIRE(front > 5);
+    REQUIRE(behind > 20);
+    const double h = 1e-7, gmax = std::max(max_abs(r.grad_coefs), max_abs(r.grad_means));
+    double worst = 0;
+    int checked = 0;
+    for (size_t i = 0; i < r.counted.size() && checked < 60; ++i) {
+        if (!r.counted[i]) continue;
+        for (int e = 0; e < c.NB + 1; ++e) {  // z of every coefficient, then of the mean
+            auto mp = c.means, mm = c.means, cp = c.coefs, cm = c.coefs;
+            const bool mean = e == c.NB;
+            const size_t k = mean ? 3 * i + 2 : (i * c.NB + (size_t)e) * 3 + 2;
+            (mean ? mp : cp)[k] += h;
+            (mean ? mm : cm)[k] -= h;
+            const auto rp = ref_glayer(c, mp, cp, c.t, ld), rm = ref_glayer(c, mm, cm, c.t, ld);
+            if (rp.count != r.count || rm.count != r.count) continue;
+            const double fd = 2.0 * (rp.loss - rm.loss) / (2 * h);
+            worst = std::max(worst, std::abs(fd - (mean ? r.grad_means : r.grad_coefs)[k]));
+        }
+        ++checked;
+    }
+    MESSAGE("max |fd - grad| " << worst << " (max |grad| " << gmax << ")");
+    CHECK(checked == 60);
+    CHECK(worst <= 1e-4 * gmax);
+    for (size_t i = 0; i < r.counted.size(); ++i) CHECK(r.grad_means[3 * i] == 0.0);  // z only
+}
+
+TEST_CASE("train: Gaussian layer term matches the reference on every device, in front on the mask and behind off it") {
+    for_each_device([&](Runtime& rt) {
+        const auto c = glayer_case(500, 61);
+        LayerDepths ld;
+        ld.median = 1.2, ld.scale = 0.1, ld.pb = 2.0, ld.pg = 5.0;  // z_bg 1.4, gap 0.5, through both offsets
+        for (int t : {c.t, 1}) {
+            const auto r = ref_glayer(c, c.means, c.coefs, t, ld, 2.0);
+            const auto o = device_glayer(rt, c, t, ld, 2.0f);
+            MESSAGE("frame " << t << ": counted " << r.count << " (device " << o.stats[1] << "), loss " << r.loss << " (device " << o.stats[0] << ")");
+            REQUIRE(o.stats[1] == (float)r.count);
+            CHECK(std::abs(o.stats[0] - r.loss) <= 1e-4 * r.loss);
+            double worst = 0;
+            for (size_t k = 0; k < r.grad_coefs.size(); ++k) worst = std::max(worst, std::abs(o.v_coefs[k] - r.grad_coefs[k]));
+            for (size_t k = 0; k < r.grad_means.size(); ++k) worst = std::max(worst, std::abs(o.v_means[k] - r.grad_means[k]));
+            CHECK(worst <= 1e-4 * max_abs(r.grad_coefs));
+        }
+
+        // One Gaussian labelled as the disc: at its centre and behind the background (z 1.6 > 1.4 - 0.25),
+        // pulled in front; in front there (z 1.0), no loss; 4 px off the rectangle in front (z 1.0 < 1.4 + 0.25),
+        // pushed behind; far behind there (z 2.0), no loss; labelled as the rectangle on the disc, not counted.
+        GmaskCase e = c;
+        auto place = [&](double x, double y, double z) {
+            e.means = {(x + 0.5) / (0.5 * e.W) - 1, (y + 0.5) / (0.5 * e.H) - 1, z};
+        };
+        e.coefs.assign((size_t)e.NB * 3, 0.0);
+        e.attrs = {0.9, 0.1, 0.3};
+        place(14.0, 15.0, 1.6);
+        auto o = device_glayer(rt, e, e.t, ld, 1.0f);
+        CHECK(o.stats[1] == 1.f);
+        CHECK(o.stats[0] == doctest::Approx(0.45 / 0.5).epsilon(1e-4));
+        CHECK(o.v_means[2] > 0.f);  // a step against the gradient brings it nearer
+        place(14.0, 15.0, 1.0);
+        o = device_glayer(rt, e, e.t, ld, 1.0f);
+        CHECK(o.stats[1] == 1.f);
+        CHECK(o.stats[0] == 0.f);
+        CHECK(max_abs(to_d(o.v_means)) == 0.0);
+        e.attrs = {0.1, 0.9, 0.3};
+        place(21.0, 10.0, 1.0);  // 4 px left of the rectangle: its mask does not show it there
+        o = device_glayer(rt, e, e.t, ld, 1.0f);
+        CHECK(o.stats[1] == 1.f);
+        CHECK(o.stats[0] == doctest::Approx((1 - std::exp(-3.5 / 4.0)) * 0.65 / 0.5).epsilon(1e-3));
+        CHECK(o.v_means[2] < 0.f);  // a step against the gradient moves it farther
+        place(21.0, 10.0, 2.0);
+        CHECK(device_glayer(rt, e, e.t, ld, 1.0f).stats[0] == 0.f);
+        place(14.0, 15.0, 1.0);
+        CHECK(device_glayer(rt, e, e.t, ld, 1.0f).stats[1] == 0.f);  // on the disc, which may hide it
+        // Without layers (the depth loss's scale 0) nothing counts.
+        ld.scale = 0.0;
+        CHECK(device_glayer(rt, e, e.t, ld, 1.0f).stats[0] == 0.f);
     });
 }
 
