@@ -36,11 +36,8 @@ using Direction = std::map<Group, std::vector<double>>;
 //   the label term's gradient is complete along them; opacity moves no pixel, so no rasterizer jump);
 // Colors — the colours alone (the render term: its geometric derivatives are swamped, at any step size
 //   tried, by the rasterizer's jumps — the 1/255 alpha cut, the 3-sigma extents — and the L1 kinks);
-// MotionDepth — Motion in z alone: depths after t1 change, positions (x, y) and the render at t1 do not
-//   (the layer term reads the layers' depths from the render at t1 and scores where a Gaussian is, both
-//   detached);
 // Total — Motion + Colors + Attributes together, for the sum of every term.
-enum class Dirs { All, Depth, Motion, MotionDepth, Attributes, Opacity, Colors, Total };
+enum class Dirs { All, Depth, Motion, Attributes, Opacity, Colors, Total };
 
 struct Setup {
     const char* name;
@@ -51,9 +48,9 @@ struct Setup {
 };
 
 void only(TrainConfig& c, float render, float depth, float flow, float gflow, float arap, float label, float smooth = 0,
-          float gmask = 0, float glayer = 0) {
+          float gmask = 0) {
     c.w_render = render, c.w_depth = depth, c.w_flow = flow, c.w_gflow = gflow, c.w_arap = arap, c.w_label = label;
-    c.w_smooth = smooth, c.w_gmask = gmask, c.w_glayer = glayer;
+    c.w_smooth = smooth, c.w_gmask = gmask;
 }
 
 TrainConfig step_config() {
@@ -78,9 +75,17 @@ std::pair<double, double> dot(const Direction& v, const std::map<Group, std::vec
     return {s, scale};
 }
 
-// Every setup's step gradient against central differences at frames t1, t2, on a model some steps into a
-// fit of s, on every device.
-void check_step(const Scene& s, const std::vector<Setup>& setups, int t1, int t2) {
+}  // namespace
+
+TEST_CASE("step: the gradient of a whole training step matches finite differences of its weighted loss") {
+    auto d = test::scratch_dir("step-fd");
+    const fs::path scene_dir = make_scene(d, 6, 48, 32);
+    const Scene s = load_scene(scene_dir.string());
+    REQUIRE(s.has_tracks());
+    REQUIRE(s.has_depth());
+    REQUIRE(s.objects == 1);
+    const int t1 = 2, t2 = 4;
+
     for_each_device([&](Runtime& rt) {
         // A model some steps into a fit (every term on), so that nothing sits at its initial value.
         const TrainConfig base_cfg = step_config();
@@ -108,6 +113,35 @@ void check_step(const Scene& s, const std::vector<Setup>& setups, int t1, int t2
         const auto b1 = trajectory_basis(start.config.P, start.config.L, start.config.tau(t1));
         const int NB = start.config.nb();
 
+        const Setup setups[] = {
+            {"every term", Dirs::Total, 1.0, [](TrainConfig&) {}},
+            {"render", Dirs::Colors, 3.0, [](TrainConfig& c) { only(c, 5, 0, 0, 0, 0, 0); }},
+            // The depth map is blended with opacity detached (SplatConfig::depth_detached): its gradient is
+            // complete along the depths (z of the means and of the trajectory coefficients) only.
+            // Its median-and-mean-deviation normalisation has kinks where many pixels sit at the median depth
+            // (regions of one lifted depth): measured on models warmed up 29 to 40 steps, on both devices and
+            // both rasterizers, the directions are 0.1% to 5.7% off, by the same amount at steps h from 0.005
+            // to 0.1 (not a finite-difference error), and at 3-4% on some models in every direction.
+            {"depth", Dirs::Depth, 0.05, [](TrainConfig& c) { only(c, 0, 1, 0, 0, 0, 0); }, 0.06},
+            {"ARAP", Dirs::All, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0.1f, 0); }},
+            {"flow", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 2, 0, 0, 0); }},
+            {"Gaussian motion", Dirs::Motion, 0.1, [](TrainConfig& c) { only(c, 0, 0, 0, 2, 0, 0); }},
+            // The mask term at t2 (its labels detached: piecewise constant in them).
+            {"Gaussian mask", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 0, 0, 2); }},
+            // The label setups: every pixel weighed alike (label_balance 0), then balanced.
+            {"labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); c.label_balance = 0.f; }},
+            // Attached: the label term also reaches the weights (with the labels detached this is off by 100%).
+            // A negligible flow weight keeps the flow's two position channels ahead of the labels, so that the
+            // attached range must be the labels' (extras.cl), not the first channels.
+            {"labels through opacity", Dirs::Opacity, 1.0,
+             [](TrainConfig& c) { only(c, 0, 0, 1e-6f, 0, 0, 1); c.label_balance = 0.f; }},
+            // The disc's pixels weighed as much in total as the rest (TrainConfig::label_balance), along the
+            // labels and along opacity (attached).
+            {"balanced labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); c.label_balance = 1.f; }},
+            {"balanced labels through opacity", Dirs::Opacity, 1.0,
+             [](TrainConfig& c) { only(c, 0, 0, 1e-6f, 0, 0, 1); c.label_balance = 1.f; }},
+            {"smooth trajectories", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 0, 1.f); }},
+        };
         for (const auto& su : setups) {
             TrainConfig cfg = base_cfg;
             su.weights(cfg);
@@ -148,7 +182,7 @@ void check_step(const Scene& s, const std::vector<Setup>& setups, int t1, int t2
             }
             CHECK(st.loss(t1, t2).total() == l0.total());  // no state changed
             MESSAGE(std::string(su.name) << ": loss " << l0.total() << " (render " << l0.render << " depth " << l0.depth << " flow "
-                            << l0.flow << " gflow " << l0.gflow << " gmask " << l0.gmask << " glayer " << l0.glayer << " arap " << l0.arap << " label " << l0.label << " smooth " << l0.smooth << ")");
+                            << l0.flow << " gflow " << l0.gflow << " gmask " << l0.gmask << " arap " << l0.arap << " label " << l0.label << " smooth " << l0.smooth << ")");
             std::mt19937 dr(101);
             std::vector<double> errors;
             for (int k = 0; k < 4; ++k) {
@@ -184,11 +218,8 @@ void check_step(const Scene& s, const std::vector<Setup>& setups, int t1, int t2
                         v[grp] = d;
                     }
                 }
-                if (su.dirs == Dirs::Motion || su.dirs == Dirs::MotionDepth || su.dirs == Dirs::Total) {
+                if (su.dirs == Dirs::Motion || su.dirs == Dirs::Total) {
                     auto pc = scaled(Group::PosCoefs, rademacher(n * 3 * NB));
-                    if (su.dirs == Dirs::MotionDepth)
-                        for (size_t i = 0; i < pc.size(); ++i)
-                            if (i % 3 != 2) pc[i] = 0.0;  // z only
                     std::vector<double> mu(n * 3, 0.0);
                     for (size_t i = 0; i < n; ++i)
                         for (int j = 0; j < NB; ++j)
@@ -223,62 +254,5 @@ void check_step(const Scene& s, const std::vector<Setup>& setups, int t1, int t2
             CHECK(errors[3] < 2.5 * su.tol);
         }
     });
-}
-
-}  // namespace
-
-TEST_CASE("step: the gradient of a whole training step matches finite differences of its weighted loss") {
-    auto d = test::scratch_dir("step-fd");
-    const fs::path scene_dir = make_scene(d, 6, 48, 32);
-    const Scene s = load_scene(scene_dir.string());
-    REQUIRE(s.has_tracks());
-    REQUIRE(s.has_depth());
-    REQUIRE(s.objects == 1);
-    const std::vector<Setup> setups = {
-        {"every term", Dirs::Total, 1.0, [](TrainConfig&) {}},
-        {"render", Dirs::Colors, 3.0, [](TrainConfig& c) { only(c, 5, 0, 0, 0, 0, 0); }},
-        // The depth map is blended with opacity detached (SplatConfig::depth_detached): its gradient is
-        // complete along the depths (z of the means and of the trajectory coefficients) only.
-        // Its median-and-mean-deviation normalisation has kinks where many pixels sit at the median depth
-        // (regions of one lifted depth): measured on models warmed up 29 to 40 steps, on both devices and
-        // both rasterizers, the directions are 0.1% to 5.7% off, by the same amount at steps h from 0.005
-        // to 0.1 (not a finite-difference error), and at 3-4% on some models in every direction.
-        {"depth", Dirs::Depth, 0.05, [](TrainConfig& c) { only(c, 0, 1, 0, 0, 0, 0); }, 0.06},
-        {"ARAP", Dirs::All, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0.1f, 0); }},
-        {"flow", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 2, 0, 0, 0); }},
-        {"Gaussian motion", Dirs::Motion, 0.1, [](TrainConfig& c) { only(c, 0, 0, 0, 2, 0, 0); }},
-        // The mask term at t2 (its labels detached: piecewise constant in them).
-        {"Gaussian mask", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 0, 0, 2); }},
-        // The label setups: every pixel weighed alike (label_balance 0), then balanced.
-        {"labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); c.label_balance = 0.f; }},
-        // Attached: the label term also reaches the weights (with the labels detached this is off by 100%).
-        // A negligible flow weight keeps the flow's two position channels ahead of the labels, so that the
-        // attached range must be the labels' (extras.cl), not the first channels.
-        {"labels through opacity", Dirs::Opacity, 1.0,
-         [](TrainConfig& c) { only(c, 0, 0, 1e-6f, 0, 0, 1); c.label_balance = 0.f; }},
-        // The disc's pixels weighed as much in total as the rest (TrainConfig::label_balance), along the
-        // labels and along opacity (attached).
-        {"balanced labels", Dirs::Attributes, 1.0, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 1); c.label_balance = 1.f; }},
-        {"balanced labels through opacity", Dirs::Opacity, 1.0,
-         [](TrainConfig& c) { only(c, 0, 0, 1e-6f, 0, 0, 1); c.label_balance = 1.f; }},
-        {"smooth trajectories", Dirs::Motion, 0.3, [](TrainConfig& c) { only(c, 0, 0, 0, 0, 0, 0, 1.f); }},
-    };
-    check_step(s, setups, 2, 4);
     fs::remove_all(d);
 }
-
-// The layer term runs where the depth prior is the masks' layered one: the same scene without its depth.
-TEST_CASE("step: the gradient of the layer term (masks' layered depth) matches finite differences") {
-    auto d = test::scratch_dir("step-fd-layer");
-    Scene s = load_scene(make_scene(d, 6, 48, 32).string());
-    s.depth.clear();
-    REQUIRE(layered_depth_from_masks(s));
-    const std::vector<Setup> setups = {
-        // It reads the layers' depths from the depth loss at t1: a negligible depth weight keeps that loss on
-        // (along these directions the render at t1, and so the depth loss, does not change).
-        {"Gaussian layer", Dirs::MotionDepth, 0.3, [](TrainConfig& c) { only(c, 0, 1e-6f, 0, 0, 0, 0, 0, 0, 1); }},
-    };
-    check_step(s, setups, 2, 4);
-    fs::remove_all(d);
-}
-

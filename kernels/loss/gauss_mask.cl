@@ -15,7 +15,9 @@
 #define WG 64
 #endif
 #include "loss/group_sum.h"
-#include "loss/mask_field.h"
+
+#define GMASK_OTHER 65534  // this value and above: not counted
+#define GMASK_SCALE 32.f
 
 __kernel void gmask_residuals(const uint n, const int width, const int height, const int t, const int frames,
                               const int objects, const int attr_width, const float range,
@@ -30,18 +32,32 @@ __kernel void gmask_residuals(const uint n, const int width, const int height, c
     const uint i = get_global_id(0);
     float rho = 0.f, cnt = 0.f, gu = 0.f, gv = 0.f;
     if (i < n) {
-        const int k = labelled_object(i, objects, attr_width, attrs);
-        if (k >= 0) {
+        int k = 0;
+        float best = attrs[(size_t)i * attr_width];
+        for (int j = 1; j < objects; ++j) {
+            const float a = attrs[(size_t)i * attr_width + j];
+            if (a > best) best = a, k = j;
+        }
+        if (best > 0.5f) {
             const float3 mu = position_at(i, means, pos_coefs, basis);
             const float u = (mu.x + 1.f) * 0.5f * (float)width - 0.5f, v = (mu.y + 1.f) * 0.5f * (float)height - 0.5f;
-            float d;
-            float2 g;
-            if (mask_distance(u, v, k, t, frames, width, height, dist, &d, &g)) {
-                const float e = exp(-d / range);
-                rho = range * (1.f - e);
-                gu = e * g.x;
-                gv = e * g.y;
-                cnt = 1.f;
+            if (u >= 0.f && v >= 0.f && u <= (float)(width - 1) && v <= (float)(height - 1)) {
+                const int x0 = min((int)u, max(width - 2, 0)), y0 = min((int)v, max(height - 2, 0));
+                const int x1 = min(x0 + 1, width - 1), y1 = min(y0 + 1, height - 1);
+                const float ax = u - (float)x0, ay = v - (float)y0;
+                const size_t base = ((size_t)k * frames + t) * (size_t)height * width;
+                const uint q00 = dist[base + (size_t)y0 * width + x0], q01 = dist[base + (size_t)y0 * width + x1];
+                const uint q10 = dist[base + (size_t)y1 * width + x0], q11 = dist[base + (size_t)y1 * width + x1];
+                if (q00 < GMASK_OTHER && q01 < GMASK_OTHER && q10 < GMASK_OTHER && q11 < GMASK_OTHER) {
+                    const float d00 = (float)q00 / GMASK_SCALE, d01 = (float)q01 / GMASK_SCALE;
+                    const float d10 = (float)q10 / GMASK_SCALE, d11 = (float)q11 / GMASK_SCALE;
+                    const float d = (1.f - ay) * ((1.f - ax) * d00 + ax * d01) + ay * ((1.f - ax) * d10 + ax * d11);
+                    const float e = exp(-d / range);
+                    rho = range * (1.f - e);
+                    gu = e * ((1.f - ay) * (d01 - d00) + ay * (d11 - d10));
+                    gv = e * ((1.f - ax) * (d10 - d00) + ax * (d11 - d01));
+                    cnt = 1.f;
+                }
             }
         }
         vstore2((float2)(gu, gv), i, dpix);

@@ -69,120 +69,56 @@ FlowResult flow_loss(const std::vector<double>& tracks, int npts, const std::vec
 }
 
 // ---------------------------------------------------------------------------------------------------
-namespace {
-// What the mask and layer terms read alike for Gaussian i at frame t: its object k (-1: none above 0.5), its
-// position, and the distance d from k's mask with its derivatives in u and v; false when not counted.
-struct MaskSample {
-    double x = 0, y = 0, z = 0, d = 0, du = 0, dv = 0;
-};
-bool mask_sample(size_t i, const std::vector<double>& means, const std::vector<double>& coefs, int NB,
-                 const std::vector<double>& basis, const std::vector<double>& attrs, int A, int K,
-                 const std::vector<uint16_t>& dist, int W, int H, int t, int T, MaskSample& m) {
-    const size_t hw = (size_t)W * H;
-    int k = 0;
-    for (int j = 1; j < K; ++j)
-        if (attrs[i * A + j] > attrs[i * A + k]) k = j;
-    if (!(attrs[i * A + k] > 0.5)) return false;
-    m.x = means[3 * i], m.y = means[3 * i + 1], m.z = means[3 * i + 2];
-    for (int j = 0; j < NB; ++j) {
-        m.x += basis[j] * coefs[(i * NB + j) * 3];
-        m.y += basis[j] * coefs[(i * NB + j) * 3 + 1];
-        m.z += basis[j] * coefs[(i * NB + j) * 3 + 2];
-    }
-    const double u = (m.x + 1) * 0.5 * W - 0.5, v = (m.y + 1) * 0.5 * H - 0.5;
-    if (!(u >= 0 && v >= 0 && u <= W - 1 && v <= H - 1)) return false;
-    const int x0 = std::min((int)u, std::max(W - 2, 0)), y0 = std::min((int)v, std::max(H - 2, 0));
-    const int x1 = std::min(x0 + 1, W - 1), y1 = std::min(y0 + 1, H - 1);
-    const uint16_t* f = &dist[((size_t)k * T + t) * hw];
-    const uint16_t q[4] = {f[(size_t)y0 * W + x0], f[(size_t)y0 * W + x1], f[(size_t)y1 * W + x0], f[(size_t)y1 * W + x1]};
-    if (q[0] >= 65534 || q[1] >= 65534 || q[2] >= 65534 || q[3] >= 65534) return false;
-    const double d00 = q[0] / 32.0, d01 = q[1] / 32.0, d10 = q[2] / 32.0, d11 = q[3] / 32.0;
-    const double ax = u - x0, ay = v - y0;
-    m.d = (1 - ay) * ((1 - ax) * d00 + ax * d01) + ay * ((1 - ax) * d10 + ax * d11);
-    m.du = (1 - ay) * (d01 - d00) + ay * (d11 - d10);
-    m.dv = (1 - ax) * (d10 - d00) + ax * (d11 - d01);
-    return true;
-}
-
-void check_mask_inputs(const char* what, size_t n, const std::vector<double>& coefs, int NB,
-                       const std::vector<double>& attrs, int A, int K, const std::vector<uint16_t>& dist, int W, int H,
-                       int T) {
-    if (coefs.size() != n * NB * 3) throw std::invalid_argument(std::string(what) + ": coefs size");
-    if (attrs.size() != n * A || K > A || K < 1) throw std::invalid_argument(std::string(what) + ": attrs size");
-    if (dist.size() != (size_t)K * T * W * H) throw std::invalid_argument(std::string(what) + ": dist size");
-}
-
-// grad_means, grad_coefs of component c from per-Gaussian derivatives g [N] (0: none).
-void spread(GaussMaskResult& r, const std::vector<double>& g, int c, int NB, const std::vector<double>& basis) {
-    for (size_t i = 0; i < g.size(); ++i) {
-        if (g[i] == 0.0) continue;
-        r.grad_means[3 * i + c] = g[i];
-        for (int j = 0; j < NB; ++j) r.grad_coefs[(i * NB + j) * 3 + c] = g[i] * basis[j];
-    }
-}
-}  // namespace
-
 GaussMaskResult gauss_mask(const std::vector<double>& means, const std::vector<double>& coefs, int NB,
                            const std::vector<double>& basis, const std::vector<double>& attrs, int A, int K,
                            const std::vector<uint16_t>& dist, int W, int H, int t, int T, double range,
                            double weight) {
-    const size_t n = means.size() / 3;
-    check_mask_inputs("gauss_mask", n, coefs, NB, attrs, A, K, dist, W, H, T);
+    const size_t n = means.size() / 3, hw = (size_t)W * H;
+    if (coefs.size() != n * NB * 3) throw std::invalid_argument("gauss_mask: coefs size");
+    if (attrs.size() != n * A || K > A || K < 1) throw std::invalid_argument("gauss_mask: attrs size");
+    if (dist.size() != (size_t)K * T * hw) throw std::invalid_argument("gauss_mask: dist size");
     GaussMaskResult r;
     r.counted.assign(n, 0);
     r.grad_means.assign(n * 3, 0.0);
     r.grad_coefs.assign(n * NB * 3, 0.0);
-    std::vector<double> gu(n, 0.0), gv(n, 0.0);
+    std::vector<std::array<double, 2>> g(n, {0.0, 0.0});
     double sum = 0;
     for (size_t i = 0; i < n; ++i) {
-        MaskSample m;
-        if (!mask_sample(i, means, coefs, NB, basis, attrs, A, K, dist, W, H, t, T, m)) continue;
-        const double e = std::exp(-m.d / range);
+        int k = 0;
+        for (int j = 1; j < K; ++j)
+            if (attrs[i * A + j] > attrs[i * A + k]) k = j;
+        if (!(attrs[i * A + k] > 0.5)) continue;
+        double x = means[3 * i], y = means[3 * i + 1];
+        for (int j = 0; j < NB; ++j) x += basis[j] * coefs[(i * NB + j) * 3], y += basis[j] * coefs[(i * NB + j) * 3 + 1];
+        const double u = (x + 1) * 0.5 * W - 0.5, v = (y + 1) * 0.5 * H - 0.5;
+        if (!(u >= 0 && v >= 0 && u <= W - 1 && v <= H - 1)) continue;
+        const int x0 = std::min((int)u, std::max(W - 2, 0)), y0 = std::min((int)v, std::max(H - 2, 0));
+        const int x1 = std::min(x0 + 1, W - 1), y1 = std::min(y0 + 1, H - 1);
+        const uint16_t* f = &dist[((size_t)k * T + t) * hw];
+        const uint16_t q[4] = {f[(size_t)y0 * W + x0], f[(size_t)y0 * W + x1], f[(size_t)y1 * W + x0], f[(size_t)y1 * W + x1]};
+        if (q[0] >= 65534 || q[1] >= 65534 || q[2] >= 65534 || q[3] >= 65534) continue;
+        const double d00 = q[0] / 32.0, d01 = q[1] / 32.0, d10 = q[2] / 32.0, d11 = q[3] / 32.0;
+        const double ax = u - x0, ay = v - y0;
+        const double d = (1 - ay) * ((1 - ax) * d00 + ax * d01) + ay * ((1 - ax) * d10 + ax * d11);
+        const double e = std::exp(-d / range);
         sum += range * (1 - e);
-        gu[i] = e * m.du, gv[i] = e * m.dv;
+        g[i] = {e * ((1 - ay) * (d01 - d00) + ay * (d11 - d10)), e * ((1 - ax) * (d10 - d00) + ax * (d11 - d01))};
         r.counted[i] = 1;
         ++r.count;
     }
     if (r.count == 0) return r;
     const double norm = 1.0 / ((double)r.count * std::max(W, H));
     r.loss = sum * norm;
-    for (size_t i = 0; i < n; ++i) gu[i] *= weight * norm * 0.5 * W, gv[i] *= weight * norm * 0.5 * H;
-    spread(r, gu, 0, NB, basis);
-    spread(r, gv, 1, NB, basis);
-    return r;
-}
-
-GaussMaskResult gauss_layer(const std::vector<double>& means, const std::vector<double>& coefs, int NB,
-                            const std::vector<double>& basis, const std::vector<double>& attrs, int A, int K,
-                            const std::vector<uint16_t>& dist, int W, int H, int t, int T, double z_bg, double gap,
-                            double margin, double range, double weight) {
-    const size_t n = means.size() / 3;
-    check_mask_inputs("gauss_layer", n, coefs, NB, attrs, A, K, dist, W, H, T);
-    GaussMaskResult r;
-    r.counted.assign(n, 0);
-    r.grad_means.assign(n * 3, 0.0);
-    r.grad_coefs.assign(n * NB * 3, 0.0);
-    if (!(gap > 0)) return r;
-    std::vector<double> gz(n, 0.0);
-    double sum = 0;
     for (size_t i = 0; i < n; ++i) {
-        MaskSample m;
-        if (!mask_sample(i, means, coefs, NB, basis, attrs, A, K, dist, W, H, t, T, m)) continue;
-        r.counted[i] = 1;
-        ++r.count;
-        if (m.d < 0.5) {
-            const double e = m.z - (z_bg - margin * gap);
-            if (e > 0) sum += e, gz[i] = 1;
-        } else {
-            const double s = 1 - std::exp(-(m.d - 0.5) / range), e = z_bg + margin * gap - m.z;
-            if (e > 0) sum += s * e, gz[i] = -s;
+        if (!r.counted[i]) continue;
+        const double gx = weight * norm * g[i][0] * 0.5 * W, gy = weight * norm * g[i][1] * 0.5 * H;
+        r.grad_means[3 * i] = gx;
+        r.grad_means[3 * i + 1] = gy;
+        for (int j = 0; j < NB; ++j) {
+            r.grad_coefs[(i * NB + j) * 3] = gx * basis[j];
+            r.grad_coefs[(i * NB + j) * 3 + 1] = gy * basis[j];
         }
     }
-    if (r.count == 0) return r;
-    const double norm = 1.0 / ((double)r.count * gap);
-    r.loss = sum * norm;
-    for (double& g : gz) g *= weight * norm;
-    spread(r, gz, 2, NB, basis);
     return r;
 }
 

@@ -67,15 +67,6 @@ GaussMaskResult gauss_mask(const std::vector<double>& means, const std::vector<d
                            const std::vector<uint16_t>& dist, int W, int H, int t, int T, double range,
                            double weight = 1.0);
 
-// ---- per-Gaussian layer term (kernels/loss/gauss_layer.cl) ---------------------------------------------
-// Counted and labelled as the mask term (above), with d the same distance. z the Gaussian's depth at t:
-// on the mask (d < 0.5) h = max(0, z - (z_bg - margin gap)); off it h = s max(0, z_bg + margin gap - z), s = 1 -
-// exp(-(d - 0.5) / range). L = sum h / (count gap); grad_means, grad_coefs = weight dL/d(...) (z only).
-GaussMaskResult gauss_layer(const std::vector<double>& means, const std::vector<double>& coefs, int NB,
-                            const std::vector<double>& basis, const std::vector<double>& attrs, int A, int K,
-                            const std::vector<uint16_t>& dist, int W, int H, int t, int T, double z_bg, double gap,
-                            double margin, double range, double weight = 1.0);
-
 // ---- attribute (label / feature) MSE -----------------------------------------------------------------
 // L = mean over the K planes [c0, c0 + K) of extras [C,H,W] and the pixels of w (extras - target)^2, target
 // [K,H,W], w = pix_w[2k] where the target is above 0.5, pix_w[2k + 1] elsewhere (pix_w [K,2]; empty: 1);

@@ -57,13 +57,6 @@ struct TrainConfig {
     float label_balance = 0.5f;
     bool use_gmask = true;
     float gmask_range = 32.f;
-    // Per-Gaussian layer term (kernels/loss/gauss_layer.cl), where the depth prior is the masks' layered one:
-    // a labelled Gaussian is in front of the background where its object's mask shows it and behind it off
-    // the mask (an occluder the masks call background hides it there). margin: fraction of the layers'
-    // separation kept from the background's depth; range: px over which the push behind grows off the mask.
-    float w_glayer = 0.f;  // off until measured (docs/RESULTS.md)
-    bool use_glayer = true;
-    float glayer_margin = 0.5f, glayer_range = 4.f;
     // Smooth trajectories (kernels/loss/smooth.cl): weight of each Gaussian's squared acceleration integrated
     // over the clip (mean over Gaussians). Off by default: at 1e-3 it cost 0.03-0.045 AJ (first) on the
     // synthetic clips for +0.1 to +1 dB between frames (docs/training.md).

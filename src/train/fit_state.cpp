@@ -80,10 +80,6 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
             auto nd = rt.alloc<float>(hw_, "depth.prior_n");
             depth_loss_.normalize(raw, nullptr, nd);
             depth_n_.push_back(std::move(nd));
-            if (s.depth_source == "masks") {
-                const auto info = rt.read(depth_loss_.normalize_info());
-                layer_pb_pg_.push_back(layer_offsets(info[0], info[1]));
-            }
         }
     // The two track terms are independent: the pixel flow term (--no-flow) and the per-Gaussian motion term
     // (--no-gflow) each need only the tracks.
@@ -98,14 +94,8 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
         gflow_.emplace(rt, s, mc_, cfg.flow_min_alpha, z_margin, cfg.gflow_max_spread);
     }
     // The mask term reads the model's labels: on where the scene's masks are the label channels.
-    const bool masks = mc_.labels > 0 && mc_.labels == s.objects && !s.label_ids.empty();
-    const bool gmask = cfg.use_gmask && cfg.w_gmask > 0 && masks;
-    // The layer term orders depths where the masks' layered prior is the depth loss's (not with a real depth
-    // prior, whose depth order at the occluder is the prior's own).
-    const bool glayer = cfg.use_glayer && cfg.w_glayer > 0 && masks && use_depth_ && !layer_pb_pg_.empty();
-    if (gmask || glayer) mask_dist_ = rt.upload(mask_distance_field(s), "mask.distance");
-    if (gmask) gmask_.emplace(rt, s, mc_, cfg.gmask_range, mask_dist_);
-    if (glayer) glayer_.emplace(rt, s, mc_, cfg.glayer_margin, cfg.glayer_range, mask_dist_);
+    if (cfg.use_gmask && cfg.w_gmask > 0 && mc_.labels > 0 && mc_.labels == s.objects && !s.label_ids.empty())
+        gmask_.emplace(rt, s, mc_, cfg.gmask_range);
     if (cfg.w_smooth > 0 && s.frames > 1 && mc_.nb() > 0) smooth_.emplace(rt, mc_);
     up_ = RenderGrads::allocate(rt, sc);
     set_model(init);
@@ -147,7 +137,6 @@ void FitState::allocate_step_arrays(size_t cap) {
     grad2d_ = rt_.alloc<float>(cap, "grad2d");
     if (gflow_) gflow_->reserve(cap);
     if (gmask_) gmask_->reserve(cap);
-    if (glayer_) glayer_->reserve(cap);
 }
 
 // The engine's argument sets: the model's arrays with the assembled extra channels.
@@ -228,13 +217,6 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
         StageScope stage(rt_, "gauss_mask_loss");
         gmask_->compute(t2, params_, count_, basis2_, cfg_.w_gmask, v_mu2_);
         ran.gmask = true;
-    }
-    if (glayer_ && count_ > 0 && layer_pb_pg_[(size_t)t1].second > 0.f) {
-        // At t2 as the mask term, with the layers' depths of the depth loss at t1 (computed above).
-        StageScope stage(rt_, "gauss_layer_loss");
-        const auto [pb, pg] = layer_pb_pg_[(size_t)t1];
-        glayer_->compute(t2, params_, count_, basis2_, depth_loss_.terms(), pb, pg, cfg_.w_glayer, v_mu2_);
-        ran.glayer = true;
     }
     if (arap_runs()) {
         StageScope stage(rt_, "arap");
@@ -332,7 +314,6 @@ StepLoss FitState::loss(int t1, int t2) {
     if (ran.flow) l.flow = cfg_.w_flow * (double)rt_.read(flow_->stats(), 1)[0];
     if (ran.gflow) l.gflow = cfg_.w_gflow * (double)rt_.read(gflow_->stats(), 1)[0];
     if (ran.gmask) l.gmask = cfg_.w_gmask * (double)rt_.read(gmask_->stats(), 1)[0];
-    if (ran.glayer) l.glayer = cfg_.w_glayer * (double)rt_.read(glayer_->stats(), 1)[0];
     const auto attr = rt_.read(attr_loss_.values());
     if (mc_.labels > 0 && cfg_.w_label > 0) l.label = cfg_.w_label * (double)attr[0];
     if (mc_.features > 0 && cfg_.w_feature > 0) l.feature = cfg_.w_feature * (double)attr[1];
@@ -379,7 +360,6 @@ void FitState::request_losses() {
     sums_.gather(gflow_ ? gflow_->stats() : zeros_, 1);
     sums_.gather(smooth_ ? smooth_->energy() : zeros_, 1);
     sums_.gather(gmask_ ? gmask_->stats() : zeros_, 1);
-    sums_.gather(glayer_ ? glayer_->stats() : zeros_, 1);
     sums_.gather(adam_.flags(), 3 * kGroupCount);
     sums_.start_read();
 }
@@ -422,8 +402,8 @@ std::string describe_flags(const std::vector<float>& flags, const ModelConfig& m
 
 std::string FitState::numeric_problem() const {
     if (auto f = describe_flags(flags_, mc_); !f.empty()) return f;
-    static const char* names[] = {"l1", "ssim", "mse", "depth", "flow", "label", "feature", "arap", "gflow", "smooth", "gmask", "glayer"};
-    for (size_t i = 0; i < losses_.size() && i < 12; ++i)
+    static const char* names[] = {"l1", "ssim", "mse", "depth", "flow", "label", "feature", "arap", "gflow", "smooth", "gmask"};
+    for (size_t i = 0; i < losses_.size() && i < 11; ++i)
         if (!std::isfinite(losses_[i])) return std::string("a non-finite loss term '") + names[i] + "'";
     return {};
 }

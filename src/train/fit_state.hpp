@@ -21,7 +21,6 @@
 #include "train/depth_loss.hpp"
 #include "train/flow_loss.hpp"
 #include "train/gauss_flow_loss.hpp"
-#include "train/gauss_layer_loss.hpp"
 #include "train/gauss_mask_loss.hpp"
 #include "train/image_loss.hpp"
 #include "train/loss_sums.hpp"
@@ -35,8 +34,8 @@ namespace vgr {
 // The weighted loss terms of one step (each term times its weight; ARAP's weight is inside its energy).
 // A term that does not run on the step (switched off, no query points at t1, too few Gaussians) is 0.
 struct StepLoss {
-    double render = 0, depth = 0, flow = 0, gflow = 0, gmask = 0, glayer = 0, label = 0, feature = 0, arap = 0, smooth = 0;
-    double total() const { return render + depth + flow + gflow + gmask + glayer + label + feature + arap + smooth; }
+    double render = 0, depth = 0, flow = 0, gflow = 0, gmask = 0, label = 0, feature = 0, arap = 0, smooth = 0;
+    double total() const { return render + depth + flow + gflow + gmask + label + feature + arap + smooth; }
 };
 
 class FitState {
@@ -66,8 +65,7 @@ public:
 
     // Enqueues the copy of this step's loss terms and one non-blocking read.
     void request_losses();
-    // [l1, ssim, mse, depth, flow, label, feature, arap, gflow, smooth, gmask, glayer] of the last request (before
-    // the weights).
+    // [l1, ssim, mse, depth, flow, label, feature, arap, gflow, smooth, gmask] of the last request (before the weights).
     std::vector<float> losses();
     // The numerical guard, as of the last losses(): a non-finite loss term of that request, or the first
     // parameter group whose gradient or updated value was not finite on any step so far (Adam's flags, read
@@ -101,7 +99,7 @@ public:
 private:
     // Which terms ran in the last pass().
     struct Ran {
-        bool flow = false, gflow = false, gmask = false, glayer = false, arap = false, smooth = false;
+        bool flow = false, gflow = false, gmask = false, arap = false, smooth = false;
     };
     void write_bases(int t1, int t2);
     // The forward render, every loss and (with backward) the gradient of the step at t1, t2 into grads_.
@@ -125,9 +123,6 @@ private:
     std::optional<FlowLoss> flow_;
     std::optional<GaussFlowLoss> gflow_;
     std::optional<GaussMaskLoss> gmask_;
-    std::optional<GaussLayerLoss> glayer_;
-    Buffer<uint16_t> mask_dist_;                  // [K,T,H,W] mask_distance_field, for the mask and layer terms
-    std::vector<std::pair<float, float>> layer_pb_pg_;  // [T] layer_offsets() of each frame's normalised prior
     std::optional<ArapTerm> arap_;
     std::optional<SmoothTerm> smooth_;
     Densifier densifier_;

@@ -39,8 +39,8 @@ std::vector<uint16_t> mask_distance_field(const Scene& s) {
     return out;
 }
 
-GaussMaskLoss::GaussMaskLoss(Runtime& rt, const Scene& s, const ModelConfig& mc, float range, const Buffer<uint16_t>& dist)
-    : rt_(rt), W_(s.width), H_(s.height), T_(s.frames), K_(mc.labels), A_(mc.attributes()), range_(range), dist_(dist) {
+GaussMaskLoss::GaussMaskLoss(Runtime& rt, const Scene& s, const ModelConfig& mc, float range)
+    : rt_(rt), W_(s.width), H_(s.height), T_(s.frames), K_(mc.labels), A_(mc.attributes()), range_(range) {
     if (K_ <= 0 || K_ != s.objects || s.label_ids.empty())
         throw InputError("the Gaussian mask term needs the scene's masks as the model's labels");
     wg_ = std::min<size_t>(64, rt.device().max_work_group_size);
@@ -49,7 +49,7 @@ GaussMaskLoss::GaussMaskLoss(Runtime& rt, const Scene& s, const ModelConfig& mc,
     k_res_ = rt.kernel("loss/gauss_mask.cl", "gmask_residuals", opts);
     k_red_ = rt.kernel("loss/gauss_mask.cl", "gmask_reduce", opts);
     k_grad_ = rt.kernel("loss/gauss_mask.cl", "gmask_grad", opts);
-    if (dist_.size() != (size_t)K_ * T_ * W_ * H_) throw Error("the Gaussian mask term's distance field has the wrong size");
+    dist_ = rt.upload(mask_distance_field(s), "gmask.distance");
     stats_ = rt.alloc<float>(2, "gmask.stats");
     rt.fill(stats_, 0.f);
 }

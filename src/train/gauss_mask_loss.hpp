@@ -22,9 +22,8 @@ class GaussMaskLoss {
 public:
     static constexpr uint16_t kUnseen = 65535, kOther = 65534;
     static constexpr float kScale = 32.f;  // field units per px
-    // range: px scale of the saturating penalty (docs/training.md); dist: mask_distance_field(s) on the
-    // device (the fit's, shared with the layer term), kept by reference.
-    GaussMaskLoss(Runtime& rt, const Scene& s, const ModelConfig& mc, float range, const Buffer<uint16_t>& dist);
+    // range: px scale of the saturating penalty (docs/training.md).
+    GaussMaskLoss(Runtime& rt, const Scene& s, const ModelConfig& mc, float range);
     void reserve(size_t capacity);
     // The term at frame t for the first `count` Gaussians of params (basis [NB] at t). stats() <- [loss
     // before the weight, counted Gaussians]; weight times the gradient on each Gaussian's position at t
@@ -39,7 +38,7 @@ private:
     size_t wg_;
     float range_;
     Kernel k_res_, k_red_, k_grad_;
-    const Buffer<uint16_t>& dist_;                 // [K,T,H,W]
+    Buffer<uint16_t> dist_;                        // [K,T,H,W]
     Buffer<float> dpix_, partials_, stats_;        // [cap,2], [3,G], [2]
 };
 
