@@ -1993,6 +1993,67 @@ TEST_CASE("train: a carried target that lands on the background is kept on its o
     });
 }
 
+TEST_CASE("train: with the masks' layered depth a carried target far off its mask goes behind the background") {
+    // The scene of the test above with the masks' layered depth as its prior and two seeds on the bar,
+    // visible at frame 0 only: at row 14 (between the bar and the square) and at row 5 (above the square's
+    // rows). Both are carried off the bar from frame 4 on (more than 3 px by then). With init_mask_hide the
+    // row-14 targets, inside the mask's convex hull (where an occluder the masks call background would cut the
+    // object), keep their place and go behind the background; the row-5 ones, outside the hull (a carry that
+    // missed the object's edge), are snapped onto the bar as before, in front.
+    Scene s = noise_scene(48, 32, 12, 140);
+    s.objects = 1;
+    const int T = s.frames, W = s.width;
+    const size_t hw = (size_t)W * s.height;
+    for (int t = 0; t < T; ++t) {
+        std::vector<uint8_t> ids(hw, 0);
+        for (int y = 4; y < 28; ++y) ids[(size_t)y * W + 8] = ids[(size_t)y * W + 9] = 1;
+        for (int y = 12; y < 20; ++y)
+            for (int x = 16 + 2 * t; x < 24 + 2 * t; ++x) ids[(size_t)y * W + x] = 1;
+        s.label_ids.push_back(ids);
+    }
+    REQUIRE(layered_depth_from_masks(s));
+    s.track_points = 2;
+    std::vector<float> tr((size_t)T * 2 * 4, 0.f);
+    for (int t = 0; t < T; ++t)
+        for (int p = 0; p < 2; ++p) {
+            float* a = &tr[((size_t)t * 2 + p) * 4];
+            a[0] = 8.f, a[1] = p == 0 ? 14.f : 5.f, a[2] = t == 0 ? 1.f : 0.f, a[3] = 1.f;
+        }
+    s.tracks[0] = tr;
+    TrainConfig cfg;
+    cfg.P = 3, cfg.L = 0, cfg.init_gaussians = 2, cfg.init_neighbours = false, cfg.init_mask_turn = false;
+    cfg.use_labels = cfg.use_features = false;
+    for_each_device([&](Runtime& rt) {
+        for (bool hide : {true, false}) {
+            cfg.init_mask_hide = hide;
+            std::string how;
+            const auto m = initialise_model(rt, s, cfg, &how);
+            REQUIRE(m.count == 2);
+            CHECK((how.find("hidden behind the background") != std::string::npos) == hide);
+            auto z_at = [&](size_t i, int t) {
+                const auto b = trajectory_basis(m.config.P, m.config.L, m.config.tau(t));
+                double z = m.means[3 * i + 2];
+                for (int j = 0; j < m.config.nb(); ++j) z += b[j] * m.pos_coefs[(i * m.config.nb() + j) * 3 + 2];
+                return z;
+            };
+            const size_t mid = pixel_at(m, s, 0, 0, 1) > 10 ? 0 : 1, top = 1 - mid;
+            MESSAGE("init_mask_hide " << hide << ": row 14 seed x at frame 11 " << pixel_at(m, s, mid, 11, 0) << ", depth at frames 0 / 11 "
+                                      << z_at(mid, 0) << " / " << z_at(mid, 11) << "; row 5 seed x " << pixel_at(m, s, top, 11, 0)
+                                      << ", depth " << z_at(top, 0) << " / " << z_at(top, 11));
+            for (size_t i : {mid, top}) CHECK(z_at(i, 0) < 1.0);  // on the bar, in front (objects lift to 0.5, the background to 2)
+            CHECK(pixel_at(m, s, top, 11, 0) < 10.5);  // outside the hull: snapped, in front
+            CHECK(z_at(top, 11) < 1.0);
+            if (hide) {
+                CHECK(pixel_at(m, s, mid, 11, 0) > 15.0);  // carried on, not snapped
+                CHECK(z_at(mid, 11) > 2.2);                 // behind the background
+            } else {
+                CHECK(pixel_at(m, s, mid, 11, 0) < 10.5);
+                CHECK(z_at(mid, 11) < 1.0);
+            }
+        }
+    });
+}
+
 TEST_CASE("train: co-moving neighbours do not carry an object's seed off its mask") {
     // 48x32, 12 frames, no depth prior, one object: an 8x8 square (rows 8-15) whose left edge is at 6 + 2t.
     // Query frame 5 has a seed on it at (10 + 2t, 12) visible at frames 4-6 only, and two tracks beside it

@@ -86,6 +86,10 @@ struct TrainConfig {
     // With init_mask_carry: an object's target that lands on the background (mask id 0) in a frame where
     // its object is seen moves to the nearest pixel of its object's mask (docs/training.md).
     bool init_mask_snap = true;
+    // With init_mask_snap, where the depth prior is the masks' layered one: an object's target more than 3 px
+    // off its mask (an occluder the masks call background hides it there) keeps its position and goes behind
+    // the background instead of onto the mask (docs/training.md).
+    bool init_mask_hide = true;
     // Initialisation: a seed on an object (its mask id at its query point) starts with that object's label
     // channel at 1 (the others 0); otherwise every label starts at 0 (docs/training.md).
     bool init_labels = true;

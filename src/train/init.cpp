@@ -60,6 +60,10 @@ DepthMap depth_map(const Scene& s) {
     return m;
 }
 
+// How far off its object's mask (px) an object's target is taken to be hidden by an occluder rather than
+// misplaced (init_mask_hide).
+constexpr float kHidePx = 3.f;
+
 // The largest change of a lifted depth from one frame to the next that is taken as the track's own surface
 // moving (lifted depths span [0.5, 2]); a larger jump is the depth of something else at the tracked position
 // (an occluder the prior missed, a boundary), and the depth before it is held instead.
@@ -318,10 +322,30 @@ std::array<double, 2> object_carry(const Scene& s, const MaskMoments& mm, const 
 // object is there, and a layered background cannot hide it. Targets inside another object's region (an
 // occluder) or outside the image stay. X [T, 3n] in NDC, obj [n] (0: a background seed, untouched).
 // One object and frame at a time, the nearest-pixel map built only where a target moves: O(HW) memory.
-void snap_to_masks(const Scene& s, const MaskMoments& mm, const std::vector<int>& obj, std::vector<float>& X, size_t n) {
+// With hide_px > 0 (init_mask_hide) a target more than hide_px from the mask but inside the mask's convex
+// hull (where an occluder the masks call background cuts the object, not where a carry missed its edge)
+// stays where it is, at depth hide_z: behind the background.
+void snap_to_masks(const Scene& s, const MaskMoments& mm, const std::vector<int>& obj, std::vector<float>& X, size_t n,
+                   float hide_px, float hide_z) {
     const int T = s.frames, W = s.width, H = s.height;
     cv::Mat outside(H, W, CV_8U), dist, nearest;
     std::vector<int> where;  // nearest-pixel label -> pixel index
+    // Whether (x, y) lies inside the convex hull of object k's mask at t (made once per object and frame).
+    std::vector<cv::Point> hull;
+    int hull_k = -1, hull_t = -1;
+    auto inside_hull = [&](int k, int t, double x, double y) {
+        if (k != hull_k || t != hull_t) {
+            std::vector<cv::Point> pts;
+            const auto& ids = s.label_ids[t];
+            for (int v = 0; v < H; ++v)
+                for (int u = 0; u < W; ++u)
+                    if (ids[(size_t)v * W + u] == k) pts.emplace_back(u, v);
+            hull.clear();
+            if (pts.size() >= 3) cv::convexHull(pts, hull);
+            hull_k = k, hull_t = t;
+        }
+        return hull.size() >= 3 && cv::pointPolygonTest(hull, cv::Point2f((float)x, (float)y), false) >= 0;
+    };
     for (int t = 0; t < T; ++t) {
         const auto& ids = s.label_ids[t];
         for (int k = 1; k <= s.objects; ++k) {
@@ -343,6 +367,10 @@ void snap_to_masks(const Scene& s, const MaskMoments& mm, const std::vector<int>
                         for (int u = 0; u < W; ++u)
                             if (ids[(size_t)v * W + u] == k) where[(size_t)nearest.at<int>(v, u)] = v * W + u;
                     built = true;
+                }
+                if (hide_px > 0.f && dist.at<float>(yi, xi) > hide_px && inside_hull(k, t, x, y)) {
+                    p[2] = hide_z;
+                    continue;
                 }
                 const int j = where[(size_t)nearest.at<int>(yi, xi)];
                 if (j < 0) continue;
@@ -451,6 +479,9 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             method += ", short tracks carried on by co-moving neighbours";
         }
         const bool has_ids = s.objects > 0 && (int)s.label_ids.size() == T;
+        // Targets far off their object's mask hidden behind the background (2.0, the far end of the lifted
+        // depths) by half the lifted range, where the depth prior is the masks' layers.
+        const bool hide = cfg.init_mask_snap && cfg.init_mask_hide && s.depth_source == "masks" && dm.on;
         std::unique_ptr<MaskMoments> centroids;
         std::vector<std::vector<PairMotion>> turns;
         if (cfg.init_mask_carry && has_ids) {
@@ -461,6 +492,7 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                 method += " (turning with them)";
             }
             if (cfg.init_mask_snap) method += ", objects' targets kept on their masks";
+            if (hide) method += " (hidden behind the background far off them)";
         }
         std::vector<float> px(T), py(T);
         std::vector<uint8_t> known(T);
@@ -526,7 +558,7 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             if (cfg.init_depth_hold) hold_depth_jumps(X, T, n, i, sd.t, kMaxDepthStep);
             for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = colour(sd.t, sd.x, sd.y, c);
         }
-        if (centroids && cfg.init_mask_snap) snap_to_masks(s, *centroids, seed_obj, X, n);
+        if (centroids && cfg.init_mask_snap) snap_to_masks(s, *centroids, seed_obj, X, n, hide ? kHidePx : 0.f, 2.75f);
         const int K = 1 + NB;
         Eigen::MatrixXd Am(T, K);
         for (int t = 0; t < T; ++t) {
