@@ -87,9 +87,10 @@ struct TrainConfig {
     // its object is seen moves to the nearest pixel of its object's mask (docs/training.md).
     bool init_mask_snap = true;
     // With init_mask_snap, where the depth prior is the masks' layered one: an object's target more than 3 px
-    // off its mask (an occluder the masks call background hides it there) keeps its position and goes behind
-    // the background instead of onto the mask (docs/training.md).
-    bool init_mask_hide = true;
+    // off its mask and inside the mask's convex hull (an occluder the masks call background may hide it there)
+    // keeps its position and goes behind the background instead of onto the mask. Off by default: kite-surf
+    // adherence 0.866 -> 0.880, but libby 0.757 -> 0.745 with a third of its pairs read hidden (docs/training.md).
+    bool init_mask_hide = false;
     // Initialisation: a seed on an object (its mask id at its query point) starts with that object's label
     // channel at 1 (the others 0); otherwise every label starts at 0 (docs/training.md).
     bool init_labels = true;
