@@ -1943,23 +1943,31 @@ TEST_CASE("train: the mask carry turns an object's short track with its mask") {
     });
 }
 
-TEST_CASE("train: a carried target that lands on the background is kept on its object's mask") {
-    // 48x32, 12 frames, one object in two parts: a still bar (columns 8-9, rows 4-27) and an 8x8 square
-    // (rows 12-19) whose left edge is at 16 + 2t. The mask's centroid moves 64 / 112 x 2 px a frame with the
-    // square, so a seed on the bar visible at frame 0 only is carried off the bar onto the background (x 20.6
-    // by frame 11). With init_mask_snap each such target moves to the nearest pixel of the mask, the bar; a
-    // background seed (36, 28), visible at frame 0 only, is held where it was either way.
+// 48x32, 12 frames, one object in two parts: a still bar (columns 8-9, rows 4-27) and an 8x8 square (rows
+// 12-19) whose left edge is at 16 + 2t.
+static Scene bar_and_square_scene() {
     Scene s = noise_scene(48, 32, 12, 140);
     s.objects = 1;
-    const int T = s.frames, W = s.width;
+    const int W = s.width;
     const size_t hw = (size_t)W * s.height;
-    for (int t = 0; t < T; ++t) {
+    for (int t = 0; t < s.frames; ++t) {
         std::vector<uint8_t> ids(hw, 0);
         for (int y = 4; y < 28; ++y) ids[(size_t)y * W + 8] = ids[(size_t)y * W + 9] = 1;
         for (int y = 12; y < 20; ++y)
             for (int x = 16 + 2 * t; x < 24 + 2 * t; ++x) ids[(size_t)y * W + x] = 1;
         s.label_ids.push_back(ids);
     }
+    return s;
+}
+
+TEST_CASE("train: a carried target that lands on the background is kept on its object's mask") {
+    // 48x32, 12 frames, one object in two parts: a still bar (columns 8-9, rows 4-27) and an 8x8 square
+    // (rows 12-19) whose left edge is at 16 + 2t. The mask's centroid moves 64 / 112 x 2 px a frame with the
+    // square, so a seed on the bar visible at frame 0 only is carried off the bar onto the background (x 20.6
+    // by frame 11). With init_mask_snap each such target moves to the nearest pixel of the mask, the bar; a
+    // background seed (36, 28), visible at frame 0 only, is held where it was either way.
+    Scene s = bar_and_square_scene();
+    const int T = s.frames;
     s.track_points = 2;
     std::vector<float> tr((size_t)T * 2 * 4, 0.f);
     for (int t = 0; t < T; ++t) {
@@ -2000,17 +2008,8 @@ TEST_CASE("train: with the masks' layered depth a carried target far off its mas
     // row-14 targets, inside the mask's convex hull (where an occluder the masks call background would cut the
     // object), keep their place and go behind the background; the row-5 ones, outside the hull (a carry that
     // missed the object's edge), are snapped onto the bar as before, in front.
-    Scene s = noise_scene(48, 32, 12, 140);
-    s.objects = 1;
-    const int T = s.frames, W = s.width;
-    const size_t hw = (size_t)W * s.height;
-    for (int t = 0; t < T; ++t) {
-        std::vector<uint8_t> ids(hw, 0);
-        for (int y = 4; y < 28; ++y) ids[(size_t)y * W + 8] = ids[(size_t)y * W + 9] = 1;
-        for (int y = 12; y < 20; ++y)
-            for (int x = 16 + 2 * t; x < 24 + 2 * t; ++x) ids[(size_t)y * W + x] = 1;
-        s.label_ids.push_back(ids);
-    }
+    Scene s = bar_and_square_scene();
+    const int T = s.frames;
     REQUIRE(layered_depth_from_masks(s));
     s.track_points = 2;
     std::vector<float> tr((size_t)T * 2 * 4, 0.f);
