@@ -61,8 +61,9 @@ DepthMap depth_map(const Scene& s) {
 }
 
 // How far off its object's mask (px) an object's target is taken to be hidden by an occluder rather than
-// misplaced (init_mask_hide).
-constexpr float kHidePx = 3.f;
+// misplaced (init_mask_hide), and the depth it is given then: behind the background (2.0, the far end of the
+// lifted depths) by half the lifted range.
+constexpr float kHidePx = 3.f, kHideDepth = 2.75f;
 
 // The largest change of a lifted depth from one frame to the next that is taken as the track's own surface
 // moving (lifted depths span [0.5, 2]); a larger jump is the depth of something else at the tracked position
@@ -330,22 +331,7 @@ void snap_to_masks(const Scene& s, const MaskMoments& mm, const std::vector<int>
     const int T = s.frames, W = s.width, H = s.height;
     cv::Mat outside(H, W, CV_8U), dist, nearest;
     std::vector<int> where;  // nearest-pixel label -> pixel index
-    // Whether (x, y) lies inside the convex hull of object k's mask at t (made once per object and frame).
-    std::vector<cv::Point> hull;
-    int hull_k = -1, hull_t = -1;
-    auto inside_hull = [&](int k, int t, double x, double y) {
-        if (k != hull_k || t != hull_t) {
-            std::vector<cv::Point> pts;
-            const auto& ids = s.label_ids[t];
-            for (int v = 0; v < H; ++v)
-                for (int u = 0; u < W; ++u)
-                    if (ids[(size_t)v * W + u] == k) pts.emplace_back(u, v);
-            hull.clear();
-            if (pts.size() >= 3) cv::convexHull(pts, hull);
-            hull_k = k, hull_t = t;
-        }
-        return hull.size() >= 3 && cv::pointPolygonTest(hull, cv::Point2f((float)x, (float)y), false) >= 0;
-    };
+    std::vector<cv::Point> pts, hull;  // object k's mask pixels at t and their convex hull (with hide_px > 0)
     for (int t = 0; t < T; ++t) {
         const auto& ids = s.label_ids[t];
         for (int k = 1; k <= s.objects; ++k) {
@@ -359,16 +345,24 @@ void snap_to_masks(const Scene& s, const MaskMoments& mm, const std::vector<int>
                 if (xi < 0 || yi < 0 || xi >= W || yi >= H || ids[(size_t)yi * W + xi] != 0) continue;
                 if (!built) {
                     // Zeros at k's pixels; each pixel's label names its nearest zero pixel.
+                    pts.clear();
                     for (int v = 0; v < H; ++v)
-                        for (int u = 0; u < W; ++u) outside.at<uint8_t>(v, u) = ids[(size_t)v * W + u] == k ? 0 : 1;
+                        for (int u = 0; u < W; ++u) {
+                            const bool on = ids[(size_t)v * W + u] == k;
+                            outside.at<uint8_t>(v, u) = on ? 0 : 1;
+                            if (on && hide_px > 0.f) pts.emplace_back(u, v);
+                        }
                     cv::distanceTransform(outside, dist, nearest, cv::DIST_L2, cv::DIST_MASK_5, cv::DIST_LABEL_PIXEL);
                     where.assign((size_t)W * H + 1, -1);
                     for (int v = 0; v < H; ++v)
                         for (int u = 0; u < W; ++u)
                             if (ids[(size_t)v * W + u] == k) where[(size_t)nearest.at<int>(v, u)] = v * W + u;
+                    hull.clear();
+                    if (pts.size() >= 3) cv::convexHull(pts, hull);
                     built = true;
                 }
-                if (hide_px > 0.f && dist.at<float>(yi, xi) > hide_px && inside_hull(k, t, x, y)) {
+                if (hull.size() >= 3 && dist.at<float>(yi, xi) > hide_px &&
+                    cv::pointPolygonTest(hull, cv::Point2f((float)x, (float)y), false) >= 0) {
                     p[2] = hide_z;
                     continue;
                 }
@@ -479,8 +473,8 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             method += ", short tracks carried on by co-moving neighbours";
         }
         const bool has_ids = s.objects > 0 && (int)s.label_ids.size() == T;
-        // Targets far off their object's mask hidden behind the background (2.0, the far end of the lifted
-        // depths) by half the lifted range, where the depth prior is the masks' layers.
+        // Targets far off their object's mask hidden behind the background where the depth prior is the masks'
+        // layers (kHidePx, kHideDepth).
         const bool hide = cfg.init_mask_snap && cfg.init_mask_hide && s.depth_source == "masks" && dm.on;
         std::unique_ptr<MaskMoments> centroids;
         std::vector<std::vector<PairMotion>> turns;
@@ -558,7 +552,7 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             if (cfg.init_depth_hold) hold_depth_jumps(X, T, n, i, sd.t, kMaxDepthStep);
             for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = colour(sd.t, sd.x, sd.y, c);
         }
-        if (centroids && cfg.init_mask_snap) snap_to_masks(s, *centroids, seed_obj, X, n, hide ? kHidePx : 0.f, 2.75f);
+        if (centroids && cfg.init_mask_snap) snap_to_masks(s, *centroids, seed_obj, X, n, hide ? kHidePx : 0.f, kHideDepth);
         const int K = 1 + NB;
         Eigen::MatrixXd Am(T, K);
         for (int t = 0; t < T; ++t) {
