@@ -1,5 +1,6 @@
 // Owns: OpenCL platform/device enumeration, capability queries and the device selector grammar.
 #include "host/device.hpp"
+#include "host/errors.hpp"
 
 #include <algorithm>
 #include <cctype>
@@ -209,5 +210,14 @@ std::string default_device_selector() {
 }
 
 void enable_rusticl_llvmpipe() { setenv("RUSTICL_ENABLE", "llvmpipe", 0); }
+
+int env_choice(const char* var, const char* a, const char* b) {
+    const char* env = std::getenv(var);
+    if (!env || !*env) return -1;
+    const std::string v = env;
+    if (v == a) return 0;
+    if (v == b) return 1;
+    throw InputError(std::string(var) + "='" + v + "' is not '" + a + "' or '" + b + "'");
+}
 
 }  // namespace vgr

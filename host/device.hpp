@@ -55,6 +55,10 @@ DeviceInfo select_device(const std::string& selector, const std::vector<DeviceIn
 // The selector to use when none is given: $VGR_DEVICE, else "auto".
 std::string default_device_selector();
 
+// An environment override of a device-dependent choice between two kernel variants: -1 when $var is unset
+// or empty, 0 for value a, 1 for value b; InputError naming both values otherwise.
+int env_choice(const char* var, const char* a, const char* b);
+
 // Makes Mesa's rusticl expose its llvmpipe CPU device (RUSTICL_ENABLE=llvmpipe) unless the user already
 // chose what rusticl enables. Must run before the first OpenCL call of the process to have an effect.
 void enable_rusticl_llvmpipe();

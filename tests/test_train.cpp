@@ -1285,10 +1285,15 @@ TEST_CASE("train: Adam with the gradient in compact form matches a reference Ada
     const Case cases[] = {{41, 6, 3, 2, true, false}, {41, 6, 3, 2, true, true}, {33, 6, 4, 2, false, false},
                           {29, 1, 3, 1, true, false}, {10, 5, 3, 0, true, true}};
     for_each_device([&](Runtime& rt) {
-        Adam adam(rt);
+      std::vector<std::vector<float>> finals[2];  // per layout, per case: the parameters after the steps
+      for (const AdamLayout layout : {AdamLayout::Value, AdamLayout::Rows}) {
+        AdamParams ap;
+        ap.layout = layout;
+        Adam adam(rt, ap);
+        REQUIRE(adam.layout() == layout);
         for (const auto& c : cases) {
-            INFO(c.rows << " rows, nb " << c.nb << ", comps " << c.comps << ", split " << c.split << (c.b ? ", gb" : "")
-                        << (c.s ? ", gs" : ""));
+            INFO((layout == AdamLayout::Rows ? "rows" : "value") << " layout, " << c.rows << " rows, nb " << c.nb
+                        << ", comps " << c.comps << ", split " << c.split << (c.b ? ", gb" : "") << (c.s ? ", gs" : ""));
             const size_t n = (size_t)c.rows * c.nb * c.comps, width = (size_t)c.nb * c.comps;
             auto p = random_vec(n, 1, -1, 1);
             std::vector<double> m(n, 0.0), v(n, 0.0);
@@ -1320,11 +1325,18 @@ TEST_CASE("train: Adam with the gradient in compact form matches a reference Ada
                 ref::adam_rows_step(p, g, m, v, (int)width, c.split * c.comps, lr_a, lr_b, t, 0.9f, 0.999f, 1e-15f);
                 adam.step_traj(dp, tg, dm, dv, (size_t)c.rows, c.split, lr_a, lr_b, t);
             }
-            const auto ep = compare(p, rt.read(dp)), em = compare(m, rt.read(dm)), ev = compare(v, rt.read(dv));
+            finals[layout == AdamLayout::Rows].push_back(rt.read(dp));
+            const auto ep = compare(p, finals[layout == AdamLayout::Rows].back()), em = compare(m, rt.read(dm)),
+                       ev = compare(v, rt.read(dv));
             CHECK(ep.max_abs <= 1e-6);
             CHECK(em.rel_l2 <= 1e-6);
             CHECK(ev.rel_l2 <= 1e-6);
         }
+      }
+        // The two layouts give the same values.
+        REQUIRE(finals[0].size() == finals[1].size());
+        for (size_t i = 0; i < finals[0].size(); ++i) CHECK(finals[0][i] == finals[1][i]);
+        Adam adam(rt);
         // A gradient buffer shorter than its rows is refused before the launch.
         auto p = rt.alloc<float>(30, "p"), m = rt.alloc<float>(30, "m"), v = rt.alloc<float>(30, "v");
         auto ga = rt.alloc<float>(9, "short_ga"), w = rt.alloc<float>(1, "w");
@@ -1374,6 +1386,36 @@ TEST_CASE("train: Adam's numerical guard records the first step of a non-finite 
         adam.step(p2, dg, m2, v2, n, 1e38f, 8);
         f = rt.read(adam.flags());
         for (float x : f) CHECK(x == 0.f);
+        // The trajectory update in both layouts: a NaN in one row's compact gradient flags the gradient and the
+        // update at that step, the value at the next.
+        for (const AdamLayout layout : {AdamLayout::Value, AdamLayout::Rows}) {
+            INFO((layout == AdamLayout::Rows ? "rows" : "value") << " layout");
+            AdamParams ap;
+            ap.layout = layout;
+            Adam at(rt, ap);
+            const size_t rows = 70, nb = 5;
+            auto tp = rt.upload(std::vector<float>(rows * nb * 3, 0.5f), "tp");
+            auto tm = rt.upload(std::vector<float>(rows * nb * 3, 0.f), "tm");
+            auto tv = rt.upload(std::vector<float>(rows * nb * 3, 0.f), "tv");
+            std::vector<float> ga(rows * 3, 0.25f);
+            auto dga = rt.upload(ga, "ga");
+            auto w = rt.upload(std::vector<float>(nb, 0.5f), "w");
+            TrajGrad tg;
+            tg.ga = &dga, tg.wa = &w, tg.nb = (int)nb, tg.comps = 3;
+            at.step_traj(tp, tg, tm, tv, rows, 2, 1e-3f, 1e-4f, 1, 2);
+            f = rt.read(at.flags());
+            for (float x : f) CHECK(x == 0.f);
+            ga[3 * 67 + 1] = NAN;
+            rt.write(dga, ga);
+            at.step_traj(tp, tg, tm, tv, rows, 2, 1e-3f, 1e-4f, 2, 2);
+            at.step_traj(tp, tg, tm, tv, rows, 2, 1e-3f, 1e-4f, 3, 2);
+            f = rt.read(at.flags());
+            CHECK(f[6] == 3.f);
+            CHECK(f[7] == 2.f);
+            CHECK(f[8] == 2.f);
+            for (int i = 0; i < 3 * Adam::kFlagSlots; ++i)
+                if (i < 6 || i > 8) CHECK(f[i] == 0.f);
+        }
     });
 }
 

@@ -26,20 +26,26 @@
 #define USE_S 0
 #endif
 
+// Element i of [R, NB, COMPS] from its basis weights and its row's values: wa ga (+ wb gb) (+ gs[i]).
+inline float traj_grad_of(const uint i, const float wa, const float ga, const float wb, const float gb,
+                          __global const float* gs) {
+    float g = wa * ga;
+#if USE_B
+    g += wb * gb;
+#endif
+#if USE_S
+    g += gs[i];
+#endif
+    return g;
+}
+
 // Element i of [R, NB, COMPS]: wa[j] ga[r, d] (+ wb[j] gb[r, d]) (+ gs[i]).
 inline float traj_grad(const uint i, __global const float* ga, __global const float* gb,
                        __global const float* wa, __global const float* wb, __global const float* gs) {
     const uint r = i / (NB * COMPS), rem = i % (NB * COMPS);
     const uint j = rem / COMPS, d = rem % COMPS;
     const uint k = r * COMPS + d;
-    float g = wa[j] * ga[k];
-#if USE_B
-    g += wb[j] * gb[k];
-#endif
-#if USE_S
-    g += gs[i];
-#endif
-    return g;
+    return traj_grad_of(i, wa[j], ga[k], USE_B ? wb[j] : 0.f, USE_B ? gb[k] : 0.f, gs);
 }
 
 // One work-item per float of p [R, NB, COMPS]; basis index j < split takes lr_a, the rest lr_b.
@@ -60,6 +66,54 @@ __kernel void adam_traj(const uint n, const int split, const float lr_a,
     if (i >= n) return;
     const float lr = ((int)((i / COMPS) % NB) < split) ? lr_a : lr_b;
     adam_update(i, traj_grad(i, ga, gb, wa, wb, gs), lr, beta1, beta2, eps, c1, c2, p, m, v, slot, t, flags);
+}
+
+// The same update for CPU devices: one work-item (work-group 1) per block of RB rows, each row's NB x COMPS
+// floats in a loop with the row's ga, gb in registers and the basis weights and rates of a row position made
+// once, so that the compiler vectorises along the row (one work-item per float needs gathers of ga, wa there).
+#ifndef RB
+#define RB 32u
+#endif
+__kernel void adam_traj_rows(const uint rows, const int split, const float lr_a,
+                             const float lr_b, const float beta1, const float beta2, const float eps, const float c1,
+                             const float c2,
+                             __global float* p,          // [R,NB,COMPS]
+                             __global const float* ga,   // [R,COMPS]
+                             __global const float* gb,   // [R,COMPS] (USE_B)
+                             __global const float* wa,   // [NB]
+                             __global const float* wb,   // [NB]
+                             __global const float* gs,   // [R,NB,COMPS] (USE_S)
+                             __global float* m,          // [R,NB,COMPS]
+                             __global float* v,          // [R,NB,COMPS]
+                             const int slot, const float t,
+                             __global float* flags) {    // [3 * slots]
+    const uint r0 = get_global_id(0) * RB;
+    const uint r1 = min(rows, r0 + RB);
+    bool bad_p = false, bad_g = false, bad_n = false;
+    float lr[NB], ka[NB], kb[NB];
+    for (uint j = 0; j < NB; ++j) {
+        lr[j] = (int)j < split ? lr_a : lr_b;
+        ka[j] = wa[j];
+        kb[j] = USE_B ? wb[j] : 0.f;
+    }
+    for (uint r = r0; r < r1; ++r) {
+        float a[COMPS], b[COMPS];
+        for (uint d = 0; d < COMPS; ++d) {
+            a[d] = ga[r * COMPS + d];
+            b[d] = USE_B ? gb[r * COMPS + d] : 0.f;
+        }
+        for (uint j = 0; j < NB; ++j)
+            for (uint d = 0; d < COMPS; ++d) {
+                const uint i = (r * NB + j) * COMPS + d;
+                const float gi = traj_grad_of(i, ka[j], a[d], kb[j], b[d], gs);
+                float pi;
+                const float pn = adam_value(i, gi, lr[j], beta1, beta2, eps, c1, c2, p, m, v, &pi);
+                bad_p |= !isfinite(pi);
+                bad_g |= !isfinite(gi);
+                bad_n |= !isfinite(pn);
+            }
+    }
+    adam_flags(bad_p, bad_g, bad_n, slot, t, flags);
 }
 
 // out [R, NB, COMPS] <- the gradient adam_traj forms (one work-item per float).

@@ -49,16 +49,6 @@ int choose_backward_batch(const DeviceInfo& d, int channels) {
     return 1;
 }
 
-// An environment override of an Auto choice: -1 when unset, 0 for value a, 1 for value b.
-int env_choice(const char* var, const char* a, const char* b) {
-    const char* env = std::getenv(var);
-    if (!env || !*env) return -1;
-    const std::string v = env;
-    if (v == a) return 0;
-    if (v == b) return 1;
-    throw InputError(std::string(var) + "='" + v + "' is not '" + a + "' or '" + b + "'");
-}
-
 RasterVariant choose_variant(const SplatConfig& cfg, const DeviceInfo& d) {
     if (cfg.raster != RasterVariant::Auto) return cfg.raster;
     if (const int c = env_choice("VGR_RASTER", "pixel", "tile"); c >= 0)

@@ -6,6 +6,16 @@
 #include <cmath>
 
 namespace vgr {
+namespace {
+
+bool choose_rows(AdamLayout layout, const DeviceInfo& d) {
+    if (layout != AdamLayout::Auto) return layout == AdamLayout::Rows;
+    if (const int c = env_choice("VGR_ADAM", "value", "rows"); c >= 0) return c == 1;
+    // rusticl keeps the per-value form, as it keeps the GPU-style rasterizer: CI runs that form too.
+    return d.type == "cpu" && d.implementation() != "rusticl";
+}
+
+}  // namespace
 
 Adam::Adam(Runtime& rt, AdamParams params) : rt_(rt), params_(params) {
     if (!(params.beta1 >= 0 && params.beta1 < 1) || !(params.beta2 >= 0 && params.beta2 < 1) || !(params.eps >= 0))
@@ -13,6 +23,7 @@ Adam::Adam(Runtime& rt, AdamParams params) : rt_(rt), params_(params) {
     k_ = rt.kernel("optim/adam_rows.cl", "adam_rows");
     wg_ = std::min<size_t>({64, k_.max_work_group(), rt.device().max_work_group_size});
     wg_ = std::max<size_t>(wg_, 1);
+    rows_ = choose_rows(params_.layout, rt.device());
     flags_ = rt.alloc<float>(3 * kFlagSlots, "adam.flags");
     clear_flags();
 }
@@ -47,10 +58,11 @@ void Adam::step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m,
 
 std::pair<Kernel*, Kernel*> Adam::traj_kernels(const TrajGrad& g) {
     const std::string opts = "-DNB=" + std::to_string(g.nb) + "u -DCOMPS=" + std::to_string(g.comps) +
-                             "u -DUSE_B=" + (g.gb ? "1" : "0") + " -DUSE_S=" + (g.gs ? "1" : "0");
+                             "u -DUSE_B=" + (g.gb ? "1" : "0") + " -DUSE_S=" + (g.gs ? "1" : "0") +
+                             " -DRB=" + std::to_string(kRowsPerItem) + "u";
     auto it = k_traj_.find(opts);
     if (it == k_traj_.end()) {
-        Kernel a = rt_.kernel("optim/adam_traj.cl", "adam_traj", opts);
+        Kernel a = rt_.kernel("optim/adam_traj.cl", rows_ ? "adam_traj_rows" : "adam_traj", opts);
         Kernel e = rt_.kernel("optim/adam_traj.cl", "traj_grad_expand", opts);
         it = k_traj_.emplace(opts, std::make_pair(std::move(a), std::move(e))).first;
     }
@@ -91,6 +103,13 @@ void Adam::step_traj(Buffer<float>& p, const TrajGrad& g, Buffer<float>& m, Buff
     const float bc2 = (float)(1.0 - std::pow((double)params_.beta2, t));
     // Unused inputs get a valid buffer that is never read.
     Kernel& k = *traj_kernels(g).first;
+    if (rows_) {
+        k.args((uint32_t)rows, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, *g.ga,
+               g.gb ? *g.gb : *g.ga, *g.wa, g.wb ? *g.wb : *g.wa, g.gs ? *g.gs : *g.ga, m, v, slot < 0 ? -1 : slot,
+               (float)t, flags_);
+        rt_.launch(k, Range((rows + kRowsPerItem - 1) / kRowsPerItem), Range(1));
+        return;
+    }
     k.args((uint32_t)n, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, *g.ga,
            g.gb ? *g.gb : *g.ga, *g.wa, g.wb ? *g.wb : *g.wa, g.gs ? *g.gs : *g.ga, m, v, slot < 0 ? -1 : slot,
            (float)t, flags_);

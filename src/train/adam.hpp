@@ -9,10 +9,17 @@
 
 namespace vgr {
 
+// How the trajectory groups' update is laid out on the device (kernels/optim/adam_traj.cl): one work-item
+// per value (GPUs), or per block of rows with the loop along each row (CPU devices, where the per-value form
+// gathers). Auto: $VGR_ADAM ("value" or "rows"), else rows on CPU devices but rusticl's, value elsewhere.
+// Both give the same values.
+enum class AdamLayout { Auto, Value, Rows };
+
 struct AdamParams {
     float beta1 = 0.9f;
     float beta2 = 0.999f;
     float eps = 1e-15f;  // METHOD.md
+    AdamLayout layout = AdamLayout::Auto;
 };
 
 // Adam's first and second moments of one parameter array (the shape of the parameters).
@@ -54,6 +61,8 @@ public:
     // out [rows, nb, comps] <- that gradient in full, as step_traj forms it (tests, FitState::gradients()).
     void expand(const TrajGrad& g, size_t rows, Buffer<float>& out);
     const AdamParams& params() const { return params_; }
+    // The layout chosen for this device (never Auto).
+    AdamLayout layout() const { return rows_ ? AdamLayout::Rows : AdamLayout::Value; }
     static constexpr int kFlagSlots = 16;
     // [3 kFlagSlots]: per slot, the first step since clear_flags() with a non-finite value before the update,
     // gradient, value after it (0: none).
@@ -70,6 +79,8 @@ private:
     Kernel k_;
     std::map<std::string, std::pair<Kernel, Kernel>> k_traj_;  // by build options
     size_t wg_;
+    bool rows_ = false;                         // adam_traj_rows instead of adam_traj (AdamLayout::Rows)
+    static constexpr size_t kRowsPerItem = 32;  // RB of adam_traj_rows
     Buffer<float> flags_;
 };
 
