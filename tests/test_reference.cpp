@@ -377,13 +377,17 @@ TEST_CASE("reference projects one Gaussian to hand-computed values") {
     // mid = 3.58, mid^2 - det = 4.2048, lambda_max = 3.58 + sqrt(4.2048) = 5.630561..., 3 sqrt = 7.1186...
     CHECK(pr.radius_real[0] == doctest::Approx(3 * std::sqrt(3.58 + std::sqrt(4.2048))).epsilon(1e-12));
     CHECK(pr.radius[0] == 8);
-    // x: (34.7 - 8)/16 = 1.67 -> 1, (34.7 + 8)/16 = 2.67 -> 3;  y: 4.3/16 -> 0, 20.3/16 = 1.27 -> 2.
+    // The alpha >= 1/255 box is smaller than the 3-sigma square: t = log(255 * 0.5), tm = 1.001 t + 1e-3,
+    // half-sizes sqrt(2 tm A) + 0.01 = 6.82 and sqrt(2 tm Cc) + 0.01 = 4.82 px.
+    const double tm = std::log(127.5) * 1.001 + 1e-3, rx = std::sqrt(2 * tm * A) + 0.01, ry = std::sqrt(2 * tm * Cc) + 0.01;
+    CHECK(pr.log_255o[0] == doctest::Approx(std::log(127.5)).epsilon(1e-12));
+    // x: (34.7 - 6.82)/16 = 1.74 -> 1, (34.7 + 6.82)/16 = 2.59 -> 3;  y: 7.48/16 -> 0, 17.12/16 = 1.07 -> 2.
     CHECK(pr.tile_rect[0] == 1);
     CHECK(pr.tile_rect[1] == 0);
     CHECK(pr.tile_rect[2] == 3);
     CHECK(pr.tile_rect[3] == 2);
-    CHECK(pr.tile_edges[0] == doctest::Approx(26.7 / 16).epsilon(1e-12));
-    CHECK(pr.tile_edges[3] == doctest::Approx(20.3 / 16).epsilon(1e-12));
+    CHECK(pr.tile_edges[0] == doctest::Approx((34.7 - rx) / 16).epsilon(1e-12));
+    CHECK(pr.tile_edges[3] == doctest::Approx((12.3 + ry) / 16).epsilon(1e-12));
 
     for (int i = 1; i < 4; ++i) {
         CAPTURE(i);
@@ -402,6 +406,39 @@ TEST_CASE("reference projects one Gaussian to hand-computed values") {
         const bool covered = tx == 1 || tx == 2;
         CHECK(fw.tile_lists[t].size() == (covered ? 1u : 0u));
     }
+}
+
+TEST_CASE("reference: a Gaussian's tiles are those its alpha >= 1/255 box reaches, none below opacity 1/255") {
+    // W = H = 64, identity view, round Gaussians (cov2d = s I) at pixel (24, 24), tiles 16 px. The 3-sigma
+    // square of s = 40 (radius 20) reaches (24 -+ 20) / 16: tiles 0..2 both ways, 9 tiles. At opacity 2/255 the alpha
+    // >= 1/255 box has half-size sqrt(2 tm s) + 0.01 with tm = 1.001 log 2 + 1e-3: 7.5 px, tiles 1 only;
+    // at opacity 0.9/255 alpha never reaches 1/255: culled. The device engines' tile lists match these
+    // lists on random scenes with faint Gaussians (test_splat.cpp).
+    Gaussians g;
+    g.n = 3;
+    g.P = 0;
+    g.L = 0;
+    g.C = 0;
+    const double c = 24.5 / 32 - 1;  // u = v = 24
+    g.means = {c, c, 1.0, c, c, 1.0, c, c, 1.0};
+    g.quats = {1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0};
+    g.log_scales.assign(9, std::log(std::sqrt(40.0 - 0.3) / 32));  // 32^2 s^2 + 0.3 = 40
+    auto logit = [](double o) { return std::log(o / (1 - o)); };
+    g.opacity_logits = {logit(0.9), logit(2.0 / 255), logit(0.9 / 255)};
+    g.colors.assign(9, 0.5);
+    const Projected pr = project(g, make_camera(64, 64), 0.0);
+    REQUIRE(pr.visible[0] == 1);
+    CHECK(pr.radius[0] == 20);  // ceil(3 sqrt(40 + sqrt(0.1))) = ceil(19.05); its alpha box (20.9 px) is larger
+    const int want0[4] = {0, 0, 3, 3}, want1[4] = {1, 1, 2, 2};
+    for (int k = 0; k < 4; ++k) CHECK(pr.tile_rect[k] == want0[k]);
+    REQUIRE(pr.visible[1] == 1);
+    const double tm = std::log(2.0) * 1.001 + 1e-3, half = std::sqrt(2 * tm * 40) + 0.01;
+    CHECK(half == doctest::Approx(7.46).epsilon(1e-3));
+    CHECK(pr.tile_edges[4] == doctest::Approx((24 - half) / 16).epsilon(1e-12));
+    for (int k = 0; k < 4; ++k) CHECK(pr.tile_rect[4 + k] == want1[k]);
+    CHECK(pr.log_255o[2] < 0);
+    CHECK(pr.visible[2] == 0);
+    for (int k = 0; k < 4; ++k) CHECK(pr.tile_rect[8 + k] == 0);
 }
 
 TEST_CASE("reference composites two overlapping Gaussians to hand-computed values") {

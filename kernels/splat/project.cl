@@ -49,6 +49,18 @@ __kernel void project_forward(const uint n, const int width, const int height,
     const float v = (p.y + 1.f) * fy - 0.5f;
     bool visible = p.z > VGR_NEAR && fabs(p.x) <= VGR_CULL_EXTENT && fabs(p.y) <= VGR_CULL_EXTENT && det > 0.f;
     int4 rect = (int4)(0, 0, 0, 0);
+    // Where alpha = o exp(-sigma) can reach 1/255: sigma <= t = log(255 o), an ellipse whose bounding box has
+    // half-sizes sqrt(2 t cov_xx), sqrt(2 t cov_yy) (the margins cover float rounding of sigma). The tile
+    // rectangle is the part of the 3-sigma square within that box, and t <= 0 culls: the pixels left out fail
+    // the 1/255 test anyway, so the image and gradients are unchanged and the lists shorter. The rasterizers
+    // also skip the box's rows and tiles outside it.
+    const float o = 1.f / (1.f + exp(-opacity_logits[i]));
+    const float t = log(255.f * o);
+    float2 ext = (float2)(-1.f, -1.f);
+    if (t > 0.f) {
+        const float tm = t * 1.001f + 1e-3f;
+        ext = (float2)(sqrt(2.f * tm * c00) + 0.01f, sqrt(2.f * tm * c11) + 0.01f);
+    } else visible = false;
     if (visible) {
         const float mid = 0.5f * (c00 + c11);
         const float lambda = mid + sqrt(max(VGR_LAMBDA_FLOOR, mid * mid - det));
@@ -56,10 +68,11 @@ __kernel void project_forward(const uint n, const int width, const int height,
         const int tiles_x = (width + VGR_TILE_SIZE - 1) / VGR_TILE_SIZE;
         const int tiles_y = (height + VGR_TILE_SIZE - 1) / VGR_TILE_SIZE;
         const float ts = (float)VGR_TILE_SIZE;
-        rect.x = clamp((int)floor((u - radius) / ts), 0, tiles_x);
-        rect.y = clamp((int)floor((v - radius) / ts), 0, tiles_y);
-        rect.z = clamp((int)floor((u + radius) / ts) + 1, 0, tiles_x);
-        rect.w = clamp((int)floor((v + radius) / ts) + 1, 0, tiles_y);
+        const float rx = min(radius, ext.x), ry = min(radius, ext.y);
+        rect.x = clamp((int)floor((u - rx) / ts), 0, tiles_x);
+        rect.y = clamp((int)floor((v - ry) / ts), 0, tiles_y);
+        rect.z = clamp((int)floor((u + rx) / ts) + 1, 0, tiles_x);
+        rect.w = clamp((int)floor((v + ry) / ts) + 1, 0, tiles_y);
         if (rect.z <= rect.x || rect.w <= rect.y) visible = false;
     }
     if (!visible) {
@@ -76,18 +89,8 @@ __kernel void project_forward(const uint n, const int width, const int height,
     vstore2((float2)(u, v), i, out_uv);
     out_depth[i] = p.z;
     vstore3((float3)(c11 / det, -c01 / det, c00 / det), i, out_conic);
-    const float o = 1.f / (1.f + exp(-opacity_logits[i]));
     out_opacity[i] = o;
-    // Where alpha = o exp(-sigma) can reach 1/255: sigma <= t = log(255 o), an ellipse whose bounding box has
-    // half-sizes sqrt(2 t cov_xx), sqrt(2 t cov_yy). The rasterizers skip rows and tiles outside it (a pure
-    // speed-up: those pixels fail the 1/255 test anyway); the margins cover float rounding of sigma.
-    const float t = log(255.f * o);
-    if (t > 0.f) {
-        const float tm = t * 1.001f + 1e-3f;
-        vstore2((float2)(sqrt(2.f * tm * c00) + 0.01f, sqrt(2.f * tm * c11) + 0.01f), i, out_extent);
-    } else {
-        vstore2((float2)(-1.f, -1.f), i, out_extent);
-    }
+    vstore2(ext, i, out_extent);
     vstore4(rect, i, out_rect);
     out_ntiles[i] = (uint)((rect.z - rect.x) * (rect.w - rect.y));
     out_depth_key[i] = as_uint(p.z);  // p.z > 0: the float's bits order like its value

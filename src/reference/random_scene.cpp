@@ -63,6 +63,7 @@ bool near_own_boundary(const Projected& pr, int i, int W, int H) {
         return true;
     if (z <= 0.01 || std::abs(x) > 1.3 || std::abs(y) > 1.3) return false;  // robustly culled
     if (dist_to_integer(pr.radius_real[i]) < 1e-3) return true;
+    if (std::abs(pr.log_255o[i]) < 1e-3) return true;  // alpha 1/255 reachable or not
     for (int k = 0; k < 4; ++k)
         if (dist_to_integer(pr.tile_edges[4 * i + k]) < 1e-3) return true;
     return false;

@@ -214,6 +214,7 @@ Projected project(const Gaussians& g, const Camera& cam, double tau) {
     out.tile_rect.assign(4 * n, 0);
     out.radius_real.assign(n, 0.0);
     out.tile_edges.assign(4 * n, 0.0);
+    out.log_255o.assign(n, 0.0);
 
     for (int i = 0; i < n; ++i) {
         const Geometry e = evaluate(g, cam, Rv, b, i);
@@ -228,6 +229,8 @@ Projected project(const Gaussians& g, const Camera& cam, double tau) {
         // that scene generators can keep culled ones away from the boundaries too); radius and tile_rect
         // stay 0 for culled Gaussians.
         int r = 0;
+        const double t = std::log(255.0 * out.opacity[i]);
+        out.log_255o[i] = t;
         if (e.det > 0) {
             out.conic[3 * i] = e.Cc / e.det;
             out.conic[3 * i + 1] = -e.B / e.det;
@@ -236,13 +239,21 @@ Projected project(const Gaussians& g, const Camera& cam, double tau) {
             const double lambda_max = mid + std::sqrt(std::max(kMinLambdaGap, mid * mid - e.det));
             out.radius_real[i] = 3 * std::sqrt(lambda_max);
             r = static_cast<int>(std::ceil(out.radius_real[i]));
-            out.tile_edges[4 * i + 0] = (u - r) / kTile;
-            out.tile_edges[4 * i + 1] = (u + r) / kTile;
-            out.tile_edges[4 * i + 2] = (v - r) / kTile;
-            out.tile_edges[4 * i + 3] = (v + r) / kTile;
+            // The tiles reached by both the 3-sigma square and the box where alpha = o exp(-sigma) can reach
+            // 1/255 (sigma <= t: half-sizes sqrt(2 t cov_xx), sqrt(2 t cov_yy), with project.cl's margins).
+            double rx = r, ry = r;
+            if (t > 0) {
+                const double tm = t * 1.001 + 1e-3;
+                rx = std::min(rx, std::sqrt(2 * tm * e.A) + 0.01);
+                ry = std::min(ry, std::sqrt(2 * tm * e.Cc) + 0.01);
+            }
+            out.tile_edges[4 * i + 0] = (u - rx) / kTile;
+            out.tile_edges[4 * i + 1] = (u + rx) / kTile;
+            out.tile_edges[4 * i + 2] = (v - ry) / kTile;
+            out.tile_edges[4 * i + 3] = (v + ry) / kTile;
         }
         const bool culled = e.p[2] <= kNearZ || std::abs(e.p[0]) > kMaxXY || std::abs(e.p[1]) > kMaxXY ||
-                            e.det <= 0;
+                            e.det <= 0 || t <= 0;
         if (culled) continue;
         auto clampi = [](int x, int lo, int hi) { return std::min(std::max(x, lo), hi); };
         const int x0 = clampi(static_cast<int>(std::floor(out.tile_edges[4 * i + 0])), 0, tiles_x);

@@ -44,9 +44,12 @@ struct Projected {
     std::vector<int> radius;       // [N]
     std::vector<int> tile_rect;    // [N,4] x0,y0,x1,y1 (exclusive ends); zeros when culled
     // Real-valued quantities that integer decisions were taken from, for tests that want to avoid
-    // scenes sitting on a decision boundary: 3*sqrt(lambda_max) and (u-r)/16,(u+r)/16,(v-r)/16,(v+r)/16.
+    // scenes sitting on a decision boundary: 3*sqrt(lambda_max), (u-rx)/16,(u+rx)/16,(v-ry)/16,(v+ry)/16
+    // with rx, ry the smaller of r and the alpha >= 1/255 box's half-sizes (project.cl), and log(255 o)
+    // (<= 0: the Gaussian can reach alpha 1/255 nowhere and is culled).
     std::vector<double> radius_real;  // [N]
     std::vector<double> tile_edges;   // [N,4]
+    std::vector<double> log_255o;     // [N]
 };
 
 struct Image {
