@@ -379,7 +379,8 @@ TEST_CASE("reference projects one Gaussian to hand-computed values") {
     CHECK(pr.radius[0] == 8);
     // The alpha >= 1/255 box is smaller than the 3-sigma square: t = log(255 * 0.5), tm = 1.001 t + 1e-3,
     // half-sizes sqrt(2 tm A) + 0.01 = 6.82 and sqrt(2 tm Cc) + 0.01 = 4.82 px.
-    const double tm = std::log(127.5) * 1.001 + 1e-3, rx = std::sqrt(2 * tm * A) + 0.01, ry = std::sqrt(2 * tm * Cc) + 0.01;
+    const double tm = std::log(127.5) * 1.001 + 1e-3;
+    const double rx = std::sqrt(2 * tm * A) + 0.01, ry = std::sqrt(2 * tm * Cc) + 0.01;
     CHECK(pr.log_255o[0] == doctest::Approx(std::log(127.5)).epsilon(1e-12));
     // x: (34.7 - 6.82)/16 = 1.74 -> 1, (34.7 + 6.82)/16 = 2.59 -> 3;  y: 7.48/16 -> 0, 17.12/16 = 1.07 -> 2.
     CHECK(pr.tile_rect[0] == 1);
@@ -410,9 +411,9 @@ TEST_CASE("reference projects one Gaussian to hand-computed values") {
 
 TEST_CASE("reference: a Gaussian's tiles are those its alpha >= 1/255 box reaches, none below opacity 1/255") {
     // W = H = 64, identity view, round Gaussians (cov2d = s I) at pixel (24, 24), tiles 16 px. The 3-sigma
-    // square of s = 40 (radius 20) reaches (24 -+ 20) / 16: tiles 0..2 both ways, 9 tiles. At opacity 2/255 the alpha
-    // >= 1/255 box has half-size sqrt(2 tm s) + 0.01 with tm = 1.001 log 2 + 1e-3: 7.5 px, tiles 1 only;
-    // at opacity 0.9/255 alpha never reaches 1/255: culled. The device engines' tile lists match these
+    // square of s = 40 (radius 20) reaches (24 -+ 20) / 16: tiles 0..2 both ways, 9 tiles. At opacity 2/255
+    // the alpha >= 1/255 box has half-size sqrt(2 tm s) + 0.01 with tm = 1.001 log 2 + 1e-3: 7.5 px, tile 1
+    // only; at opacity 0.9/255 alpha never reaches 1/255: culled. The device engines' tile lists match these
     // lists on random scenes with faint Gaussians (test_splat.cpp).
     Gaussians g;
     g.n = 3;

@@ -1285,54 +1285,54 @@ TEST_CASE("train: Adam with the gradient in compact form matches a reference Ada
     const Case cases[] = {{41, 6, 3, 2, true, false}, {41, 6, 3, 2, true, true}, {33, 6, 4, 2, false, false},
                           {29, 1, 3, 1, true, false}, {10, 5, 3, 0, true, true}};
     for_each_device([&](Runtime& rt) {
-      std::vector<std::vector<float>> finals[2];  // per layout, per case: the parameters after the steps
-      for (const AdamLayout layout : {AdamLayout::Value, AdamLayout::Rows}) {
-        AdamParams ap;
-        ap.layout = layout;
-        Adam adam(rt, ap);
-        REQUIRE(adam.layout() == layout);
-        for (const auto& c : cases) {
-            INFO((layout == AdamLayout::Rows ? "rows" : "value") << " layout, " << c.rows << " rows, nb " << c.nb
-                        << ", comps " << c.comps << ", split " << c.split << (c.b ? ", gb" : "") << (c.s ? ", gs" : ""));
-            const size_t n = (size_t)c.rows * c.nb * c.comps, width = (size_t)c.nb * c.comps;
-            auto p = random_vec(n, 1, -1, 1);
-            std::vector<double> m(n, 0.0), v(n, 0.0);
-            auto dp = rt.upload(to_f(p), "p");
-            auto dm = rt.upload(std::vector<float>(n, 0.f), "m");
-            auto dv = rt.upload(std::vector<float>(n, 0.f), "v");
-            auto dga = rt.alloc<float>((size_t)c.rows * c.comps, "ga"), dgb = rt.alloc<float>((size_t)c.rows * c.comps, "gb");
-            auto dwa = rt.alloc<float>((size_t)c.nb, "wa"), dwb = rt.alloc<float>((size_t)c.nb, "wb");
-            auto dgs = rt.alloc<float>(n, "gs"), full = rt.alloc<float>(n, "full");
-            TrajGrad tg;
-            tg.ga = &dga, tg.wa = &dwa, tg.nb = c.nb, tg.comps = c.comps;
-            if (c.b) tg.gb = &dgb, tg.wb = &dwb;
-            if (c.s) tg.gs = &dgs;
-            for (int t = 1; t <= 4; ++t) {
-                const auto ga = random_vec((size_t)c.rows * c.comps, 20 + t, -2, 2), gb = random_vec(ga.size(), 30 + t, -2, 2);
-                const auto wa = random_vec((size_t)c.nb, 40 + t, -1, 1), wb = random_vec((size_t)c.nb, 50 + t, -1, 1);
-                const auto gs = random_vec(n, 60 + t, -0.5, 0.5);
-                for (auto [b, h] : {std::pair{&dga, &ga}, {&dgb, &gb}, {&dwa, &wa}, {&dwb, &wb}, {&dgs, &gs}}) rt.write(*b, to_f(*h));
-                std::vector<double> g(n);
-                for (size_t i = 0; i < n; ++i) {
-                    const size_t r = i / width, j = (i % width) / c.comps, d = i % c.comps;
-                    const double ra = (float)wa[j] * (double)(float)ga[r * c.comps + d];
-                    const double rb = c.b ? (float)wb[j] * (double)(float)gb[r * c.comps + d] : 0.0;
-                    g[i] = ra + rb + (c.s ? (double)(float)gs[i] : 0.0);
+        std::vector<std::vector<float>> finals[2];  // per layout, per case: the parameters after the steps
+        for (const AdamLayout layout : {AdamLayout::Value, AdamLayout::Rows}) {
+            AdamParams ap;
+            ap.layout = layout;
+            Adam adam(rt, ap);
+            REQUIRE(adam.layout() == layout);
+            for (const auto& c : cases) {
+                INFO((layout == AdamLayout::Rows ? "rows" : "value") << " layout, " << c.rows << " rows, nb " << c.nb
+                     << ", comps " << c.comps << ", split " << c.split << (c.b ? ", gb" : "") << (c.s ? ", gs" : ""));
+                const size_t n = (size_t)c.rows * c.nb * c.comps, width = (size_t)c.nb * c.comps;
+                auto p = random_vec(n, 1, -1, 1);
+                std::vector<double> m(n, 0.0), v(n, 0.0);
+                auto dp = rt.upload(to_f(p), "p");
+                auto dm = rt.upload(std::vector<float>(n, 0.f), "m");
+                auto dv = rt.upload(std::vector<float>(n, 0.f), "v");
+                auto dga = rt.alloc<float>((size_t)c.rows * c.comps, "ga"), dgb = rt.alloc<float>((size_t)c.rows * c.comps, "gb");
+                auto dwa = rt.alloc<float>((size_t)c.nb, "wa"), dwb = rt.alloc<float>((size_t)c.nb, "wb");
+                auto dgs = rt.alloc<float>(n, "gs"), full = rt.alloc<float>(n, "full");
+                TrajGrad tg;
+                tg.ga = &dga, tg.wa = &dwa, tg.nb = c.nb, tg.comps = c.comps;
+                if (c.b) tg.gb = &dgb, tg.wb = &dwb;
+                if (c.s) tg.gs = &dgs;
+                for (int t = 1; t <= 4; ++t) {
+                    const auto ga = random_vec((size_t)c.rows * c.comps, 20 + t, -2, 2), gb = random_vec(ga.size(), 30 + t, -2, 2);
+                    const auto wa = random_vec((size_t)c.nb, 40 + t, -1, 1), wb = random_vec((size_t)c.nb, 50 + t, -1, 1);
+                    const auto gs = random_vec(n, 60 + t, -0.5, 0.5);
+                    for (auto [b, h] : {std::pair{&dga, &ga}, {&dgb, &gb}, {&dwa, &wa}, {&dwb, &wb}, {&dgs, &gs}}) rt.write(*b, to_f(*h));
+                    std::vector<double> g(n);
+                    for (size_t i = 0; i < n; ++i) {
+                        const size_t r = i / width, j = (i % width) / c.comps, d = i % c.comps;
+                        const double ra = (float)wa[j] * (double)(float)ga[r * c.comps + d];
+                        const double rb = c.b ? (float)wb[j] * (double)(float)gb[r * c.comps + d] : 0.0;
+                        g[i] = ra + rb + (c.s ? (double)(float)gs[i] : 0.0);
+                    }
+                    adam.expand(tg, (size_t)c.rows, full);
+                    CHECK(compare(g, rt.read(full)).max_abs <= 1e-6);  // the gradient the update forms
+                    const float lr_a = (float)(1e-2 / t), lr_b = (float)(3e-4 / t);
+                    ref::adam_rows_step(p, g, m, v, (int)width, c.split * c.comps, lr_a, lr_b, t, 0.9f, 0.999f, 1e-15f);
+                    adam.step_traj(dp, tg, dm, dv, (size_t)c.rows, c.split, lr_a, lr_b, t);
                 }
-                adam.expand(tg, (size_t)c.rows, full);
-                CHECK(compare(g, rt.read(full)).max_abs <= 1e-6);  // the gradient the update forms
-                const float lr_a = (float)(1e-2 / t), lr_b = (float)(3e-4 / t);
-                ref::adam_rows_step(p, g, m, v, (int)width, c.split * c.comps, lr_a, lr_b, t, 0.9f, 0.999f, 1e-15f);
-                adam.step_traj(dp, tg, dm, dv, (size_t)c.rows, c.split, lr_a, lr_b, t);
+                finals[layout == AdamLayout::Rows].push_back(rt.read(dp));
+                const auto ep = compare(p, finals[layout == AdamLayout::Rows].back()), em = compare(m, rt.read(dm)),
+                           ev = compare(v, rt.read(dv));
+                CHECK(ep.max_abs <= 1e-6);
+                CHECK(em.rel_l2 <= 1e-6);
+                CHECK(ev.rel_l2 <= 1e-6);
             }
-            finals[layout == AdamLayout::Rows].push_back(rt.read(dp));
-            const auto ep = compare(p, finals[layout == AdamLayout::Rows].back()), em = compare(m, rt.read(dm)),
-                       ev = compare(v, rt.read(dv));
-            CHECK(ep.max_abs <= 1e-6);
-            CHECK(em.rel_l2 <= 1e-6);
-            CHECK(ev.rel_l2 <= 1e-6);
         }
-      }
         // The two layouts give the same values.
         REQUIRE(finals[0].size() == finals[1].size());
         for (size_t i = 0; i < finals[0].size(); ++i) CHECK(finals[0][i] == finals[1][i]);
