@@ -6,8 +6,8 @@
 // r = (|du| + |dv|) / 2, only where alpha >= min_alpha, weight
 // w = confidence(t2) exp(-2 |t2 - t1| / T); only points visible at t1 and t2; the worst 2% of the valid
 // residuals are dropped; L = sum w r / (kept points) / max(H, W). Launches: residuals (and sort keys),
-// the sort, the threshold (a binary search), the sums (work-group partials and a one-work-group finish, fixed
-// order), the gradient (per pixel: several query points can share one, e.g. imported tracks at a smaller
+// the sort, the threshold (a binary search), the sums (loss/group_sum.h: work-group partials and a
+// one-work-group finish, fixed order), the gradient (per pixel: several query points can share one, e.g. imported tracks at a smaller
 // working size; the points grouped by pixel once per query frame).
 
 __kernel void flow_residuals(const uint npts, const int width, const int height, const int t1, const int t2,
@@ -64,15 +64,18 @@ __kernel void flow_threshold(const uint npts,
 #ifndef FLOW_WG
 #define FLOW_WG 64
 #endif
+#define WG FLOW_WG
+#include "loss/group_sum.h"
 
-// Per work-group sums over the kept points (r valid and <= threshold) of w r and of 1, in a fixed tree.
+// Per work-group sums over the kept points (r valid and <= threshold) of w r and of 1 (group_sum3, whose
+// third row is unused).
 __kernel void flow_partials(const uint npts, const int t1, const int t2, const int frames,
                             __global const float* tracks,   // [T,N,4]
                             __global const float* resid,    // [N]
                             __global const float* stats,    // [4] threshold in [2]
-                            __global float* partials) {     // [2,G]
-    __local float s_sum[FLOW_WG], s_cnt[FLOW_WG];
-    const uint n = get_global_id(0), l = get_local_id(0), G = get_num_groups(0);
+                            __global float* partials) {     // [3,G]
+    __local float red[3][WG];
+    const uint n = get_global_id(0);
     const float thr = stats[2];
     const float decay = exp(-2.f * fabs((float)(t2 - t1)) / (float)frames);
     float v = 0.f, c = 0.f;
@@ -83,49 +86,16 @@ __kernel void flow_partials(const uint npts, const int t1, const int t2, const i
             c = 1.f;
         }
     }
-    s_sum[l] = v;
-    s_cnt[l] = c;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    for (uint h = FLOW_WG / 2; h > 0; h >>= 1) {
-        if (l < h) {
-            s_sum[l] += s_sum[l + h];
-            s_cnt[l] += s_cnt[l + h];
-        }
-        barrier(CLK_LOCAL_MEM_FENCE);
-    }
-    if (l == 0) {
-        partials[get_group_id(0)] = s_sum[0];
-        partials[G + get_group_id(0)] = s_cnt[0];
-    }
+    group_sum3(red, get_local_id(0), v, c, 0.f, get_num_groups(0), get_group_id(0), partials);
 }
 
 // One work-group of FLOW_WG: the partial sums in a fixed order -> out[0] loss (before the weight), out[1]
-// kept points.
+// kept points (partials_mean).
 __kernel void flow_finish(const uint groups, const int width, const int height,
-                          __global const float* partials,  // [2,G]
+                          __global const float* partials,  // [3,G]
                           __global float* out) {           // [4]
-    __local float s_sum[FLOW_WG], s_cnt[FLOW_WG];
-    const uint l = get_local_id(0);
-    float v = 0.f, c = 0.f;
-    for (uint g = l; g < groups; g += FLOW_WG) {
-        v += partials[g];
-        c += partials[groups + g];
-    }
-    s_sum[l] = v;
-    s_cnt[l] = c;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    for (uint h = FLOW_WG / 2; h > 0; h >>= 1) {
-        if (l < h) {
-            s_sum[l] += s_sum[l + h];
-            s_cnt[l] += s_cnt[l + h];
-        }
-        barrier(CLK_LOCAL_MEM_FENCE);
-    }
-    if (l == 0) {
-        const float kept = s_cnt[0];
-        out[0] = kept > 0.f ? s_sum[0] / (kept * (float)max(width, height)) : 0.f;
-        out[1] = kept;
-    }
+    __local float rs[WG], rc[WG];
+    partials_mean(groups, width, height, partials, out, rs, rc);
 }
 
 // The query pixel of each point of query frame t1 as a sort key (~0 when not visible at t1 or outside), for

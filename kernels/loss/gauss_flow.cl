@@ -103,7 +103,7 @@ __kernel void gflow_reduce(const uint groups, const int width, const int height,
                            __global const float* partials,  // [3,G]
                            __global float* out) {           // [2]
     __local float rs[WG], rc[WG];
-    per_gaussian_mean(groups, width, height, partials, out, rs, rc);
+    partials_mean(groups, width, height, partials, out, rs, rc);
 }
 
 // weight * dL/d(pos_coefs), added; the canonical means get none (u2 - u1 does not depend on them).

@@ -70,7 +70,7 @@ __kernel void gmask_reduce(const uint groups, const int width, const int height,
                            __global const float* partials,  // [3,G]
                            __global float* out) {           // [2]
     __local float rs[WG], rc[WG];
-    per_gaussian_mean(groups, width, height, partials, out, rs, rc);
+    partials_mean(groups, width, height, partials, out, rs, rc);
 }
 
 // weight * dL/d(position at t), added to v_mu [N,3] (x and y; the trainer's Adam carries it to the mean and

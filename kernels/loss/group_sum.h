@@ -1,7 +1,7 @@
 // Owns: the loss kernels' deterministic work-group reduction: three values per work-item summed into
 // partials[k*G + g] with one barrier and a fixed-order sum by work-item 0 (a barrier tree costs more on
-// CPU devices), and the per-Gaussian terms' total from those partials. WG (the work-group size) is defined
-// by the including file.
+// CPU devices), and the mean of a term from those partials (the flow term and the per-Gaussian terms). WG
+// (the work-group size) is defined by the including file.
 #ifndef VGR_GROUP_SUM_H
 #define VGR_GROUP_SUM_H
 
@@ -24,10 +24,10 @@ inline void group_sum3(__local float (*red)[WG], const uint lid, float a, float 
     }
 }
 
-// The total of a per-Gaussian term from group_sum3's partials, by one work-group of WG (each work-item a
-// strided slice, work-item 0 the WG slices in order: repeatable): out[0] = sum / (count max(W, H)),
-// out[1] = count. rs, rc: __local [WG] of the calling kernel.
-inline void per_gaussian_mean(const uint groups, const int width, const int height, __global const float* partials,
+// The mean of a term from group_sum3's partials (row 0 its sum, row 1 its count), by one work-group of WG
+// (each work-item a strided slice, work-item 0 the WG slices in order: repeatable):
+// out[0] = sum / (count max(W, H)), out[1] = count. rs, rc: __local [WG] of the calling kernel.
+inline void partials_mean(const uint groups, const int width, const int height, __global const float* partials,
                           __global float* out, __local float* rs, __local float* rc) {
     const uint l = get_local_id(0);
     float s = 0.f, c = 0.f;

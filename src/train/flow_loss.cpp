@@ -23,7 +23,7 @@ FlowLoss::FlowLoss(Runtime& rt, int width, int height, int frames, size_t points
     index_ = rt.alloc<uint32_t>(std::max<size_t>(npts_, 1), "flow.index");
     keys_tmp_ = rt.alloc<uint32_t>(std::max<size_t>(npts_, 1), "flow.keys_tmp");
     index_tmp_ = rt.alloc<uint32_t>(std::max<size_t>(npts_, 1), "flow.index_tmp");
-    partials_ = rt.alloc<float>(2 * groups_, "flow.partials");
+    partials_ = rt.alloc<float>(3 * groups_, "flow.partials");
     stats_ = rt.alloc<float>(4, "flow.stats");
     rt.fill(stats_, 0.f);
 }
