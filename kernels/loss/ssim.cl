@@ -1,6 +1,7 @@
 // Owns: the render loss L = 0.8 mean|x - y| + 0.2 (1 - mean SSIM) on planar [3,H,W] images and its
-// gradient: separable 11x11 Gaussian blurs (zero padding, 'same' size) of the 5 forward maps, the SSIM map
-// with per-work-group partial sums of |x - y|, SSIM and (x - y)^2, and the 3 backward blurs -> dL/dx.
+// gradient: separable 11x11 Gaussian blurs (zero padding, 'same' size) of the 5 forward maps, the SSIM map,
+// per-work-group partial sums of |x - y|, SSIM and (x - y)^2 (a work-item per row), and the 3 backward
+// blurs -> dL/dx.
 //
 // Layout (so that no blur tap needs a bounds check and PoCL vectorises the unrolled taps across
 // work-items): every launch is 2D, Wx = round_up(W, WG) columns wide with work-groups (WG, 1), rows
@@ -64,16 +65,13 @@ __kernel void ssim_blur_h5(const int Wx, const int Hp, const int Ws,
 }
 
 // Vertical blur of the 5 maps, the SSIM map and its derivatives w.r.t. the blurred maps that depend on x:
-// coef = ssim_scale * [dS/dmu_x, dS/dE[xx], dS/dE[xy]] (0 outside the image);
-// partials[k*G + g] for k = |x-y|, SSIM, (x-y)^2. Global (Wx, 3H).
+// coef = ssim_scale * [dS/dmu_x, dS/dE[xx], dS/dE[xy]] (0 outside the image), smap = SSIM. No barrier (the
+// sums are ssim_sums': with one here PoCL ran this kernel 1.7 times as long). Global (Wx, 3H).
 __kernel void ssim_blur_v5(const int W, const int H, const int Wx, const int Ws, const float ssim_scale,
                            __global const float* h5,     // [5,3,Hp,Wx]
-                           __global const float* xp,     // [3,Hp,Ws]
-                           __global const float* yp,     // [3,Hp,Ws]
                            __global float* coef,         // [3,3,Hp,Ws]
-                           __global float* partials) {   // [3,G] G = work-groups of the launch
-    __local float red[3][WG];
-    const int col = get_global_id(0), row = get_global_id(1), lid = get_local_id(0);
+                           __global float* smap) {       // [3H,Wx]
+    const int col = get_global_id(0), row = get_global_id(1);
     const int Hp = H + 2 * SR;
     const int c = row / H, yr = row - c * H;
     const bool inside = col < W;
@@ -105,9 +103,30 @@ __kernel void ssim_blur_v5(const int W, const int H, const int Wx, const int Ws,
     coef[o] = inside ? ca : 0.0f;  // outside the image: keep the zero border zero
     coef[cplane + o] = inside ? cb : 0.0f;
     coef[2 * cplane + o] = inside ? cc : 0.0f;
-    const float d = xp[o] - yp[o];  // 0 outside the image
-    group_sum3(red, lid, fabs(d), inside ? s : 0.0f, d * d, get_num_groups(0) * get_num_groups(1),
-               get_group_id(1) * get_num_groups(0) + get_group_id(0), partials);
+    smap[(size_t)row * Wx + col] = s;
+}
+
+// partials[k*G + g] for k = |x-y|, SSIM, (x-y)^2: one work-item per image row (rows channel-major) summing
+// its W pixels in order, group_sum3 over the work-group's rows. Global round_up(3H, WG).
+__kernel void ssim_sums(const int W, const int H, const int Wx, const int Ws,
+                        __global const float* smap,   // [3H,Wx]
+                        __global const float* xp,     // [3,Hp,Ws]
+                        __global const float* yp,     // [3,Hp,Ws]
+                        __global float* partials) {   // [3,G] G = work-groups of the launch
+    __local float red[3][WG];
+    const int row = get_global_id(0);
+    float sa = 0.0f, ss = 0.0f, sq = 0.0f;
+    if (row < 3 * H) {
+        const int c = row / H, yr = row - c * H;
+        const size_t o = (size_t)(c * (H + 2 * SR) + yr + SR) * Ws + SR, so = (size_t)row * Wx;
+        for (int x = 0; x < W; ++x) {
+            const float d = xp[o + x] - yp[o + x];
+            sa += fabs(d);
+            ss += smap[so + x];
+            sq += d * d;
+        }
+    }
+    group_sum3(red, get_local_id(0), sa, ss, sq, get_num_groups(0), get_group_id(0), partials);
 }
 
 // Horizontal blur of the 3 coefficient maps on every padded row (the window is symmetric, so the adjoint

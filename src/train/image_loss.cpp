@@ -26,22 +26,25 @@ ImageLoss::ImageLoss(Runtime& rt, int width, int height) : rt_(rt), W_(width), H
         k_pad_ = rt.kernel("loss/ssim.cl", "ssim_pad", opt);
         k_h5_ = rt.kernel("loss/ssim.cl", "ssim_blur_h5", opt);
         k_v5_ = rt.kernel("loss/ssim.cl", "ssim_blur_v5", opt);
+        k_sums_ = rt.kernel("loss/ssim.cl", "ssim_sums", opt);
         k_h3_ = rt.kernel("loss/ssim.cl", "ssim_blur_h3", opt);
         k_grad_ = rt.kernel("loss/ssim.cl", "ssim_grad", opt);
         k_reduce_ = rt.kernel("loss/reduce.cl", "reduce_partials", opt);
-        return std::min({k_pad_.max_work_group(), k_h5_.max_work_group(), k_v5_.max_work_group(), k_h3_.max_work_group(),
-                         k_grad_.max_work_group(), k_reduce_.max_work_group()});
+        return std::min({k_pad_.max_work_group(), k_h5_.max_work_group(), k_v5_.max_work_group(),
+                         k_sums_.max_work_group(), k_h3_.max_work_group(), k_grad_.max_work_group(),
+                         k_reduce_.max_work_group()});
     });
     const size_t R = VGR_SSIM_RADIUS;
     gx_ = round_up((size_t)W_, wg_);
     hp_ = (size_t)H_ + 2 * R;
     ws_ = gx_ + 2 * R;
-    groups_ = gx_ / wg_ * 3 * (size_t)H_;
+    groups_ = round_up(3 * (size_t)H_, wg_) / wg_;
     // The zero borders of the padded planes are written here once; the kernels only write zeros there.
     xp_ = rt.alloc<float>(3 * hp_ * ws_, "image_loss.x_padded");
     yp_ = rt.alloc<float>(3 * hp_ * ws_, "image_loss.y_padded");
     h5_ = rt.alloc<float>(5 * 3 * hp_ * gx_, "image_loss.blur_h");
     coef_ = rt.alloc<float>(3 * 3 * hp_ * ws_, "image_loss.coef");
+    smap_ = rt.alloc<float>(3 * (size_t)H_ * gx_, "image_loss.ssim_map");
     rt.fill(xp_, 0.0f);
     rt.fill(yp_, 0.0f);
     rt.fill(coef_, 0.0f);
@@ -64,8 +67,10 @@ void ImageLoss::forward(const Buffer<float>& x, const Buffer<float>& y, float ss
     rt_.launch(k_pad_, Range(gx_, 3 * (size_t)H_), local);
     k_h5_.args(wx, hp, ws, xp_, yp_, h5_);
     rt_.launch(k_h5_, Range(gx_, 3 * hp_), local);
-    k_v5_.args(W_, H_, wx, ws, ssim_scale, h5_, xp_, yp_, coef_, partials_);
+    k_v5_.args(W_, H_, wx, ws, ssim_scale, h5_, coef_, smap_);
     rt_.launch(k_v5_, Range(gx_, 3 * (size_t)H_), local);
+    k_sums_.args(W_, H_, wx, ws, smap_, xp_, yp_, partials_);
+    rt_.launch(k_sums_, Range(groups_ * wg_), Range(wg_));
     k_reduce_.args((uint32_t)groups_, (float)(1.0 / (double)n), partials_, terms_);
     rt_.launch(k_reduce_, Range(wg_, 3), Range(wg_, 1));
 }

@@ -31,11 +31,12 @@ private:
     Runtime& rt_;
     int W_, H_;
     size_t wg_, gx_, hp_, ws_, groups_;  // work-group, launch width Wx, padded rows Hp and row stride Ws
-    Kernel k_pad_, k_h5_, k_v5_, k_h3_, k_grad_, k_reduce_;
+    Kernel k_pad_, k_h5_, k_v5_, k_sums_, k_h3_, k_grad_, k_reduce_;
     // Hp = H + 10 rows, Ws = Wx + 10 columns: zero-bordered planes of the 'same' convolution (ssim.cl).
     Buffer<float> xp_, yp_;   // [3,Hp,Ws]
     Buffer<float> h5_;        // [5,3,Hp,Wx] horizontal blurs; its first [3,3,Hp,Wx] reused by the backward
     Buffer<float> coef_;      // [3,3,Hp,Ws]
+    Buffer<float> smap_;      // [3H,Wx] the SSIM map
     Buffer<float> partials_;  // [3,G]
     Buffer<float> terms_;     // [3]
 };
