@@ -1346,46 +1346,88 @@ TEST_CASE("train: Adam with the gradient in compact form matches a reference Ada
     });
 }
 
+TEST_CASE("train: Adam's per-value and CPU block layouts match a reference Adam and each other on plain rows") {
+    // Adam::step_rows (kernels/optim/adam_rows.cl: adam_rows or adam_rows_blocks) over sizes that are not
+    // multiples of the block, with one rate (width 1, as every plain group of the trainer) and two per row.
+    struct Case { size_t n; int width, split; };
+    const Case cases[] = {{1000, 1, 1}, {257, 1, 0}, {6 * 91, 6, 4}, {5, 1, 1}};
+    for_each_device([&](Runtime& rt) {
+        std::vector<std::vector<float>> finals[2];
+        for (const AdamLayout layout : {AdamLayout::Value, AdamLayout::Rows}) {
+            AdamParams ap;
+            ap.layout = layout;
+            Adam adam(rt, ap);
+            for (const auto& c : cases) {
+                INFO((layout == AdamLayout::Rows ? "rows" : "value") << " layout, n " << c.n << ", width " << c.width
+                                                                     << ", split " << c.split);
+                auto p = random_vec(c.n, 3, -1, 1);
+                std::vector<double> m(c.n, 0.0), v(c.n, 0.0);
+                auto dp = rt.upload(to_f(p), "p"), dg = rt.alloc<float>(c.n, "g");
+                auto dm = rt.upload(std::vector<float>(c.n, 0.f), "m"), dv = rt.upload(std::vector<float>(c.n, 0.f), "v");
+                for (int t = 1; t <= 3; ++t) {
+                    const auto g = random_vec(c.n, 70 + t, -2, 2);
+                    rt.write(dg, to_f(g));
+                    const float lr_a = (float)(1e-2 / t), lr_b = (float)(3e-4 / t);
+                    ref::adam_rows_step(p, g, m, v, c.width, c.split, lr_a, lr_b, t, 0.9f, 0.999f, 1e-15f);
+                    adam.step_rows(dp, dg, dm, dv, c.n, c.width, c.split, lr_a, lr_b, t);
+                }
+                finals[layout == AdamLayout::Rows].push_back(rt.read(dp));
+                CHECK(compare(p, finals[layout == AdamLayout::Rows].back()).max_abs <= 1e-6);
+                CHECK(compare(m, rt.read(dm)).rel_l2 <= 1e-6);
+                CHECK(compare(v, rt.read(dv)).rel_l2 <= 1e-6);
+            }
+        }
+        REQUIRE(finals[0].size() == finals[1].size());
+        for (size_t i = 0; i < finals[0].size(); ++i) CHECK(finals[0][i] == finals[1][i]);
+    });
+}
+
 TEST_CASE("train: Adam's numerical guard records the first step of a non-finite value, gradient or update by slot") {
     for_each_device([&](Runtime& rt) {
-        Adam adam(rt);
-        const size_t n = 300;
-        auto p = rt.upload(std::vector<float>(n, 0.5f), "p");
-        auto m = rt.upload(std::vector<float>(n, 0.f), "m");
-        auto v = rt.upload(std::vector<float>(n, 0.f), "v");
-        std::vector<float> g(n, 0.25f);
-        auto dg = rt.upload(g, "g");
-        adam.step(p, dg, m, v, n, 1e-3f, 1, 3);
-        adam.step_rows(p, dg, m, v, n, 12, 6, 1e-3f, 1e-4f, 2, 5);
-        auto f = rt.read(adam.flags());
-        REQUIRE(f.size() == 3 * Adam::kFlagSlots);
-        for (float x : f) CHECK(x == 0.f);
-        g[217] = NAN;
-        rt.write(dg, g);
-        adam.step(p, dg, m, v, n, 1e-3f, 3, 3);  // slot 3: the gradient, so the update
-        adam.step(p, dg, m, v, n, 1e-3f, 4, 3);  // now the value too; the first steps are kept
-        f = rt.read(adam.flags());
-        CHECK(f[9] == 4.f);
-        CHECK(f[10] == 3.f);
-        CHECK(f[11] == 3.f);
-        for (int i = 0; i < 3 * Adam::kFlagSlots; ++i)
-            if (i < 9 || i > 11) CHECK(f[i] == 0.f);
-        adam.clear_flags();
-        // A finite gradient whose update overflows: the update only.
-        auto p2 = rt.upload(std::vector<float>(n, 3e38f), "p2");
-        auto m2 = rt.upload(std::vector<float>(n, 0.f), "m2");
-        auto v2 = rt.upload(std::vector<float>(n, 0.f), "v2");
-        rt.write(dg, std::vector<float>(n, -1.f));
-        adam.step(p2, dg, m2, v2, n, 1e38f, 7, 5);
-        f = rt.read(adam.flags());
-        CHECK(f[15] == 0.f);
-        CHECK(f[16] == 0.f);
-        CHECK(f[17] == 7.f);
-        // No slot: no flag.
-        adam.clear_flags();
-        adam.step(p2, dg, m2, v2, n, 1e38f, 8);
-        f = rt.read(adam.flags());
-        for (float x : f) CHECK(x == 0.f);
+        for (const AdamLayout plain_layout : {AdamLayout::Value, AdamLayout::Rows}) {
+            INFO((plain_layout == AdamLayout::Rows ? "rows" : "value") << " layout");
+            AdamParams plain;
+            plain.layout = plain_layout;
+            Adam adam(rt, plain);
+            const size_t n = 300;
+            auto p = rt.upload(std::vector<float>(n, 0.5f), "p");
+            auto m = rt.upload(std::vector<float>(n, 0.f), "m");
+            auto v = rt.upload(std::vector<float>(n, 0.f), "v");
+            std::vector<float> g(n, 0.25f);
+            auto dg = rt.upload(g, "g");
+            adam.step(p, dg, m, v, n, 1e-3f, 1, 3);
+            adam.step_rows(p, dg, m, v, n, 12, 6, 1e-3f, 1e-4f, 2, 5);
+            auto f = rt.read(adam.flags());
+            REQUIRE(f.size() == 3 * Adam::kFlagSlots);
+            for (float x : f) CHECK(x == 0.f);
+            g[217] = NAN;
+            rt.write(dg, g);
+            adam.step(p, dg, m, v, n, 1e-3f, 3, 3);  // slot 3: the gradient, so the update
+            adam.step(p, dg, m, v, n, 1e-3f, 4, 3);  // now the value too; the first steps are kept
+            f = rt.read(adam.flags());
+            CHECK(f[9] == 4.f);
+            CHECK(f[10] == 3.f);
+            CHECK(f[11] == 3.f);
+            for (int i = 0; i < 3 * Adam::kFlagSlots; ++i)
+                if (i < 9 || i > 11) CHECK(f[i] == 0.f);
+            adam.clear_flags();
+            // A finite gradient whose update overflows: the update only.
+            auto p2 = rt.upload(std::vector<float>(n, 3e38f), "p2");
+            auto m2 = rt.upload(std::vector<float>(n, 0.f), "m2");
+            auto v2 = rt.upload(std::vector<float>(n, 0.f), "v2");
+            rt.write(dg, std::vector<float>(n, -1.f));
+            adam.step(p2, dg, m2, v2, n, 1e38f, 7, 5);
+            f = rt.read(adam.flags());
+            CHECK(f[15] == 0.f);
+            CHECK(f[16] == 0.f);
+            CHECK(f[17] == 7.f);
+            // No slot: no flag.
+            adam.clear_flags();
+            adam.step(p2, dg, m2, v2, n, 1e38f, 8);
+            f = rt.read(adam.flags());
+            for (float x : f) CHECK(x == 0.f);
+        }
+        std::vector<float> f;
         // The trajectory update in both layouts: a NaN in one row's compact gradient flags the gradient and the
         // update at that step, the value at the next.
         for (const AdamLayout layout : {AdamLayout::Value, AdamLayout::Rows}) {

@@ -89,31 +89,35 @@ __kernel void adam_traj_rows(const uint rows, const int split, const float lr_a,
                              __global float* flags) {    // [3 * slots]
     const uint r0 = get_global_id(0) * RB;
     const uint r1 = min(rows, r0 + RB);
-    bool bad_p = false, bad_g = false, bad_n = false;
-    float lr[NB], ka[NB], kb[NB];
-    for (uint j = 0; j < NB; ++j) {
-        lr[j] = (int)j < split ? lr_a : lr_b;
-        ka[j] = wa[j];
-        kb[j] = USE_B ? wb[j] : 0.f;
+#define ROW (NB * COMPS)
+    // Per row position e = j COMPS + d: its rate and basis weights.
+    float lr[ROW], ka[ROW], kb[ROW];
+    for (uint e = 0; e < ROW; ++e) {
+        const uint j = e / COMPS;
+        lr[e] = (int)j < split ? lr_a : lr_b;
+        ka[e] = wa[j];
+        kb[e] = USE_B ? wb[j] : 0.f;
     }
+    // The guard's tests as integer ORs (adam_not_finite), which vectorise.
+    uint bad_p = 0u, bad_g = 0u, bad_n = 0u;
     for (uint r = r0; r < r1; ++r) {
-        float a[COMPS], b[COMPS];
+        float a[COMPS], b[COMPS], g[ROW];
         for (uint d = 0; d < COMPS; ++d) {
             a[d] = ga[r * COMPS + d];
             b[d] = USE_B ? gb[r * COMPS + d] : 0.f;
         }
-        for (uint j = 0; j < NB; ++j)
-            for (uint d = 0; d < COMPS; ++d) {
-                const uint i = (r * NB + j) * COMPS + d;
-                const float gi = traj_grad_of(i, ka[j], a[d], kb[j], b[d], gs);
-                float pi;
-                const float pn = adam_value(i, gi, lr[j], beta1, beta2, eps, c1, c2, p, m, v, &pi);
-                bad_p |= !isfinite(pi);
-                bad_g |= !isfinite(gi);
-                bad_n |= !isfinite(pn);
-            }
+        const uint base = r * ROW;
+        for (uint e = 0; e < ROW; ++e) g[e] = traj_grad_of(base + e, ka[e], a[e % COMPS], kb[e], b[e % COMPS], gs);
+        for (uint e = 0; e < ROW; ++e) {
+            float pi;
+            const float pn = adam_value(base + e, g[e], lr[e], beta1, beta2, eps, c1, c2, p, m, v, &pi);
+            bad_p |= adam_not_finite(pi);
+            bad_g |= adam_not_finite(g[e]);
+            bad_n |= adam_not_finite(pn);
+        }
     }
-    adam_flags(bad_p, bad_g, bad_n, slot, t, flags);
+#undef ROW
+    adam_flags(bad_p != 0u, bad_g != 0u, bad_n != 0u, slot, t, flags);
 }
 
 // out [R, NB, COMPS] <- the gradient adam_traj forms (one work-item per float).

@@ -23,6 +23,10 @@ inline float adam_value(const uint i, const float gi, const float lr, const floa
     return pn;
 }
 
+// 1 where x is not finite (its exponent bits all ones), as an integer: a loop can OR it up and still
+// vectorise (a bool from isfinite() there turned into lane shuffles on PoCL).
+inline uint adam_not_finite(const float x) { return (as_uint(x) & 0x7f800000u) == 0x7f800000u ? 1u : 0u; }
+
 // The guard's flags of one slot for a value before the update, a gradient and an updated value that were
 // (somewhere) not finite.
 inline void adam_flags(const bool bad_before, const bool bad_grad, const bool bad_after, const int slot,

@@ -20,10 +20,11 @@ bool choose_rows(AdamLayout layout, const DeviceInfo& d) {
 Adam::Adam(Runtime& rt, AdamParams params) : rt_(rt), params_(params) {
     if (!(params.beta1 >= 0 && params.beta1 < 1) || !(params.beta2 >= 0 && params.beta2 < 1) || !(params.eps >= 0))
         throw InputError("Adam: beta1, beta2 must lie in [0, 1) and eps be >= 0");
-    k_ = rt.kernel("optim/adam_rows.cl", "adam_rows");
+    rows_ = choose_rows(params_.layout, rt.device());
+    k_ = rows_ ? rt.kernel("optim/adam_rows.cl", "adam_rows_blocks", "-DBLK=" + std::to_string(kBlock) + "u")
+               : rt.kernel("optim/adam_rows.cl", "adam_rows");
     wg_ = std::min<size_t>({64, k_.max_work_group(), rt.device().max_work_group_size});
     wg_ = std::max<size_t>(wg_, 1);
-    rows_ = choose_rows(params_.layout, rt.device());
     flags_ = rt.alloc<float>(3 * kFlagSlots, "adam.flags");
     clear_flags();
 }
@@ -53,7 +54,8 @@ void Adam::step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m,
     const float bc2 = (float)(1.0 - std::pow((double)params_.beta2, t));
     k_.args((uint32_t)n, width, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, g, m, v,
             slot < 0 ? -1 : slot, (float)t, flags_);
-    rt_.launch(k_, Range(round_up(n, wg_)), Range(wg_));
+    if (rows_) rt_.launch(k_, Range((n + kBlock - 1) / kBlock), Range(1));
+    else rt_.launch(k_, Range(round_up(n, wg_)), Range(wg_));
 }
 
 std::pair<Kernel*, Kernel*> Adam::traj_kernels(const TrajGrad& g) {

@@ -9,10 +9,10 @@
 
 namespace vgr {
 
-// How the trajectory groups' update is laid out on the device (kernels/optim/adam_traj.cl): one work-item
-// per value (GPUs), or per block of rows with the loop along each row (CPU devices, where the per-value form
-// gathers). Auto: $VGR_ADAM ("value" or "rows"), else rows on CPU devices but rusticl's, value elsewhere.
-// Both give the same values.
+// How the update is laid out on the device (kernels/optim/adam_traj.cl, adam_rows.cl): one work-item per
+// value (GPUs), or per block of rows or values with a loop inside (CPU devices, where the per-value form
+// gathers and its guard's branches stop the vectoriser). Auto: $VGR_ADAM ("value" or "rows"), else rows on
+// CPU devices but rusticl's, value elsewhere. Both give the same values.
 enum class AdamLayout { Auto, Value, Rows };
 
 struct AdamParams {
@@ -81,6 +81,7 @@ private:
     size_t wg_;
     bool rows_ = false;                         // adam_traj_rows instead of adam_traj (AdamLayout::Rows)
     static constexpr size_t kRowsPerItem = 32;  // RB of adam_traj_rows
+    static constexpr size_t kBlock = 256;       // BLK of adam_rows_blocks
     Buffer<float> flags_;
 };
 
