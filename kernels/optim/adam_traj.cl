@@ -4,7 +4,7 @@
 // mu(t) = mean + sum_j b_j(t) c_j, dL/dc_j = b_j(t1) ga + b_j(t2) gb, where ga, gb [R,comps] are dL/dmu at
 // t1 and t2 (the render and every other term add there), and dL/dmean = ga + gb (nb = 1, weights 1). So the
 // step never stores the [R,NB,comps] gradient: it is formed here, float by float, from 10 floats per Gaussian.
-// traj_grad() is the one definition both kernels use. A term with no such form (trajectory smoothness) adds a
+// traj_grad_of() is the one definition of it that every kernel here uses. A term with no such form (trajectory smoothness) adds a
 // full array gs [R,NB,COMPS] (USE_S).
 // The update and the numerical guard: optim/adam_update.h, as adam_rows.cl.
 // Defines: NB (basis values per row), COMPS (components per basis value), USE_B, USE_S (0/1: the gb and gs
@@ -68,9 +68,10 @@ __kernel void adam_traj(const uint n, const int split, const float lr_a,
     adam_update(i, traj_grad(i, ga, gb, wa, wb, gs), lr, beta1, beta2, eps, c1, c2, p, m, v, slot, t, flags);
 }
 
-// The same update for CPU devices: one work-item (work-group 1) per block of RB rows, each row's NB x COMPS
-// floats in a loop with the row's ga, gb in registers and the basis weights and rates of a row position made
-// once, so that the compiler vectorises along the row (one work-item per float needs gathers of ga, wa there).
+// The same update for CPU devices: one work-item (work-group 1) per block of RB rows. The rates and basis
+// weights of each row position are made once; per row, its gradient is formed first, then the update runs
+// along the row with the guard's tests ORed up as integers, so that the compiler vectorises the loop (one
+// work-item per float gathers ga, wa there, and the guard's branches turn into lane shuffles).
 #ifndef RB
 #define RB 32u
 #endif
