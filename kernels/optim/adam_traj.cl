@@ -4,8 +4,8 @@
 // mu(t) = mean + sum_j b_j(t) c_j, dL/dc_j = b_j(t1) ga + b_j(t2) gb, where ga, gb [R,comps] are dL/dmu at
 // t1 and t2 (the render and every other term add there), and dL/dmean = ga + gb (nb = 1, weights 1). So the
 // step never stores the [R,NB,comps] gradient: it is formed here, float by float, from 10 floats per Gaussian.
-// traj_grad_of() is the one definition of it that every kernel here uses. A term with no such form (trajectory smoothness) adds a
-// full array gs [R,NB,COMPS] (USE_S).
+// traj_grad_of() is the one definition of it that every kernel here uses. A term with no such form
+// (trajectory smoothness) adds a full array gs [R,NB,COMPS] (USE_S).
 // The update and the numerical guard: optim/adam_update.h, as adam_rows.cl.
 // Defines: NB (basis values per row), COMPS (components per basis value), USE_B, USE_S (0/1: the gb and gs
 // inputs): constants, so that the index arithmetic is multiplications and the CPU build vectorises (with
