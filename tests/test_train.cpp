@@ -2044,6 +2044,29 @@ static Scene bar_and_square_scene() {
     return s;
 }
 
+// Tracks of query frame 0 at the points (x, y), visible at frame 0 only (confidence 1): the initialisation
+// carries them over every other frame.
+static void tracks_seen_at_frame0(Scene& s, const std::vector<std::pair<float, float>>& points) {
+    const size_t T = (size_t)s.frames, n = points.size();
+    s.track_points = (int)n;
+    std::vector<float> tr(T * n * 4, 0.f);
+    for (size_t t = 0; t < T; ++t)
+        for (size_t p = 0; p < n; ++p) {
+            float* a = &tr[(t * n + p) * 4];
+            a[0] = points[p].first, a[1] = points[p].second, a[2] = t == 0 ? 1.f : 0.f, a[3] = 1.f;
+        }
+    s.tracks[0] = tr;
+}
+
+// The initialisation of the two carry tests below: cubic trajectories, `seeds` Gaussians, the mask carry
+// without neighbours or turns, no label or feature channels.
+static TrainConfig carry_config(size_t seeds) {
+    TrainConfig cfg;
+    cfg.P = 3, cfg.L = 0, cfg.init_gaussians = seeds, cfg.init_neighbours = false, cfg.init_mask_turn = false;
+    cfg.use_labels = cfg.use_features = false;
+    return cfg;
+}
+
 TEST_CASE("train: a carried target that lands on the background is kept on its object's mask") {
     // 48x32, 12 frames, one object in two parts: a still bar (columns 8-9, rows 4-27) and an 8x8 square
     // (rows 12-19) whose left edge is at 16 + 2t. The mask's centroid moves 64 / 112 x 2 px a frame with the
@@ -2052,18 +2075,8 @@ TEST_CASE("train: a carried target that lands on the background is kept on its o
     // background seed (36, 28), visible at frame 0 only, is held where it was either way.
     Scene s = bar_and_square_scene();
     const int T = s.frames;
-    s.track_points = 2;
-    std::vector<float> tr((size_t)T * 2 * 4, 0.f);
-    for (int t = 0; t < T; ++t) {
-        float* a = &tr[((size_t)t * 2 + 0) * 4];
-        a[0] = 8.f, a[1] = 6.f, a[2] = t == 0 ? 1.f : 0.f, a[3] = 1.f;
-        float* b = &tr[((size_t)t * 2 + 1) * 4];
-        b[0] = 36.f, b[1] = 28.f, b[2] = t == 0 ? 1.f : 0.f, b[3] = 1.f;
-    }
-    s.tracks[0] = tr;
-    TrainConfig cfg;
-    cfg.P = 3, cfg.L = 0, cfg.init_gaussians = 10, cfg.init_neighbours = false, cfg.init_mask_turn = false;
-    cfg.use_labels = cfg.use_features = false;
+    tracks_seen_at_frame0(s, {{8.f, 6.f}, {36.f, 28.f}});
+    TrainConfig cfg = carry_config(10);
     for_each_device([&](Runtime& rt) {
         for (bool snap : {true, false}) {
             cfg.init_mask_snap = snap;
@@ -2095,17 +2108,8 @@ TEST_CASE("train: with the masks' layered depth a carried target far off its mas
     Scene s = bar_and_square_scene();
     const int T = s.frames;
     REQUIRE(layered_depth_from_masks(s));
-    s.track_points = 2;
-    std::vector<float> tr((size_t)T * 2 * 4, 0.f);
-    for (int t = 0; t < T; ++t)
-        for (int p = 0; p < 2; ++p) {
-            float* a = &tr[((size_t)t * 2 + p) * 4];
-            a[0] = 8.f, a[1] = p == 0 ? 14.f : 5.f, a[2] = t == 0 ? 1.f : 0.f, a[3] = 1.f;
-        }
-    s.tracks[0] = tr;
-    TrainConfig cfg;
-    cfg.P = 3, cfg.L = 0, cfg.init_gaussians = 2, cfg.init_neighbours = false, cfg.init_mask_turn = false;
-    cfg.use_labels = cfg.use_features = false;
+    tracks_seen_at_frame0(s, {{8.f, 14.f}, {8.f, 5.f}});
+    TrainConfig cfg = carry_config(2);
     for_each_device([&](Runtime& rt) {
         for (bool hide : {true, false}) {
             cfg.init_mask_hide = hide;
