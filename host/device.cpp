@@ -76,6 +76,7 @@ DeviceInfo describe(cl_platform_id p, cl_device_id d, int pi, int di) {
     info.local_mem_is_dedicated =
         device_value<cl_device_local_mem_type>(d, CL_DEVICE_LOCAL_MEM_TYPE) == CL_LOCAL;
     info.max_work_group_size = device_value<size_t>(d, CL_DEVICE_MAX_WORK_GROUP_SIZE);
+    info.preferred_float_width = device_value<cl_uint>(d, CL_DEVICE_PREFERRED_VECTOR_WIDTH_FLOAT);
     clGetDeviceInfo(d, CL_DEVICE_MAX_WORK_ITEM_SIZES, sizeof(info.max_work_item_sizes), info.max_work_item_sizes,
                     nullptr);
     // "OpenCL C 1.2 PoCL" -> 1, 2

@@ -34,6 +34,7 @@ struct DeviceInfo {
     bool float_atomic_add = false;     // native global float atomic add (cl_ext_float_atomics)
     bool int64_atomics = false;        // cl_khr_int64_base_atomics
     bool fp64 = false;                 // cl_khr_fp64
+    unsigned preferred_float_width = 1; // CL_DEVICE_PREFERRED_VECTOR_WIDTH_FLOAT (SIMD lanes on CPU devices)
     int opencl_c_major = 1, opencl_c_minor = 2;
 
     bool has_extension(const std::string& ext) const;

@@ -62,8 +62,9 @@ Expected expected(const Case& cs) {
     return e;
 }
 
-void check_case(Runtime& rt, const Case& cs, const Expected& ex, RasterVariant variant, GradReduce reduce) {
-    const std::string vname = std::string(variant == RasterVariant::Tile ? "tile" : "pixel") +
+void check_case(Runtime& rt, const Case& cs, const Expected& ex, RasterVariant variant, GradReduce reduce,
+                int lanes = 0) {
+    const std::string vname = std::string(variant == RasterVariant::Tile ? "tile (" + std::to_string(lanes) + " lanes)" : "pixel") +
                               (reduce == GradReduce::Atomic ? ", atomic" : ", records");
     INFO("scene " << cs.name << ", " << vname << " rasterizer");
     const auto& g = ex.g;
@@ -77,6 +78,7 @@ void check_case(Runtime& rt, const Case& cs, const Expected& ex, RasterVariant v
     cfg.record_groups = cs.record_groups;
     cfg.attached_first = cs.att_first;
     cfg.attached_count = cs.att_count;
+    cfg.tile_lanes = lanes;
     SplatEngine eng(rt, cfg);
     if (reduce == GradReduce::Records && cs.record_groups > 0) CHECK(eng.record_groups() == cs.record_groups);
     auto params = upload_scene(rt, g, cfg);
@@ -164,7 +166,10 @@ void check_case(Runtime& rt, const Case& cs, const Expected& ex) {
                                     << rt.device().label() << " (known driver bug, docs/devices.md)");
             continue;
         }
-        for (auto r : {GradReduce::Records, GradReduce::Atomic}) check_case(rt, cs, ex, v, r);
+        for (auto r : {GradReduce::Records, GradReduce::Atomic}) {
+            if (v == RasterVariant::Pixel) check_case(rt, cs, ex, v, r);
+            else for (int lanes : {8, 16}) check_case(rt, cs, ex, v, r, lanes);
+        }
     }
 }
 

@@ -56,6 +56,9 @@ struct SplatConfig {
     // 0 picks the fewest whose largest buffer fits the device's largest allocation (1 unless [M, 10 + C]
     // floats pass it, which many GPUs reach with feature channels). The gradients are the same for any split.
     int record_groups = 0;
+    // SIMD lanes of the tile rasterizer's row segments (kernels/splat/lanes.h): 8 or 16; 0 picks the
+    // device's preferred float vector width (16 with AVX-512, else 8). The results are the same for both.
+    int tile_lanes = 0;
     int nb() const { return P + 2 * L; }
 };
 

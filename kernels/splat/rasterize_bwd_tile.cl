@@ -1,29 +1,26 @@
 // Owns: backward rasterization, "tile" variant for CPU devices. One work-item per 16x16 tile (work-group
 // of 1) walks the tile's list front to back once, replaying the forward for all 256 pixels as 16 rows of
-// float16 (lane = column), and sums each entry's gradient components over the tile in SIMD registers; it
-// then writes the entry's record (kernels/common/splat_constants.h) at its emission index. Same records
-// as rasterize_backward (rasterize_bwd.cl), no barriers, no local memory; GRAD_ATOMIC as there.
-// Defines: CHANNELS, DEPTH_DETACHED, ATT0, NATT (the attached extra channels; as rasterize_bwd.cl).
+// NSEG segments of LW lanes (splat/lanes.h, lane = column), and sums each entry's gradient components over
+// the segments its alpha >= 1/255 box reaches, in SIMD registers; it then writes the entry's record
+// (kernels/common/splat_constants.h) at its emission index. Same records as rasterize_backward
+// (rasterize_bwd.cl), no barriers, no local memory; GRAD_ATOMIC as there.
+// Defines: CHANNELS, LW, DEPTH_DETACHED, ATT0, NATT (the attached extra channels; as rasterize_bwd.cl).
 #ifndef DEPTH_DETACHED
 #define DEPTH_DETACHED 0
 #endif
 #include "splat/grad_record.h"
+#include "splat/lanes.h"
 
 #define TS VGR_TILE_SIZE
+#define NS (TS * NSEG)  // segments of the tile: i = r * NSEG + q
 
-inline float hsum16(float16 v) {
-    const float8 a = v.lo + v.hi;
-    const float4 b = a.lo + a.hi;
-    const float2 c = b.lo + b.hi;
-    return c.x + c.y;
-}
-
-// Row `py` of a [H,W] plane starting at column x0, zero past the image's right edge.
-inline float16 load_row(__global const float* plane, int py, int x0, int width, bool full) {
-    if (full) return vload16(0, plane + py * width + x0);
-    float v[TS];
-    for (int l = 0; l < TS; ++l) v[l] = x0 + l < width ? plane[py * width + x0 + l] : 0.f;
-    return vload16(0, v);
+// Segment q of row `py` of a [H,W] plane whose tile starts at column x0, zero past the image's right edge.
+inline VF load_seg(__global const float* plane, int py, int x0, int q, int width, bool full) {
+    const int c0 = x0 + q * LW;
+    if (full) return VLOAD(0, plane + py * width + c0);
+    float v[LW];
+    for (int l = 0; l < LW; ++l) v[l] = c0 + l < width ? plane[py * width + c0 + l] : 0.f;
+    return VLOAD(0, v);
 }
 
 __kernel void rasterize_backward_tile(const int width, const int height, const int tiles_x,
@@ -60,48 +57,50 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
     const int x0 = tx * TS, y0 = ty * TS;
     const int hw = width * height;
     const bool full = x0 + TS <= width;
-    const float16 xs = (float16)(0.f, 1.f, 2.f, 3.f, 4.f, 5.f, 6.f, 7.f, 8.f, 9.f, 10.f, 11.f, 12.f, 13.f, 14.f,
-                                 15.f) + (float)x0;
+    VF xs[NSEG];
+    for (int q = 0; q < NSEG; ++q) xs[q] = LANE_X + (float)(x0 + q * LW);
     const int rows = min(TS, height - y0);
 
-    float16 Tf[TS], vCr[TS], vCg[TS], vCb[TS], vD[TS], vA[TS], Sr[TS], Sg[TS], Sb[TS], Sd[TS];
-    uint16 nc[TS];
-    float16 T[TS], Ar[TS], Ag[TS], Ab[TS], Ad[TS];
+    VF Tf[NS], vCr[NS], vCg[NS], vCb[NS], vD[NS], vA[NS], Sr[NS], Sg[NS], Sb[NS], Sd[NS];
+    VU nc[NS];
+    VF T[NS], Ar[NS], Ag[NS], Ab[NS], Ad[NS];
 #if NATT > 0
-    float16 Se[TS][NATT], Ae[TS][NATT], vEa[TS][NATT];  // attached channels: forward sum, front sum, upstream
+    VF Se[NS][NATT], Ae[NS][NATT], vEa[NS][NATT];  // attached channels: forward sum, front sum, upstream
 #endif
     uint max_walk = 0;
 #if CHANNELS > 0 && CHANNELS <= 4
-    float16 vE[TS][CHANNELS];  // the extras' upstream rows, loaded once (few channels)
+    VF vE[NS][CHANNELS];  // the extras' upstream segments, loaded once (few channels)
 #endif
-    for (int r = 0; r < rows; ++r) {
+    for (int i = 0; i < rows * NSEG; ++i) {
+        const int r = i / NSEG, q = i % NSEG;
         const int py = y0 + r;
 #if CHANNELS > 0 && CHANNELS <= 4
-        for (int c = 0; c < CHANNELS; ++c) vE[r][c] = load_row(v_extras + c * hw, py, x0, width, full);
+        for (int c = 0; c < CHANNELS; ++c) vE[i][c] = load_seg(v_extras + c * hw, py, x0, q, width, full);
 #endif
-        Tf[r] = load_row(out_T, py, x0, width, full);
-        vCr[r] = load_row(v_color, py, x0, width, full);
-        vCg[r] = load_row(v_color + hw, py, x0, width, full);
-        vCb[r] = load_row(v_color + 2 * hw, py, x0, width, full);
-        vD[r] = load_row(v_depth, py, x0, width, full);
-        vA[r] = load_row(v_alpha, py, x0, width, full);
-        Sr[r] = load_row(out_color, py, x0, width, full) - Tf[r] * background.x;
-        Sg[r] = load_row(out_color + hw, py, x0, width, full) - Tf[r] * background.y;
-        Sb[r] = load_row(out_color + 2 * hw, py, x0, width, full) - Tf[r] * background.z;
-        Sd[r] = load_row(out_depth, py, x0, width, full) - Tf[r] * background.w;
-        uint w[TS];
-        for (int l = 0; l < TS; ++l) {
-            w[l] = x0 + l < width ? out_ncontrib[py * width + x0 + l] : 0u;
+        Tf[i] = load_seg(out_T, py, x0, q, width, full);
+        vCr[i] = load_seg(v_color, py, x0, q, width, full);
+        vCg[i] = load_seg(v_color + hw, py, x0, q, width, full);
+        vCb[i] = load_seg(v_color + 2 * hw, py, x0, q, width, full);
+        vD[i] = load_seg(v_depth, py, x0, q, width, full);
+        vA[i] = load_seg(v_alpha, py, x0, q, width, full);
+        Sr[i] = load_seg(out_color, py, x0, q, width, full) - Tf[i] * background.x;
+        Sg[i] = load_seg(out_color + hw, py, x0, q, width, full) - Tf[i] * background.y;
+        Sb[i] = load_seg(out_color + 2 * hw, py, x0, q, width, full) - Tf[i] * background.z;
+        Sd[i] = load_seg(out_depth, py, x0, q, width, full) - Tf[i] * background.w;
+        uint w[LW];
+        for (int l = 0; l < LW; ++l) {
+            const int px = x0 + q * LW + l;
+            w[l] = px < width ? out_ncontrib[py * width + px] : 0u;
             max_walk = max(max_walk, w[l]);
         }
-        nc[r] = vload16(0, w);
-        T[r] = (float16)(1.f);
-        Ar[r] = Ag[r] = Ab[r] = Ad[r] = (float16)(0.f);
+        nc[i] = VLOAD(0, w);
+        T[i] = (VF)(1.f);
+        Ar[i] = Ag[i] = Ab[i] = Ad[i] = (VF)(0.f);
 #if NATT > 0
         for (int c = 0; c < NATT; ++c) {
-            Se[r][c] = load_row(out_extras + (ATT0 + c) * hw, py, x0, width, full);
-            vEa[r][c] = load_row(v_extras + (ATT0 + c) * hw, py, x0, width, full);
-            Ae[r][c] = (float16)(0.f);
+            Se[i][c] = load_seg(out_extras + (ATT0 + c) * hw, py, x0, q, width, full);
+            vEa[i][c] = load_seg(v_extras + (ATT0 + c) * hw, py, x0, q, width, full);
+            Ae[i][c] = (VF)(0.f);
         }
 #endif
     }
@@ -120,6 +119,8 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
             continue;
         }
         const int r_lo = max(0, (int)ceil(mu.y - ext.y) - y0), r_hi = min(rows, (int)floor(mu.y + ext.y) - y0 + 1);
+        int q_lo, q_hi;
+        seg_span(mu.x, ext.x, x0, &q_lo, &q_hi);
         const float3 co = vload3(g, conic);
         const float op = opacity[g];
         const float3 col = vload3(g, colors);
@@ -128,82 +129,98 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
         float ea[NATT];
         for (int c = 0; c < NATT; ++c) ea[c] = extras[(size_t)g * CHANNELS + ATT0 + c];
 #endif
-        const float16 dx = xs - mu.x;
-        const float16 adx2 = 0.5f * co.x * dx * dx;
-        const float16 bdx = co.y * dx;
-        float16 s_r = 0.f, s_g = 0.f, s_b = 0.f, s_d = 0.f;
-        float16 m0 = 0.f, m1 = 0.f, m2 = 0.f, m3 = 0.f, m4 = 0.f, m5 = 0.f;
+        VF dx[NSEG], adx2[NSEG], bdx[NSEG];
+        // The sums over the tile, per segment (added across segments, then lanes, at the end).
+        VF s_r[NSEG], s_g[NSEG], s_b[NSEG], s_d[NSEG];
+        VF m0[NSEG], m1[NSEG], m2[NSEG], m3[NSEG], m4[NSEG], m5[NSEG];
 #if CHANNELS > 0
-        float16 s_e[CHANNELS];
-        for (int c = 0; c < CHANNELS; ++c) s_e[c] = 0.f;
+        VF s_e[NSEG][CHANNELS];
 #endif
-        for (int r = r_lo; r < r_hi; ++r) {
-            const int16 active = nc[r] > (uint16)(idx);
-            if (!any(active)) continue;
-            const float dy = (float)(y0 + r) - mu.y;
-            const float16 sigma = adx2 + 0.5f * co.z * dy * dy + bdx * dy;
-            const float16 a0 = op * exp(-sigma);
-            const float16 alpha = fmin((float16)(VGR_MAX_ALPHA), a0);
-            const int16 ok = active & (sigma >= 0.f) & (alpha >= VGR_MIN_ALPHA);
-            if (!any(ok)) continue;
-            const float16 w = select((float16)(0.f), alpha * T[r], ok);
-            Ar[r] += w * col.x;
-            Ag[r] += w * col.y;
-            Ab[r] += w * col.z;
-            Ad[r] += w * z;
-            const float16 inv = 1.f / (1.f - alpha);
-            const float16 Rr = Sr[r] - Ar[r] + Tf[r] * background.x;
-            const float16 Rg = Sg[r] - Ag[r] + Tf[r] * background.y;
-            const float16 Rb = Sb[r] - Ab[r] + Tf[r] * background.z;
-            const float16 Rd = Sd[r] - Ad[r] + Tf[r] * background.w;
-#if DEPTH_DETACHED
-            (void)Rd;
-            float16 v_al = vCr[r] * (col.x * T[r] - Rr * inv) + vCg[r] * (col.y * T[r] - Rg * inv) +
-                           vCb[r] * (col.z * T[r] - Rb * inv) + vA[r] * Tf[r] * inv;
-#else
-            float16 v_al = vCr[r] * (col.x * T[r] - Rr * inv) + vCg[r] * (col.y * T[r] - Rg * inv) +
-                           vCb[r] * (col.z * T[r] - Rb * inv) + vD[r] * (z * T[r] - Rd * inv) +
-                           vA[r] * Tf[r] * inv;
-#endif
-#if NATT > 0
-            for (int c = 0; c < NATT; ++c) {
-                Ae[r][c] += w * ea[c];
-                v_al += vEa[r][c] * (ea[c] * T[r] - (Se[r][c] - Ae[r][c]) * inv);
-            }
-#endif
-            const float16 vs = select((float16)(0.f), -v_al * alpha, ok & (a0 < VGR_MAX_ALPHA));
-            T[r] = select(T[r], T[r] * (1.f - alpha), ok);
-            s_r += w * vCr[r];
-            s_g += w * vCg[r];
-            s_b += w * vCb[r];
-            s_d += w * vD[r];
-            const float16 vsdx = vs * dx;
-            m0 += vs;
-            m1 += vsdx;
-            m2 += vs * dy;
-            m3 += vsdx * dx;
-            m4 += vsdx * dy;
-            m5 += vs * (dy * dy);
-#if CHANNELS > 0 && CHANNELS <= 4
-            for (int c = 0; c < CHANNELS; ++c) s_e[c] += w * vE[r][c];
-#elif CHANNELS > 0
-            for (int c = 0; c < CHANNELS; ++c)
-                s_e[c] += w * load_row(v_extras + c * hw, y0 + r, x0, width, full);
+        for (int q = 0; q < NSEG; ++q) {
+            dx[q] = xs[q] - mu.x;
+            adx2[q] = 0.5f * co.x * dx[q] * dx[q];
+            bdx[q] = co.y * dx[q];
+            s_r[q] = s_g[q] = s_b[q] = s_d[q] = (VF)(0.f);
+            m0[q] = m1[q] = m2[q] = m3[q] = m4[q] = m5[q] = (VF)(0.f);
+#if CHANNELS > 0
+            for (int c = 0; c < CHANNELS; ++c) s_e[q][c] = (VF)(0.f);
 #endif
         }
-        const float M0 = hsum16(m0), M1 = hsum16(m1), M2 = hsum16(m2);
+        for (int r = r_lo; r < r_hi; ++r) {
+            const float dy = (float)(y0 + r) - mu.y;
+            const float cdy = 0.5f * co.z * dy * dy;
+            for (int q = q_lo; q <= q_hi; ++q) {
+                const int i = r * NSEG + q;
+                const VI active = nc[i] > (VU)(idx);
+                if (!seg_any(active)) continue;
+                const VF sigma = adx2[q] + cdy + bdx[q] * dy;
+                const VF a0 = op * exp(-sigma);
+                const VF alpha = fmin((VF)(VGR_MAX_ALPHA), a0);
+                const VI ok = active & (sigma >= 0.f) & (alpha >= VGR_MIN_ALPHA);
+                if (!seg_any(ok)) continue;
+                const VF w = select((VF)(0.f), alpha * T[i], ok);
+                Ar[i] += w * col.x;
+                Ag[i] += w * col.y;
+                Ab[i] += w * col.z;
+                Ad[i] += w * z;
+                const VF inv = 1.f / (1.f - alpha);
+                const VF Rr = Sr[i] - Ar[i] + Tf[i] * background.x;
+                const VF Rg = Sg[i] - Ag[i] + Tf[i] * background.y;
+                const VF Rb = Sb[i] - Ab[i] + Tf[i] * background.z;
+                const VF Rd = Sd[i] - Ad[i] + Tf[i] * background.w;
+#if DEPTH_DETACHED
+                (void)Rd;
+                VF v_al = vCr[i] * (col.x * T[i] - Rr * inv) + vCg[i] * (col.y * T[i] - Rg * inv) +
+                          vCb[i] * (col.z * T[i] - Rb * inv) + vA[i] * Tf[i] * inv;
+#else
+                VF v_al = vCr[i] * (col.x * T[i] - Rr * inv) + vCg[i] * (col.y * T[i] - Rg * inv) +
+                          vCb[i] * (col.z * T[i] - Rb * inv) + vD[i] * (z * T[i] - Rd * inv) +
+                          vA[i] * Tf[i] * inv;
+#endif
+#if NATT > 0
+                for (int c = 0; c < NATT; ++c) {
+                    Ae[i][c] += w * ea[c];
+                    v_al += vEa[i][c] * (ea[c] * T[i] - (Se[i][c] - Ae[i][c]) * inv);
+                }
+#endif
+                const VF vs = select((VF)(0.f), -v_al * alpha, ok & (a0 < VGR_MAX_ALPHA));
+                T[i] = select(T[i], T[i] * (1.f - alpha), ok);
+                s_r[q] += w * vCr[i];
+                s_g[q] += w * vCg[i];
+                s_b[q] += w * vCb[i];
+                s_d[q] += w * vD[i];
+                const VF vsdx = vs * dx[q];
+                m0[q] += vs;
+                m1[q] += vsdx;
+                m2[q] += vs * dy;
+                m3[q] += vsdx * dx[q];
+                m4[q] += vsdx * dy;
+                m5[q] += vs * (dy * dy);
+#if CHANNELS > 0 && CHANNELS <= 4
+                for (int c = 0; c < CHANNELS; ++c) s_e[q][c] += w * vE[i][c];
+#elif CHANNELS > 0
+                for (int c = 0; c < CHANNELS; ++c)
+                    s_e[q][c] += w * load_seg(v_extras + c * hw, y0 + r, x0, q, width, full);
+#endif
+            }
+        }
+        const float M0 = hsum_segs(m0), M1 = hsum_segs(m1), M2 = hsum_segs(m2);
         PUT(row, VGR_REC_UV + 0, -(co.x * M1 + co.y * M2));
         PUT(row, VGR_REC_UV + 1, -(co.y * M1 + co.z * M2));
-        PUT(row, VGR_REC_CONIC + 0, 0.5f * hsum16(m3));
-        PUT(row, VGR_REC_CONIC + 1, hsum16(m4));
-        PUT(row, VGR_REC_CONIC + 2, 0.5f * hsum16(m5));
+        PUT(row, VGR_REC_CONIC + 0, 0.5f * hsum_segs(m3));
+        PUT(row, VGR_REC_CONIC + 1, hsum_segs(m4));
+        PUT(row, VGR_REC_CONIC + 2, 0.5f * hsum_segs(m5));
         PUT(row, VGR_REC_OPACITY, op > 0.f ? -M0 / op : 0.f);
-        PUT(row, VGR_REC_COLOR + 0, hsum16(s_r));
-        PUT(row, VGR_REC_COLOR + 1, hsum16(s_g));
-        PUT(row, VGR_REC_COLOR + 2, hsum16(s_b));
-        PUT(row, VGR_REC_DEPTH, hsum16(s_d));
+        PUT(row, VGR_REC_COLOR + 0, hsum_segs(s_r));
+        PUT(row, VGR_REC_COLOR + 1, hsum_segs(s_g));
+        PUT(row, VGR_REC_COLOR + 2, hsum_segs(s_b));
+        PUT(row, VGR_REC_DEPTH, hsum_segs(s_d));
 #if CHANNELS > 0
-        for (int c = 0; c < CHANNELS; ++c) PUT(row, VGR_REC_EXTRAS + c, hsum16(s_e[c]));
+        for (int c = 0; c < CHANNELS; ++c) {
+            VF e[NSEG];
+            for (int q = 0; q < NSEG; ++q) e[q] = s_e[q][c];
+            PUT(row, VGR_REC_EXTRAS + c, hsum_segs(e));
+        }
 #endif
     }
     for (uint idx = walk; !GRAD_ATOMIC && idx < n; ++idx) {

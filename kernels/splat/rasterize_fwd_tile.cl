@@ -1,13 +1,13 @@
 // Owns: forward rasterization, "tile" variant for CPU devices. One work-item per 16x16 tile (work-group
 // of 1): for each block of RB rows it walks the tile's list front to back once, and each entry updates the
-// rows of the block its alpha >= 1/255 box reaches, 16 pixels at a time as one float16 (lane = column), so
-// the math runs in SIMD registers without barriers or local memory; a row stops as soon as its 16 pixels are
-// done, the block when all its rows are. RB is 16 with few extra channels (one walk of the list per tile:
-// walking it once per row took 1.2 to 1.5 times as long, docs/RESULTS.md) and smaller with many, so that the
-// per-work-item state (RB rows of 5 + C accumulators) stays small. Same outputs and semantics as rasterize_forward (rasterize_fwd.cl); the
-// host picks the variant per device.
-// Defines: CHANNELS, RB (optional).
-#include "common/splat_constants.h"
+// rows of the block and the row segments (splat/lanes.h: LW lanes, lane = column) its alpha >= 1/255 box
+// reaches, so the math runs in SIMD registers without barriers or local memory; a segment stops as soon as
+// its pixels are done, the block when all its segments are. RB is 16 with few extra channels (one walk of
+// the list per tile: walking it once per row took 1.2 to 1.5 times as long, docs/RESULTS.md) and smaller
+// with many, so that the per-work-item state (RB rows of 5 + C accumulators) stays small. Same outputs and
+// semantics as rasterize_forward (rasterize_fwd.cl); the host picks the variant per device.
+// Defines: CHANNELS, LW (splat/lanes.h), RB (optional).
+#include "splat/lanes.h"
 
 #define TS VGR_TILE_SIZE
 #ifndef RB
@@ -46,9 +46,12 @@ __kernel void rasterize_forward_tile(const int width, const int height, const in
     const uint tile = (uint)(ty * tiles_x + tx);
     const uint start = ranges[2 * tile], end = ranges[2 * tile + 1];
     const int x0 = tx * TS, y0 = ty * TS;
-    const float16 xs = (float16)(0.f, 1.f, 2.f, 3.f, 4.f, 5.f, 6.f, 7.f, 8.f, 9.f, 10.f, 11.f, 12.f, 13.f, 14.f,
-                                 15.f) + (float)x0;
-    const int16 lane_ok = xs < (float)width;  // -1 where the column is inside
+    VF xs[NSEG];
+    VI lane_ok[NSEG];  // -1 where the column is inside
+    for (int q = 0; q < NSEG; ++q) {
+        xs[q] = LANE_X + (float)(x0 + q * LW);
+        lane_ok[q] = xs[q] < (float)width;
+    }
 
     const uint n = end > start ? end - start : 0u;
     const int hw = width * height;
@@ -57,71 +60,85 @@ __kernel void rasterize_forward_tile(const int width, const int height, const in
         const int yb = y0 + b0;
         if (yb >= height) break;
         const int nrows = min(RB, height - yb);
-        float16 T[RB], accR[RB], accG[RB], accB[RB], accD[RB];
-        int16 live[RB];  // -1 while the pixel still composites
-        uint16 walked[RB];
+        // Segment i = r * NSEG + q: row r of the block, columns [q LW, (q + 1) LW).
+        VF T[RB * NSEG], accR[RB * NSEG], accG[RB * NSEG], accB[RB * NSEG], accD[RB * NSEG];
+        VI live[RB * NSEG];  // -1 while the pixel still composites
+        VU walked[RB * NSEG];
 #if CHANNELS > 0
-        float16 accE[RB][CHANNELS];
+        VF accE[RB * NSEG][CHANNELS];
 #endif
-        int rows_live = 0;
-        for (int r = 0; r < RB; ++r) {
-            T[r] = (float16)(1.f);
-            accR[r] = accG[r] = accB[r] = accD[r] = (float16)(0.f);
-            live[r] = r < nrows ? lane_ok : (int16)(0);
-            rows_live += r < nrows ? 1 : 0;
-            walked[r] = (uint16)(n);
+        int segs_live = 0;
+        for (int i = 0; i < RB * NSEG; ++i) {
+            const int r = i / NSEG, q = i % NSEG;
+            T[i] = (VF)(1.f);
+            accR[i] = accG[i] = accB[i] = accD[i] = (VF)(0.f);
+            live[i] = r < nrows ? lane_ok[q] : (VI)(0);
+            segs_live += seg_any(live[i]) ? 1 : 0;
+            walked[i] = (VU)(n);
 #if CHANNELS > 0
-            for (int c = 0; c < CHANNELS; ++c) accE[r][c] = (float16)(0.f);
+            for (int c = 0; c < CHANNELS; ++c) accE[i][c] = (VF)(0.f);
 #endif
         }
         const float ylo = (float)yb, yhi = (float)(yb + nrows - 1);
-        for (uint e = start; e < end && rows_live > 0; ++e) {
+        for (uint e = start; e < end && segs_live > 0; ++e) {
             const uint g = isect_gid[sorted_k[e]];
             const float2 mu = vload2(g, uv);
             const float2 ext = vload2(g, extent);
             if (mu.y + ext.y < ylo || mu.y - ext.y > yhi || mu.x + ext.x < xlo || mu.x - ext.x > xhi) continue;
-            // The rows of the block within the alpha >= 1/255 box (|y - mu.y| <= ext.y).
+            // The rows of the block and the segments of a row within the alpha >= 1/255 box.
             const int r_lo = max(0, (int)ceil(mu.y - ext.y) - yb), r_hi = min(nrows, (int)floor(mu.y + ext.y) - yb + 1);
+            int q_lo, q_hi;
+            seg_span(mu.x, ext.x, x0, &q_lo, &q_hi);
             const float3 co = vload3(g, conic);
             const float op = opacity[g];
-            const float16 dx = xs - mu.x;
-            const float16 adx2 = 0.5f * co.x * dx * dx;
-            const float16 bdx = co.y * dx;
+            VF adx2[NSEG], bdx[NSEG];
+            for (int q = q_lo; q <= q_hi; ++q) {
+                const VF dx = xs[q] - mu.x;
+                adx2[q] = 0.5f * co.x * dx * dx;
+                bdx[q] = co.y * dx;
+            }
             for (int r = r_lo; r < r_hi; ++r) {
-                if (!any(live[r])) continue;
                 const float dy = (float)(yb + r) - mu.y;
-                const float16 sigma = adx2 + 0.5f * co.z * dy * dy + bdx * dy;
-                const float16 alpha = fmin((float16)(VGR_MAX_ALPHA), op * exp(-sigma));
-                const int16 ok = live[r] & (sigma >= 0.f) & (alpha >= VGR_MIN_ALPHA);
-                if (!any(ok)) continue;
-                const float16 next_T = T[r] * (1.f - alpha);
-                const int16 stop = ok & (next_T < VGR_MIN_TRANSMITTANCE);
-                const int16 comp = ok & ~stop;
-                const float16 w = select((float16)(0.f), alpha * T[r], comp);
-                const float3 col = vload3(g, colors);
-                accR[r] += w * col.x;
-                accG[r] += w * col.y;
-                accB[r] += w * col.z;
-                accD[r] += w * depth[g];
+                const float cdy = 0.5f * co.z * dy * dy;
+                for (int q = q_lo; q <= q_hi; ++q) {
+                    const int i = r * NSEG + q;
+                    if (!seg_any(live[i])) continue;
+                    const VF sigma = adx2[q] + cdy + bdx[q] * dy;
+                    const VF alpha = fmin((VF)(VGR_MAX_ALPHA), op * exp(-sigma));
+                    const VI ok = live[i] & (sigma >= 0.f) & (alpha >= VGR_MIN_ALPHA);
+                    if (!seg_any(ok)) continue;
+                    const VF next_T = T[i] * (1.f - alpha);
+                    const VI stop = ok & (next_T < VGR_MIN_TRANSMITTANCE);
+                    const VI comp = ok & ~stop;
+                    const VF w = select((VF)(0.f), alpha * T[i], comp);
+                    const float3 col = vload3(g, colors);
+                    accR[i] += w * col.x;
+                    accG[i] += w * col.y;
+                    accB[i] += w * col.z;
+                    accD[i] += w * depth[g];
 #if CHANNELS > 0
-                for (int c = 0; c < CHANNELS; ++c) accE[r][c] += w * extras[g * CHANNELS + c];
+                    for (int c = 0; c < CHANNELS; ++c) accE[i][c] += w * extras[g * CHANNELS + c];
 #endif
-                T[r] = select(T[r], next_T, comp);
-                walked[r] = select(walked[r], (uint16)(e - start), stop);
-                live[r] &= ~stop;
-                if (!any(live[r])) --rows_live;
+                    T[i] = select(T[i], next_T, comp);
+                    walked[i] = select(walked[i], (VU)(e - start), stop);
+                    live[i] &= ~stop;
+                    if (!seg_any(live[i])) --segs_live;
+                }
             }
         }
         for (int r = 0; r < nrows; ++r) {
             const int py = yb + r;
             float tr[TS], cr[TS], cg[TS], cb[TS], cd[TS];
             uint wr[TS];
-            vstore16(T[r], 0, tr);
-            vstore16(accR[r], 0, cr);
-            vstore16(accG[r], 0, cg);
-            vstore16(accB[r], 0, cb);
-            vstore16(accD[r], 0, cd);
-            vstore16(walked[r], 0, wr);
+            for (int q = 0; q < NSEG; ++q) {
+                const int i = r * NSEG + q;
+                VSTORE(T[i], q, tr);
+                VSTORE(accR[i], q, cr);
+                VSTORE(accG[i], q, cg);
+                VSTORE(accB[i], q, cb);
+                VSTORE(accD[i], q, cd);
+                VSTORE(walked[i], q, wr);
+            }
             for (int l = 0; l < TS; ++l) {
                 const int px = x0 + l;
                 if (px >= width) break;
@@ -137,7 +154,7 @@ __kernel void rasterize_forward_tile(const int width, const int height, const in
 #if CHANNELS > 0
             for (int c = 0; c < CHANNELS; ++c) {
                 float ev[TS];
-                vstore16(accE[r][c], 0, ev);
+                for (int q = 0; q < NSEG; ++q) VSTORE(accE[r * NSEG + q][c], q, ev);
                 for (int l = 0; l < TS && x0 + l < width; ++l) out_extras[c * hw + py * width + x0 + l] = ev[l];
             }
 #endif

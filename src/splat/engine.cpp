@@ -138,6 +138,8 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
                          " is outside 1..16384");
     if (cfg.P < 0 || cfg.L < 0 || cfg.nb() > 64) throw InputError("trajectory degrees P, L must be >= 0 with P + 2L <= 64");
     if (cfg.C < 0 || cfg.C > 256) throw InputError("extra channels C must be in 0..256");
+    if (cfg.tile_lanes != 0 && cfg.tile_lanes != 8 && cfg.tile_lanes != 16)
+        throw InputError("tile rasterizer lanes must be 8 or 16 (0: the device's choice)");
     tiles_x_ = (cfg.width + VGR_TILE_SIZE - 1) / VGR_TILE_SIZE;
     tiles_y_ = (cfg.height + VGR_TILE_SIZE - 1) / VGR_TILE_SIZE;
     const auto& dev = rt.device();
@@ -160,8 +162,11 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     k_emit_ = rt.kernel("splat/intersect.cl", "emit_intersections");
     k_ranges_ = rt.kernel("splat/intersect.cl", "tile_ranges");
     if (raster_ == RasterVariant::Tile) {
-        k_fwd_ = rt.kernel("splat/rasterize_fwd_tile.cl", "rasterize_forward_tile", ch);
-        raster_opts_ = ch + red;
+        // Row segments of 16 lanes where the device's SIMD is that wide (AVX-512), else 8 (splat/lanes.h).
+        const int lw = cfg.tile_lanes > 0 ? cfg.tile_lanes : dev.preferred_float_width >= 16 ? 16 : 8;
+        const std::string lanes = " -DLW=" + std::to_string(lw);
+        k_fwd_ = rt.kernel("splat/rasterize_fwd_tile.cl", "rasterize_forward_tile", ch + lanes);
+        raster_opts_ = ch + red + lanes;
     } else {
         k_fwd_ = rt.kernel("splat/rasterize_fwd.cl", "rasterize_forward", ch);
         raster_opts_ = ch + red + " -DBWD_BATCH=" + std::to_string(bwd_batch_);

@@ -1,0 +1,72 @@
+// Owns: the SIMD segment the CPU ("tile") rasterizers work in. A tile row of VGR_TILE_SIZE pixels is NSEG
+// segments of LW lanes (lane = column); an entry touches only the segments its alpha >= 1/255 box reaches,
+// so a Gaussian a few pixels wide costs one segment, not the whole row. LW is given by the host (-DLW=8 or
+// 16: the device's preferred float vector width); VF/VI/VU are the float/int/uint vectors of LW lanes.
+#ifndef VGR_LANES_H
+#define VGR_LANES_H
+
+#include "common/splat_constants.h"
+
+#ifndef LW
+#define LW 8
+#endif
+#define NSEG (VGR_TILE_SIZE / LW)
+
+#if LW == 8
+#define VF float8
+#define VI int8
+#define VU uint8
+#define VLOAD vload8
+#define VSTORE vstore8
+#define LANE_X ((float8)(0.f, 1.f, 2.f, 3.f, 4.f, 5.f, 6.f, 7.f))
+inline bool seg_any(int8 m) {
+    const int4 a = m.lo | m.hi;
+    const int2 b = a.lo | a.hi;
+    return (b.x | b.y) < 0;
+}
+inline float hsum_vf(float8 v) {
+    const float4 b = v.lo + v.hi;
+    const float2 c = b.lo + b.hi;
+    return c.x + c.y;
+}
+#elif LW == 16
+#define VF float16
+#define VI int16
+#define VU uint16
+#define VLOAD vload16
+#define VSTORE vstore16
+#define LANE_X ((float16)(0.f, 1.f, 2.f, 3.f, 4.f, 5.f, 6.f, 7.f, 8.f, 9.f, 10.f, 11.f, 12.f, 13.f, 14.f, 15.f))
+inline bool seg_any(int16 m) {
+    const int8 h = m.lo | m.hi;
+    const int4 a = h.lo | h.hi;
+    const int2 b = a.lo | a.hi;
+    return (b.x | b.y) < 0;
+}
+inline float hsum_vf(float16 v) {
+    const float8 a = v.lo + v.hi;
+    const float4 b = a.lo + a.hi;
+    const float2 c = b.lo + b.hi;
+    return c.x + c.y;
+}
+#else
+#error "LW must be 8 or 16"
+#endif
+
+// The sum of an accumulator held as NSEG segments: the segments added lane by lane first, then across the
+// lanes (for NSEG = 2, LW = 8 the same order as summing one 16-lane vector halves first).
+inline float hsum_segs(const VF* v) {
+    VF s = v[0];
+    for (int q = 1; q < NSEG; ++q) s += v[q];
+    return hsum_vf(s);
+}
+
+// The segments [*s_lo, *s_hi] of a tile row starting at column x0 that the columns mu_x +- ext_x reach
+// (*s_lo > *s_hi: none).
+inline void seg_span(float mu_x, float ext_x, int x0, int* s_lo, int* s_hi) {
+    const int c_lo = max(0, (int)ceil(mu_x - ext_x) - x0);
+    const int c_hi = min(VGR_TILE_SIZE - 1, (int)floor(mu_x + ext_x) - x0);
+    *s_lo = c_lo / LW;
+    *s_hi = c_hi < 0 ? -1 : c_hi / LW;
+}
+
+#endif
