@@ -64,7 +64,7 @@ Expected expected(const Case& cs) {
 
 void check_case(Runtime& rt, const Case& cs, const Expected& ex, RasterVariant variant, GradReduce reduce,
                 int lanes = 0) {
-    const std::string vname = std::string(variant == RasterVariant::Tile ? "tile (" + std::to_string(lanes) + " lanes)" : "pixel") +
+    const std::string vname = std::string(variant == RasterVariant::Tile ? "tile (" + (lanes ? std::to_string(lanes) : std::string("the device's")) + " lanes)" : "pixel") +
                               (reduce == GradReduce::Atomic ? ", atomic" : ", records");
     INFO("scene " << cs.name << ", " << vname << " rasterizer");
     const auto& g = ex.g;
@@ -166,10 +166,7 @@ void check_case(Runtime& rt, const Case& cs, const Expected& ex) {
                                     << rt.device().label() << " (known driver bug, docs/devices.md)");
             continue;
         }
-        for (auto r : {GradReduce::Records, GradReduce::Atomic}) {
-            if (v == RasterVariant::Pixel) check_case(rt, cs, ex, v, r);
-            else for (int lanes : {8, 16}) check_case(rt, cs, ex, v, r, lanes);
-        }
+        for (auto r : {GradReduce::Records, GradReduce::Atomic}) check_case(rt, cs, ex, v, r);
     }
 }
 
@@ -292,6 +289,87 @@ TEST_CASE("splat: records past the device's largest allocation are split, with t
         CHECK(groups[1] == 3);  // 2 groups of 10 channels need 20 floats a row, 3 groups of 7 need 17
         CHECK(got[0] == got[1]);
     }
+}
+
+// A forward at tau and a backward of random upstream gradients (seed 5): the forward's maps, then every
+// gradient buffer, read back.
+std::vector<std::vector<float>> maps_and_grads(Runtime& rt, const SplatConfig& sc, const HostGaussians& host, float tau) {
+    SplatEngine eng(rt, sc);
+    auto params = upload(rt, sc, host, "g");
+    eng.forward(params, SplatCamera{}, tau);
+    std::vector<std::vector<float>> out = {rt.read(eng.color()), rt.read(eng.depth()), rt.read(eng.alpha()),
+                                           rt.read(eng.extras())};
+    RenderGrads up = RenderGrads::allocate(rt, sc);
+    const size_t hw = (size_t)sc.width * sc.height;
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<float> u(-1, 1);
+    auto fill = [&](Buffer<float>& b, size_t n) {
+        std::vector<float> v(n);
+        for (auto& x : v) x = u(rng);
+        rt.write(b, v);
+    };
+    fill(up.color, 3 * hw), fill(up.depth, hw), fill(up.alpha, hw), fill(up.extras, (size_t)sc.C * hw);
+    auto grads = GaussianBuffers::allocate(rt, sc, host.n, "grad");
+    auto g2d = rt.alloc<float>(host.n, "g2d");
+    eng.backward(params, up, grads, g2d);
+    for (const Buffer<float>* b : {&grads.means, &grads.quats, &grads.log_scales, &grads.opacity_logits, &grads.colors,
+                                   &grads.pos_coefs, &grads.rot_coefs, &grads.extras, &g2d})
+        out.push_back(rt.read(*b));
+    return out;
+}
+
+double abs_sum(const std::vector<float>& v) {
+    double s = 0;
+    for (float x : v) s += std::fabs(x);
+    return s;
+}
+
+TEST_CASE("splat: records summed apart give the gradients of the inline sums, bit for bit") {
+    SplatConfig base;
+    base.width = 80, base.height = 56, base.C = 6, base.P = 2, base.L = 1;
+    base.grad_reduce = GradReduce::Records;
+    base.attached_first = 4, base.attached_count = 1;
+    const auto host = random_gaussians(base, 2500, 17);
+    for_each_device([&](Runtime& rt) {
+        for (const auto raster : {RasterVariant::Pixel, RasterVariant::Tile}) {
+            if (!raster_variant_supported(rt.device(), raster, base.C)) continue;
+            for (const int groups : {1, 3}) {
+                INFO((raster == RasterVariant::Tile ? "tile" : "pixel") << " rasterizer, " << groups << " record groups");
+                std::vector<std::vector<float>> got[2];
+                for (const auto sum : {RecordSum::Inline, RecordSum::Apart}) {
+                    SplatConfig sc = base;
+                    sc.raster = raster, sc.record_groups = groups, sc.record_sum = sum;
+                    CHECK(SplatEngine(rt, sc).record_sum() == sum);
+                    got[sum == RecordSum::Apart] = maps_and_grads(rt, sc, host, 0.6f);
+                }
+                CHECK(got[0] == got[1]);
+                CHECK(abs_sum(got[0][4]) > 0);  // the means' gradients are not all zero
+            }
+        }
+    });
+}
+
+TEST_CASE("splat: the tile rasterizer's 8- and 16-lane row segments give the same maps and gradients, bit for bit") {
+    // Both lane widths against the reference, then against each other (a device picks one; both must be right).
+    auto c = make_case("72x40, 1200 Gaussians, P=2 L=1 C=3, channel 1 attached", 1200, 72, 40, 2, 1, 3, 41, false, 0.55);
+    c.att_first = 1;
+    c.att_count = 1;
+    const auto ex = expected(c);
+    SplatConfig base{c.spec.width, c.spec.height, c.spec.P, c.spec.L, c.spec.C, RasterVariant::Tile, GradReduce::Records};
+    base.attached_first = 1, base.attached_count = 1;
+    const auto host = random_gaussians(base, 3000, 23);
+    for_each_device([&](Runtime& rt) {
+        if (!raster_variant_supported(rt.device(), RasterVariant::Tile, base.C)) return;
+        std::vector<std::vector<float>> got[2];
+        for (const int lanes : {8, 16}) {
+            check_case(rt, c, ex, RasterVariant::Tile, GradReduce::Records, lanes);
+            SplatConfig sc = base;
+            sc.tile_lanes = lanes;
+            got[lanes == 16] = maps_and_grads(rt, sc, host, 0.4f);
+        }
+        CHECK(got[0] == got[1]);
+        CHECK(abs_sum(got[0][4]) > 0);
+    });
 }
 
 TEST_CASE("splat: empty scene and fully culled scene render the background") {

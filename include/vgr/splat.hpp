@@ -15,7 +15,7 @@ namespace vgr {
 
 // Rasterizer variants (docs/splatting.md has the measurements behind the default):
 // Pixel — one work-item per pixel, 16x16 work-groups with local memory (GPUs);
-// Tile  — one work-item per tile, 16-wide float vectors per row, no barriers (CPU devices).
+// Tile  — one work-item per tile, rows as 8- or 16-lane float vectors, no barriers (CPU devices).
 // Auto  — Tile on CPU devices, Pixel elsewhere; $VGR_RASTER=pixel|tile overrides it.
 enum class RasterVariant { Auto, Pixel, Tile };
 
@@ -25,6 +25,13 @@ enum class RasterVariant { Auto, Pixel, Tile };
 // Auto    — Atomic where the device has native float atomic add, Records elsewhere;
 //           $VGR_GRAD_REDUCE=records|atomic overrides it.
 enum class GradReduce { Auto, Records, Atomic };
+
+// Where the Records reduction sums each Gaussian's records (the same sums, bit for bit):
+// Inline — inside project_backward, a work-item per Gaussian (GPUs);
+// Apart  — a kernel of its own first, a work-item per block of Gaussians reading their records as one stream
+//          (CPU devices, where the per-Gaussian loop became gathers; kernels/splat/sum_records.cl);
+// Auto   — Apart on CPU devices, Inline elsewhere; $VGR_RECORD_SUM=inline|apart overrides it.
+enum class RecordSum { Auto, Inline, Apart };
 
 constexpr int kMaxAttached = 8;
 
@@ -59,6 +66,7 @@ struct SplatConfig {
     // SIMD lanes of the tile rasterizer's row segments (kernels/splat/lanes.h): 8 or 16; 0 picks the
     // device's preferred float vector width (16 with AVX-512, else 8). The results are the same for both.
     int tile_lanes = 0;
+    RecordSum record_sum = RecordSum::Auto;
     int nb() const { return P + 2 * L; }
 };
 
@@ -141,6 +149,8 @@ public:
     // The rasterizer variant in use (never Auto).
     RasterVariant raster_variant() const { return raster_; }
     GradReduce grad_reduce() const { return reduce_; }
+    // Where the records are summed (never Auto; Inline with the Atomic reduction).
+    RecordSum record_sum() const { return record_sum_; }
     // The weights pass (kernels/splat/weights.cl): for each of nq points [Q,2] (pixels; the pixel each rounds to),
     // up to K (Gaussian index, compositing weight) pairs of the last forward in compositing order, ids ~0 past
     // the end; counts [Q] the pairs written. Same weights as the forward's, so sum w colour + T bg = colour.
@@ -172,8 +182,9 @@ private:
     int groups_ = 1, group_channels_ = 0;  // record groups and extra channels per group
     RasterVariant raster_ = RasterVariant::Pixel;
     GradReduce reduce_ = GradReduce::Records;
+    RecordSum record_sum_ = RecordSum::Inline;
     size_t small_wg_ = 64;   // work-group of the per-Gaussian kernels
-    Kernel k_project_, k_project_bwd_, k_gather_counts_, k_emit_, k_ranges_, k_fwd_, k_bwd_, k_weights_;
+    Kernel k_project_, k_project_bwd_, k_sum_records_, k_gather_counts_, k_emit_, k_ranges_, k_fwd_, k_bwd_, k_weights_;
     DeviceSort sort_;
 
     // Last forward.
@@ -190,6 +201,7 @@ private:
     Buffer<float> uv_, pdepth_, conic_, opacity_, extent_;
     Buffer<int32_t> rect_;
     Buffer<uint32_t> ntiles_, depth_key_, depth_order_, key_tmp_, val_tmp_, counts_, offsets_, gauss_offset_;
+    Buffer<float> record_sums_;    // [N, 10 + C] (RecordSum::Apart)
     // Per intersection.
     size_t cap_m_ = 0;
     Buffer<uint32_t> isect_tile_, isect_k_, isect_gid_, isect_tile_tmp_, isect_k_tmp_;

@@ -19,11 +19,9 @@
 #define VLOAD vload8
 #define VSTORE vstore8
 #define LANE_X ((float8)(0.f, 1.f, 2.f, 3.f, 4.f, 5.f, 6.f, 7.f))
-inline bool seg_any(int8 m) {
-    const int4 a = m.lo | m.hi;
-    const int2 b = a.lo | a.hi;
-    return (b.x | b.y) < 0;
-}
+// Whether any lane of a mask (lanes 0 or -1) is set: narrowed to bytes and read as one integer, so that it
+// is one test (an OR of the lanes became a branch per lane).
+inline bool seg_any(int8 m) { return as_ulong(convert_char8(m)) != 0ul; }
 inline float hsum_vf(float8 v) {
     const float4 b = v.lo + v.hi;
     const float2 c = b.lo + b.hi;
@@ -37,10 +35,8 @@ inline float hsum_vf(float8 v) {
 #define VSTORE vstore16
 #define LANE_X ((float16)(0.f, 1.f, 2.f, 3.f, 4.f, 5.f, 6.f, 7.f, 8.f, 9.f, 10.f, 11.f, 12.f, 13.f, 14.f, 15.f))
 inline bool seg_any(int16 m) {
-    const int8 h = m.lo | m.hi;
-    const int4 a = h.lo | h.hi;
-    const int2 b = a.lo | a.hi;
-    return (b.x | b.y) < 0;
+    const ulong2 b = as_ulong2(convert_char16(m));
+    return (b.x | b.y) != 0ul;
 }
 inline float hsum_vf(float16 v) {
     const float8 a = v.lo + v.hi;

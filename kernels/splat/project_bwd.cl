@@ -7,12 +7,16 @@
 // With COEF_GRADS 0 the trajectory coefficients' gradients are not written (v_pos_coefs, v_rot_coefs are not
 // touched): v_means and v_quats then are the gradients on the position and rotation at tau, from which the
 // caller forms them (the trainer, inside Adam: kernels/optim/adam_traj.cl).
-// Defines: TRAJ_P, TRAJ_L, CHANNELS, COEF_GRADS (default 1).
+// With RECORDS_SUMMED 1 `records` holds the sums already ([N,REC], kernels/splat/sum_records.cl).
+// Defines: TRAJ_P, TRAJ_L, CHANNELS, COEF_GRADS (default 1), RECORDS_SUMMED (default 0).
 #include "splat/projection.h"
 #include "splat/grad_record.h"
 
 #ifndef COEF_GRADS
 #define COEF_GRADS 1
+#endif
+#ifndef RECORDS_SUMMED
+#define RECORDS_SUMMED 0
 #endif
 
 #define OUT(buf, idx, val) buf[idx] = (accumulate ? buf[idx] : 0.f) + (val)
@@ -28,7 +32,7 @@ __kernel void project_backward(const uint n, const int width, const int height, 
                               __global const float* basis,          // [NB] trajectory basis at tau
                                __global const uint* ntiles,          // [N]
                                __global const uint* gauss_offset,    // [N]
-                               __global const float* records,        // [M,REC0] (grad_record.h), or [N,REC] with GRAD_ATOMIC
+                               __global const float* records,        // [M,REC0] (grad_record.h), or [N,REC] with GRAD_ATOMIC or RECORDS_SUMMED
                                __global const float* records1,       // [M,REC_CG] channel groups 1..3
                                __global const float* records2,       //   (REC_GROUPS > 1; else unused)
                                __global const float* records3,
@@ -46,7 +50,10 @@ __kernel void project_backward(const uint n, const int width, const int height, 
     float r[REC];
     for (int c = 0; c < REC; ++c) r[c] = 0.f;
     const uint cnt = ntiles[i];
-#if GRAD_ATOMIC
+#if RECORDS_SUMMED
+    if (cnt > 0)
+        for (int c = 0; c < REC; ++c) r[c] = records[(size_t)i * REC + c];
+#elif GRAD_ATOMIC
     if (cnt > 0)
         for (int c = 0; c < REC; ++c) r[c] = *REC_PTR(records, records1, records2, records3, i, c);
 #else

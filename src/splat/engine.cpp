@@ -13,6 +13,8 @@
 namespace vgr {
 namespace {
 
+constexpr size_t kSumRows = 32;  // Gaussians per work-item of sum_records (RecordSum::Apart)
+
 cl_float16 view_arg(const SplatCamera& c) {
     cl_float16 v{};
     for (int i = 0; i < 9; ++i) v.s[i] = c.Rv[i];
@@ -65,6 +67,14 @@ GradReduce choose_reduce(const SplatConfig& cfg, const DeviceInfo& d) {
     if (const int c = env_choice("VGR_GRAD_REDUCE", "records", "atomic"); c >= 0)
         return c == 0 ? GradReduce::Records : GradReduce::Atomic;
     return d.float_atomic_add ? GradReduce::Atomic : GradReduce::Records;
+}
+
+RecordSum choose_record_sum(const SplatConfig& cfg, const DeviceInfo& d, GradReduce reduce) {
+    if (reduce != GradReduce::Records) return RecordSum::Inline;
+    if (cfg.record_sum != RecordSum::Auto) return cfg.record_sum;
+    if (const int c = env_choice("VGR_RECORD_SUM", "inline", "apart"); c >= 0)
+        return c == 0 ? RecordSum::Inline : RecordSum::Apart;
+    return d.type == "cpu" ? RecordSum::Apart : RecordSum::Inline;
 }
 
 }  // namespace
@@ -148,6 +158,7 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
 
     raster_ = choose_variant(cfg, dev);
     reduce_ = choose_reduce(cfg, dev);
+    record_sum_ = choose_record_sum(cfg, dev, reduce_);
     if (!raster_variant_supported(dev, raster_, cfg.C))
         throw InputError(std::string("the ") + (raster_ == RasterVariant::Tile ? "tile" : "pixel") +
                          " rasterizer is not supported on " + dev.label() + " with " + std::to_string(cfg.C) +
@@ -157,7 +168,8 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     const std::string red = std::string(" -DGRAD_ATOMIC=") + (reduce_ == GradReduce::Atomic ? "1" : "0") +
                             (cfg.depth_detached ? " -DDEPTH_DETACHED=1" : "");
     k_project_ = rt.kernel("splat/project.cl", "project_forward", traj);
-    project_bwd_opts_ = traj + ch + red + (cfg.coef_grads ? "" : " -DCOEF_GRADS=0");
+    project_bwd_opts_ = traj + ch + red + (cfg.coef_grads ? "" : " -DCOEF_GRADS=0") +
+                        (record_sum_ == RecordSum::Apart ? " -DRECORDS_SUMMED=1" : "");
     k_gather_counts_ = rt.kernel("splat/intersect.cl", "gather_tile_counts");
     k_emit_ = rt.kernel("splat/intersect.cl", "emit_intersections");
     k_ranges_ = rt.kernel("splat/intersect.cl", "tile_ranges");
@@ -217,6 +229,8 @@ void SplatEngine::ensure_gaussians(size_t n) {
     counts_ = rt_.alloc<uint32_t>(cap, "isect.counts");
     if (reduce_ == GradReduce::Atomic)
         records_ = rt_.alloc<float>(cap * (size_t)(VGR_REC_EXTRAS + cfg_.C), "grad.accumulators");
+    if (record_sum_ == RecordSum::Apart)
+        record_sums_ = rt_.alloc<float>(cap * (size_t)(VGR_REC_EXTRAS + cfg_.C), "grad.record_sums");
     offsets_ = rt_.alloc<uint32_t>(cap, "isect.offsets");
     gauss_offset_ = rt_.alloc<uint32_t>(cap, "isect.gauss_offset");
     cap_n_ = cap;
@@ -232,6 +246,9 @@ void SplatEngine::build_record_kernels(int groups) {
     if (raster_ == RasterVariant::Tile) k_bwd_ = rt_.kernel("splat/rasterize_bwd_tile.cl", "rasterize_backward_tile", raster_opts_ + rec);
     else k_bwd_ = rt_.kernel("splat/rasterize_bwd.cl", "rasterize_backward", raster_opts_ + rec);
     k_project_bwd_ = rt_.kernel("splat/project_bwd.cl", "project_backward", project_bwd_opts_ + rec);
+    if (record_sum_ == RecordSum::Apart)
+        k_sum_records_ = rt_.kernel("splat/sum_records.cl", "sum_records",
+                                    " -DCHANNELS=" + std::to_string(cfg_.C) + " -DROWS=" + std::to_string(kSumRows) + rec);
 }
 
 int SplatEngine::groups_for(size_t cap) const {
@@ -438,8 +455,13 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
                     opacity_, g.colors, g.extras, color_, depth_, T_, ncontrib_, extras_, up.color, up.depth, up.alpha,
                     up.extras, records_, rec(0), rec(1), rec(2));
     launch_raster(k_bwd_);
+    if (record_sum_ == RecordSum::Apart) {
+        k_sum_records_.args((uint32_t)n, (uint32_t)cap_m_, ntiles_, gauss_offset_, records_, rec(0), rec(1), rec(2), record_sums_);
+        rt_.launch(k_sum_records_, Range((std::max<size_t>(n, 1) + kSumRows - 1) / kSumRows), Range(1));
+    }
+    const Buffer<float>& sums = record_sum_ == RecordSum::Apart ? record_sums_ : records_;
     k_project_bwd_.args((uint32_t)n, cfg_.width, cfg_.height, (uint32_t)cap_m_, view, (int)(accumulate ? 1 : 0), g.means, g.quats,
-                        g.log_scales, g.opacity_logits, g.pos_coefs, g.rot_coefs, basis_, ntiles_, gauss_offset_, records_,
+                        g.log_scales, g.opacity_logits, g.pos_coefs, g.rot_coefs, basis_, ntiles_, gauss_offset_, sums,
                         rec(0), rec(1), rec(2), grads.means, grads.quats, grads.log_scales, grads.opacity_logits, grads.colors,
                         cfg_.coef_grads ? grads.pos_coefs : grads.means, cfg_.coef_grads ? grads.rot_coefs : grads.quats,
                         grads.extras, grad2d_norm);
@@ -483,7 +505,7 @@ long long SplatEngine::scratch_bytes() const {
     auto add = [&](const auto& buf) { b += (long long)buf.bytes(); };
     add(uv_), add(pdepth_), add(conic_), add(opacity_), add(extent_), add(rect_), add(ntiles_), add(depth_key_), add(depth_order_);
     add(key_tmp_), add(val_tmp_), add(counts_), add(offsets_), add(gauss_offset_);
-    add(isect_tile_), add(isect_k_), add(isect_gid_), add(isect_tile_tmp_), add(isect_k_tmp_), add(records_);
+    add(isect_tile_), add(isect_k_), add(isect_gid_), add(isect_tile_tmp_), add(isect_k_tmp_), add(records_), add(record_sums_);
     for (const auto& r : records_g_) add(r);
     add(ranges_);
     add(color_), add(depth_), add(alpha_), add(extras_), add(T_), add(ncontrib_);
