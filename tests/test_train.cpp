@@ -555,6 +555,7 @@ TEST_CASE("train: build_extras matches the reference and extras_backward is its 
             INFO("P " << g.P << " L " << g.L << " F " << g.F << " A " << g.A << (g.identity ? " identity view" : " moved view"));
             auto k_build = rt.kernel("train/extras.cl", "build_extras", traj_defines(g.P, g.L));
             auto k_bwd = rt.kernel("train/extras.cl", "extras_backward", traj_defines(g.P, g.L));
+            auto k_pos = rt.kernel("train/extras.cl", "eval_positions", traj_defines(g.P, g.L));
             const int n = 77, C = g.F + g.A;
             const auto c = extras_case(n, g.P, g.L, g.A, g.identity, 31 + g.P + g.A);
             const auto view = view16(c.Rv, c.tv);
@@ -568,7 +569,10 @@ TEST_CASE("train: build_extras matches the reference and extras_backward is its 
                 auto dc = rt.upload(to_f(pc), "pos_coefs");
                 auto da = rt.upload(nonempty(to_f(at)), "attrs");
                 auto out = rt.alloc<float>((size_t)n * C, "extras");
-                k_build.args((uint32_t)n, c.W, c.H, view, g.F, g.A, dm, dc, basis2, da, out);
+                auto pos2 = rt.alloc<float>((size_t)n * 3, "pos2");  // the trainer's positions at t2, then the channels
+                k_pos.args((uint32_t)n, dm, dc, basis2, pos2);
+                rt.launch(k_pos, Range(round_up(n, wg)), Range(wg));
+                k_build.args((uint32_t)n, c.W, c.H, view, g.F, g.A, pos2, da, out);
                 rt.launch(k_build, Range(round_up(n, wg)), Range(wg));
                 return rt.read(out);
             };
@@ -746,7 +750,7 @@ ArapDev device_arap(Runtime& rt, int P, int L, const Traj& t, const std::vector<
                     float radius2, const std::vector<int32_t>* nbr_given, const std::vector<double>& pre1,
                     const std::vector<double>& pre2) {
     const std::string defs = traj_defines(P, L);
-    auto k_pos = rt.kernel("train/arap.cl", "eval_positions", defs);
+    auto k_pos = rt.kernel("train/extras.cl", "eval_positions", defs);
     auto k_knn = rt.kernel("train/arap.cl", "arap_knn", defs);
     const size_t wg = wg_of(rt);
     const uint32_t n = (uint32_t)t.n, m = (uint32_t)nodes.size();
@@ -2548,8 +2552,15 @@ GflowOut device_gflow(Runtime& rt, const GflowCase& c, float weight) {
     auto resid = rt.alloc<float>(2 * n, "resid"), w = rt.alloc<float>(n, "w"), partials = rt.alloc<float>(3 * groups, "partials");
     auto stats = rt.alloc<float>(2, "stats");
     auto v1 = rt.upload(std::vector<float>(3 * n, 0.f), "v_mu1"), v2 = rt.upload(std::vector<float>(3 * n, 0.f), "v_mu2");
+    // The positions at t1 and t2 as the trainer evaluates them (train/extras.cl).
+    auto k_pos = rt.kernel("train/extras.cl", "eval_positions", opts);
+    auto pos1 = rt.alloc<float>(3 * n, "pos1"), pos2 = rt.alloc<float>(3 * n, "pos2");
+    k_pos.args((uint32_t)n, means, coefs, b1, pos1);
+    rt.launch(k_pos, Range(round_up(n, wg)), Range(wg));
+    k_pos.args((uint32_t)n, means, coefs, b2, pos2);
+    rt.launch(k_pos, Range(round_up(n, wg)), Range(wg));
     k_res.args((uint32_t)n, c.W, c.H, c.t1, c.t2, c.T, (uint32_t)c.npts, c.cell, c.gx, c.gy, (float)c.bg, (float)c.min_alpha,
-               (float)c.z_margin, (float)c.max_spread, means, coefs, b1, b2, tr, cells, depth, alpha, resid, w, partials);
+               (float)c.z_margin, (float)c.max_spread, pos1, pos2, tr, cells, depth, alpha, resid, w, partials);
     rt.launch(k_res, Range(groups * wg), Range(wg));
     k_red.args((uint32_t)groups, c.W, c.H, partials, stats);
     rt.launch(k_red, Range(wg), Range(wg));

@@ -132,6 +132,8 @@ public:
     const Buffer<float>& depth() const { return depth_; }    // [H,W]
     const Buffer<float>& alpha() const { return alpha_; }    // [H,W]
     const Buffer<float>& extras() const { return extras_; }  // [C,H,W]
+    // Each Gaussian's position at the last forward's tau [N,3] (model space, before the view).
+    const Buffer<float>& positions() const { return mu_tau_; }
     const Buffer<uint32_t>& n_contrib() const { return ncontrib_; }  // [H,W]
 
     const SplatConfig& config() const { return cfg_; }
@@ -199,6 +201,7 @@ private:
     // Per Gaussian.
     size_t cap_n_ = 0;
     Buffer<float> uv_, pdepth_, conic_, opacity_, extent_;
+    Buffer<float> mu_tau_, q_tau_;  // [N,3], [N,4] position and rotation at the last forward's tau
     Buffer<int32_t> rect_;
     Buffer<uint32_t> ntiles_, depth_key_, depth_order_, key_tmp_, val_tmp_, counts_, offsets_, gauss_offset_;
     Buffer<float> record_sums_;    // [N, 10 + C] (RecordSum::Apart)

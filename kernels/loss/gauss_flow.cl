@@ -9,7 +9,8 @@
 // w = confidence(t2) exp(-2 |t2 - t1| / T); L = sum w r / (counted Gaussians max(W, H)). The gradient reaches
 // the trajectory coefficients through (basis2 - basis1): the term shapes motion, not where a Gaussian is.
 // Three launches: residuals (and per-group sums), the total (one work-item, fixed order), the gradient.
-// Defines: TRAJ_P, TRAJ_L, WG (work-group size of gflow_residuals).
+// Positions at t1 and t2 come in evaluated (the render's at t1, the trainer's eval_positions at t2).
+// Defines: WG (work-group size of gflow_residuals).
 #include "common/camera.h"
 
 #ifndef WG
@@ -25,10 +26,8 @@ __kernel void gflow_residuals(const uint n, const int width, const int height, c
                               const int frames, const uint npts, const int cell, const int gx, const int gy,
                               const float bg_depth, const float min_alpha, const float z_margin,
                               const float max_spread,
-                              __global const float* means,      // [N,3]
-                              __global const float* pos_coefs,  // [N,NB,3]
-                              __global const float* basis1,     // [NB]
-                              __global const float* basis2,     // [NB]
+                              __global const float* pos1,       // [N,3] positions at t1 (the render's)
+                              __global const float* pos2,       // [N,3] positions at t2
                               __global const float* tracks,     // [T,Np,4] of query frame t1
                               __global const int* cells,        // [GY,GX] track point per cell, or -1
                               __global const float* depth,      // [H,W] rendered at t1 (background filled)
@@ -40,8 +39,7 @@ __kernel void gflow_residuals(const uint n, const int width, const int height, c
     const uint i = get_global_id(0);
     float wr = 0.f, cnt = 0.f, w = 0.f, du = 0.f, dv = 0.f;
     if (i < n) {
-        const float3 mu1 = position_at(i, means, pos_coefs, basis1);
-        const float3 mu2 = position_at(i, means, pos_coefs, basis2);
+        const float3 mu1 = vload3(i, pos1), mu2 = vload3(i, pos2);
         const float2 p1 = gflow_pixel(mu1, width, height), p2 = gflow_pixel(mu2, width, height);
         const int px = (int)rint(p1.x), py = (int)rint(p1.y);
         if (px >= 0 && py >= 0 && px < width && py < height) {

@@ -1,7 +1,8 @@
 // Owns: the forward projection stage. One work-item per Gaussian: evaluates its trajectory at tau,
 // applies the view transform, projects it orthographically (EWA, docs/conventions.md), culls it, and
 // computes its radius, tile rectangle and tile count. Saves for the backward: uv, conic, opacity, depth,
-// rect (nothing else: the backward recomputes the rest from the parameters).
+// rect, and the position and rotation at tau (out_mu, out_q: the backward and the trainer's per-Gaussian
+// terms read them instead of evaluating the trajectory again; the backward recomputes the rest).
 // Defines: TRAJ_P, TRAJ_L (trajectory basis).
 #include "splat/projection.h"
 
@@ -29,7 +30,9 @@ __kernel void project_forward(const uint n, const int width, const int height,
                               __global float* out_extent,           // [N,2] half-size of the alpha >= 1/255 box
                               __global uint* out_ntiles,            // [N]
                               __global uint* out_depth_key,         // [N] sortable depth bits; ~0 when culled
-                              __global uint* out_index) {           // [N] identity, the sort's values
+                              __global uint* out_index,             // [N] identity, the sort's values
+                              __global float* out_mu,               // [N,3] position at tau (model space)
+                              __global float* out_q) {              // [N,4] rotation at tau (not normalised)
     const uint i = get_global_id(0);
     if (i >= n) return;
     out_index[i] = i;
@@ -37,6 +40,8 @@ __kernel void project_forward(const uint n, const int width, const int height,
     float3 mu;
     float4 q;
     trajectory_at(i, means, quats, pos_coefs, rot_coefs, basis, &mu, &q);
+    vstore3(mu, i, out_mu);
+    vstore4(q, i, out_q);
     const float3 p = view_point(view, mu);
     float V[16];
     vstore16(view, 0, V);

@@ -2,7 +2,8 @@
 // gradient records (written by rasterize_backward) in emission order (or reads its atomic accumulator), then carries the 2D gradients back
 // through the orthographic EWA projection, the view transform and the trajectory to every parameter:
 // means, quats, log_scales, opacity_logits, colors, pos_coefs, rot_coefs, extras; plus the densification
-// statistic grad2d_norm. Recomputes the forward quantities from the parameters (nothing else saved).
+// statistic grad2d_norm. Reads the rotation at tau that project_forward saved and recomputes the rest of
+// the forward from it (the orthographic projection's gradients do not depend on the position).
 // Culled Gaussians get zero gradients. With accumulate != 0 the gradients are added to the outputs.
 // With COEF_GRADS 0 the trajectory coefficients' gradients are not written (v_pos_coefs, v_rot_coefs are not
 // touched): v_means and v_quats then are the gradients on the position and rotation at tau, from which the
@@ -23,13 +24,10 @@
 
 __kernel void project_backward(const uint n, const int width, const int height, const uint cap,
                                const float16 view, const int accumulate,
-                               __global const float* means,          // [N,3]
-                               __global const float* quats,          // [N,4]
+                               __global const float* q_tau,          // [N,4] rotation at tau (project_forward)
                                __global const float* log_scales,     // [N,3]
                                __global const float* opacity_logits, // [N]
-                               __global const float* pos_coefs,      // [N,NB,3]
-                               __global const float* rot_coefs,      // [N,NB,4]
-                              __global const float* basis,          // [NB] trajectory basis at tau
+                               __global const float* basis,          // [NB] trajectory basis at tau
                                __global const uint* ntiles,          // [N]
                                __global const uint* gauss_offset,    // [N]
                                __global const float* records,        // [M,REC0] (grad_record.h), or [N,REC] with GRAD_ATOMIC or RECORDS_SUMMED
@@ -67,9 +65,7 @@ __kernel void project_backward(const uint n, const int width, const int height, 
     const bool visible = cnt > 0;
 
     // Recompute the forward.
-    float3 mu;
-    float4 q;
-    trajectory_at(i, means, quats, pos_coefs, rot_coefs, basis, &mu, &q);
+    const float4 q = vload4(i, q_tau);
     float V[16];
     vstore16(view, 0, V);
     EwaCovariance ec;

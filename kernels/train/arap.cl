@@ -12,15 +12,6 @@
 #define ARAP_K 5
 #endif
 
-__kernel void eval_positions(const uint n,
-                             __global const float* means,      // [N,3]
-                             __global const float* pos_coefs,  // [N,NB,3]
-                             __global const float* basis,      // [NB]
-                             __global float* out) {            // [N,3]
-    const uint i = get_global_id(0);
-    if (i < n) vstore3(position_at(i, means, pos_coefs, basis), i, out);
-}
-
 // One work-item per node: the K nearest other Gaussians by position at t1.
 __kernel void arap_knn(const uint m, const uint n, const float radius2,
                        __global const uint* nodes,  // [M]

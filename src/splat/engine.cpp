@@ -220,6 +220,8 @@ void SplatEngine::ensure_gaussians(size_t n) {
     conic_ = rt_.alloc<float>(cap * 3, "proj.conic");
     opacity_ = rt_.alloc<float>(cap, "proj.opacity");
     extent_ = rt_.alloc<float>(cap * 2, "proj.extent");
+    mu_tau_ = rt_.alloc<float>(cap * 3, "proj.mu");
+    q_tau_ = rt_.alloc<float>(cap * 4, "proj.q");
     rect_ = rt_.alloc<int32_t>(cap * 4, "proj.rect");
     ntiles_ = rt_.alloc<uint32_t>(cap, "proj.ntiles");
     depth_key_ = rt_.alloc<uint32_t>(cap, "proj.depth_key");
@@ -343,7 +345,8 @@ void SplatEngine::render(const GaussianBuffers& g, const SplatCamera& cam, float
     const cl_float16 view = view_arg(cam);
     const cl_float4 bg = bg_arg(cam);
     k_project_.args(nn, cfg_.width, cfg_.height, view, g.means, g.quats, g.log_scales, g.opacity_logits,
-                    g.pos_coefs, g.rot_coefs, basis_, uv_, pdepth_, conic_, opacity_, rect_, extent_, ntiles_, depth_key_, depth_order_);
+                    g.pos_coefs, g.rot_coefs, basis_, uv_, pdepth_, conic_, opacity_, rect_, extent_, ntiles_, depth_key_, depth_order_,
+                    mu_tau_, q_tau_);
     rt_.launch(k_project_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
     sort_.sort_pairs(depth_key_, depth_order_, key_tmp_, val_tmp_, n, 32);
 
@@ -460,8 +463,8 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
         rt_.launch(k_sum_records_, Range((std::max<size_t>(n, 1) + kSumRows - 1) / kSumRows), Range(1));
     }
     const Buffer<float>& sums = record_sum_ == RecordSum::Apart ? record_sums_ : records_;
-    k_project_bwd_.args((uint32_t)n, cfg_.width, cfg_.height, (uint32_t)cap_m_, view, (int)(accumulate ? 1 : 0), g.means, g.quats,
-                        g.log_scales, g.opacity_logits, g.pos_coefs, g.rot_coefs, basis_, ntiles_, gauss_offset_, sums,
+    k_project_bwd_.args((uint32_t)n, cfg_.width, cfg_.height, (uint32_t)cap_m_, view, (int)(accumulate ? 1 : 0), q_tau_,
+                        g.log_scales, g.opacity_logits, basis_, ntiles_, gauss_offset_, sums,
                         rec(0), rec(1), rec(2), grads.means, grads.quats, grads.log_scales, grads.opacity_logits, grads.colors,
                         cfg_.coef_grads ? grads.pos_coefs : grads.means, cfg_.coef_grads ? grads.rot_coefs : grads.quats,
                         grads.extras, grad2d_norm);
@@ -503,7 +506,7 @@ std::vector<std::vector<uint32_t>> SplatEngine::tile_lists() {
 long long SplatEngine::scratch_bytes() const {
     long long b = 0;
     auto add = [&](const auto& buf) { b += (long long)buf.bytes(); };
-    add(uv_), add(pdepth_), add(conic_), add(opacity_), add(extent_), add(rect_), add(ntiles_), add(depth_key_), add(depth_order_);
+    add(uv_), add(pdepth_), add(conic_), add(opacity_), add(extent_), add(mu_tau_), add(q_tau_), add(rect_), add(ntiles_), add(depth_key_), add(depth_order_);
     add(key_tmp_), add(val_tmp_), add(counts_), add(offsets_), add(gauss_offset_);
     add(isect_tile_), add(isect_k_), add(isect_gid_), add(isect_tile_tmp_), add(isect_k_tmp_), add(records_), add(record_sums_);
     for (const auto& r : records_g_) add(r);

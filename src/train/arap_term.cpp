@@ -12,7 +12,7 @@ ArapTerm::ArapTerm(Runtime& rt, const ModelConfig& mc, const TrainConfig& cfg)
       sort_(rt) {
     wg_ = std::min<size_t>(64, rt.device().max_work_group_size);
     const std::string traj = "-DTRAJ_P=" + std::to_string(mc.P) + " -DTRAJ_L=" + std::to_string(mc.L);
-    k_positions_ = rt.kernel("train/arap.cl", "eval_positions", traj);
+    k_positions_ = rt.kernel("train/extras.cl", "eval_positions", traj);
     k_knn_ = rt.kernel("train/arap.cl", "arap_knn", traj);
     k_energy_ = rt.kernel("train/arap.cl", "arap_energy", traj);
     k_keys_ = rt.kernel("train/arap.cl", "arap_target_keys", traj);

@@ -47,6 +47,7 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
     cam_.bg_depth = mc_.background_depth;
     const std::string traj = "-DTRAJ_P=" + std::to_string(mc_.P) + " -DTRAJ_L=" + std::to_string(mc_.L);
     k_build_ = rt.kernel("train/extras.cl", "build_extras", traj);
+    k_pos2_ = rt.kernel("train/extras.cl", "eval_positions", traj);
     k_extras_bwd_ = rt.kernel("train/extras.cl", "extras_backward", traj);
     if (cfg.use_arap && cfg.w_arap > 0 && s.frames > 1) arap_.emplace(rt, mc_, cfg);
     basis1_ = rt.alloc<float>((size_t)std::max(mc_.nb(), 1), "basis1");
@@ -130,6 +131,7 @@ void FitState::allocate_step_arrays(size_t cap) {
     sc.C = A_;
     grads_ = GaussianBuffers::allocate(rt_, sc, cap, "grad");
     v_mu2_ = rt_.alloc<float>(cap * 3, "grad.mu_t2");
+    pos2_ = rt_.alloc<float>(cap * 3, "train.positions_t2");
     rt_.fill(v_mu2_, 0.f);
     full_grads_ = GaussianBuffers();
     extras_ = rt_.alloc<float>(cap * (size_t)C_, "extras");
@@ -160,10 +162,16 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
     Ran ran;
     const cl_float16 view = identity_view();
     const uint32_t n = (uint32_t)count_;
+    const bool tracks = tracks_.count(t1) > 0;
+    if (F_ > 0 || (gflow_ && tracks)) {
+        // The positions at t2, once: the position channels and the Gaussian motion term read them.
+        StageScope stage(rt_, "extras");
+        k_pos2_.args(n, params_.means, params_.pos_coefs, basis2_, pos2_);
+        rt_.launch(k_pos2_, Range(round_up(std::max<size_t>(n, 1), wg_)), Range(wg_));
+    }
     if (C_ > 0) {
         StageScope stage(rt_, "extras");
-        k_build_.args(n, s_.width, s_.height, view, F_, A_, params_.means, params_.pos_coefs, basis2_, params_.extras,
-                      extras_);
+        k_build_.args(n, s_.width, s_.height, view, F_, A_, pos2_, params_.extras, extras_);
         rt_.launch(k_build_, Range(round_up(std::max<size_t>(n, 1), wg_)), Range(wg_));
     }
     {
@@ -181,7 +189,6 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
         rt_.fill(up_.alpha, 0.f);
         if (C_ > 0) rt_.fill(up_.extras, 0.f);
     }
-    const bool tracks = tracks_.count(t1) > 0;
     if (flow_ && tracks) {
         StageScope stage(rt_, "flow_loss");
         flow_->compute(t1, t2, tracks_.at(t1), engine_->extras(), engine_->alpha(), cfg_.w_flow, up_.extras);
@@ -208,7 +215,7 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
     }
     if (gflow_ && tracks) {
         StageScope stage(rt_, "gauss_flow_loss");
-        gflow_->compute(t1, t2, tracks_.at(t1), params_, count_, basis1_, basis2_, engine_->depth(), engine_->alpha(),
+        gflow_->compute(t1, t2, tracks_.at(t1), count_, engine_->positions(), pos2_, engine_->depth(), engine_->alpha(),
                         cfg_.w_gflow, grads_.means, v_mu2_);
         ran.gflow = count_ > 0;
     }

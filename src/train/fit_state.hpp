@@ -132,7 +132,7 @@ private:
     size_t hw_ = 0, wg_ = 64, count_ = 0, cap_ = 0;
     bool use_depth_ = false;
     int F_ = 0, A_ = 0, C_ = 0;  // extra channels: position at t2 (flow), attributes, both
-    Kernel k_build_, k_extras_bwd_;
+    Kernel k_build_, k_extras_bwd_, k_pos2_;
     // Targets, uploaded once.
     std::unique_ptr<FrameTargets> targets_;  // frames, labels, features in compact form
     std::vector<Buffer<float>> depth_n_;
@@ -141,6 +141,7 @@ private:
     Buffer<float> basis1_, basis2_, zeros_;  // [NB] at t1 and t2; [2] the value of a term that is off
     GaussianBuffers params_, grads_, render_in_, render_grad_;
     Buffer<float> v_mu2_, ones_;   // [N,3] the gradient on the position at t2; [1] = 1
+    Buffer<float> pos2_;           // [N,3] the positions at t2 (position channels, Gaussian motion term)
     // The label loss's pixel weights per frame ([T] of [labels,2]: on the object, elsewhere; label_balance)
     // and the features' (all ones, [features,2]).
     std::vector<Buffer<float>> label_w_;

@@ -52,16 +52,16 @@ GaussFlowLoss::TrackCells GaussFlowLoss::track_cells(Runtime& rt, const Scene& s
     return c;
 }
 
-void GaussFlowLoss::compute(int t1, int t2, const Buffer<float>& tracks, const GaussianBuffers& params, size_t count,
-                            const Buffer<float>& basis1, const Buffer<float>& basis2, const Buffer<float>& depth,
-                            const Buffer<float>& alpha, float weight, Buffer<float>& v_mu1, Buffer<float>& v_mu2) {
+void GaussFlowLoss::compute(int t1, int t2, const Buffer<float>& tracks, size_t count, const Buffer<float>& pos1,
+                            const Buffer<float>& pos2, const Buffer<float>& depth, const Buffer<float>& alpha, float weight,
+                            Buffer<float>& v_mu1, Buffer<float>& v_mu2) {
     const uint32_t n = (uint32_t)count;
     if (n == 0) return;
     const TrackCells& c = cells_.at(t1);
     const size_t groups = (n + wg_ - 1) / wg_;
     if (partials_.size() < 3 * groups) partials_ = rt_.alloc<float>(3 * groups, "gflow.partials");
     k_res_.args(n, W_, H_, t1, t2, T_, (uint32_t)npts_, c.cell, c.gx, c.gy, bg_depth_, min_alpha_, z_margin_,
-                max_spread_, params.means, params.pos_coefs, basis1, basis2, tracks, c.cells, depth, alpha, resid_, wts_,
+                max_spread_, pos1, pos2, tracks, c.cells, depth, alpha, resid_, wts_,
                 partials_);
     rt_.launch(k_res_, Range(groups * wg_), Range(wg_));
     k_red_.args((uint32_t)groups, W_, H_, partials_, stats_);

@@ -20,13 +20,13 @@ public:
                   float max_spread);
     // Per-Gaussian arrays for up to `capacity` Gaussians.
     void reserve(size_t capacity);
-    // The term between t1 and t2 for the first `count` Gaussians of params (bases at t1 and t2 [NB]), with
-    // tracks [T,Np,4] of query frame t1 and depth, alpha [H,W] rendered at t1. stats() <- [loss before the
-    // weight, counted Gaussians]; weight times the gradient on each Gaussian's motion added to v_mu2 [N,3]
-    // (its position at t2) and subtracted from v_mu1 (at t1). Nothing when count is 0.
-    void compute(int t1, int t2, const Buffer<float>& tracks, const GaussianBuffers& params, size_t count,
-                 const Buffer<float>& basis1, const Buffer<float>& basis2, const Buffer<float>& depth,
-                 const Buffer<float>& alpha, float weight, Buffer<float>& v_mu1, Buffer<float>& v_mu2);
+    // The term between t1 and t2 for the first `count` Gaussians, at positions pos1, pos2 [N,3] (at t1 and
+    // t2), with tracks [T,Np,4] of query frame t1 and depth, alpha [H,W] rendered at t1. stats() <- [loss
+    // before the weight, counted Gaussians]; weight times the gradient on each Gaussian's motion added to
+    // v_mu2 [N,3] (its position at t2) and subtracted from v_mu1 (at t1). Nothing when count is 0.
+    void compute(int t1, int t2, const Buffer<float>& tracks, size_t count, const Buffer<float>& pos1,
+                 const Buffer<float>& pos2, const Buffer<float>& depth, const Buffer<float>& alpha, float weight,
+                 Buffer<float>& v_mu1, Buffer<float>& v_mu2);
     const Buffer<float>& stats() const { return stats_; }  // [2]
 
 private:
