@@ -244,6 +244,35 @@ TEST_CASE("splat: gradient records split in 3 buffers by channel groups") {
     for_each_device([&](Runtime& rt) { check_case(rt, c, ex); });
 }
 
+// A forward at tau and a backward of random upstream gradients (from `seed`): the forward's maps, then every
+// gradient buffer, read back; *groups <- the record groups the engine used.
+std::vector<std::vector<float>> maps_and_grads(Runtime& rt, const SplatConfig& sc, const HostGaussians& host, float tau,
+                                               uint32_t seed = 5, int* groups = nullptr) {
+    SplatEngine eng(rt, sc);
+    auto params = upload(rt, sc, host, "g");
+    eng.forward(params, SplatCamera{}, tau);
+    std::vector<std::vector<float>> out = {rt.read(eng.color()), rt.read(eng.depth()), rt.read(eng.alpha()),
+                                           rt.read(eng.extras())};
+    RenderGrads up = RenderGrads::allocate(rt, sc);
+    const size_t hw = (size_t)sc.width * sc.height;
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u(-1, 1);
+    auto fill = [&](Buffer<float>& b, size_t n) {
+        std::vector<float> v(n);
+        for (auto& x : v) x = u(rng);
+        rt.write(b, v);
+    };
+    fill(up.color, 3 * hw), fill(up.depth, hw), fill(up.alpha, hw), fill(up.extras, (size_t)sc.C * hw);
+    auto grads = GaussianBuffers::allocate(rt, sc, host.n, "grad");
+    auto g2d = rt.alloc<float>(host.n, "g2d");
+    eng.backward(params, up, grads, g2d);
+    if (groups) *groups = eng.record_groups();
+    for (const Buffer<float>* b : {&grads.means, &grads.quats, &grads.log_scales, &grads.opacity_logits, &grads.colors,
+                                   &grads.pos_coefs, &grads.rot_coefs, &grads.extras, &g2d})
+        out.push_back(rt.read(*b));
+    return out;
+}
+
 TEST_CASE("splat: records past the device's largest allocation are split, with the same gradients bit for bit") {
     SplatConfig sc;
     sc.width = 96, sc.height = 64, sc.C = 20, sc.P = 2, sc.L = 1;
@@ -263,59 +292,13 @@ TEST_CASE("splat: records past the device's largest allocation are split, with t
                 info.max_alloc_bytes = (unsigned long long)(m * 1.6) * 4 * 17;  // above 1.5 m rows of 17 floats
             }
             Runtime rt(info);
-            SplatEngine eng(rt, sc);
-            auto params = upload(rt, sc, host, "g");
-            eng.forward(params, SplatCamera{}, 0.3f);
-            RenderGrads up = RenderGrads::allocate(rt, sc);
-            const size_t hw = (size_t)sc.width * sc.height;
-            std::mt19937 rng(3);
-            std::uniform_real_distribution<float> u(-1, 1);
-            auto fill = [&](Buffer<float>& b, size_t n) {
-                std::vector<float> v(n);
-                for (auto& x : v) x = u(rng);
-                rt.write(b, v);
-            };
-            fill(up.color, 3 * hw), fill(up.depth, hw), fill(up.alpha, hw), fill(up.extras, (size_t)sc.C * hw);
-            auto grads = GaussianBuffers::allocate(rt, sc, host.n, "grad");
-            auto g2d = rt.alloc<float>(host.n, "g2d");
-            eng.backward(params, up, grads, g2d);
-            groups[k] = eng.record_groups();
-            for (const Buffer<float>* b : {&grads.means, &grads.quats, &grads.log_scales, &grads.opacity_logits, &grads.colors,
-                                  &grads.pos_coefs, &grads.rot_coefs, &grads.extras, &g2d})
-                got[k].push_back(rt.read(*b));
+            got[k] = maps_and_grads(rt, sc, host, 0.3f, 3, &groups[k]);
         }
         MESSAGE("record groups: " << groups[0] << " with the device's limit, " << groups[1] << " with the small one");
         CHECK(groups[0] == 1);
         CHECK(groups[1] == 3);  // 2 groups of 10 channels need 20 floats a row, 3 groups of 7 need 17
         CHECK(got[0] == got[1]);
     }
-}
-
-// A forward at tau and a backward of random upstream gradients (seed 5): the forward's maps, then every
-// gradient buffer, read back.
-std::vector<std::vector<float>> maps_and_grads(Runtime& rt, const SplatConfig& sc, const HostGaussians& host, float tau) {
-    SplatEngine eng(rt, sc);
-    auto params = upload(rt, sc, host, "g");
-    eng.forward(params, SplatCamera{}, tau);
-    std::vector<std::vector<float>> out = {rt.read(eng.color()), rt.read(eng.depth()), rt.read(eng.alpha()),
-                                           rt.read(eng.extras())};
-    RenderGrads up = RenderGrads::allocate(rt, sc);
-    const size_t hw = (size_t)sc.width * sc.height;
-    std::mt19937 rng(5);
-    std::uniform_real_distribution<float> u(-1, 1);
-    auto fill = [&](Buffer<float>& b, size_t n) {
-        std::vector<float> v(n);
-        for (auto& x : v) x = u(rng);
-        rt.write(b, v);
-    };
-    fill(up.color, 3 * hw), fill(up.depth, hw), fill(up.alpha, hw), fill(up.extras, (size_t)sc.C * hw);
-    auto grads = GaussianBuffers::allocate(rt, sc, host.n, "grad");
-    auto g2d = rt.alloc<float>(host.n, "g2d");
-    eng.backward(params, up, grads, g2d);
-    for (const Buffer<float>* b : {&grads.means, &grads.quats, &grads.log_scales, &grads.opacity_logits, &grads.colors,
-                                   &grads.pos_coefs, &grads.rot_coefs, &grads.extras, &g2d})
-        out.push_back(rt.read(*b));
-    return out;
 }
 
 double abs_sum(const std::vector<float>& v) {
