@@ -1386,6 +1386,18 @@ TEST_CASE("train: Adam's per-value and CPU block layouts match a reference Adam 
     });
 }
 
+// The guard's flags [3 slots]: slot `slot` holds the first steps of a non-finite value, gradient and update
+// (0: none); with others_zero, every other slot 0.
+void check_guard_flags(const std::vector<float>& f, int slot, float value, float grad, float update,
+                       bool others_zero = true) {
+    REQUIRE(f.size() == 3 * Adam::kFlagSlots);
+    CHECK(f[3 * slot] == value);
+    CHECK(f[3 * slot + 1] == grad);
+    CHECK(f[3 * slot + 2] == update);
+    for (int i = 0; i < 3 * Adam::kFlagSlots; ++i)
+        if (others_zero && i / 3 != slot) CHECK(f[i] == 0.f);
+}
+
 TEST_CASE("train: Adam's numerical guard records the first step of a non-finite value, gradient or update by slot") {
     for_each_device([&](Runtime& rt) {
         for (const AdamLayout plain_layout : {AdamLayout::Value, AdamLayout::Rows}) {
@@ -1409,11 +1421,7 @@ TEST_CASE("train: Adam's numerical guard records the first step of a non-finite 
             adam.step(p, dg, m, v, n, 1e-3f, 3, 3);  // slot 3: the gradient, so the update
             adam.step(p, dg, m, v, n, 1e-3f, 4, 3);  // now the value too; the first steps are kept
             f = rt.read(adam.flags());
-            CHECK(f[9] == 4.f);
-            CHECK(f[10] == 3.f);
-            CHECK(f[11] == 3.f);
-            for (int i = 0; i < 3 * Adam::kFlagSlots; ++i)
-                if (i < 9 || i > 11) CHECK(f[i] == 0.f);
+            check_guard_flags(f, 3, 4.f, 3.f, 3.f);
             adam.clear_flags();
             // A finite gradient whose update overflows: the update only.
             auto p2 = rt.upload(std::vector<float>(n, 3e38f), "p2");
@@ -1422,9 +1430,7 @@ TEST_CASE("train: Adam's numerical guard records the first step of a non-finite 
             rt.write(dg, std::vector<float>(n, -1.f));
             adam.step(p2, dg, m2, v2, n, 1e38f, 7, 5);
             f = rt.read(adam.flags());
-            CHECK(f[15] == 0.f);
-            CHECK(f[16] == 0.f);
-            CHECK(f[17] == 7.f);
+            check_guard_flags(f, 5, 0.f, 0.f, 7.f, false);
             // No slot: no flag.
             adam.clear_flags();
             adam.step(p2, dg, m2, v2, n, 1e38f, 8);
@@ -1456,11 +1462,7 @@ TEST_CASE("train: Adam's numerical guard records the first step of a non-finite 
             at.step_traj(tp, tg, tm, tv, rows, 2, 1e-3f, 1e-4f, 2, 2);
             at.step_traj(tp, tg, tm, tv, rows, 2, 1e-3f, 1e-4f, 3, 2);
             f = rt.read(at.flags());
-            CHECK(f[6] == 3.f);
-            CHECK(f[7] == 2.f);
-            CHECK(f[8] == 2.f);
-            for (int i = 0; i < 3 * Adam::kFlagSlots; ++i)
-                if (i < 6 || i > 8) CHECK(f[i] == 0.f);
+            check_guard_flags(f, 2, 3.f, 2.f, 2.f);
         }
     });
 }

@@ -11,7 +11,6 @@
 // Three launches: residuals (and per-group sums), the total (one work-item, fixed order), the gradient.
 // Positions at t1 and t2 come in evaluated (the render's at t1, the trainer's eval_positions at t2).
 // Defines: WG (work-group size of gflow_residuals).
-#include "common/camera.h"
 
 #ifndef WG
 #define WG 64

@@ -12,8 +12,7 @@ GaussFlowLoss::GaussFlowLoss(Runtime& rt, const Scene& s, const ModelConfig& mc,
     : rt_(rt), W_(s.width), H_(s.height), T_(s.frames), npts_((size_t)s.track_points), bg_depth_(mc.background_depth),
       min_alpha_(min_alpha), z_margin_(z_margin), max_spread_(max_spread) {
     wg_ = std::min<size_t>(64, rt.device().max_work_group_size);
-    const std::string opts = "-DTRAJ_P=" + std::to_string(mc.P) + " -DTRAJ_L=" + std::to_string(mc.L) +
-                             " -DWG=" + std::to_string(wg_);
+    const std::string opts = "-DWG=" + std::to_string(wg_);
     k_res_ = rt.kernel("loss/gauss_flow.cl", "gflow_residuals", opts);
     k_red_ = rt.kernel("loss/gauss_flow.cl", "gflow_reduce", opts);
     k_grad_ = rt.kernel("loss/gauss_flow.cl", "gflow_grad", opts);
