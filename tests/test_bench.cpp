@@ -1,7 +1,8 @@
 // Owns: the tests of the benchmarks and of what they made measurable — the compact frame targets against a
 // CPU reference (8-bit frames, one-hot labels, 16-bit features sampled bilinearly), that a training step in
 // steady state makes no blocking host call (also on an ARAP rebuild step), the power-law and straight-line
-// fits, the side-by-side table, and `vgr bench step|fps|sweep|--compare` end to end with their refusals.
+// fits, the side-by-side table, and `vgr bench step|fps|sweep|--compare` end to end with their refusals,
+// also on a real workload (a prepared scene and the model fitted to it).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -18,6 +19,7 @@
 #include "doctest/doctest.h"
 #include "run_cli.hpp"
 #include "scratch_dir.hpp"
+#include "synth_fit.hpp"
 #include "test_devices.hpp"
 #include "train/fit_state.hpp"
 #include "train/init.hpp"
@@ -221,6 +223,53 @@ TEST_CASE("bench: step, fps, sweep and --compare end to end, and their refusals"
     test::check_refused("bench --compare " + a.string() + " " + (dir / "missing.json").string(), "cannot open", none);
     test::check_refused("bench", "name a benchmark", none);
     fs::remove_all(dir);
+}
+
+TEST_CASE("bench: step on a prepared scene and the model fitted to it, with the fit's options") {
+    const auto d = test::scratch_dir("bench-real");
+    eval::SynthOptions so;
+    so.name = "layers", so.width = 48, so.height = 32, so.frames = 4, so.seed = 2;
+    TrainConfig c = test::small_fit_config(20);  // P = L = 2: the bench must take them from the model
+    c.init_gaussians = 700;
+    test::synth_prep_fit(d, so, c);
+    const size_t fitted = (size_t)read_json(d / "fit" / "summary.json")["gaussians"].get<long long>();
+    int code = 0;
+    const std::string scene = (d / "scene").string(), fit = (d / "fit").string();
+    auto out = test::run_cli("bench step --scene " + scene + " --model " + fit + " --repeats 2 --warmup 1 --no-stages --json " +
+                                 (d / "m.json").string(), &code);
+    INFO(out);
+    REQUIRE(code == 0);
+    const auto j = read_json(d / "m.json");
+    CHECK(j["width"] == 48);
+    CHECK(j["frames"] == 4);
+    CHECK(j["gaussians"].get<size_t>() == fitted);
+    CHECK(j["P"] == 2);
+    CHECK(j["labels"].get<int>() > 0);
+    CHECK(j["model"] == fit);
+    CHECK(j["step_ms"].get<double>() > 0);
+    // No model: the one a fit of the scene starts from (at most --config's init_gaussians).
+    {
+        std::ofstream(d / "init.json") << R"({"init_gaussians": 900})";
+    }
+    out = test::run_cli("bench step --scene " + scene + " --config " + (d / "init.json").string() +
+                            " --repeats 1 --warmup 1 --no-stages --json " + (d / "i.json").string(), &code);
+    REQUIRE(code == 0);
+    CHECK(read_json(d / "i.json")["gaussians"].get<size_t>() > 0);
+    CHECK(read_json(d / "i.json")["gaussians"].get<size_t>() <= 900);
+    CHECK(read_json(d / "i.json")["model"] == "initialised");
+
+    const auto none = d / "none.json";
+    test::check_refused("bench step --model " + fit + " --json " + none.string(), "--scene", none);
+    test::check_refused("bench step --scene " + (d / "missing").string() + " --json " + none.string(), "missing", none);
+    test::check_refused("bench step --scene " + scene + " --model " + scene + " --json " + none.string(), "no model", none);
+    {  // a model of another scene (another size)
+        eval::SynthOptions o2 = so;
+        o2.width = 40;
+        test::synth_prep_fit(d / "other", o2, c);
+    }
+    test::check_refused("bench step --scene " + scene + " --model " + (d / "other" / "fit").string() + " --json " + none.string(),
+                        "was not fitted to", none);
+    fs::remove_all(d);
 }
 
 TEST_CASE("bench: a render whose gradient records pass the device's largest allocation is refused saying what to change") {

@@ -289,6 +289,8 @@ void print_step(const nlohmann::json& j) {
     std::printf("step bench on %s: %dx%d, %zu Gaussians, %d frames, %d track points/frame, features %d\n",
                 j["device"]["label"].get<std::string>().c_str(), j["width"].get<int>(), j["height"].get<int>(),
                 j["gaussians"].get<size_t>(), j["frames"].get<int>(), j["track_points"].get<int>(), j["features"].get<int>());
+    if (j.contains("scene"))
+        std::printf("  scene %s, model %s\n", j["scene"].get<std::string>().c_str(), j["model"].get<std::string>().c_str());
     const auto& s = j["step_wall_ms"];
     std::printf("  step     %8.2f ms (min %.2f, max %.2f), %.1f steps/s; kernels %.2f ms; host waits per step %.1f\n",
                 j["step_ms"].get<double>(), s["min"].get<double>(), s["max"].get<double>(), j["steps_per_s"].get<double>(),
@@ -388,6 +390,8 @@ void add_bench_command(CLI::App& app, Action& action) {
     st->add_flag("--no-stages", no_stages, "Skip the second run that times each stage");
     static std::string step_config;
     st->add_option("--config", step_config, "JSON file of fit options over the bench's (names as in docs/training.md)");
+    st->add_option("--scene", so.w.scene_dir, "A scene folder of vgr prep instead of the synthetic clip (--size, --frames, --features, --grid unused)");
+    st->add_option("--model", so.w.model_dir, "With --scene: a model fitted to it (default: the model a fit of the scene starts from)");
     st->callback([&action] {
         action = [] {
             parse_size(so.size, "--size", so.w.width, so.w.height);

@@ -11,6 +11,7 @@
 
 #include "bench/bench_util.hpp"
 #include "host/errors.hpp"
+#include "io/json_fields.hpp"
 #include "model/model.hpp"
 #include "splat/random_gaussians.hpp"
 #include "train/fit_state.hpp"
@@ -89,14 +90,16 @@ int query_every(const StepWorkload& w) {
 }
 
 void check_workload(const StepWorkload& w) {
+    if (w.repeats < 1 || w.repeats > 100000 || w.warmup < 0 || w.warmup > 100000)
+        throw InputError("--repeats must be >= 1 and --warmup >= 0");
+    if (!w.model_dir.empty() && w.scene_dir.empty()) throw InputError("--model needs the --scene it was fitted to");
+    if (!w.scene_dir.empty()) return;
     if (w.width < 8 || w.height < 8 || w.width > 8192 || w.height > 8192)
         throw InputError("--size must lie between 8x8 and 8192x8192, got " + std::to_string(w.width) + "x" +
                          std::to_string(w.height));
     if (w.gaussians < 1 || w.gaussians > 20'000'000) throw InputError("--gaussians must be in 1..20000000");
     if (w.frames < 2 || w.frames > 1000) throw InputError("--frames must be in 2..1000");
     if (w.features < 0 || w.features > 128) throw InputError("--features must be in 0..128");
-    if (w.repeats < 1 || w.repeats > 100000 || w.warmup < 0 || w.warmup > 100000)
-        throw InputError("--repeats must be >= 1 and --warmup >= 0");
     const double track_floats = std::ceil((double)w.frames / query_every(w)) * w.frames *
                                 ((double)w.width / w.grid) * ((double)w.height / w.grid) * 4;
     if (track_floats > 2e9) throw InputError("the bench's tracks would need more than 8 GB: fewer --frames or a smaller --size");
@@ -166,6 +169,11 @@ Scene synthetic_scene(const StepWorkload& w) {
 
 TrainConfig bench_train_config(const StepWorkload& w) {
     TrainConfig cfg;
+    if (!w.model_dir.empty()) {  // the options the model was fitted with (model.json "fit", when vgr fit wrote it)
+        const std::string mj = model_folder(w.model_dir) + "/model.json";
+        const nlohmann::json j = io::read_json_file(mj);
+        if (j.contains("fit") && j["fit"].is_object() && j["fit"].contains("config")) cfg.apply_json(j["fit"]["config"], mj);
+    }
     cfg.iters = 1000000;  // learning rates near their start for the whole bench
     cfg.seed = w.seed;
     if (!(w.config.is_object() && w.config.empty())) cfg.apply_json(w.config, "--config");  // refuses a non-object
@@ -174,15 +182,39 @@ TrainConfig bench_train_config(const StepWorkload& w) {
 
 nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool per_stage) {
     check_workload(w);
-    const Scene scene = synthetic_scene(w);
+    const bool real = !w.scene_dir.empty();
+    Scene scene = real ? load_scene(w.scene_dir) : synthetic_scene(w);
     const TrainConfig cfg = bench_train_config(w);
+    if (real && cfg.use_depth && cfg.depth_from_masks) layered_depth_from_masks(scene);  // as vgr fit does
     const ModelConfig mc = model_config(scene, cfg);
-    const HostModel model = random_model(mc, w.gaussians, w.seed);
-    nlohmann::json j;
-    j["benchmark"] = "step";
-
     RuntimeOptions ro;
     ro.profiling = true;
+    HostModel model;
+    if (!real) {
+        model = random_model(mc, w.gaussians, w.seed);
+    } else if (!w.model_dir.empty()) {
+        model = load_model(model_folder(w.model_dir));
+        const ModelConfig& fc = model.config;
+        if (fc.width != mc.width || fc.height != mc.height || fc.frames != mc.frames || fc.labels != mc.labels ||
+            fc.features != mc.features || fc.P != mc.P || fc.L != mc.L)
+            throw InputError("--model " + w.model_dir + " was not fitted to --scene " + w.scene_dir + " with these options (" +
+                             std::to_string(fc.width) + "x" + std::to_string(fc.height) + ", " + std::to_string(fc.frames) +
+                             " frames, " + std::to_string(fc.labels) + " labels, " + std::to_string(fc.features) +
+                             " features against the scene's " + std::to_string(mc.width) + "x" + std::to_string(mc.height) +
+                             ", " + std::to_string(mc.frames) + ", " + std::to_string(mc.labels) + ", " +
+                             std::to_string(mc.features) + ")");
+    } else {
+        Runtime rt(device, RuntimeOptions{});
+        model = initialise_model(rt, scene, cfg);
+    }
+    nlohmann::json j;
+    j["benchmark"] = "step";
+    if (real) {
+        j["scene"] = w.scene_dir;
+        j["model"] = w.model_dir.empty() ? nlohmann::json("initialised") : nlohmann::json(w.model_dir);
+    }
+    const size_t gaussians = model.count;
+
     KernelSeries kernels;
     {
         Runtime rt(device, ro);
@@ -220,19 +252,19 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
 
         const auto s = stats(step_ms);
         j["device"] = device_json(rt);
-        j["width"] = w.width;
-        j["height"] = w.height;
-        j["gaussians"] = w.gaussians;
-        j["frames"] = w.frames;
-        j["features"] = w.features;
+        j["width"] = scene.width;
+        j["height"] = scene.height;
+        j["gaussians"] = gaussians;
+        j["frames"] = scene.frames;
+        j["features"] = scene.feature_channels;
         j["labels"] = mc.labels;
-        j["depth_prior"] = w.depth;
+        j["depth_prior"] = real ? scene.has_depth() : w.depth;
         j["track_points"] = scene.track_points;
         j["P"] = mc.P;
         j["L"] = mc.L;
         j["terms"] = {{"flow", cfg.use_flow}, {"gauss_flow", cfg.use_gflow},
                       {"gauss_mask", cfg.use_gmask && cfg.w_gmask > 0 && mc.labels > 0}, {"arap", cfg.use_arap},
-                      {"depth", w.depth}, {"labels", mc.labels > 0}, {"features", mc.features > 0},
+                      {"depth", real ? scene.has_depth() : w.depth}, {"labels", mc.labels > 0}, {"features", mc.features > 0},
                       {"smooth", cfg.w_smooth > 0}};
         j["config"] = w.config;
         j["warmup"] = w.warmup;
@@ -249,7 +281,7 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
         j["kernel_builds"] = {{"source", rt.cache_stats().source_builds}, {"disk", rt.cache_stats().disk_hits}};
         j["host_waits_per_step"] = (double)waits / w.repeats;
         j["device_bytes"] = device_bytes;
-        j["device_bytes_per_gaussian"] = (double)device_bytes / (double)w.gaussians;
+        j["device_bytes_per_gaussian"] = (double)device_bytes / (double)gaussians;
         j["record_groups"] = st.engine().record_groups();
         j["max_alloc_bytes"] = rt.device().max_alloc_bytes;
         rusage ru{};

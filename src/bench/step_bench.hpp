@@ -1,6 +1,6 @@
 // Owns: `vgr bench step` and `vgr bench fps` as library functions — the synthetic workload (a scene in
 // memory with every prior a fit uses: frames, depth, one object mask, features, computed-style tracks; a
-// random model of the requested size), the timing of whole training steps (wall time without stage syncs,
+// random model of the requested size) or a real one (a prepared scene and its fitted model), the timing of whole training steps (wall time without stage syncs,
 // then per stage with them, and profiling events per kernel), densification timed apart, and the
 // rendering rate. Results are the JSON documented in docs/formats.md ("Benchmark results").
 #pragma once
@@ -29,19 +29,24 @@ struct StepWorkload {
     uint32_t seed = 1;
     int warmup = 3, repeats = 10;
     nlohmann::json config = nlohmann::json::object();  // fit options over the bench's (vgr bench step --config)
+    // A real workload instead of the synthetic one (vgr bench step --scene, --model): a scene folder of vgr
+    // prep, and a model folder of vgr fit on it (empty: the model a fit of the scene starts from). Size,
+    // frames and Gaussians then come from them.
+    std::string scene_dir, model_dir;
 };
 
 // The query-frame spacing of the workload's tracks.
 int query_every(const StepWorkload& w);
-// Throws InputError on sizes out of range.
+// Throws InputError on sizes out of range (the synthetic workload's; a real one is checked when loaded).
 void check_workload(const StepWorkload& w);
 
 // The workload's scene: a textured background moving right and a disc moving left in front of it, exact
 // tracks of the background grid (hidden where the disc covers them), depth, the disc's mask, smooth features.
 Scene synthetic_scene(const StepWorkload& w);
 
-// The training configuration the bench uses: the fit's defaults (flow, Gaussian motion, ARAP on), then the
-// workload's `config` (TrainConfig::apply_json; InputError on an unknown or bad option).
+// The training configuration the bench uses: the fit's defaults (flow, Gaussian motion, ARAP on), or with a
+// model the options it was fitted with (its model.json), then the workload's `config`
+// (TrainConfig::apply_json; InputError on an unknown or bad option). Learning rates stay at their start.
 TrainConfig bench_train_config(const StepWorkload& w);
 
 // Times whole training steps on rt (which must have been made with profiling on to get per-kernel times).
