@@ -186,7 +186,7 @@ private:
     GradReduce reduce_ = GradReduce::Records;
     RecordSum record_sum_ = RecordSum::Inline;
     size_t small_wg_ = 64;   // work-group of the per-Gaussian kernels
-    Kernel k_project_, k_project_bwd_, k_sum_records_, k_gather_counts_, k_emit_, k_ranges_, k_fwd_, k_bwd_, k_weights_;
+    Kernel k_project_, k_project_bwd_, k_sum_records_, k_gather_counts_, k_emit_, k_ranges_, k_fwd_, k_bwd_, k_weights_, k_pack_splats_, k_gather_entries_;
     DeviceSort sort_;
 
     // Last forward.
@@ -208,6 +208,8 @@ private:
     // Per intersection.
     size_t cap_m_ = 0;
     Buffer<uint32_t> isect_tile_, isect_k_, isect_gid_, isect_tile_tmp_, isect_k_tmp_;
+    Buffer<float> entries_;        // [M, 16] the tile rasterizers' entry rows (kernels/splat/entry.h)
+    Buffer<float> splat_rows_;     // [N, 16] the same per Gaussian (pack_splats)
     Buffer<float> records_;        // [M, 10 + CG] (group 0), or the accumulators [N, 10 + C]
     Buffer<float> records_g_[3];   // [M, CG] groups 1..3 (record_groups > 1)
     // Scan/sort scratch and outputs.

@@ -4,7 +4,9 @@
 // tile's [start, end) in the sorted list.
 // Entry k (emission order) has key = tile id, value = k; isect_gid[k] is its Gaussian, and Gaussian g's
 // entries are k in [gauss_offset[g], gauss_offset[g] + ntiles[g]) — the backward's per-entry gradient
-// records are summed per Gaussian over exactly that range, in a fixed order.
+// records are summed per Gaussian over exactly that range, in a fixed order. gather_entries then copies
+// what the CPU ("tile") rasterizers read of each entry's Gaussian into one row per sorted entry.
+#include "splat/entry.h"
 
 __kernel void gather_tile_counts(const uint n,
                                  __global const uint* depth_order,  // [N] Gaussian index by increasing depth
@@ -48,4 +50,40 @@ __kernel void tile_ranges(const uint m, const uint tiles,
     if (t >= tiles) return;
     if (p == 0 || sorted_tile[p - 1] != t) ranges[2 * t] = p;
     if (p == m - 1 || sorted_tile[p + 1] != t) ranges[2 * t + 1] = p + 1;
+}
+
+// The tile rasterizers' (rasterize_fwd_tile.cl, rasterize_bwd_tile.cl) per-entry stream, in two steps:
+// pack_splats copies what the rasterizers read of each Gaussian into one 64-byte row (splat/entry.h), then
+// gather_entries copies the row of each sorted entry's Gaussian, with the entry's emission index, into the
+// entry's row. A tile's walk then reads its entries in order; three dependent gathers per entry
+// (sorted_k -> isect_gid -> six arrays of the Gaussian) stalled the CPU rasterizers for a fifth of their time.
+__kernel void pack_splats(const uint n,
+                          __global const float* uv,          // [N,2]
+                          __global const float* extent,      // [N,2]
+                          __global const float* conic,       // [N,3]
+                          __global const float* opacity,     // [N]
+                          __global const float* colors,      // [N,3]
+                          __global const float* depth,       // [N]
+                          __global float* rows) {            // [N,16] (splat/entry.h; sd left 0)
+    const uint g = get_global_id(0);
+    if (g >= n) return;
+    const float2 mu = vload2(g, uv), ext = vload2(g, extent);
+    const float3 co = vload3(g, conic), col = vload3(g, colors);
+    vstore16((float16)(mu.x, mu.y, ext.x, ext.y, co.x, co.y, co.z, opacity[g], col.x, col.y, col.z, depth[g],
+                       as_float(g), 0.f, 0.f, 0.f),
+             g, rows);
+}
+
+__kernel void gather_entries(const uint m, const uint tiles,
+                             __global const uint* sorted_tile,  // [M]
+                             __global const uint* sorted_k,     // [M]
+                             __global const uint* isect_gid,    // [M]
+                             __global const float* rows,        // [N,16] pack_splats
+                             __global float* entries) {         // [M,16] (splat/entry.h)
+    const uint p = get_global_id(0);
+    if (p >= m || sorted_tile[p] >= tiles) return;
+    const uint k = sorted_k[p];
+    float16 en = vload16(isect_gid[k], rows);
+    en.sd = as_float(k);
+    vstore16(en, p, entries);
 }

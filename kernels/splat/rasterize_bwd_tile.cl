@@ -2,12 +2,14 @@
 // of 1) walks the tile's list front to back once, replaying the forward for all 256 pixels as 16 rows of
 // NSEG segments of LW lanes (splat/lanes.h, lane = column), and sums each entry's gradient components over
 // the segments its alpha >= 1/255 box reaches, in SIMD registers; it then writes the entry's record
-// (kernels/common/splat_constants.h) at its emission index. Same records as rasterize_backward
+// (kernels/common/splat_constants.h) at its emission index. Entries are read from the per-entry rows
+// (splat/entry.h) that gather_entries wrote for the forward. Same records as rasterize_backward
 // (rasterize_bwd.cl), no barriers, no local memory; GRAD_ATOMIC as there.
 // Defines: CHANNELS, LW, DEPTH_DETACHED, ATT0, NATT (the attached extra channels; as rasterize_bwd.cl).
 #ifndef DEPTH_DETACHED
 #define DEPTH_DETACHED 0
 #endif
+#include "splat/entry.h"
 #include "splat/grad_record.h"
 #include "splat/lanes.h"
 
@@ -26,14 +28,7 @@ inline VF load_seg(__global const float* plane, int py, int x0, int q, int width
 __kernel void rasterize_backward_tile(const int width, const int height, const int tiles_x,
                                       const float4 background,          // r, g, b, depth
                                       __global const uint* ranges,      // [tiles,2]
-                                      __global const uint* sorted_k,    // [M]
-                                      __global const uint* isect_gid,   // [M]
-                                      __global const float* uv,         // [N,2]
-                                      __global const float* depth,      // [N]
-                                      __global const float* conic,      // [N,3]
-                                      __global const float* extent,     // [N,2]
-                                      __global const float* opacity,    // [N]
-                                      __global const float* colors,     // [N,3]
+                                      __global const float* entries,    // [M,16] (splat/entry.h)
                                       __global const float* extras,     // [N,C] (attached channels only)
                                       __global const float* out_color,  // [3,H,W] forward output
                                       __global const float* out_depth,  // [H,W]
@@ -107,11 +102,11 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
     const uint walk = min(max_walk, n);
 
     for (uint idx = 0; idx < walk; ++idx) {
-        const uint k = sorted_k[start + idx];
-        const uint g = isect_gid[k];
-        const float2 mu = vload2(g, uv);
-        const float2 ext = vload2(g, extent);
-        const size_t row = GRAD_ATOMIC ? (size_t)g : (size_t)k;
+        const float16 en = vload16(start + idx, entries);
+        const uint g = ENTRY_GID(en);
+        const float2 mu = ENTRY_UV(en);
+        const float2 ext = ENTRY_EXT(en);
+        const size_t row = GRAD_ATOMIC ? (size_t)g : (size_t)ENTRY_K(en);
         if (mu.x + ext.x < (float)x0 || mu.x - ext.x > (float)(x0 + TS - 1) || mu.y + ext.y < (float)y0 ||
             mu.y - ext.y > (float)(y0 + TS - 1)) {
             // No pixel of the tile can reach alpha >= 1/255.
@@ -121,10 +116,10 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
         const int r_lo = max(0, (int)ceil(mu.y - ext.y) - y0), r_hi = min(rows, (int)floor(mu.y + ext.y) - y0 + 1);
         int q_lo, q_hi;
         seg_span(mu.x, ext.x, x0, &q_lo, &q_hi);
-        const float3 co = vload3(g, conic);
-        const float op = opacity[g];
-        const float3 col = vload3(g, colors);
-        const float z = depth[g];
+        const float3 co = ENTRY_CONIC(en);
+        const float op = ENTRY_OPACITY(en);
+        const float3 col = ENTRY_COLOR(en);
+        const float z = ENTRY_DEPTH(en);
 #if NATT > 0
         float ea[NATT];
         for (int c = 0; c < NATT; ++c) ea[c] = extras[(size_t)g * CHANNELS + ATT0 + c];
@@ -224,6 +219,6 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
 #endif
     }
     for (uint idx = walk; !GRAD_ATOMIC && idx < n; ++idx) {
-        ZERO_RECORD(sorted_k[start + idx]);
+        ZERO_RECORD(ENTRY_K(vload16(start + idx, entries)));
     }
 }

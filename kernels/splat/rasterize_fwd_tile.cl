@@ -5,8 +5,10 @@
 // its pixels are done, the block when all its segments are. RB is 16 with few extra channels (one walk of
 // the list per tile: walking it once per row took 1.2 to 1.5 times as long, docs/RESULTS.md) and smaller
 // with many, so that the per-work-item state (RB rows of 5 + C accumulators) stays small. Same outputs and
-// semantics as rasterize_forward (rasterize_fwd.cl); the host picks the variant per device.
+// semantics as rasterize_forward (rasterize_fwd.cl); the host picks the variant per device. The entries are
+// read as rows of their own (splat/entry.h, gather_entries in intersect.cl), in the tile's order.
 // Defines: CHANNELS, LW (splat/lanes.h), RB (optional).
+#include "splat/entry.h"
 #include "splat/lanes.h"
 
 #define TS VGR_TILE_SIZE
@@ -25,14 +27,7 @@
 __kernel void rasterize_forward_tile(const int width, const int height, const int tiles_x,
                                      const float4 background,          // r, g, b, depth
                                      __global const uint* ranges,      // [tiles,2]
-                                     __global const uint* sorted_k,    // [M]
-                                     __global const uint* isect_gid,   // [M]
-                                     __global const float* uv,         // [N,2]
-                                     __global const float* depth,      // [N]
-                                     __global const float* conic,      // [N,3]
-                                     __global const float* extent,     // [N,2]
-                                     __global const float* opacity,    // [N]
-                                     __global const float* colors,     // [N,3]
+                                     __global const float* entries,    // [M,16] (splat/entry.h)
                                      __global const float* extras,     // [N,C]
                                      __global float* out_color,        // [3,H,W]
                                      __global float* out_depth,        // [H,W]
@@ -81,16 +76,21 @@ __kernel void rasterize_forward_tile(const int width, const int height, const in
         }
         const float ylo = (float)yb, yhi = (float)(yb + nrows - 1);
         for (uint e = start; e < end && segs_live > 0; ++e) {
-            const uint g = isect_gid[sorted_k[e]];
-            const float2 mu = vload2(g, uv);
-            const float2 ext = vload2(g, extent);
+            const float16 en = vload16(e, entries);
+            const float2 mu = ENTRY_UV(en);
+            const float2 ext = ENTRY_EXT(en);
             if (mu.y + ext.y < ylo || mu.y - ext.y > yhi || mu.x + ext.x < xlo || mu.x - ext.x > xhi) continue;
             // The rows of the block and the segments of a row within the alpha >= 1/255 box.
             const int r_lo = max(0, (int)ceil(mu.y - ext.y) - yb), r_hi = min(nrows, (int)floor(mu.y + ext.y) - yb + 1);
             int q_lo, q_hi;
             seg_span(mu.x, ext.x, x0, &q_lo, &q_hi);
-            const float3 co = vload3(g, conic);
-            const float op = opacity[g];
+            const float3 co = ENTRY_CONIC(en);
+            const float op = ENTRY_OPACITY(en);
+            const float3 col = ENTRY_COLOR(en);
+            const float z = ENTRY_DEPTH(en);
+#if CHANNELS > 0
+            const uint g = ENTRY_GID(en);
+#endif
             VF adx2[NSEG], bdx[NSEG];
             for (int q = q_lo; q <= q_hi; ++q) {
                 const VF dx = xs[q] - mu.x;
@@ -111,11 +111,10 @@ __kernel void rasterize_forward_tile(const int width, const int height, const in
                     const VI stop = ok & (next_T < VGR_MIN_TRANSMITTANCE);
                     const VI comp = ok & ~stop;
                     const VF w = select((VF)(0.f), alpha * T[i], comp);
-                    const float3 col = vload3(g, colors);
                     accR[i] += w * col.x;
                     accG[i] += w * col.y;
                     accB[i] += w * col.z;
-                    accD[i] += w * depth[g];
+                    accD[i] += w * z;
 #if CHANNELS > 0
                     for (int c = 0; c < CHANNELS; ++c) accE[i][c] += w * extras[g * CHANNELS + c];
 #endif

@@ -9,10 +9,12 @@
 #include <cstdlib>
 
 #include "../../kernels/common/splat_constants.h"
+#include "../../kernels/splat/entry.h"
 
 namespace vgr {
 namespace {
 
+constexpr size_t kEntryFloats = VGR_ENTRY_FLOATS;  // one tile-rasterizer entry row (kernels/splat/entry.h)
 constexpr size_t kSumRows = 32;  // Gaussians per work-item of sum_records (RecordSum::Apart)
 
 cl_float16 view_arg(const SplatCamera& c) {
@@ -174,6 +176,10 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     k_emit_ = rt.kernel("splat/intersect.cl", "emit_intersections");
     k_ranges_ = rt.kernel("splat/intersect.cl", "tile_ranges");
     if (raster_ == RasterVariant::Tile) {
+        k_pack_splats_ = rt.kernel("splat/intersect.cl", "pack_splats");
+        k_gather_entries_ = rt.kernel("splat/intersect.cl", "gather_entries");
+    }
+    if (raster_ == RasterVariant::Tile) {
         // Row segments of 16 lanes where the device's SIMD is that wide (AVX-512), else 8 (splat/lanes.h).
         const int lw = cfg.tile_lanes > 0 ? cfg.tile_lanes : dev.preferred_float_width >= 16 ? 16 : 8;
         const std::string lanes = " -DLW=" + std::to_string(lw);
@@ -220,6 +226,10 @@ void SplatEngine::ensure_gaussians(size_t n) {
     conic_ = rt_.alloc<float>(cap * 3, "proj.conic");
     opacity_ = rt_.alloc<float>(cap, "proj.opacity");
     extent_ = rt_.alloc<float>(cap * 2, "proj.extent");
+    if (raster_ == RasterVariant::Tile) {
+        splat_rows_ = Buffer<float>();
+        splat_rows_ = rt_.alloc<float>(cap * kEntryFloats, "proj.rows");
+    }
     mu_tau_ = rt_.alloc<float>(cap * 3, "proj.mu");
     q_tau_ = rt_.alloc<float>(cap * 4, "proj.q");
     rect_ = rt_.alloc<int32_t>(cap * 4, "proj.rect");
@@ -289,6 +299,17 @@ void SplatEngine::ensure_intersections(size_t m) {
                               "(--max-gaussians) or fewer attribute channels (--no-features)");
         }
     }
+    if (raster_ == RasterVariant::Tile) {  // the tile rasterizers' entry rows, 64 bytes each
+        const unsigned long long limit = rt_.device().max_alloc_bytes, row = 4ull * kEntryFloats;
+        if (limit > 0 && (unsigned long long)cap * row > limit) {
+            if ((unsigned long long)m * row > limit)
+                throw LaunchError("the render needs " + std::to_string(m) + " Gaussian-tile intersections, whose entry rows (" +
+                                  std::to_string((m * row) >> 20) + " MiB) exceed the largest allocation of " +
+                                  rt_.device().label() + " (" + std::to_string(limit >> 20) +
+                                  " MiB): use a smaller size or fewer Gaussians (--max-gaussians)");
+            cap = (size_t)(limit / row);
+        }
+    }
     if (cap > 0xFFFFFFFFull)
         throw LaunchError("the render needs " + std::to_string(m) + " intersections, past the 32-bit indices of the "
                           "engine: use a smaller size or fewer Gaussians");
@@ -297,6 +318,10 @@ void SplatEngine::ensure_intersections(size_t m) {
     isect_gid_ = rt_.alloc<uint32_t>(cap, "isect.gid");
     isect_tile_tmp_ = rt_.alloc<uint32_t>(cap, "isect.tile_tmp");
     isect_k_tmp_ = rt_.alloc<uint32_t>(cap, "isect.k_tmp");
+    if (raster_ == RasterVariant::Tile) {
+        entries_ = Buffer<float>();
+        entries_ = rt_.alloc<float>(cap * kEntryFloats, "isect.entries");
+    }
     if (reduce_ == GradReduce::Records) {
         if (groups != groups_) build_record_kernels(groups);
         records_ = Buffer<float>();
@@ -391,10 +416,14 @@ void SplatEngine::render(const GaussianBuffers& g, const SplatCamera& cam, float
     k_ranges_.args((uint32_t)M, (uint32_t)tiles, isect_tile_, ranges_);
     rt_.launch(k_ranges_, Range(round_up(std::max<size_t>(M, 1), small_wg_)), Range(small_wg_));
 
-    if (raster_ == RasterVariant::Tile)
-        k_fwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, extent_,
-                    opacity_, g.colors, g.extras, color_, depth_, alpha_, extras_, T_, ncontrib_);
-    else
+    if (raster_ == RasterVariant::Tile) {
+        k_pack_splats_.args(nn, uv_, extent_, conic_, opacity_, g.colors, pdepth_, splat_rows_);
+        rt_.launch(k_pack_splats_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
+        k_gather_entries_.args((uint32_t)M, (uint32_t)tiles, isect_tile_, isect_k_, isect_gid_, splat_rows_, entries_);
+        rt_.launch(k_gather_entries_, Range(round_up(std::max<size_t>(M, 1), small_wg_)), Range(small_wg_));
+        k_fwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, entries_, g.extras, color_, depth_, alpha_, extras_, T_,
+                    ncontrib_);
+    } else
         k_fwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_,
                     opacity_, g.colors, g.extras, color_, depth_, alpha_, extras_, T_, ncontrib_);
     launch_raster(k_fwd_);
@@ -450,8 +479,7 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
     // The buffers of record groups 1..3 (group 0's where a group is not in use: never touched then).
     auto rec = [&](int q) -> const Buffer<float>& { return q + 1 < groups_ ? records_g_[q] : records_; };
     if (raster_ == RasterVariant::Tile)
-        k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_, extent_,
-                    opacity_, g.colors, g.extras, color_, depth_, T_, ncontrib_, extras_, up.color, up.depth, up.alpha,
+        k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, entries_, g.extras, color_, depth_, T_, ncontrib_, extras_, up.color, up.depth, up.alpha,
                     up.extras, records_, rec(0), rec(1), rec(2));
     else
         k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_,
@@ -508,7 +536,7 @@ long long SplatEngine::scratch_bytes() const {
     auto add = [&](const auto& buf) { b += (long long)buf.bytes(); };
     add(uv_), add(pdepth_), add(conic_), add(opacity_), add(extent_), add(mu_tau_), add(q_tau_), add(rect_), add(ntiles_), add(depth_key_), add(depth_order_);
     add(key_tmp_), add(val_tmp_), add(counts_), add(offsets_), add(gauss_offset_);
-    add(isect_tile_), add(isect_k_), add(isect_gid_), add(isect_tile_tmp_), add(isect_k_tmp_), add(records_), add(record_sums_);
+    add(isect_tile_), add(isect_k_), add(isect_gid_), add(entries_), add(splat_rows_), add(isect_tile_tmp_), add(isect_k_tmp_), add(records_), add(record_sums_);
     for (const auto& r : records_g_) add(r);
     add(ranges_);
     add(color_), add(depth_), add(alpha_), add(extras_), add(T_), add(ncontrib_);
