@@ -272,15 +272,17 @@ TEST_CASE("bench: step on a prepared scene and the model fitted to it, with the 
     fs::remove_all(d);
 }
 
-TEST_CASE("bench: a render whose gradient records pass the device's largest allocation is refused saying what to change") {
+TEST_CASE("bench: a render whose per-entry or per-Gaussian buffers pass the device's largest allocation is refused saying what to change") {
     for (auto info : test::test_devices()) {
         info.max_alloc_bytes = 1024 * 1024;  // as a small GPU would report it, scaled down
         Runtime rt(info);
         SplatConfig sc;
-        sc.width = 128, sc.height = 128, sc.C = 3, sc.P = 0, sc.L = 0;  // no trajectory arrays: the records are the largest
+        sc.width = 128, sc.height = 128, sc.C = 3, sc.P = 0, sc.L = 0;  // no trajectory arrays
         sc.grad_reduce = GradReduce::Records;
         SplatEngine eng(rt, sc);
-        const auto host = random_gaussians(sc, 20000, 3);
+        // 12,000 Gaussians: their rows fit, their entries' gradient records (and the tile rasterizers' entry
+        // rows) do not.
+        const auto host = random_gaussians(sc, 12000, 3);
         auto params = upload(rt, sc, host, "g");
         try {
             eng.forward(params, SplatCamera{}, 0.f);
@@ -288,7 +290,21 @@ TEST_CASE("bench: a render whose gradient records pass the device's largest allo
         } catch (const LaunchError& e) {
             const std::string m = e.what();
             INFO(m);
+            CHECK(m.find("intersections") != std::string::npos);
             CHECK(m.find("exceed the largest allocation") != std::string::npos);
+            CHECK(m.find("fewer Gaussians") != std::string::npos);
+        }
+        // 20,000: the per-Gaussian rows already do not fit.
+        SplatEngine eng2(rt, sc);
+        const auto many = random_gaussians(sc, 20000, 3);
+        auto pm = upload(rt, sc, many, "gm");
+        try {
+            eng2.forward(pm, SplatCamera{}, 0.f);
+            FAIL("the render was allowed");
+        } catch (const LaunchError& e) {
+            const std::string m = e.what();
+            INFO(m);
+            CHECK(m.find("largest allocation") != std::string::npos);
             CHECK(m.find("fewer Gaussians") != std::string::npos);
         }
         // Within the limit it renders (2000 Gaussians: a few thousand intersections).

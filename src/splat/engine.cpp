@@ -220,7 +220,20 @@ void SplatEngine::launch_raster(const Kernel& k) {
 
 void SplatEngine::ensure_gaussians(size_t n) {
     if (n <= cap_n_) return;
-    const size_t cap = std::max<size_t>(n, cap_n_ + cap_n_ / 2);
+    size_t cap = std::max<size_t>(n, cap_n_ + cap_n_ / 2);
+    {  // The engine's widest per-Gaussian buffer must fit one allocation (the headroom is dropped first).
+        size_t row = 4 * (size_t)std::max(4, VGR_REC_EXTRAS + cfg_.C);  // the accumulators or record sums
+        if (raster_ == RasterVariant::Tile) row = std::max(row, 4 * kEntryFloats);
+        const unsigned long long limit = rt_.device().max_alloc_bytes;
+        if (limit > 0 && (unsigned long long)cap * row > limit) {
+            if ((unsigned long long)n * row > limit)
+                throw LaunchError("the render's " + std::to_string(n) + " Gaussians need " + std::to_string(row) +
+                                  "-byte rows per Gaussian (" + std::to_string((n * row) >> 20) +
+                                  " MiB), past the largest allocation of " + rt_.device().label() + " (" +
+                                  std::to_string(limit >> 20) + " MiB): use fewer Gaussians (--max-gaussians)");
+            cap = (size_t)(limit / row);
+        }
+    }
     uv_ = rt_.alloc<float>(cap * 2, "proj.uv");
     pdepth_ = rt_.alloc<float>(cap, "proj.depth");
     conic_ = rt_.alloc<float>(cap * 3, "proj.conic");
