@@ -54,9 +54,9 @@ __kernel void tile_ranges(const uint m, const uint tiles,
 
 // The tile rasterizers' (rasterize_fwd_tile.cl, rasterize_bwd_tile.cl) per-entry stream, in two steps:
 // pack_splats copies what the rasterizers read of each Gaussian into one 64-byte row (splat/entry.h), then
-// gather_entries copies the row of each sorted entry's Gaussian, with the entry's emission index, into the
-// entry's row. A tile's walk then reads its entries in order; three dependent gathers per entry
-// (sorted_k -> isect_gid -> six arrays of the Gaussian) stalled the CPU rasterizers for a fifth of their time.
+// gather_entries copies the row of each sorted entry's Gaussian into the entry's row. A tile's walk then
+// reads its entries in order: three dependent gathers per entry (sorted_k -> isect_gid -> the Gaussian's
+// arrays) stalled the CPU rasterizers for a fifth of their time. Defines: CHANNELS (pack_splats).
 __kernel void pack_splats(const uint n,
                           __global const float* uv,          // [N,2]
                           __global const float* extent,      // [N,2]
@@ -64,13 +64,24 @@ __kernel void pack_splats(const uint n,
                           __global const float* opacity,     // [N]
                           __global const float* colors,      // [N,3]
                           __global const float* depth,       // [N]
-                          __global float* rows) {            // [N,16] (splat/entry.h; sd left 0)
+                          __global const float* extras,      // [N,C]
+                          __global float* rows) {            // [N,16] (splat/entry.h)
     const uint g = get_global_id(0);
     if (g >= n) return;
     const float2 mu = vload2(g, uv), ext = vload2(g, extent);
     const float3 co = vload3(g, conic), col = vload3(g, colors);
+    float3 ex = (float3)(0.f, 0.f, 0.f);
+#if CHANNELS > 0 && CHANNELS <= VGR_ENTRY_EXTRAS
+    ex.x = extras[(size_t)g * CHANNELS];
+#if CHANNELS > 1
+    ex.y = extras[(size_t)g * CHANNELS + 1];
+#endif
+#if CHANNELS > 2
+    ex.z = extras[(size_t)g * CHANNELS + 2];
+#endif
+#endif
     vstore16((float16)(mu.x, mu.y, ext.x, ext.y, co.x, co.y, co.z, opacity[g], col.x, col.y, col.z, depth[g],
-                       as_float(g), 0.f, 0.f, 0.f),
+                       as_float(g), ex.x, ex.y, ex.z),
              g, rows);
 }
 
@@ -82,8 +93,5 @@ __kernel void gather_entries(const uint m, const uint tiles,
                              __global float* entries) {         // [M,16] (splat/entry.h)
     const uint p = get_global_id(0);
     if (p >= m || sorted_tile[p] >= tiles) return;
-    const uint k = sorted_k[p];
-    float16 en = vload16(isect_gid[k], rows);
-    en.sd = as_float(k);
-    vstore16(en, p, entries);
+    vstore16(vload16(isect_gid[sorted_k[p]], rows), p, entries);
 }

@@ -28,6 +28,7 @@ inline VF load_seg(__global const float* plane, int py, int x0, int q, int width
 __kernel void rasterize_backward_tile(const int width, const int height, const int tiles_x,
                                       const float4 background,          // r, g, b, depth
                                       __global const uint* ranges,      // [tiles,2]
+                                      __global const uint* sorted_k,    // [M]
                                       __global const float* entries,    // [M,16] (splat/entry.h)
                                       __global const float* extras,     // [N,C] (attached channels only)
                                       __global const float* out_color,  // [3,H,W] forward output
@@ -106,7 +107,7 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
         const uint g = ENTRY_GID(en);
         const float2 mu = ENTRY_UV(en);
         const float2 ext = ENTRY_EXT(en);
-        const size_t row = GRAD_ATOMIC ? (size_t)g : (size_t)ENTRY_K(en);
+        const size_t row = GRAD_ATOMIC ? (size_t)g : (size_t)sorted_k[start + idx];
         if (mu.x + ext.x < (float)x0 || mu.x - ext.x > (float)(x0 + TS - 1) || mu.y + ext.y < (float)y0 ||
             mu.y - ext.y > (float)(y0 + TS - 1)) {
             // No pixel of the tile can reach alpha >= 1/255.
@@ -122,7 +123,7 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
         const float z = ENTRY_DEPTH(en);
 #if NATT > 0
         float ea[NATT];
-        for (int c = 0; c < NATT; ++c) ea[c] = extras[(size_t)g * CHANNELS + ATT0 + c];
+        for (int c = 0; c < NATT; ++c) ea[c] = ENTRY_EXTRA(en, ATT0 + c, extras);
 #endif
         VF dx[NSEG], adx2[NSEG], bdx[NSEG];
         // The sums over the tile, per segment (added across segments, then lanes, at the end).
@@ -219,6 +220,6 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
 #endif
     }
     for (uint idx = walk; !GRAD_ATOMIC && idx < n; ++idx) {
-        ZERO_RECORD(ENTRY_K(vload16(start + idx, entries)));
+        ZERO_RECORD(sorted_k[start + idx]);
     }
 }

@@ -88,9 +88,6 @@ __kernel void rasterize_forward_tile(const int width, const int height, const in
             const float op = ENTRY_OPACITY(en);
             const float3 col = ENTRY_COLOR(en);
             const float z = ENTRY_DEPTH(en);
-#if CHANNELS > 0
-            const uint g = ENTRY_GID(en);
-#endif
             VF adx2[NSEG], bdx[NSEG];
             for (int q = q_lo; q <= q_hi; ++q) {
                 const VF dx = xs[q] - mu.x;
@@ -116,7 +113,7 @@ __kernel void rasterize_forward_tile(const int width, const int height, const in
                     accB[i] += w * col.z;
                     accD[i] += w * z;
 #if CHANNELS > 0
-                    for (int c = 0; c < CHANNELS; ++c) accE[i][c] += w * extras[g * CHANNELS + c];
+                    for (int c = 0; c < CHANNELS; ++c) accE[i][c] += w * ENTRY_EXTRA(en, c, extras);
 #endif
                     T[i] = select(T[i], next_T, comp);
                     walked[i] = select(walked[i], (VU)(e - start), stop);

@@ -176,7 +176,7 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     k_emit_ = rt.kernel("splat/intersect.cl", "emit_intersections");
     k_ranges_ = rt.kernel("splat/intersect.cl", "tile_ranges");
     if (raster_ == RasterVariant::Tile) {
-        k_pack_splats_ = rt.kernel("splat/intersect.cl", "pack_splats");
+        k_pack_splats_ = rt.kernel("splat/intersect.cl", "pack_splats", ch);
         k_gather_entries_ = rt.kernel("splat/intersect.cl", "gather_entries");
     }
     if (raster_ == RasterVariant::Tile) {
@@ -430,7 +430,7 @@ void SplatEngine::render(const GaussianBuffers& g, const SplatCamera& cam, float
     rt_.launch(k_ranges_, Range(round_up(std::max<size_t>(M, 1), small_wg_)), Range(small_wg_));
 
     if (raster_ == RasterVariant::Tile) {
-        k_pack_splats_.args(nn, uv_, extent_, conic_, opacity_, g.colors, pdepth_, splat_rows_);
+        k_pack_splats_.args(nn, uv_, extent_, conic_, opacity_, g.colors, pdepth_, g.extras, splat_rows_);
         rt_.launch(k_pack_splats_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
         k_gather_entries_.args((uint32_t)M, (uint32_t)tiles, isect_tile_, isect_k_, isect_gid_, splat_rows_, entries_);
         rt_.launch(k_gather_entries_, Range(round_up(std::max<size_t>(M, 1), small_wg_)), Range(small_wg_));
@@ -492,7 +492,7 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
     // The buffers of record groups 1..3 (group 0's where a group is not in use: never touched then).
     auto rec = [&](int q) -> const Buffer<float>& { return q + 1 < groups_ ? records_g_[q] : records_; };
     if (raster_ == RasterVariant::Tile)
-        k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, entries_, g.extras, color_, depth_, T_, ncontrib_, extras_, up.color, up.depth, up.alpha,
+        k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, entries_, g.extras, color_, depth_, T_, ncontrib_, extras_, up.color, up.depth, up.alpha,
                     up.extras, records_, rec(0), rec(1), rec(2));
     else
         k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_,
