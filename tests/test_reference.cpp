@@ -399,13 +399,20 @@ TEST_CASE("reference projects one Gaussian to hand-computed values") {
     CHECK(pr.uv[6] == doctest::Approx(-8.5).epsilon(1e-12));
     CHECK(std::ceil(pr.radius_real[3]) == 3.0);
 
-    // Only Gaussian 0 lands in the tile lists (tiles_x = 4): tiles (1..2) x (0..1).
+    // Only Gaussian 0 lands in the tile lists (tiles_x = 4): the tiles of its rectangle (1..2) x (0..1) that
+    // its ellipse sigma <= tm reaches. The least sigma over tile (1, 1)'s pixel centres is 8.33 (at its
+    // corner (31, 16)), past tm = 4.85: left out; tiles (1, 0), (2, 1): 1.43, 2.88; (2, 0) holds the centre.
+    CHECK(tile_reach_gap(pr, 0, 1, 1) == doctest::Approx(8.3345 - tm).epsilon(1e-4));
+    CHECK(tile_reach_gap(pr, 0, 1, 0) == doctest::Approx(1.4320 - tm).epsilon(1e-4));
+    CHECK(tile_reach_gap(pr, 0, 2, 1) == doctest::Approx(2.8761 - tm).epsilon(1e-4));
+    CHECK(tile_reach_gap(pr, 0, 2, 0) == doctest::Approx(-tm).epsilon(1e-12));
     const Forward fw = render(g, cam, 0.5);
     REQUIRE(fw.tile_lists.size() == 8);
     for (int t = 0; t < 8; ++t) {
-        const int tx = t % 4;
-        const bool covered = tx == 1 || tx == 2;
-        CHECK(fw.tile_lists[t].size() == (covered ? 1u : 0u));
+        const int tx = t % 4, ty = t / 4;
+        const bool listed = (tx == 1 || tx == 2) && !(tx == 1 && ty == 1);
+        CAPTURE(t);
+        CHECK(fw.tile_lists[t].size() == (listed ? 1u : 0u));
     }
 }
 

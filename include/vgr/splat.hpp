@@ -203,7 +203,7 @@ private:
     Buffer<float> uv_, pdepth_, conic_, opacity_, extent_;
     Buffer<float> mu_tau_, q_tau_;  // [N,3], [N,4] position and rotation at the last forward's tau
     Buffer<int32_t> rect_;
-    Buffer<uint32_t> ntiles_, depth_key_, depth_order_, key_tmp_, val_tmp_, counts_, offsets_, gauss_offset_;
+    Buffer<uint32_t> ntiles_, tile_mask_, depth_key_, depth_order_, key_tmp_, val_tmp_, counts_, offsets_, gauss_offset_;
     Buffer<float> record_sums_;    // [N, 10 + C] (RecordSum::Apart)
     // Per intersection.
     size_t cap_m_ = 0;

@@ -1,12 +1,13 @@
 // Owns: tile intersection. After the visible Gaussians are sorted by depth (radix_sort.cl on depth keys)
 // and their tile counts scanned in that order (scan.cl), emit_intersections writes one entry per
-// (Gaussian, covered tile); the entries are then stably sorted by tile id and tile_ranges finds each
-// tile's [start, end) in the sorted list.
+// (Gaussian, tile of its rectangle that its alpha >= 1/255 ellipse reaches: splat/projection.h); the
+// entries are then stably sorted by tile id and tile_ranges finds each tile's [start, end) in the sorted list.
 // Entry k (emission order) has key = tile id, value = k; isect_gid[k] is its Gaussian, and Gaussian g's
 // entries are k in [gauss_offset[g], gauss_offset[g] + ntiles[g]) — the backward's per-entry gradient
 // records are summed per Gaussian over exactly that range, in a fixed order. gather_entries then copies
 // what the CPU ("tile") rasterizers read of each entry's Gaussian into one row per sorted entry.
 #include "splat/entry.h"
+#include "splat/projection.h"
 
 __kernel void gather_tile_counts(const uint n,
                                  __global const uint* depth_order,  // [N] Gaussian index by increasing depth
@@ -21,6 +22,10 @@ __kernel void emit_intersections(const uint n, const int tiles_x, const uint cap
                                  __global const uint* depth_order,  // [N]
                                  __global const uint* offsets,      // [N] exclusive scan of counts
                                  __global const int* rect,          // [N,4]
+                                 __global const uint* tile_mask,    // [N] (project_forward)
+                                 __global const float* uv,          // [N,2]
+                                 __global const float* conic,       // [N,3]
+                                 __global const float* opacity,     // [N]
                                  __global uint* isect_tile,         // [M] key: tile id
                                  __global uint* isect_k,            // [M] value: emission index
                                  __global uint* isect_gid,          // [M] Gaussian of entry k
@@ -31,8 +36,24 @@ __kernel void emit_intersections(const uint n, const int tiles_x, const uint cap
     uint k = offsets[s];
     gauss_offset[g] = k;
     const int4 r = vload4(g, rect);
+    const int rw = r.z - r.x;
+    if (rw * (r.w - r.y) <= VGR_MASK_TILES) {  // the tiles project_forward found reached
+        for (uint mask = tile_mask[g]; mask != 0u && k < cap; mask &= mask - 1u) {
+            const int b = (int)popcount((mask & (0u - mask)) - 1u);  // the lowest set bit
+            isect_tile[k] = (uint)((r.y + b / rw) * tiles_x + r.x + b % rw);
+            isect_k[k] = k;
+            isect_gid[k] = g;
+            ++k;
+        }
+        return;
+    }
+    const float2 mu = vload2(g, uv);
+    const float3 co = vload3(g, conic);
+    const float2 inv = (float2)(1.f / co.x, 1.f / co.z);
+    const float reach = alpha_reach(opacity[g]);
     for (int ty = r.y; ty < r.w; ++ty)
         for (int tx = r.x; tx < r.z && k < cap; ++tx) {
+            if (!splat_reaches_tile(mu, co, inv, reach, tx, ty)) continue;  // as project_forward counted
             isect_tile[k] = (uint)(ty * tiles_x + tx);
             isect_k[k] = k;
             isect_gid[k] = g;

@@ -1,7 +1,7 @@
 // Owns: the forward projection stage. One work-item per Gaussian: evaluates its trajectory at tau,
 // applies the view transform, projects it orthographically (EWA, docs/conventions.md), culls it, and
 // computes its radius, tile rectangle and tile count. Saves for the backward: uv, conic, opacity, depth,
-// rect, and the position and rotation at tau (out_mu, out_q: the backward and the trainer's per-Gaussian
+// rect (and the count of its tiles the splat reaches), and the position and rotation at tau (out_mu, out_q: the backward and the trainer's per-Gaussian
 // terms read them instead of evaluating the trajectory again; the backward recomputes the rest).
 // Defines: TRAJ_P, TRAJ_L (trajectory basis).
 #include "splat/projection.h"
@@ -28,7 +28,8 @@ __kernel void project_forward(const uint n, const int width, const int height,
                               __global float* out_opacity,          // [N]
                               __global int* out_rect,               // [N,4] x0,y0,x1,y1 (tiles, exclusive ends)
                               __global float* out_extent,           // [N,2] half-size of the alpha >= 1/255 box
-                              __global uint* out_ntiles,            // [N]
+                              __global uint* out_ntiles,            // [N] tiles reached (splat/projection.h)
+                              __global uint* out_tile_mask,         // [N] which tiles of a rectangle of <= 32
                               __global uint* out_depth_key,         // [N] sortable depth bits; ~0 when culled
                               __global uint* out_index,             // [N] identity, the sort's values
                               __global float* out_mu,               // [N,3] position at tau (model space)
@@ -60,10 +61,9 @@ __kernel void project_forward(const uint n, const int width, const int height,
     // the 1/255 test anyway, so the image and gradients are unchanged and the lists shorter. The rasterizers
     // also skip the box's rows and tiles outside it.
     const float o = 1.f / (1.f + exp(-opacity_logits[i]));
-    const float t = log(255.f * o);
+    const float tm = alpha_reach(o);
     float2 ext = (float2)(-1.f, -1.f);
-    if (t > 0.f) {
-        const float tm = t * 1.001f + 1e-3f;
+    if (tm > 0.f) {
         ext = (float2)(sqrt(2.f * tm * c00) + 0.01f, sqrt(2.f * tm * c11) + 0.01f);
     } else visible = false;
     if (visible) {
@@ -88,15 +88,33 @@ __kernel void project_forward(const uint n, const int width, const int height,
         out_opacity[i] = 0.f;
         vstore4((int4)(0, 0, 0, 0), i, out_rect);
         out_ntiles[i] = 0u;
+        out_tile_mask[i] = 0u;
         out_depth_key[i] = 0xffffffffu;
         return;
     }
     vstore2((float2)(u, v), i, out_uv);
     out_depth[i] = p.z;
-    vstore3((float3)(c11 / det, -c01 / det, c00 / det), i, out_conic);
+    const float3 co = (float3)(c11 / det, -c01 / det, c00 / det);
+    vstore3(co, i, out_conic);
     out_opacity[i] = o;
     vstore2(ext, i, out_extent);
     vstore4(rect, i, out_rect);
-    out_ntiles[i] = (uint)((rect.z - rect.x) * (rect.w - rect.y));
+    // The tiles of the rectangle that the alpha >= 1/255 ellipse reaches (splat/projection.h): a mask for
+    // emit_intersections when the rectangle is small, else counted here and tested again there.
+    const int area = (rect.z - rect.x) * (rect.w - rect.y);
+    uint count = 0u;
+    if (area == 1) {  // kept untested: nearly always reached (an unreached entry costs time, not results)
+        out_tile_mask[i] = 1u;
+        count = 1u;
+    } else if (area <= VGR_MASK_TILES) {
+        const uint mask = splat_tile_mask(rect, (float2)(u, v), co, tm);
+        out_tile_mask[i] = mask;
+        count = popcount(mask);
+    } else {
+        const float2 inv = (float2)(1.f / co.x, 1.f / co.z);
+        for (int ty = rect.y; ty < rect.w; ++ty)
+            for (int tx = rect.x; tx < rect.z; ++tx) count += splat_reaches_tile((float2)(u, v), co, inv, tm, tx, ty) ? 1u : 0u;
+    }
+    out_ntiles[i] = count;
     out_depth_key[i] = as_uint(p.z);  // p.z > 0: the float's bits order like its value
 }

@@ -60,4 +60,49 @@ inline void ewa_covariance(float4 q, float3 log_scale, const float* V, int width
     e->det = e->c00 * e->c11 - e->c01 * e->c01;
 }
 
+// The sigma up to which alpha = o exp(-sigma) can reach 1/255, with margins that cover the float rounding
+// of sigma: log(255 o) (1 + 1e-3) + 1e-3 (<= 0: nowhere).
+inline float alpha_reach(float o) {
+    const float t = log(255.f * o);
+    return t > 0.f ? t * 1.001f + 1e-3f : t;
+}
+
+// sigma = 0.5 co.x dx^2 + co.y dx dy + 0.5 co.z dy^2 (co.x, co.z > 0) minimised over dx in [ax, bx], dy in
+// [ay, by]: 0 when the centre lies inside, else the smallest of the four edges' minima (along an edge
+// with the other coordinate fixed at f, at d = -co.y f / co.x clamped to the edge). inv = 1 / co.x, 1 / co.z.
+inline float sigma_edge_min(float a, float b, float c, float inv_a, float f, float lo, float hi) {
+    const float d = clamp(-b * f * inv_a, lo, hi);
+    return 0.5f * a * d * d + b * f * d + 0.5f * c * f * f;
+}
+inline float sigma_min_rect(float3 co, float2 inv, float ax, float bx, float ay, float by) {
+    if (ax <= 0.f && bx >= 0.f && ay <= 0.f && by >= 0.f) return 0.f;
+    float m = sigma_edge_min(co.x, co.y, co.z, inv.x, ay, ax, bx);    // dy = ay, dx along the edge
+    m = min(m, sigma_edge_min(co.x, co.y, co.z, inv.x, by, ax, bx));  // dy = by
+    m = min(m, sigma_edge_min(co.z, co.y, co.x, inv.y, ax, ay, by));  // dx = ax, dy along the edge
+    m = min(m, sigma_edge_min(co.z, co.y, co.x, inv.y, bx, ay, by));  // dx = bx
+    return m;
+}
+
+// Whether the splat at mu can reach alpha >= 1/255 (sigma <= reach, alpha_reach) at a pixel centre of
+// tile (tx, ty). Its tile lists hold only such tiles, so a tile that only a corner of the splat's box
+// overlaps costs no entry (about an eighth of a fitted model's entries).
+inline bool splat_reaches_tile(float2 mu, float3 co, float2 inv, float reach, int tx, int ty) {
+    const float x0 = (float)(tx * VGR_TILE_SIZE), y0 = (float)(ty * VGR_TILE_SIZE);
+    const float span = (float)(VGR_TILE_SIZE - 1);
+    return sigma_min_rect(co, inv, x0 - mu.x, x0 + span - mu.x, y0 - mu.y, y0 + span - mu.y) <= reach;
+}
+
+// The tiles of a splat's tile rectangle it reaches: project_forward writes them as a mask (bit
+// (ty - rect.y) width + (tx - rect.x)) when the rectangle has at most 32 tiles, and emit_intersections
+// follows the mask, or tests the tiles of a larger rectangle itself.
+#define VGR_MASK_TILES 32
+inline uint splat_tile_mask(int4 rect, float2 mu, float3 co, float reach) {
+    const float2 inv = (float2)(1.f / co.x, 1.f / co.z);
+    uint mask = 0u, bit = 1u;
+    for (int ty = rect.y; ty < rect.w; ++ty)
+        for (int tx = rect.x; tx < rect.z; ++tx, bit <<= 1)
+            if (splat_reaches_tile(mu, co, inv, reach, tx, ty)) mask |= bit;
+    return mask;
+}
+
 #endif

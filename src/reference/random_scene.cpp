@@ -54,7 +54,7 @@ enum class Kind { Regular, Tiny, Huge, Faint, Offscreen, Culled };
 double dist_to_integer(double x) { return std::abs(x - std::round(x)); }
 
 // Per-Gaussian decision boundaries (independent of the other Gaussians): the cull thresholds, the radius
-// ceil and the tile-edge floors.
+// ceil, the tile-edge floors and which tiles of the rectangle it reaches.
 bool near_own_boundary(const Projected& pr, int i, int W, int H) {
     const double x = (pr.uv[2 * i] + 0.5) * 2.0 / W - 1.0;
     const double y = (pr.uv[2 * i + 1] + 0.5) * 2.0 / H - 1.0;
@@ -66,6 +66,11 @@ bool near_own_boundary(const Projected& pr, int i, int W, int H) {
     if (std::abs(pr.log_255o[i]) < 1e-3) return true;  // alpha 1/255 reachable or not
     for (int k = 0; k < 4; ++k)
         if (dist_to_integer(pr.tile_edges[4 * i + k]) < 1e-3) return true;
+    const int* r = &pr.tile_rect[4 * i];
+    if ((r[2] - r[0]) * (r[3] - r[1]) > 1)  // which tiles of the rectangle the Gaussian reaches
+        for (int ty = r[1]; ty < r[3]; ++ty)
+            for (int tx = r[0]; tx < r[2]; ++tx)
+                if (std::abs(tile_reach_gap(pr, i, tx, ty)) < 1e-3 * (1 + std::abs(pr.log_255o[i]))) return true;
     return false;
 }
 

@@ -271,6 +271,22 @@ Projected project(const Gaussians& g, const Camera& cam, double tau) {
     return out;
 }
 
+double tile_reach_gap(const Projected& pr, int i, int tx, int ty) {
+    const double a = pr.conic[3 * i], b = pr.conic[3 * i + 1], c = pr.conic[3 * i + 2];
+    const double ax = tx * kTile - pr.uv[2 * i], bx = ax + (kTile - 1);
+    const double ay = ty * kTile - pr.uv[2 * i + 1], by = ay + (kTile - 1);
+    const double reach = pr.log_255o[i] * 1.001 + 1e-3;
+    if (ax <= 0 && bx >= 0 && ay <= 0 && by >= 0) return -reach;
+    // Along an edge with the other coordinate fixed at f: 0.5 p d^2 + b f d + 0.5 q f^2, least at -b f / p.
+    auto edge = [&](double p, double q, double f, double lo, double hi) {
+        const double d = std::min(std::max(-b * f / p, lo), hi);
+        return 0.5 * p * d * d + b * f * d + 0.5 * q * f * f;
+    };
+    const double m = std::min(std::min(edge(a, c, ay, ax, bx), edge(a, c, by, ax, bx)),
+                              std::min(edge(c, a, ax, ay, by), edge(c, a, bx, ay, by)));
+    return m - reach;
+}
+
 Forward render(const Gaussians& g, const Camera& cam, double tau) {
     Forward fw;
     fw.proj = project(g, cam, tau);
@@ -278,7 +294,7 @@ Forward render(const Gaussians& g, const Camera& cam, double tau) {
     const int W = cam.width, H = cam.height, C = g.C;
     const int tiles_x = tiles_along(W), tiles_y = tiles_along(H);
 
-    // Visible Gaussians by (depth, index), each appended to every tile of its rectangle.
+    // Visible Gaussians by (depth, index), each appended to the tiles of its rectangle it reaches.
     std::vector<int> order;
     for (int i = 0; i < g.n; ++i)
         if (pr.visible[i]) order.push_back(i);
@@ -286,8 +302,10 @@ Forward render(const Gaussians& g, const Camera& cam, double tau) {
     fw.tile_lists.assign(static_cast<size_t>(tiles_x) * tiles_y, {});
     for (int i : order) {
         const int* rect = &pr.tile_rect[4 * i];
+        const bool one = (rect[2] - rect[0]) * (rect[3] - rect[1]) == 1;  // kept untested (project.cl)
         for (int ty = rect[1]; ty < rect[3]; ++ty)
-            for (int tx = rect[0]; tx < rect[2]; ++tx) fw.tile_lists[ty * tiles_x + tx].push_back(i);
+            for (int tx = rect[0]; tx < rect[2]; ++tx)
+                if (one || tile_reach_gap(pr, i, tx, ty) <= 0) fw.tile_lists[ty * tiles_x + tx].push_back(i);
     }
 
     fw.image = blank_image(W, H, C);

@@ -42,7 +42,8 @@ struct Projected {
     std::vector<double> conic;     // [N,3] (a,b,c)
     std::vector<double> opacity;   // [N] sigmoid(logit)
     std::vector<int> radius;       // [N]
-    std::vector<int> tile_rect;    // [N,4] x0,y0,x1,y1 (exclusive ends); zeros when culled
+    std::vector<int> tile_rect;    // [N,4] x0,y0,x1,y1 (exclusive ends); zeros when culled (a list holds
+                                   // those of its tiles that tile_reach_gap admits)
     // Real-valued quantities that integer decisions were taken from, for tests that want to avoid
     // scenes sitting on a decision boundary: 3*sqrt(lambda_max), (u-rx)/16,(u+rx)/16,(v-ry)/16,(v+ry)/16
     // with rx, ry the smaller of r and the alpha >= 1/255 box's half-sizes (project.cl), and log(255 o)
@@ -77,6 +78,10 @@ struct Grads {
 };
 
 Projected project(const Gaussians& g, const Camera& cam, double tau);
+// The smallest sigma of Gaussian i over the pixel centres' rectangle of tile (tx, ty), minus the sigma up
+// to which it can reach alpha 1/255 (log(255 o) with project.cl's margins): a tile of a rectangle of more
+// than one tile is in the Gaussian's list when this is <= 0 (kernels/splat/projection.h).
+double tile_reach_gap(const Projected& pr, int i, int tx, int ty);
 Forward render(const Gaussians& g, const Camera& cam, double tau);
 // depth_detached: the depth map's upstream reaches each Gaussian's depth only (SplatConfig::depth_detached);
 // extra channels [att_first, att_first + att_count) are blended with opacity attached (SplatConfig::attached_*).

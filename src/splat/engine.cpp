@@ -247,6 +247,7 @@ void SplatEngine::ensure_gaussians(size_t n) {
     q_tau_ = rt_.alloc<float>(cap * 4, "proj.q");
     rect_ = rt_.alloc<int32_t>(cap * 4, "proj.rect");
     ntiles_ = rt_.alloc<uint32_t>(cap, "proj.ntiles");
+    tile_mask_ = rt_.alloc<uint32_t>(cap, "proj.tile_mask");
     depth_key_ = rt_.alloc<uint32_t>(cap, "proj.depth_key");
     depth_order_ = rt_.alloc<uint32_t>(cap, "proj.depth_order");
     key_tmp_ = rt_.alloc<uint32_t>(cap, "sort.key_tmp");
@@ -383,7 +384,7 @@ void SplatEngine::render(const GaussianBuffers& g, const SplatCamera& cam, float
     const cl_float16 view = view_arg(cam);
     const cl_float4 bg = bg_arg(cam);
     k_project_.args(nn, cfg_.width, cfg_.height, view, g.means, g.quats, g.log_scales, g.opacity_logits,
-                    g.pos_coefs, g.rot_coefs, basis_, uv_, pdepth_, conic_, opacity_, rect_, extent_, ntiles_, depth_key_, depth_order_,
+                    g.pos_coefs, g.rot_coefs, basis_, uv_, pdepth_, conic_, opacity_, rect_, extent_, ntiles_, tile_mask_, depth_key_, depth_order_,
                     mu_tau_, q_tau_);
     rt_.launch(k_project_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
     sort_.sort_pairs(depth_key_, depth_order_, key_tmp_, val_tmp_, n, 32);
@@ -420,7 +421,7 @@ void SplatEngine::render(const GaussianBuffers& g, const SplatCamera& cam, float
     sync_next_ = false;
     m_used_ = M;
 
-    k_emit_.args(nn, tiles_x_, (uint32_t)cap_m_, depth_order_, offsets_, rect_, isect_tile_, isect_k_, isect_gid_,
+    k_emit_.args(nn, tiles_x_, (uint32_t)cap_m_, depth_order_, offsets_, rect_, tile_mask_, uv_, conic_, opacity_, isect_tile_, isect_k_, isect_gid_,
                  gauss_offset_);
     rt_.launch(k_emit_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
     sort_.sort_pairs(isect_tile_, isect_k_, isect_tile_tmp_, isect_k_tmp_, M, bits_for(tiles + 1));
@@ -549,7 +550,7 @@ long long SplatEngine::scratch_bytes() const {
     auto add = [&](const auto& buf) { b += (long long)buf.bytes(); };
     add(uv_), add(pdepth_), add(conic_), add(opacity_), add(extent_), add(mu_tau_), add(q_tau_), add(rect_), add(ntiles_), add(depth_key_), add(depth_order_);
     add(key_tmp_), add(val_tmp_), add(counts_), add(offsets_), add(gauss_offset_);
-    add(isect_tile_), add(isect_k_), add(isect_gid_), add(entries_), add(splat_rows_), add(isect_tile_tmp_), add(isect_k_tmp_), add(records_), add(record_sums_);
+    add(tile_mask_), add(isect_tile_), add(isect_k_), add(isect_gid_), add(entries_), add(splat_rows_), add(isect_tile_tmp_), add(isect_k_tmp_), add(records_), add(record_sums_);
     for (const auto& r : records_g_) add(r);
     add(ranges_);
     add(color_), add(depth_), add(alpha_), add(extras_), add(T_), add(ncontrib_);
