@@ -280,33 +280,25 @@ TEST_CASE("bench: a render whose per-entry or per-Gaussian buffers pass the devi
         sc.width = 128, sc.height = 128, sc.C = 3, sc.P = 0, sc.L = 0;  // no trajectory arrays
         sc.grad_reduce = GradReduce::Records;
         SplatEngine eng(rt, sc);
+        // A render of n random Gaussians is refused with a message holding every one of `needles`.
+        auto refused = [&](SplatEngine& e, size_t n, std::initializer_list<const char*> needles) {
+            const auto host = random_gaussians(sc, n, 3);
+            auto params = upload(rt, sc, host, "g" + std::to_string(n));
+            try {
+                e.forward(params, SplatCamera{}, 0.f);
+                FAIL("the render was allowed");
+            } catch (const LaunchError& err) {
+                const std::string m = err.what();
+                INFO(m);
+                for (const char* needle : needles) CHECK(m.find(needle) != std::string::npos);
+            }
+        };
         // 12,000 Gaussians: their rows fit, their entries' gradient records (and the tile rasterizers' entry
         // rows) do not.
-        const auto host = random_gaussians(sc, 12000, 3);
-        auto params = upload(rt, sc, host, "g");
-        try {
-            eng.forward(params, SplatCamera{}, 0.f);
-            FAIL("the render was allowed");
-        } catch (const LaunchError& e) {
-            const std::string m = e.what();
-            INFO(m);
-            CHECK(m.find("intersections") != std::string::npos);
-            CHECK(m.find("exceed the largest allocation") != std::string::npos);
-            CHECK(m.find("fewer Gaussians") != std::string::npos);
-        }
+        refused(eng, 12000, {"intersections", "exceed the largest allocation", "fewer Gaussians"});
         // 20,000: the per-Gaussian rows already do not fit.
         SplatEngine eng2(rt, sc);
-        const auto many = random_gaussians(sc, 20000, 3);
-        auto pm = upload(rt, sc, many, "gm");
-        try {
-            eng2.forward(pm, SplatCamera{}, 0.f);
-            FAIL("the render was allowed");
-        } catch (const LaunchError& e) {
-            const std::string m = e.what();
-            INFO(m);
-            CHECK(m.find("largest allocation") != std::string::npos);
-            CHECK(m.find("fewer Gaussians") != std::string::npos);
-        }
+        refused(eng2, 20000, {"largest allocation", "fewer Gaussians"});
         // Within the limit it renders (2000 Gaussians: a few thousand intersections).
         const auto few = random_gaussians(sc, 2000, 3);
         auto p2 = upload(rt, sc, few, "g2");
