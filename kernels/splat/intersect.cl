@@ -49,7 +49,7 @@ __kernel void emit_intersections(const uint n, const int tiles_x, const uint cap
     }
     const float2 mu = vload2(g, uv);
     const float3 co = vload3(g, conic);
-    const float2 inv = (float2)(1.f / co.x, 1.f / co.z);
+    const float2 inv = conic_inv(co);
     const float reach = alpha_reach(opacity[g]);
     for (int ty = r.y; ty < r.w; ++ty)
         for (int tx = r.x; tx < r.z && k < cap; ++tx) {

@@ -56,6 +56,13 @@ inline float hsum_segs(const VF* v) {
     return hsum_vf(s);
 }
 
+// The rows [*r_lo, *r_hi) of a block of `rows` rows starting at image row y0 that the rows mu_y +- ext_y
+// reach.
+inline void row_span(float mu_y, float ext_y, int y0, int rows, int* r_lo, int* r_hi) {
+    *r_lo = max(0, (int)ceil(mu_y - ext_y) - y0);
+    *r_hi = min(rows, (int)floor(mu_y + ext_y) - y0 + 1);
+}
+
 // The segments [*s_lo, *s_hi] of a tile row starting at column x0 that the columns mu_x +- ext_x reach
 // (*s_lo > *s_hi: none).
 inline void seg_span(float mu_x, float ext_x, int x0, int* s_lo, int* s_hi) {

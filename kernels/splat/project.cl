@@ -111,9 +111,7 @@ __kernel void project_forward(const uint n, const int width, const int height,
         out_tile_mask[i] = mask;
         count = popcount(mask);
     } else {
-        const float2 inv = (float2)(1.f / co.x, 1.f / co.z);
-        for (int ty = rect.y; ty < rect.w; ++ty)
-            for (int tx = rect.x; tx < rect.z; ++tx) count += splat_reaches_tile((float2)(u, v), co, inv, tm, tx, ty) ? 1u : 0u;
+        count = splat_tile_count(rect, (float2)(u, v), co, tm);
     }
     out_ntiles[i] = count;
     out_depth_key[i] = as_uint(p.z);  // p.z > 0: the float's bits order like its value

@@ -96,13 +96,22 @@ inline bool splat_reaches_tile(float2 mu, float3 co, float2 inv, float reach, in
 // (ty - rect.y) width + (tx - rect.x)) when the rectangle has at most 32 tiles, and emit_intersections
 // follows the mask, or tests the tiles of a larger rectangle itself.
 #define VGR_MASK_TILES 32
+inline float2 conic_inv(float3 co) { return (float2)(1.f / co.x, 1.f / co.z); }
 inline uint splat_tile_mask(int4 rect, float2 mu, float3 co, float reach) {
-    const float2 inv = (float2)(1.f / co.x, 1.f / co.z);
+    const float2 inv = conic_inv(co);
     uint mask = 0u, bit = 1u;
     for (int ty = rect.y; ty < rect.w; ++ty)
         for (int tx = rect.x; tx < rect.z; ++tx, bit <<= 1)
             if (splat_reaches_tile(mu, co, inv, reach, tx, ty)) mask |= bit;
     return mask;
+}
+// How many tiles of the rectangle the splat reaches (any size of rectangle).
+inline uint splat_tile_count(int4 rect, float2 mu, float3 co, float reach) {
+    const float2 inv = conic_inv(co);
+    uint count = 0u;
+    for (int ty = rect.y; ty < rect.w; ++ty)
+        for (int tx = rect.x; tx < rect.z; ++tx) count += splat_reaches_tile(mu, co, inv, reach, tx, ty) ? 1u : 0u;
+    return count;
 }
 
 #endif

@@ -114,8 +114,8 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
             if (!GRAD_ATOMIC) ZERO_RECORD(row);
             continue;
         }
-        const int r_lo = max(0, (int)ceil(mu.y - ext.y) - y0), r_hi = min(rows, (int)floor(mu.y + ext.y) - y0 + 1);
-        int q_lo, q_hi;
+        int r_lo, r_hi, q_lo, q_hi;
+        row_span(mu.y, ext.y, y0, rows, &r_lo, &r_hi);
         seg_span(mu.x, ext.x, x0, &q_lo, &q_hi);
         const float3 co = ENTRY_CONIC(en);
         const float op = ENTRY_OPACITY(en);

@@ -81,8 +81,8 @@ __kernel void rasterize_forward_tile(const int width, const int height, const in
             const float2 ext = ENTRY_EXT(en);
             if (mu.y + ext.y < ylo || mu.y - ext.y > yhi || mu.x + ext.x < xlo || mu.x - ext.x > xhi) continue;
             // The rows of the block and the segments of a row within the alpha >= 1/255 box.
-            const int r_lo = max(0, (int)ceil(mu.y - ext.y) - yb), r_hi = min(nrows, (int)floor(mu.y + ext.y) - yb + 1);
-            int q_lo, q_hi;
+            int r_lo, r_hi, q_lo, q_hi;
+            row_span(mu.y, ext.y, yb, nrows, &r_lo, &r_hi);
             seg_span(mu.x, ext.x, x0, &q_lo, &q_hi);
             const float3 co = ENTRY_CONIC(en);
             const float op = ENTRY_OPACITY(en);

@@ -214,6 +214,7 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
         j["model"] = w.model_dir.empty() ? nlohmann::json("initialised") : nlohmann::json(w.model_dir);
     }
     const size_t gaussians = model.count;
+    const bool depth_prior = real ? scene.has_depth() : w.depth;
 
     KernelSeries kernels;
     {
@@ -258,13 +259,13 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
         j["frames"] = scene.frames;
         j["features"] = scene.feature_channels;
         j["labels"] = mc.labels;
-        j["depth_prior"] = real ? scene.has_depth() : w.depth;
+        j["depth_prior"] = depth_prior;
         j["track_points"] = scene.track_points;
         j["P"] = mc.P;
         j["L"] = mc.L;
         j["terms"] = {{"flow", cfg.use_flow}, {"gauss_flow", cfg.use_gflow},
                       {"gauss_mask", cfg.use_gmask && cfg.w_gmask > 0 && mc.labels > 0}, {"arap", cfg.use_arap},
-                      {"depth", real ? scene.has_depth() : w.depth}, {"labels", mc.labels > 0}, {"features", mc.features > 0},
+                      {"depth", depth_prior}, {"labels", mc.labels > 0}, {"features", mc.features > 0},
                       {"smooth", cfg.w_smooth > 0}};
         j["config"] = w.config;
         j["warmup"] = w.warmup;

@@ -17,6 +17,16 @@ namespace {
 constexpr size_t kEntryFloats = VGR_ENTRY_FLOATS;  // one tile-rasterizer entry row (kernels/splat/entry.h)
 constexpr size_t kSumRows = 32;  // Gaussians per work-item of sum_records (RecordSum::Apart)
 
+// The capacity of a buffer of `row`-byte rows lowered to what the device's largest allocation `limit` holds
+// (0: no limit known): the headroom over `need` rows goes first, and when even `need` rows do not fit,
+// LaunchError with `refusal(MiB needed)`.
+template <typename Refusal>
+size_t fit_allocation(size_t cap, size_t need, unsigned long long row, unsigned long long limit, Refusal refusal) {
+    if (limit == 0 || (unsigned long long)cap * row <= limit) return cap;
+    if ((unsigned long long)need * row > limit) throw LaunchError(refusal(std::to_string((need * row) >> 20)));
+    return (size_t)(limit / row);
+}
+
 cl_float16 view_arg(const SplatCamera& c) {
     cl_float16 v{};
     for (int i = 0; i < 9; ++i) v.s[i] = c.Rv[i];
@@ -178,8 +188,6 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     if (raster_ == RasterVariant::Tile) {
         k_pack_splats_ = rt.kernel("splat/intersect.cl", "pack_splats", ch);
         k_gather_entries_ = rt.kernel("splat/intersect.cl", "gather_entries");
-    }
-    if (raster_ == RasterVariant::Tile) {
         // Row segments of 16 lanes where the device's SIMD is that wide (AVX-512), else 8 (splat/lanes.h).
         const int lw = cfg.tile_lanes > 0 ? cfg.tile_lanes : dev.preferred_float_width >= 16 ? 16 : 8;
         const std::string lanes = " -DLW=" + std::to_string(lw);
@@ -221,18 +229,15 @@ void SplatEngine::launch_raster(const Kernel& k) {
 void SplatEngine::ensure_gaussians(size_t n) {
     if (n <= cap_n_) return;
     size_t cap = std::max<size_t>(n, cap_n_ + cap_n_ / 2);
-    {  // The engine's widest per-Gaussian buffer must fit one allocation (the headroom is dropped first).
+    {  // The engine's widest per-Gaussian buffer must fit one allocation.
         size_t row = 4 * (size_t)std::max(4, VGR_REC_EXTRAS + cfg_.C);  // the accumulators or record sums
         if (raster_ == RasterVariant::Tile) row = std::max(row, 4 * kEntryFloats);
         const unsigned long long limit = rt_.device().max_alloc_bytes;
-        if (limit > 0 && (unsigned long long)cap * row > limit) {
-            if ((unsigned long long)n * row > limit)
-                throw LaunchError("the render's " + std::to_string(n) + " Gaussians need " + std::to_string(row) +
-                                  "-byte rows per Gaussian (" + std::to_string((n * row) >> 20) +
-                                  " MiB), past the largest allocation of " + rt_.device().label() + " (" +
-                                  std::to_string(limit >> 20) + " MiB): use fewer Gaussians (--max-gaussians)");
-            cap = (size_t)(limit / row);
-        }
+        cap = fit_allocation(cap, n, row, limit, [&](const std::string& mib) {
+            return "the render's " + std::to_string(n) + " Gaussians need " + std::to_string(row) + "-byte rows per Gaussian (" +
+                   mib + " MiB), past the largest allocation of " + rt_.device().label() + " (" +
+                   std::to_string(limit >> 20) + " MiB): use fewer Gaussians (--max-gaussians)";
+        });
     }
     uv_ = rt_.alloc<float>(cap * 2, "proj.uv");
     pdepth_ = rt_.alloc<float>(cap, "proj.depth");
@@ -314,15 +319,12 @@ void SplatEngine::ensure_intersections(size_t m) {
         }
     }
     if (raster_ == RasterVariant::Tile) {  // the tile rasterizers' entry rows, 64 bytes each
-        const unsigned long long limit = rt_.device().max_alloc_bytes, row = 4ull * kEntryFloats;
-        if (limit > 0 && (unsigned long long)cap * row > limit) {
-            if ((unsigned long long)m * row > limit)
-                throw LaunchError("the render needs " + std::to_string(m) + " Gaussian-tile intersections, whose entry rows (" +
-                                  std::to_string((m * row) >> 20) + " MiB) exceed the largest allocation of " +
-                                  rt_.device().label() + " (" + std::to_string(limit >> 20) +
-                                  " MiB): use a smaller size or fewer Gaussians (--max-gaussians)");
-            cap = (size_t)(limit / row);
-        }
+        const unsigned long long limit = rt_.device().max_alloc_bytes;
+        cap = fit_allocation(cap, m, 4ull * kEntryFloats, limit, [&](const std::string& mib) {
+            return "the render needs " + std::to_string(m) + " Gaussian-tile intersections, whose entry rows (" + mib +
+                   " MiB) exceed the largest allocation of " + rt_.device().label() + " (" + std::to_string(limit >> 20) +
+                   " MiB): use a smaller size or fewer Gaussians (--max-gaussians)";
+        });
     }
     if (cap > 0xFFFFFFFFull)
         throw LaunchError("the render needs " + std::to_string(m) + " intersections, past the 32-bit indices of the "
