@@ -2,16 +2,18 @@
 // The tile's list is walked front to back in batches of BWD_BATCH Gaussians (B), in three phases:
 //  1. one work-item per pixel replays the forward compositing for the batch (same T as the forward) and
 //     stores, per (Gaussian, pixel) pair, the blend weight w = alpha*T and v_sigma = dL/dsigma in local
-//     memory (l_w, l_vs: [B,256]). dL/dalpha uses the remaining colour behind the Gaussian,
-//     R = (S_total - A_inclusive) + T_final*bg, from the forward's outputs.
+//     memory (l_w, l_vs: [B,256]). dL/dalpha = T P - Q / (1 - alpha), with P the Gaussian's colour (and
+//     depth, attached extras) dotted with the pixel's upstream gradients and Q the same dot product of what
+//     lies behind it, vC . (C_out - A_inclusive) - vA T_final: one running value per pixel, started from
+//     the forward's outputs and lowered by w P at each Gaussian.
 //  2. work-item (b, lane) of (B, 256/B) sums over the tile's 256 pixels the components k = lane,
 //     lane + 256/B, ... of Gaussian b: colour (3), depth (1), extras (C) from w and the upstream gradients,
 //     and six moments of v_sigma (1, dx, dy, dx^2, dx dy, dy^2), into l_comp [B, NCOMP].
 //  3. work-item b < B turns them into the entry's gradient record (v_uv, v_conic, v_opacity, v_colour,
 //     v_depth, v_extras; kernels/common/splat_constants.h) and writes it at the entry's emission index.
 // Extras are blended with opacity detached: they add nothing to v_sigma — except channels [ATT0, ATT0 + NATT)
-// (attached: labels in the trainer), whose gradient reaches the weights as colour's does (their background is 0:
-// R_e = S_e - A_e from the forward's extras output).
+// (attached: labels in the trainer), whose gradient reaches the weights as colour's does (their background is 0,
+// and their part of Q starts from the forward's extras output).
 // Default (GRAD_ATOMIC=0), no atomics: every entry's record is written exactly once, and project_backward
 // sums each Gaussian's records in a fixed order, so gradients are deterministic on every device. With
 // GRAD_ATOMIC=1 the records are added into per-Gaussian accumulators instead (atomics.h), which needs no
@@ -30,7 +32,6 @@
 
 __kernel __attribute__((reqd_work_group_size(VGR_TILE_SIZE, VGR_TILE_SIZE, 1)))
 void rasterize_backward(const int width, const int height, const int tiles_x,
-                        const float4 background,               // r, g, b, depth
                         __global const uint* ranges,           // [tiles,2]
                         __global const uint* sorted_k,         // [M]
                         __global const uint* isect_gid,        // [M]
@@ -75,24 +76,23 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
     const int pix = py * width + px;
 
     // Per-pixel state from the forward.
-    float T_final = 1.f, vA = 0.f, vD = 0.f;
-    float3 vC = (float3)(0.f, 0.f, 0.f), S = (float3)(0.f, 0.f, 0.f);
-    float S_d = 0.f;
+    float vD = 0.f, Q = 0.f;
+    float3 vC = (float3)(0.f, 0.f, 0.f);
     uint ncontrib = 0;
     if (inside) {
-        T_final = out_T[pix];
         ncontrib = out_ncontrib[pix];
         vC = (float3)(v_color[pix], v_color[hw + pix], v_color[2 * hw + pix]);
         vD = v_depth[pix];
-        vA = v_alpha[pix];
-        S = (float3)(out_color[pix], out_color[hw + pix], out_color[2 * hw + pix]) - T_final * background.xyz;
-        S_d = out_depth[pix] - T_final * background.w;
+        Q = dot(vC, (float3)(out_color[pix], out_color[hw + pix], out_color[2 * hw + pix])) -
+            v_alpha[pix] * out_T[pix];
+#if !DEPTH_DETACHED
+        Q += vD * out_depth[pix];
+#endif
     }
-    float S_e[NATT1], A_e[NATT1], vE_a[NATT1];
+    float vE_a[NATT1];
     for (int c = 0; c < NATT; ++c) {
-        S_e[c] = inside ? out_extras[(ATT0 + c) * hw + pix] : 0.f;
         vE_a[c] = inside ? v_extras[(ATT0 + c) * hw + pix] : 0.f;
-        A_e[c] = 0.f;
+        if (inside) Q += vE_a[c] * out_extras[(ATT0 + c) * hw + pix];
     }
     l_up[lid] = (float4)(vC, vD);
     if (lid == 0) l_max = 0;
@@ -102,8 +102,6 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
     const uint walk = min(l_max, n);
 
     float T = 1.f;
-    float3 A = (float3)(0.f, 0.f, 0.f);
-    float A_d = 0.f;
     const float fx = (float)px, fy = (float)py;
 
     for (uint base = 0; base < walk; base += BWD_BATCH) {
@@ -138,23 +136,14 @@ void rasterize_backward(const int width, const int height, const int tiles_x,
                     if (alpha >= VGR_MIN_ALPHA) {
                         const float4 cz = l_cz[j];
                         w = alpha * T;
-                        A += w * cz.xyz;
-                        A_d += w * cz.w;
-                        const float inv = 1.f / (1.f - alpha);
-                        const float3 R = S - A + T_final * background.xyz;
-                        const float R_d = S_d - A_d + T_final * background.w;
 #if DEPTH_DETACHED
-                        (void)R_d;
-                        float v_al = dot(vC, cz.xyz * T - R * inv) + vA * T_final * inv;
+                        float P = dot(vC, cz.xyz);
 #else
-                        float v_al = dot(vC, cz.xyz * T - R * inv) + vD * (cz.w * T - R_d * inv) +
-                                     vA * T_final * inv;
+                        float P = dot(vC, cz.xyz) + vD * cz.w;
 #endif
-                        for (int c = 0; c < NATT; ++c) {
-                            const float e = l_ea[j * NATT1 + c];
-                            A_e[c] += w * e;
-                            v_al += vE_a[c] * (e * T - (S_e[c] - A_e[c]) * inv);
-                        }
+                        for (int c = 0; c < NATT; ++c) P += vE_a[c] * l_ea[j * NATT1 + c];
+                        Q -= w * P;
+                        const float v_al = T * P - Q / (1.f - alpha);
                         vs = a0 < VGR_MAX_ALPHA ? -v_al * alpha : 0.f;
                         T *= (1.f - alpha);
                     }

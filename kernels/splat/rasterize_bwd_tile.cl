@@ -26,7 +26,6 @@ inline VF load_seg(__global const float* plane, int py, int x0, int q, int width
 }
 
 __kernel void rasterize_backward_tile(const int width, const int height, const int tiles_x,
-                                      const float4 background,          // r, g, b, depth
                                       __global const uint* ranges,      // [tiles,2]
                                       __global const uint* sorted_k,    // [M]
                                       __global const float* entries,    // [M,16] (splat/entry.h)
@@ -57,11 +56,14 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
     for (int q = 0; q < NSEG; ++q) xs[q] = LANE_X + (float)(x0 + q * LW);
     const int rows = min(TS, height - y0);
 
-    VF Tf[NS], vCr[NS], vCg[NS], vCb[NS], vD[NS], vA[NS], Sr[NS], Sg[NS], Sb[NS], Sd[NS];
+    // Per pixel: the colour and depth upstream, T in front of the entry, and
+    // Q = vC . (C - A) + vD (D - A_d) + vE . (S_e - A_e) - vA T_final, the upstream-weighted sums of what lies
+    // behind the entries walked so far (A: their front sums), so that an entry's dL/dalpha is T P - Q / (1 - alpha)
+    // with P its own upstream-weighted colour.
+    VF vCr[NS], vCg[NS], vCb[NS], vD[NS], Q[NS], T[NS];
     VU nc[NS];
-    VF T[NS], Ar[NS], Ag[NS], Ab[NS], Ad[NS];
 #if NATT > 0
-    VF Se[NS][NATT], Ae[NS][NATT], vEa[NS][NATT];  // attached channels: forward sum, front sum, upstream
+    VF vEa[NS][NATT];
 #endif
     uint max_walk = 0;
 #if CHANNELS > 0 && CHANNELS <= 4
@@ -73,16 +75,18 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
 #if CHANNELS > 0 && CHANNELS <= 4
         for (int c = 0; c < CHANNELS; ++c) vE[i][c] = load_seg(v_extras + c * hw, py, x0, q, width, full);
 #endif
-        Tf[i] = load_seg(out_T, py, x0, q, width, full);
+        const VF Tf = load_seg(out_T, py, x0, q, width, full);
         vCr[i] = load_seg(v_color, py, x0, q, width, full);
         vCg[i] = load_seg(v_color + hw, py, x0, q, width, full);
         vCb[i] = load_seg(v_color + 2 * hw, py, x0, q, width, full);
         vD[i] = load_seg(v_depth, py, x0, q, width, full);
-        vA[i] = load_seg(v_alpha, py, x0, q, width, full);
-        Sr[i] = load_seg(out_color, py, x0, q, width, full) - Tf[i] * background.x;
-        Sg[i] = load_seg(out_color + hw, py, x0, q, width, full) - Tf[i] * background.y;
-        Sb[i] = load_seg(out_color + 2 * hw, py, x0, q, width, full) - Tf[i] * background.z;
-        Sd[i] = load_seg(out_depth, py, x0, q, width, full) - Tf[i] * background.w;
+        VF qi = vCr[i] * load_seg(out_color, py, x0, q, width, full) +
+                vCg[i] * load_seg(out_color + hw, py, x0, q, width, full) +
+                vCb[i] * load_seg(out_color + 2 * hw, py, x0, q, width, full) -
+                load_seg(v_alpha, py, x0, q, width, full) * Tf;
+#if !DEPTH_DETACHED
+        qi += vD[i] * load_seg(out_depth, py, x0, q, width, full);
+#endif
         uint w[LW];
         for (int l = 0; l < LW; ++l) {
             const int px = x0 + q * LW + l;
@@ -91,14 +95,13 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
         }
         nc[i] = VLOAD(0, w);
         T[i] = (VF)(1.f);
-        Ar[i] = Ag[i] = Ab[i] = Ad[i] = (VF)(0.f);
 #if NATT > 0
         for (int c = 0; c < NATT; ++c) {
-            Se[i][c] = load_seg(out_extras + (ATT0 + c) * hw, py, x0, q, width, full);
             vEa[i][c] = load_seg(v_extras + (ATT0 + c) * hw, py, x0, q, width, full);
-            Ae[i][c] = (VF)(0.f);
+            qi += vEa[i][c] * load_seg(out_extras + (ATT0 + c) * hw, py, x0, q, width, full);
         }
 #endif
+        Q[i] = qi;
     }
     const uint walk = min(max_walk, n);
 
@@ -155,30 +158,16 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
                 const VI ok = active & (sigma >= 0.f) & (alpha >= VGR_MIN_ALPHA);
                 if (!seg_any(ok)) continue;
                 const VF w = select((VF)(0.f), alpha * T[i], ok);
-                Ar[i] += w * col.x;
-                Ag[i] += w * col.y;
-                Ab[i] += w * col.z;
-                Ad[i] += w * z;
-                const VF inv = 1.f / (1.f - alpha);
-                const VF Rr = Sr[i] - Ar[i] + Tf[i] * background.x;
-                const VF Rg = Sg[i] - Ag[i] + Tf[i] * background.y;
-                const VF Rb = Sb[i] - Ab[i] + Tf[i] * background.z;
-                const VF Rd = Sd[i] - Ad[i] + Tf[i] * background.w;
 #if DEPTH_DETACHED
-                (void)Rd;
-                VF v_al = vCr[i] * (col.x * T[i] - Rr * inv) + vCg[i] * (col.y * T[i] - Rg * inv) +
-                          vCb[i] * (col.z * T[i] - Rb * inv) + vA[i] * Tf[i] * inv;
+                VF P = vCr[i] * col.x + vCg[i] * col.y + vCb[i] * col.z;
 #else
-                VF v_al = vCr[i] * (col.x * T[i] - Rr * inv) + vCg[i] * (col.y * T[i] - Rg * inv) +
-                          vCb[i] * (col.z * T[i] - Rb * inv) + vD[i] * (z * T[i] - Rd * inv) +
-                          vA[i] * Tf[i] * inv;
+                VF P = vCr[i] * col.x + vCg[i] * col.y + vCb[i] * col.z + vD[i] * z;
 #endif
 #if NATT > 0
-                for (int c = 0; c < NATT; ++c) {
-                    Ae[i][c] += w * ea[c];
-                    v_al += vEa[i][c] * (ea[c] * T[i] - (Se[i][c] - Ae[i][c]) * inv);
-                }
+                for (int c = 0; c < NATT; ++c) P += vEa[i][c] * ea[c];
 #endif
+                Q[i] -= w * P;
+                const VF v_al = T[i] * P - Q[i] / (1.f - alpha);
                 const VF vs = select((VF)(0.f), -v_al * alpha, ok & (a0 < VGR_MAX_ALPHA));
                 T[i] = select(T[i], T[i] * (1.f - alpha), ok);
                 s_r[q] += w * vCr[i];

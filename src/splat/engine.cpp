@@ -489,16 +489,15 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
     need(grads.extras.name(), grads.extras.size(), (size_t)cfg_.C * n);
     need(grad2d_norm.name(), grad2d_norm.size(), n);
     const cl_float16 view = view_arg(cam_);
-    const cl_float4 bg = bg_arg(cam_);
 
     if (reduce_ == GradReduce::Atomic) rt_.fill(records_, 0.0f, n * (size_t)(VGR_REC_EXTRAS + cfg_.C));
     // The buffers of record groups 1..3 (group 0's where a group is not in use: never touched then).
     auto rec = [&](int q) -> const Buffer<float>& { return q + 1 < groups_ ? records_g_[q] : records_; };
     if (raster_ == RasterVariant::Tile)
-        k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, entries_, g.extras, color_, depth_, T_, ncontrib_, extras_, up.color, up.depth, up.alpha,
+        k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, ranges_, isect_k_, entries_, g.extras, color_, depth_, T_, ncontrib_, extras_, up.color, up.depth, up.alpha,
                     up.extras, records_, rec(0), rec(1), rec(2));
     else
-        k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, bg, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_,
+        k_bwd_.args(cfg_.width, cfg_.height, tiles_x_, ranges_, isect_k_, isect_gid_, uv_, pdepth_, conic_,
                     opacity_, g.colors, g.extras, color_, depth_, T_, ncontrib_, extras_, up.color, up.depth, up.alpha,
                     up.extras, records_, rec(0), rec(1), rec(2));
     launch_raster(k_bwd_);
