@@ -332,8 +332,10 @@ TEST_CASE("splat: records summed apart give the gradients of the inline sums, bi
     });
 }
 
-TEST_CASE("splat: the tile rasterizer's 8- and 16-lane row segments give the same maps and gradients, bit for bit") {
+TEST_CASE("splat: the tile rasterizer's 8- and 16-lane row segments give the same maps bit for bit, the same gradients") {
     // Both lane widths against the reference, then against each other (a device picks one; both must be right).
+    // The forward is the same bit for bit; the backward sums an entry's segments into one accumulator per
+    // lane (registers, lanes.h), so the two widths add the same terms in another order: to 1e-5 of the largest.
     auto c = make_case("72x40, 1200 Gaussians, P=2 L=1 C=3, channel 1 attached", 1200, 72, 40, 2, 1, 3, 41, false, 0.55);
     c.att_first = 1;
     c.att_count = 1;
@@ -350,7 +352,17 @@ TEST_CASE("splat: the tile rasterizer's 8- and 16-lane row segments give the sam
             sc.tile_lanes = lanes;
             got[lanes == 16] = maps_and_grads(rt, sc, host, 0.4f);
         }
-        CHECK(got[0] == got[1]);
+        for (size_t k = 0; k < 4; ++k) CHECK(got[0][k] == got[1][k]);  // colour, depth, alpha, extras
+        for (size_t k = 4; k < got[0].size(); ++k) {
+            REQUIRE(got[0][k].size() == got[1][k].size());
+            float scale = 0.f, worst = 0.f;
+            for (size_t i = 0; i < got[0][k].size(); ++i) {
+                scale = std::max(scale, std::fabs(got[0][k][i]));
+                worst = std::max(worst, std::fabs(got[0][k][i] - got[1][k][i]));
+            }
+            INFO("gradient array " << k << ": largest " << scale << ", largest difference " << worst);
+            CHECK(worst <= 1e-5f * scale);
+        }
         CHECK(abs_sum(got[0][4]) > 0);
     });
 }

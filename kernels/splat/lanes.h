@@ -48,14 +48,6 @@ inline float hsum_vf(float16 v) {
 #error "LW must be 8 or 16"
 #endif
 
-// The sum of an accumulator held as NSEG segments: the segments added lane by lane first, then across the
-// lanes (for NSEG = 2, LW = 8 the same order as summing one 16-lane vector halves first).
-inline float hsum_segs(const VF* v) {
-    VF s = v[0];
-    for (int q = 1; q < NSEG; ++q) s += v[q];
-    return hsum_vf(s);
-}
-
 // The rows [*r_lo, *r_hi) of a block of `rows` rows starting at image row y0 that the rows mu_y +- ext_y
 // reach.
 inline void row_span(float mu_y, float ext_y, int y0, int rows, int* r_lo, int* r_hi) {

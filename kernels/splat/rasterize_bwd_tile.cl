@@ -128,23 +128,17 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
         float ea[NATT];
         for (int c = 0; c < NATT; ++c) ea[c] = ENTRY_EXTRA(en, ATT0 + c, extras);
 #endif
-        VF dx[NSEG], adx2[NSEG], bdx[NSEG];
-        // The sums over the tile, per segment (added across segments, then lanes, at the end).
-        VF s_r[NSEG], s_g[NSEG], s_b[NSEG], s_d[NSEG];
-        VF m0[NSEG], m1[NSEG], m2[NSEG], m3[NSEG], m4[NSEG], m5[NSEG];
+        // The sums over the tile, one accumulator each for all segments (added across lanes at the end): 10
+        // accumulators and the segments' dx stay in registers on 16-register SIMD units.
+        VF dx[NSEG];
+        VF s_r = (VF)(0.f), s_g = (VF)(0.f), s_b = (VF)(0.f), s_d = (VF)(0.f);
+        VF m0 = (VF)(0.f), m1 = (VF)(0.f), m2 = (VF)(0.f), m3 = (VF)(0.f), m4 = (VF)(0.f), m5 = (VF)(0.f);
 #if CHANNELS > 0
-        VF s_e[NSEG][CHANNELS];
+        VF s_e[CHANNELS];
+        for (int c = 0; c < CHANNELS; ++c) s_e[c] = (VF)(0.f);
 #endif
-        for (int q = 0; q < NSEG; ++q) {
-            dx[q] = xs[q] - mu.x;
-            adx2[q] = 0.5f * co.x * dx[q] * dx[q];
-            bdx[q] = co.y * dx[q];
-            s_r[q] = s_g[q] = s_b[q] = s_d[q] = (VF)(0.f);
-            m0[q] = m1[q] = m2[q] = m3[q] = m4[q] = m5[q] = (VF)(0.f);
-#if CHANNELS > 0
-            for (int c = 0; c < CHANNELS; ++c) s_e[q][c] = (VF)(0.f);
-#endif
-        }
+        const float hx = 0.5f * co.x;
+        for (int q = 0; q < NSEG; ++q) dx[q] = xs[q] - mu.x;
         for (int r = r_lo; r < r_hi; ++r) {
             const float dy = (float)(y0 + r) - mu.y;
             const float cdy = 0.5f * co.z * dy * dy;
@@ -152,7 +146,8 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
                 const int i = r * NSEG + q;
                 const VI active = nc[i] > (VU)(idx);
                 if (!seg_any(active)) continue;
-                const VF sigma = adx2[q] + cdy + bdx[q] * dy;
+                const VF d = dx[q];
+                const VF sigma = hx * d * d + cdy + (co.y * d) * dy;  // as the forward computes it
                 const VF a0 = op * exp(-sigma);
                 const VF alpha = fmin((VF)(VGR_MAX_ALPHA), a0);
                 const VI ok = active & (sigma >= 0.f) & (alpha >= VGR_MIN_ALPHA);
@@ -170,42 +165,37 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
                 const VF v_al = T[i] * P - Q[i] / (1.f - alpha);
                 const VF vs = select((VF)(0.f), -v_al * alpha, ok & (a0 < VGR_MAX_ALPHA));
                 T[i] = select(T[i], T[i] * (1.f - alpha), ok);
-                s_r[q] += w * vCr[i];
-                s_g[q] += w * vCg[i];
-                s_b[q] += w * vCb[i];
-                s_d[q] += w * vD[i];
-                const VF vsdx = vs * dx[q];
-                m0[q] += vs;
-                m1[q] += vsdx;
-                m2[q] += vs * dy;
-                m3[q] += vsdx * dx[q];
-                m4[q] += vsdx * dy;
-                m5[q] += vs * (dy * dy);
+                s_r += w * vCr[i];
+                s_g += w * vCg[i];
+                s_b += w * vCb[i];
+                s_d += w * vD[i];
+                const VF vsdx = vs * d;
+                m0 += vs;
+                m1 += vsdx;
+                m2 += vs * dy;
+                m3 += vsdx * d;
+                m4 += vsdx * dy;
+                m5 += vs * (dy * dy);
 #if CHANNELS > 0 && CHANNELS <= 4
-                for (int c = 0; c < CHANNELS; ++c) s_e[q][c] += w * vE[i][c];
+                for (int c = 0; c < CHANNELS; ++c) s_e[c] += w * vE[i][c];
 #elif CHANNELS > 0
-                for (int c = 0; c < CHANNELS; ++c)
-                    s_e[q][c] += w * load_seg(v_extras + c * hw, y0 + r, x0, q, width, full);
+                for (int c = 0; c < CHANNELS; ++c) s_e[c] += w * load_seg(v_extras + c * hw, y0 + r, x0, q, width, full);
 #endif
             }
         }
-        const float M0 = hsum_segs(m0), M1 = hsum_segs(m1), M2 = hsum_segs(m2);
+        const float M0 = hsum_vf(m0), M1 = hsum_vf(m1), M2 = hsum_vf(m2);
         PUT(row, VGR_REC_UV + 0, -(co.x * M1 + co.y * M2));
         PUT(row, VGR_REC_UV + 1, -(co.y * M1 + co.z * M2));
-        PUT(row, VGR_REC_CONIC + 0, 0.5f * hsum_segs(m3));
-        PUT(row, VGR_REC_CONIC + 1, hsum_segs(m4));
-        PUT(row, VGR_REC_CONIC + 2, 0.5f * hsum_segs(m5));
+        PUT(row, VGR_REC_CONIC + 0, 0.5f * hsum_vf(m3));
+        PUT(row, VGR_REC_CONIC + 1, hsum_vf(m4));
+        PUT(row, VGR_REC_CONIC + 2, 0.5f * hsum_vf(m5));
         PUT(row, VGR_REC_OPACITY, op > 0.f ? -M0 / op : 0.f);
-        PUT(row, VGR_REC_COLOR + 0, hsum_segs(s_r));
-        PUT(row, VGR_REC_COLOR + 1, hsum_segs(s_g));
-        PUT(row, VGR_REC_COLOR + 2, hsum_segs(s_b));
-        PUT(row, VGR_REC_DEPTH, hsum_segs(s_d));
+        PUT(row, VGR_REC_COLOR + 0, hsum_vf(s_r));
+        PUT(row, VGR_REC_COLOR + 1, hsum_vf(s_g));
+        PUT(row, VGR_REC_COLOR + 2, hsum_vf(s_b));
+        PUT(row, VGR_REC_DEPTH, hsum_vf(s_d));
 #if CHANNELS > 0
-        for (int c = 0; c < CHANNELS; ++c) {
-            VF e[NSEG];
-            for (int q = 0; q < NSEG; ++q) e[q] = s_e[q][c];
-            PUT(row, VGR_REC_EXTRAS + c, hsum_segs(e));
-        }
+        for (int c = 0; c < CHANNELS; ++c) PUT(row, VGR_REC_EXTRAS + c, hsum_vf(s_e[c]));
 #endif
     }
     for (uint idx = walk; !GRAD_ATOMIC && idx < n; ++idx) {
