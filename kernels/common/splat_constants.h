@@ -7,6 +7,7 @@
 #define VGR_TILE_PIXELS 256         // VGR_TILE_SIZE^2: one work-item per pixel in the rasterizers
 #define VGR_MAX_ALPHA 0.99f         // alpha = min(VGR_MAX_ALPHA, opacity * G)
 #define VGR_MIN_ALPHA (1.0f / 255.0f)  // contributions below are skipped
+#define VGR_SIGMA_CUT 5.55f         // exp(-5.55) < 0.99 VGR_MIN_ALPHA: past it no opacity <= 1 reaches 1/255
 #define VGR_MIN_TRANSMITTANCE 1e-4f // compositing stops before T would fall below this
 #define VGR_NEAR 0.01f              // culled when depth <= VGR_NEAR
 #define VGR_CULL_EXTENT 1.3f        // culled when |x| or |y| (NDC) exceeds this

@@ -48,6 +48,11 @@ inline float hsum_vf(float16 v) {
 #error "LW must be 8 or 16"
 #endif
 
+// A sigma past which op exp(-sigma) < 1/255 for sure (ln(255 op) with a margin far above float rounding,
+// at most VGR_SIGMA_CUT): the rasterizers skip the exp of a segment with no lane inside it, which changes
+// nothing (those lanes fail the 1/255 test).
+inline float sigma_cut(float op) { return fmin(VGR_SIGMA_CUT, log(255.f * op) * 1.01f + 0.01f); }
+
 // The rows [*r_lo, *r_hi) of a block of `rows` rows starting at image row y0 that the rows mu_y +- ext_y
 // reach.
 inline void row_span(float mu_y, float ext_y, int y0, int rows, int* r_lo, int* r_hi) {

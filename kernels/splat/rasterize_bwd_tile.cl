@@ -148,6 +148,9 @@ __kernel void rasterize_backward_tile(const int width, const int height, const i
                 if (!seg_any(active)) continue;
                 const VF d = dx[q];
                 const VF sigma = hx * d * d + cdy + (co.y * d) * dy;  // as the forward computes it
+                // No lane can reach 1/255: skip the exp (the same results). The opacity's own cut, as the forward
+                // uses, measured no faster here (a log per entry walked).
+                if (!seg_any(active & (sigma <= VGR_SIGMA_CUT))) continue;
                 const VF a0 = op * exp(-sigma);
                 const VF alpha = fmin((VF)(VGR_MAX_ALPHA), a0);
                 const VI ok = active & (sigma >= 0.f) & (alpha >= VGR_MIN_ALPHA);

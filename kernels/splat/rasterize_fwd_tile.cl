@@ -86,6 +86,7 @@ __kernel void rasterize_forward_tile(const int width, const int height, const in
             seg_span(mu.x, ext.x, x0, &q_lo, &q_hi);
             const float3 co = ENTRY_CONIC(en);
             const float op = ENTRY_OPACITY(en);
+            const float cut = sigma_cut(op);
             const float3 col = ENTRY_COLOR(en);
             const float z = ENTRY_DEPTH(en);
             VF adx2[NSEG], bdx[NSEG];
@@ -101,6 +102,8 @@ __kernel void rasterize_forward_tile(const int width, const int height, const in
                     const int i = r * NSEG + q;
                     if (!seg_any(live[i])) continue;
                     const VF sigma = adx2[q] + cdy + bdx[q] * dy;
+                    // No lane can reach 1/255: skip the exp (the same results, sigma_cut).
+                    if (!seg_any(live[i] & (sigma <= cut))) continue;
                     const VF alpha = fmin((VF)(VGR_MAX_ALPHA), op * exp(-sigma));
                     const VI ok = live[i] & (sigma >= 0.f) & (alpha >= VGR_MIN_ALPHA);
                     if (!seg_any(ok)) continue;
