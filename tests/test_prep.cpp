@@ -286,6 +286,54 @@ TEST_CASE("prep: image folder with depth (.npy, 16-bit .png), features and id ma
     fs::remove_all(d);
 }
 
+TEST_CASE("prep: masks shrink by coverage, so a 1 px line stays whole and areas stay unbiased") {
+    // A 96x64 id mask: a 1 px diagonal line of object 1, a 20x14 block of object 2, at half the size.
+    const int W = 96, H = 64;
+    io::Image m;
+    m.width = W, m.height = H, m.channels = 1;
+    m.data.assign((size_t)W * H, 0.f);
+    for (int x = 4; x < 90; ++x) m.data[(size_t)(4 + (x - 4) * 40 / 86) * W + x] = 1.f;
+    for (int y = 40; y < 54; ++y)
+        for (int x = 60; x < 80; ++x) m.data[(size_t)y * W + x] = 2.f;
+    const io::Image s = io::resize_labels(m, W / 2, H / 2);
+    REQUIRE(s.width == W / 2);
+    REQUIRE(s.height == H / 2);
+    auto mask_of = [&](const io::Image& im, int id) {
+        cv::Mat b(im.height, im.width, CV_8U);
+        for (int i = 0; i < im.width * im.height; ++i) b.at<uint8_t>(i) = im.data[(size_t)i] == (float)id ? 1 : 0;
+        return b;
+    };
+    auto pieces = [](const cv::Mat& b) {
+        cv::Mat lab;
+        return cv::connectedComponents(b, lab, 8) - 1;
+    };
+    CHECK(pieces(mask_of(m, 1)) == 1);
+    CHECK(pieces(mask_of(s, 1)) == 1);  // nearest sampling leaves dashes
+    CHECK(pieces(mask_of(io::resize(m, W / 2, H / 2, true), 1)) > 3);
+    CHECK(cv::countNonZero(mask_of(s, 2)) == 20 * 14 / 4);  // the block: exactly a quarter of its pixels
+    // Where objects share a pixel and together cover half of it, the larger takes it; under half: background.
+    io::Image two;
+    two.width = 2, two.height = 2, two.channels = 1;
+    two.data = {1.f, 2.f, 2.f, 0.f};
+    CHECK(io::resize_labels(two, 1, 1).data[0] == 2.f);
+    // A 4x4 block at (1, 1) of an 8x8 image: the output pixels it covers a quarter of stay background.
+    io::Image blk;
+    blk.width = 8, blk.height = 8, blk.channels = 1;
+    blk.data.assign(64, 0.f);
+    for (int y = 1; y < 5; ++y)
+        for (int x = 1; x < 5; ++x) blk.data[(size_t)y * 8 + x] = 3.f;
+    const io::Image b4 = io::resize_labels(blk, 4, 4);
+    CHECK(b4.data[0] == 0.f);
+    CHECK(b4.data[2] == 0.f);
+    CHECK(b4.data[1 * 4 + 1] == 3.f);
+    CHECK(b4.data[1 * 4 + 2] == 3.f);  // half covered
+    CHECK(b4.data[2 * 4 + 2] == 0.f);
+    // Enlarging: nearest, the ids unchanged.
+    const io::Image big = io::resize_labels(s, W, H);
+    CHECK(big.data[(size_t)45 * W + 70] == 2.f);
+    CHECK_THROWS_AS(io::resize_labels(io::Image{2, 2, 3, std::vector<float>(12, 0.f)}, 1, 1), InputError);
+}
+
 TEST_CASE("prep: bad input gives one clear error and leaves nothing") {
     auto d = test::scratch_dir("prep-bad");
     const int W = 32, H = 24;

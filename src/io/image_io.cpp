@@ -134,6 +134,54 @@ Image resize(const Image& img, int width, int height, bool nearest) {
     return out;
 }
 
+Image resize_labels(const Image& img, int width, int height) {
+    if (img.channels != 1) throw InputError("resize_labels: a label image has one channel, not " + std::to_string(img.channels));
+    if (img.width == width && img.height == height) return img;
+    if (!(width <= img.width && height <= img.height)) return resize(img, width, height, true);
+    std::vector<int> ids;
+    for (float v : img.data)
+        if (v != 0.f && std::find(ids.begin(), ids.end(), (int)v) == ids.end()) ids.push_back((int)v);
+    std::sort(ids.begin(), ids.end());
+    const size_t n = (size_t)width * height;
+    // Parts of an id's region thinner than an output pixel: what an opening by the footprint's size removes.
+    const int k = std::max(2, (int)std::ceil(std::max((double)img.width / width, (double)img.height / height)));
+    const cv::Mat square = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k));
+    std::vector<float> cover(ids.size() * n), thin(ids.size() * n), total(n, 0.f);
+    cv::Mat plane(img.height, img.width, CV_8U), opened, c, t;
+    for (size_t j = 0; j < ids.size(); ++j) {
+        for (size_t i = 0; i < img.data.size(); ++i) plane.at<uint8_t>((int)i) = img.data[i] == (float)ids[j] ? 1 : 0;
+        // An exact opening (erosion by the square, dilation by its reflection: the anchors at opposite
+        // corners), which morphologyEx is not for an even size.
+        cv::Mat eroded;
+        cv::erode(plane, eroded, square, cv::Point(0, 0));
+        cv::dilate(eroded, opened, square, cv::Point(k - 1, k - 1));
+        cv::Mat pf, tf;
+        plane.convertTo(pf, CV_32F);
+        cv::Mat thin_part = plane & ~opened;
+        thin_part.convertTo(tf, CV_32F);
+        cv::resize(pf, c, cv::Size(width, height), 0, 0, cv::INTER_AREA);
+        cv::resize(tf, t, cv::Size(width, height), 0, 0, cv::INTER_AREA);
+        for (size_t i = 0; i < n; ++i) {
+            cover[j * n + i] = c.at<float>((int)i);
+            thin[j * n + i] = t.at<float>((int)i);
+            total[i] += cover[j * n + i];
+        }
+    }
+    Image out;
+    out.width = width;
+    out.height = height;
+    out.channels = 1;
+    out.data.assign(n, 0.f);
+    for (size_t i = 0; i < n; ++i) {
+        float best = 0.f;
+        for (size_t j = 0; j < ids.size(); ++j) {  // ties: the lower id
+            const float cj = cover[j * n + i];
+            if ((total[i] >= 0.5f - 1e-4f || thin[j * n + i] > 0.f) && cj > best) best = cj, out.data[i] = (float)ids[j];
+        }
+    }
+    return out;
+}
+
 std::vector<float> to_planar(const Image& img) {
     const size_t hw = (size_t)img.width * img.height;
     std::vector<float> p(hw * img.channels);

@@ -34,6 +34,12 @@ void write_png_u8(const std::string& path, int width, int height, int channels, 
 void write_exr(const std::string& path, int width, int height, int channels, const float* data);
 // Resampled copy: area averaging when shrinking, bilinear otherwise; nearest for label images.
 Image resize(const Image& img, int width, int height, bool nearest = false);
+// A label image (one channel of integer ids, 0 = background) at another size. Shrinking, a pixel takes the
+// id that covers most of its footprint where the non-zero ids together cover at least half of it, or where
+// a part of an id's region thinner than an output pixel touches it (else 0): blobs keep their area, and
+// thin structures stay whole, a pixel wide (nearest sampling breaks a 1 px line of an 854x480 mask into
+// dashes at 427x240; a majority vote alone into pieces). Enlarging, nearest.
+Image resize_labels(const Image& img, int width, int height);
 
 // Planar [C,H,W] copy of an interleaved image.
 std::vector<float> to_planar(const Image& img);

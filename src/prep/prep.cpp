@@ -457,7 +457,7 @@ void run_prep(const PrepOptions& o) {
                 if (v != 0.f && v != 255.f) binary = false;
                 max_id = std::max(max_id, (int)v);
             }
-            ms.push_back(io::resize(m, W, H, true));
+            ms.push_back(io::resize_labels(m, W, H));
         }
         if (binary) max_id = max_id > 0 ? 1 : 0;
         if (max_id > 255) throw InputError("masks in " + masks_dir + " use ids above 255");
