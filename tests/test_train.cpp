@@ -1350,6 +1350,76 @@ TEST_CASE("train: Adam with the gradient in compact form matches a reference Ada
     });
 }
 
+TEST_CASE("train: selective Adam leaves the rows a step did not reach as they were, and updates the rest as Adam") {
+    // AdamParams::selective (kernels/optim/adam_traj.cl SEL): a row whose compact gradient is zero (+0 or -0)
+    // in every component of ga and gb keeps its values and moments; the others match the reference Adam. Not
+    // selective, the same rows move on their momentum. With gs no row is skipped.
+    const int rows = 37, nb = 6, comps = 3, split = 2;
+    const size_t n = (size_t)rows * nb * comps, width = (size_t)nb * comps;
+    auto untouched = [](int r, int t) { return t >= 3 && r % 3 == t % 3; };  // steps 3, 4: a third of the rows
+    for_each_device([&](Runtime& rt) {
+        for (const AdamLayout layout : {AdamLayout::Value, AdamLayout::Rows})
+            for (const bool selective : {true, false})
+                for (const bool with_gs : {false, true}) {
+                    INFO((layout == AdamLayout::Rows ? "rows" : "value") << " layout" << (selective ? ", selective" : "")
+                                                                        << (with_gs ? ", gs" : ""));
+                    AdamParams ap;
+                    ap.layout = layout;
+                    ap.selective = selective;
+                    Adam adam(rt, ap);
+                    auto p = random_vec(n, 5, -1, 1);
+                    std::vector<double> m(n, 0.0), v(n, 0.0);
+                    auto dp = rt.upload(to_f(p), "p");
+                    auto dm = rt.upload(std::vector<float>(n, 0.f), "m"), dv = rt.upload(std::vector<float>(n, 0.f), "v");
+                    auto dga = rt.alloc<float>((size_t)rows * comps, "ga"), dgb = rt.alloc<float>((size_t)rows * comps, "gb");
+                    auto dwa = rt.alloc<float>((size_t)nb, "wa"), dwb = rt.alloc<float>((size_t)nb, "wb");
+                    auto dgs = rt.upload(std::vector<float>(n, 0.f), "gs");
+                    TrajGrad tg;
+                    tg.ga = &dga, tg.gb = &dgb, tg.wa = &dwa, tg.wb = &dwb, tg.nb = nb, tg.comps = comps;
+                    if (with_gs) tg.gs = &dgs;
+                    for (int t = 1; t <= 4; ++t) {
+                        auto ga = random_vec((size_t)rows * comps, 80 + t, -2, 2), gb = random_vec(ga.size(), 90 + t, -2, 2);
+                        for (int r = 0; r < rows; ++r)
+                            if (untouched(r, t))
+                                for (int d = 0; d < comps; ++d) ga[r * comps + d] = d == 1 ? -0.0 : 0.0, gb[r * comps + d] = 0.0;
+                        auto wa = random_vec((size_t)nb, 40 + t, -1, 1), wb = random_vec((size_t)nb, 50 + t, -1, 1);
+                        for (auto [b, h] : {std::pair{&dga, &ga}, {&dgb, &gb}, {&dwa, &wa}, {&dwb, &wb}}) rt.write(*b, to_f(*h));
+                        std::vector<double> g(n);
+                        for (size_t i = 0; i < n; ++i) {
+                            const size_t r = i / width, j = (i % width) / comps, d = i % comps;
+                            g[i] = (float)wa[j] * (double)(float)ga[r * comps + d] + (float)wb[j] * (double)(float)gb[r * comps + d];
+                        }
+                        const auto before_p = rt.read(dp), before_m = rt.read(dm), before_v = rt.read(dv);
+                        const float lr_a = (float)(1e-2 / t), lr_b = (float)(3e-4 / t);
+                        const auto keep_p = p, keep_m = m, keep_v = v;
+                        ref::adam_rows_step(p, g, m, v, (int)width, split * comps, lr_a, lr_b, t, 0.9f, 0.999f, 1e-15f);
+                        const bool skips = selective && !with_gs;
+                        for (size_t i = 0; i < n; ++i)
+                            if (skips && untouched((int)(i / width), t)) p[i] = keep_p[i], m[i] = keep_m[i], v[i] = keep_v[i];
+                        adam.step_traj(dp, tg, dm, dv, (size_t)rows, split, lr_a, lr_b, t);
+                        const auto after_p = rt.read(dp), after_m = rt.read(dm), after_v = rt.read(dv);
+                        CHECK(compare(p, after_p).max_abs <= 1e-6);
+                        CHECK(compare(m, after_m).rel_l2 <= 1e-6);
+                        CHECK(compare(v, after_v).rel_l2 <= 1e-6);
+                        if (t < 3) continue;
+                        size_t same = 0, rows_same = 0;
+                        for (int r = 0; r < rows; ++r) {
+                            if (!untouched(r, t)) continue;
+                            bool all = true;
+                            for (size_t e = r * width; e < (r + 1) * width; ++e) {
+                                const bool s = after_p[e] == before_p[e] && after_m[e] == before_m[e] && after_v[e] == before_v[e];
+                                same += s;
+                                all = all && s;
+                            }
+                            rows_same += all;
+                        }
+                        if (skips) CHECK(rows_same == (size_t)(rows + 2 - t % 3) / 3);  // every untouched row, bit for bit
+                        else CHECK(same == 0);  // each moves on its momentum
+                    }
+                }
+    });
+}
+
 TEST_CASE("train: Adam's per-value and CPU block layouts match a reference Adam and each other on plain rows") {
     // Adam::step_rows (kernels/optim/adam_rows.cl: adam_rows or adam_rows_blocks) over sizes that are not
     // multiples of the block, with one rate (width 1, as every plain group of the trainer) and two per row.

@@ -7,8 +7,11 @@
 // traj_grad_of() is the one definition of it that every kernel here uses. A term with no such form
 // (trajectory smoothness) adds a full array gs [R,NB,COMPS] (USE_S).
 // The update and the numerical guard: optim/adam_update.h, as adam_rows.cl.
-// Defines: NB (basis values per row), COMPS (components per basis value), USE_B, USE_S (0/1: the gb and gs
-// inputs): constants, so that the index arithmetic is multiplications and the CPU build vectorises (with
+// SEL (0/1, selective): a row whose compact gradient (ga, and gb) is zero in every component is left as it
+// is, value and moments: a Gaussian no term reached this step does not move on momentum (lazy Adam; with
+// gs the row is updated as ever). docs/training.md "Selective Adam".
+// Defines: NB (basis values per row), COMPS (components per basis value), USE_B, USE_S, SEL (0/1: the gb and gs
+// inputs, the rule above): constants, so that the index arithmetic is multiplications and the CPU build vectorises (with
 // run-time values it ran 2-3x slower than adam_rows over the full gradient).
 
 #include "optim/adam_update.h"
@@ -25,6 +28,25 @@
 #ifndef USE_S
 #define USE_S 0
 #endif
+#ifndef SEL
+#define SEL 0
+#endif
+
+// Whether row r's compact gradient is zero in every component (with SEL and no gs; else false).
+inline bool traj_row_untouched(const uint r, __global const float* ga, __global const float* gb) {
+#if SEL && !USE_S
+    uint any = 0u;
+    for (uint d = 0; d < COMPS; ++d) {
+        any |= as_uint(ga[r * COMPS + d]) << 1;  // +0 and -0 both count as zero
+#if USE_B
+        any |= as_uint(gb[r * COMPS + d]) << 1;
+#endif
+    }
+    return any == 0u;
+#else
+    return false;
+#endif
+}
 
 // Element i of [R, NB, COMPS] from its basis weights and its row's values: wa ga (+ wb gb) (+ gs[i]).
 inline float traj_grad_of(const uint i, const float wa, const float ga, const float wb, const float gb,
@@ -64,6 +86,7 @@ __kernel void adam_traj(const uint n, const int split, const float lr_a,
                         __global float* flags) {    // [3 * slots]
     const uint i = get_global_id(0);
     if (i >= n) return;
+    if (traj_row_untouched(i / (NB * COMPS), ga, gb)) return;
     const float lr = ((int)((i / COMPS) % NB) < split) ? lr_a : lr_b;
     adam_update(i, traj_grad(i, ga, gb, wa, wb, gs), lr, beta1, beta2, eps, c1, c2, p, m, v, slot, t, flags);
 }
@@ -102,6 +125,7 @@ __kernel void adam_traj_rows(const uint rows, const int split, const float lr_a,
     // The guard's tests as integer ORs (adam_not_finite), which vectorise.
     uint bad_p = 0u, bad_g = 0u, bad_n = 0u;
     for (uint r = r0; r < r1; ++r) {
+        if (traj_row_untouched(r, ga, gb)) continue;
         float a[COMPS], b[COMPS], g[ROW];
         for (uint d = 0; d < COMPS; ++d) {
             a[d] = ga[r * COMPS + d];

@@ -61,7 +61,7 @@ void Adam::step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m,
 std::pair<Kernel*, Kernel*> Adam::traj_kernels(const TrajGrad& g) {
     const std::string opts = "-DNB=" + std::to_string(g.nb) + "u -DCOMPS=" + std::to_string(g.comps) +
                              "u -DUSE_B=" + (g.gb ? "1" : "0") + " -DUSE_S=" + (g.gs ? "1" : "0") +
-                             " -DRB=" + std::to_string(kRowsPerItem) + "u";
+                             " -DRB=" + std::to_string(kRowsPerItem) + "u -DSEL=" + (params_.selective ? "1" : "0");
     auto it = k_traj_.find(opts);
     if (it == k_traj_.end()) {
         Kernel a = rt_.kernel("optim/adam_traj.cl", rows_ ? "adam_traj_rows" : "adam_traj", opts);

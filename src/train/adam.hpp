@@ -20,6 +20,9 @@ struct AdamParams {
     float beta2 = 0.999f;
     float eps = 1e-15f;  // METHOD.md
     AdamLayout layout = AdamLayout::Auto;
+    // step_traj: a row whose compact gradient is zero in every component (no gs) keeps its values and
+    // moments (kernels/optim/adam_traj.cl, SEL).
+    bool selective = false;
 };
 
 // Adam's first and second moments of one parameter array (the shape of the parameters).

@@ -61,6 +61,10 @@ struct TrainConfig {
     // over the clip (mean over Gaussians). Off by default: at 1e-3 it cost 0.03-0.045 AJ (first) on the
     // synthetic clips for +0.1 to +1 dB between frames (docs/training.md).
     float w_smooth = 0.f;
+    // Selective Adam for the trajectory groups (coefficients and means): a Gaussian whose position and
+    // rotation gradients are zero at both of a step's times (out of view, behind, reached by no term) keeps
+    // its values and moments that step (kernels/optim/adam_traj.cl SEL; docs/training.md).
+    bool adam_selective = false;
     // Initialisation: a lifted track holds its depth over jumps > 0.2 (an occluder the prior missed). Off by
     // default: +2 dB between frames on clips with moving objects, but at short fits the moving objects are
     // drawn worse and removing one no longer reveals the background it hid (docs/training.md).

@@ -17,10 +17,16 @@ cl_float16 identity_view() {
     return v;
 }
 
+AdamParams adam_params(const TrainConfig& cfg) {
+    AdamParams a;
+    a.selective = cfg.adam_selective;
+    return a;
+}
+
 }  // namespace
 
 FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const HostModel& init)
-    : rt_(rt), s_(s), cfg_(cfg), mc_(init.config), adam_(rt), image_loss_(rt, s.width, s.height),
+    : rt_(rt), s_(s), cfg_(cfg), mc_(init.config), adam_(rt, adam_params(cfg)), image_loss_(rt, s.width, s.height),
       depth_loss_(rt, s.width, s.height), attr_loss_(rt, (size_t)s.width * s.height), densifier_(rt, cfg, init.config),
       sums_(rt, 64) {
     const int W = s.width, H = s.height;
