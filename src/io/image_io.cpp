@@ -142,41 +142,37 @@ Image resize_labels(const Image& img, int width, int height) {
     for (float v : img.data)
         if (v != 0.f && std::find(ids.begin(), ids.end(), (int)v) == ids.end()) ids.push_back((int)v);
     std::sort(ids.begin(), ids.end());
-    const size_t n = (size_t)width * height;
-    // Parts of an id's region thinner than an output pixel: what an opening by the footprint's size removes.
+    const cv::Size size(width, height);
+    const cv::Mat src(img.height, img.width, CV_32F, const_cast<float*>(img.data.data()));
+    // The share of every output pixel that some object covers.
+    cv::Mat plane, pf, total, cover, thin;
+    cv::compare(src, 0.f, plane, cv::CMP_NE);
+    plane.convertTo(pf, CV_32F, 1.0 / 255);
+    cv::resize(pf, total, size, 0, 0, cv::INTER_AREA);
+    // Parts of an id's region thinner than an output pixel: what an opening by the footprint's size removes
+    // (erosion by the square, dilation by its reflection: anchors at opposite corners, which morphologyEx
+    // is not for an even size).
     const int k = std::max(2, (int)std::ceil(std::max((double)img.width / width, (double)img.height / height)));
     const cv::Mat square = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k));
-    std::vector<float> cover(ids.size() * n), thin(ids.size() * n), total(n, 0.f);
-    cv::Mat plane(img.height, img.width, CV_8U), opened, c, t;
-    for (size_t j = 0; j < ids.size(); ++j) {
-        for (size_t i = 0; i < img.data.size(); ++i) plane.at<uint8_t>((int)i) = img.data[i] == (float)ids[j] ? 1 : 0;
-        // An exact opening (erosion by the square, dilation by its reflection: the anchors at opposite
-        // corners), which morphologyEx is not for an even size.
-        cv::Mat eroded;
-        cv::erode(plane, eroded, square, cv::Point(0, 0));
-        cv::dilate(eroded, opened, square, cv::Point(k - 1, k - 1));
-        cv::Mat pf, tf;
-        plane.convertTo(pf, CV_32F);
-        cv::Mat thin_part = plane & ~opened;
-        thin_part.convertTo(tf, CV_32F);
-        cv::resize(pf, c, cv::Size(width, height), 0, 0, cv::INTER_AREA);
-        cv::resize(tf, t, cv::Size(width, height), 0, 0, cv::INTER_AREA);
-        for (size_t i = 0; i < n; ++i) {
-            cover[j * n + i] = c.at<float>((int)i);
-            thin[j * n + i] = t.at<float>((int)i);
-            total[i] += cover[j * n + i];
-        }
-    }
     Image out;
     out.width = width;
     out.height = height;
     out.channels = 1;
-    out.data.assign(n, 0.f);
-    for (size_t i = 0; i < n; ++i) {
-        float best = 0.f;
-        for (size_t j = 0; j < ids.size(); ++j) {  // ties: the lower id
-            const float cj = cover[j * n + i];
-            if ((total[i] >= 0.5f - 1e-4f || thin[j * n + i] > 0.f) && cj > best) best = cj, out.data[i] = (float)ids[j];
+    out.data.assign((size_t)width * height, 0.f);
+    std::vector<float> best(out.data.size(), 0.f);
+    for (const int id : ids) {  // ascending, so ties go to the lower id
+        cv::Mat eroded, opened;
+        cv::compare(src, (float)id, plane, cv::CMP_EQ);
+        cv::erode(plane, eroded, square, cv::Point(0, 0));
+        cv::dilate(eroded, opened, square, cv::Point(k - 1, k - 1));
+        plane.convertTo(pf, CV_32F, 1.0 / 255);
+        cv::resize(pf, cover, size, 0, 0, cv::INTER_AREA);
+        cv::Mat(plane & ~opened).convertTo(pf, CV_32F, 1.0 / 255);
+        cv::resize(pf, thin, size, 0, 0, cv::INTER_AREA);
+        for (int i = 0; i < width * height; ++i) {
+            const float c = cover.at<float>(i);
+            if ((total.at<float>(i) >= 0.5f - 1e-4f || thin.at<float>(i) > 0.f) && c > best[(size_t)i])
+                best[(size_t)i] = c, out.data[(size_t)i] = (float)id;
         }
     }
     return out;
