@@ -36,7 +36,7 @@ void write_exr(const std::string& path, int width, int height, int channels, con
 Image resize(const Image& img, int width, int height, bool nearest = false);
 // A label image (one channel of integer ids, 0 = background) at another size. Shrinking, a pixel takes the
 // id that covers most of its footprint where the non-zero ids together cover at least half of it, or where
-// a part of an id's region thinner than an output pixel touches it (else 0): blobs keep their area, and
+// a part of an id's region thinner than an output pixel touches it (else 0): blobs keep about their area, and
 // thin structures stay whole, a pixel wide (nearest sampling breaks a 1 px line of an 854x480 mask into
 // dashes at 427x240; a majority vote alone into pieces). Enlarging, nearest.
 Image resize_labels(const Image& img, int width, int height);
