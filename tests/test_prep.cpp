@@ -708,6 +708,63 @@ TEST_CASE("prep: an object's registered motion replaces the flow's that lags it,
     CHECK(cv::countNonZero(f2.reshape(1)) == 0);
 }
 
+TEST_CASE("prep: an object's own flow replaces the dense flow on its mask where it carries the mask better") {
+    const int W = 96, H = 72;
+    std::vector<cv::Mat> grey, ids;
+    moving_disc(2, W, H, grey, ids);
+    cv::Mat rgb0, rgb1;
+    cv::cvtColor(grey[0], rgb0, cv::COLOR_GRAY2RGB);
+    cv::cvtColor(grey[1], rgb1, cv::COLOR_GRAY2RGB);
+    // Dense flow that took the still background's motion everywhere, the disc included.
+    cv::Mat fwd(H, W, CV_32FC2, cv::Scalar(0.f, 0.f)), bwd = fwd.clone();
+    const auto of = prep::object_flows(rgb0, rgb1, ids[0], ids[1], prep::FlowMethod::DeepFlow);
+    const auto ob = prep::object_flows(rgb1, rgb0, ids[1], ids[0], prep::FlowMethod::DeepFlow);
+    REQUIRE(of.size() == 1);
+    REQUIRE(ob.size() == 1);
+    CHECK(of[0].id == 1);
+    // The crop holds both of the disc's boxes and a margin of at least 16 px, inside the frame.
+    const cv::Rect both = cv::boundingRect(ids[0]) | cv::boundingRect(ids[1]);
+    CHECK((of[0].box & both) == both);
+    CHECK(of[0].box.x <= both.x - 16);
+    CHECK((of[0].box & cv::Rect(0, 0, W, H)) == of[0].box);
+    CHECK(of[0].flow.size() == of[0].box.size());
+    CHECK(prep::apply_object_flows(fwd, bwd, of, ob, ids[0], ids[1]) == 1);
+    cv::Mat core0, core1;
+    cv::erode(ids[0], core0, cv::Mat(), cv::Point(-1, -1), 3);
+    cv::erode(ids[1], core1, cv::Mat(), cv::Point(-1, -1), 3);
+    const cv::Scalar f_in = cv::mean(fwd, core0), b_in = cv::mean(bwd, core1);
+    MESSAGE("disc's own flow: forward (" << f_in[0] << ", " << f_in[1] << "), backward (" << b_in[0] << ", " << b_in[1] << ")");
+    CHECK(std::abs(f_in[0] - 3.0) < 0.3);
+    CHECK(std::abs(f_in[1] - 1.0) < 0.3);
+    CHECK(std::abs(b_in[0] + 3.0) < 0.3);
+    CHECK(std::abs(b_in[1] + 1.0) < 0.3);
+    // Off each direction's own mask the dense flow is untouched.
+    cv::Mat ch[2];
+    cv::split(fwd, ch);
+    CHECK(cv::countNonZero((ch[0] != 0) & (ids[0] == 0)) == 0);
+    cv::split(bwd, ch);
+    CHECK(cv::countNonZero((ch[0] != 0) & (ids[1] == 0)) == 0);
+
+    // A dense flow that carries the mask better is kept: here the disc's mask in b is put back where it was
+    // in a, and a flow of 0 carries it onto itself exactly. The object's own flow, which follows the
+    // outline and the texture inside it, is not used.
+    cv::Mat f2(H, W, CV_32FC2, cv::Scalar(0.f, 0.f)), b2 = f2.clone();
+    cv::Mat shifted = cv::Mat::zeros(H, W, CV_8U);
+    ids[0](cv::Rect(0, 0, W - 4, H)).copyTo(shifted(cv::Rect(4, 0, W - 4, H)));  // the mask 4 px right in b
+    // Where the dense flow carries a 4 px shift and the object alone shows 3 px, the dense flow carries better.
+    f2.setTo(cv::Scalar(4.f, 0.f), ids[0]);
+    b2.setTo(cv::Scalar(-4.f, 0.f), shifted);
+    const cv::Mat f2_before = f2.clone(), b2_before = b2.clone();
+    const auto of2 = prep::object_flows(rgb0, rgb1, ids[0], shifted, prep::FlowMethod::DeepFlow);
+    const auto ob2 = prep::object_flows(rgb1, rgb0, shifted, ids[0], prep::FlowMethod::DeepFlow);
+    const int used2 = prep::apply_object_flows(f2, b2, of2, ob2, ids[0], shifted);
+    CHECK(used2 == 0);
+    CHECK(cv::norm(f2, f2_before, cv::NORM_INF) == 0.0);
+    CHECK(cv::norm(b2, b2_before, cv::NORM_INF) == 0.0);
+    // An object smaller than min_pixels in either frame gets no flow of its own.
+    CHECK(prep::object_flows(rgb0, rgb1, ids[0], ids[1], prep::FlowMethod::DeepFlow, 100000).empty());
+}
+
 TEST_CASE("prep: with masks the computed prior registers the objects' motion, and says so in scene.json") {
     auto d = test::scratch_dir("prep-register");
     const int T = 4, W = 96, H = 72;
@@ -742,6 +799,7 @@ TEST_CASE("prep: with masks the computed prior registers the objects' motion, an
     o.input = (d / "frames").string();
     o.masks_dir = (d / "masks").string();
     o.quiet = true;
+    o.object_flow = false;  // the registration's own effect (the objects' own flow has its test above)
     o.output = (d / "plain").string();
     o.register_objects = false;
     prep::run_prep(o);
@@ -753,6 +811,7 @@ TEST_CASE("prep: with masks the computed prior registers the objects' motion, an
     CHECK(reg["pairs"] == T - 1);
     CHECK(reg["registered"] >= 1);
     CHECK(manifest(d / "plain")["priors"]["tracks"]["object_registration"]["on"] == false);
+    CHECK(manifest(d / "plain")["priors"]["tracks"]["object_flow"]["on"] == false);
     const double plain = error_on_disc(d / "plain"), registered = error_on_disc(d / "registered");
     MESSAGE("disc tracks 3 frames on: plain " << plain << " px, registered " << registered << " px");
     CHECK(registered < 0.5);

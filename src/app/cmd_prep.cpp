@@ -42,6 +42,9 @@ void add_prep_command(CLI::App& app, Action& action) {
     cmd->add_flag("--lk-refine,!--no-lk-refine", o.lk_refine,
                   "Refine every chained step of the computed tracks by Lucas-Kanade from the flow's prediction (on by "
                   "default, --no-lk-refine switches it off)");
+    cmd->add_flag("--object-flow,!--no-object-flow", o.object_flow,
+                  "With masks: compute each object's flow on the object alone and use it on its mask where it "
+                  "carries the mask better (on by default, --no-object-flow switches it off)");
     cmd->add_flag("--register-objects,!--no-register-objects", o.register_objects,
                   "With masks: register each object's motion between frames and correct the flow's (on by default, "
                   "--no-register-objects switches it off)");

@@ -1,5 +1,5 @@
-// Owns: the OpenCV optical-flow calls, the forward-backward check, track chaining and the objects' motion
-// registration of flow.hpp.
+// Owns: the OpenCV optical-flow calls, the forward-backward check, track chaining, the objects' own flow and
+// the objects' motion registration of flow.hpp.
 #include "prep/flow.hpp"
 
 #include <algorithm>
@@ -419,6 +419,83 @@ ObjectRegistration register_objects(cv::Mat& fwd, cv::Mat& bwd, const cv::Mat& g
         shift_inside(bwd, in_b, db);
     }
     return out;
+}
+
+std::vector<ObjectFlow> object_flows(const cv::Mat& a_rgb8, const cv::Mat& b_rgb8, const cv::Mat& ids_a,
+                                     const cv::Mat& ids_b, FlowMethod method, int min_pixels) {
+    CV_Assert(a_rgb8.size() == ids_a.size() && b_rgb8.size() == ids_b.size() && ids_a.size() == ids_b.size());
+    std::vector<ObjectFlow> out;
+    double lo, hi_a, hi_b;
+    cv::minMaxLoc(ids_a, &lo, &hi_a);
+    cv::minMaxLoc(ids_b, &lo, &hi_b);
+    const cv::Rect frame(0, 0, ids_a.cols, ids_a.rows);
+    cv::Mat grey_a, grey_b;
+    cv::cvtColor(a_rgb8, grey_a, cv::COLOR_RGB2GRAY);
+    cv::cvtColor(b_rgb8, grey_b, cv::COLOR_RGB2GRAY);
+    for (int k = 1; k <= (int)std::min(hi_a, hi_b); ++k) {
+        const cv::Mat in_a = ids_a == k, in_b = ids_b == k;
+        if (cv::countNonZero(in_a) < min_pixels || cv::countNonZero(in_b) < min_pixels) continue;
+        const cv::Rect u = cv::boundingRect(in_a) | cv::boundingRect(in_b);
+        const int m = std::max(16, (int)std::lround(0.3 * std::max(u.width, u.height)));
+        cv::Rect box(u.x - m, u.y - m, u.width + 2 * m, u.height + 2 * m);
+        box &= frame;
+        // The fill: far from the object's mean grey, so that the mask's outline is an edge the flow follows.
+        const double mean = 0.5 * (cv::mean(grey_a, in_a)[0] + cv::mean(grey_b, in_b)[0]);
+        const uint8_t fill = mean < 128 ? 255 : 0;
+        auto alone = [&](const cv::Mat& grey, const cv::Mat& in) {
+            cv::Mat g = grey(box).clone(), rgb;
+            g.setTo(cv::Scalar(fill), in(box) == 0);
+            cv::cvtColor(g, rgb, cv::COLOR_GRAY2RGB);
+            return rgb;
+        };
+        ObjectFlow f;
+        f.id = k;
+        f.box = box;
+        f.flow = compute_flow(alone(grey_a, in_a), alone(grey_b, in_b), method);
+        out.push_back(std::move(f));
+    }
+    return out;
+}
+
+namespace {
+// The share of sel_a's pixels that `flow` (a -> b, over the whole frame) takes onto in_b, inside the image.
+double landing_share(const cv::Mat& flow, const cv::Mat& sel_a, const cv::Mat& in_b) {
+    int n = 0, on = 0;
+    for (int y = 0; y < sel_a.rows; ++y)
+        for (int x = 0; x < sel_a.cols; ++x) {
+            if (!sel_a.at<uint8_t>(y, x)) continue;
+            ++n;
+            const cv::Vec2f d = flow.at<cv::Vec2f>(y, x);
+            const int xi = (int)std::lround(x + d[0]), yi = (int)std::lround(y + d[1]);
+            on += xi >= 0 && yi >= 0 && xi < in_b.cols && yi < in_b.rows && in_b.at<uint8_t>(yi, xi);
+        }
+    return n ? (double)on / n : 0.0;
+}
+
+// `flow` with the object's own flow put in on its mask `in` (inside the object flow's box).
+cv::Mat with_object_flow(const cv::Mat& flow, const ObjectFlow& o, const cv::Mat& in) {
+    cv::Mat out = flow.clone(), region = out(o.box);
+    o.flow.copyTo(region, in(o.box));
+    return out;
+}
+}  // namespace
+
+int apply_object_flows(cv::Mat& fwd, cv::Mat& bwd, const std::vector<ObjectFlow>& fwd_objects,
+                       const std::vector<ObjectFlow>& bwd_objects, const cv::Mat& ids_a, const cv::Mat& ids_b) {
+    int used = 0;
+    for (const ObjectFlow& f : fwd_objects) {
+        const auto b = std::find_if(bwd_objects.begin(), bwd_objects.end(), [&](const ObjectFlow& o) { return o.id == f.id; });
+        if (b == bwd_objects.end()) continue;
+        const cv::Mat in_a = ids_a == f.id, in_b = ids_b == f.id;
+        cv::Mat f2 = with_object_flow(fwd, f, in_a), b2 = with_object_flow(bwd, *b, in_b);
+        if (landing_share(f2, in_a, in_b) < landing_share(fwd, in_a, in_b) - 0.01 ||
+            landing_share(b2, in_b, in_a) < landing_share(bwd, in_b, in_a) - 0.01)
+            continue;
+        fwd = f2;
+        bwd = b2;
+        ++used;
+    }
+    return used;
 }
 
 }  // namespace vgr::prep

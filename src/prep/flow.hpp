@@ -80,6 +80,25 @@ struct ObjectRegistration {
 };
 ObjectRegistration register_objects(cv::Mat& fwd, cv::Mat& bwd, const cv::Mat& grey_a, const cv::Mat& grey_b,
                                     const cv::Mat& ids_a, const cv::Mat& ids_b, int min_pixels = 64);
+// Objects' own flow (issue 8; docs/prep.md "Objects' own flow"). Dense flow over the whole frame smooths an
+// object's motion into its background's (libby: the dog's pixels take most of the camera's pan). For each
+// object id k with at least min_pixels pixels in both frames, the flow a -> b is also computed on the object
+// alone: both frames cropped to the union of k's two bounding boxes (plus a margin of 0.3 of its larger side,
+// at least 16 px), every pixel outside k's own mask set to a grey far from the object's mean grey (0 or 255).
+struct ObjectFlow {
+    int id = 0;
+    cv::Rect box;   // the crop, in pixels of the frame
+    cv::Mat flow;   // CV_32FC2 [box], a -> b
+};
+std::vector<ObjectFlow> object_flows(const cv::Mat& a_rgb8, const cv::Mat& b_rgb8, const cv::Mat& ids_a,
+                                     const cv::Mat& ids_b, FlowMethod method, int min_pixels = 64);
+// Puts the objects' own flows (fwd_objects: a -> b, bwd_objects: b -> a, from object_flows) into the dense
+// flows on each object's mask (fwd on ids_a == k, bwd on ids_b == k), both directions or neither: where the
+// object's flows carry its mask onto the other frame's at least as well as the dense flows do (the share of
+// the mask's pixels that land on the other mask, within 0.01), in both directions. Returns how many objects
+// took their own flow.
+int apply_object_flows(cv::Mat& fwd, cv::Mat& bwd, const std::vector<ObjectFlow>& fwd_objects,
+                       const std::vector<ObjectFlow>& bwd_objects, const cv::Mat& ids_a, const cv::Mat& ids_b);
 // The smoothed Lab frames chain_tracks' colour check reads (3x3 box filter of the 8-bit RGB frames).
 std::vector<cv::Mat> lab_frames(const std::vector<cv::Mat>& rgb8);
 

@@ -531,7 +531,10 @@ void run_prep(const PrepOptions& o) {
         std::vector<Consistency> cf(T - 1), cb(T - 1);
         // The 2 (T - 1) flows are independent: one worker per core takes the next one (most of the methods
         // run on one core); the first error or an interrupt stops the others and is rethrown here.
-        const int jobs = 2 * (T - 1);
+        // With masks, the objects' own flows (object_flows) are 2 (T - 1) more jobs.
+        const bool own_flows = o.object_flow && (int)mask_ids.size() == T;
+        std::vector<std::vector<ObjectFlow>> own_fwd(T - 1), own_bwd(T - 1);
+        const int dense_jobs = 2 * (T - 1), jobs = dense_jobs * (own_flows ? 2 : 1);
         std::atomic<int> next{0};
         std::atomic<bool> failed{false};
         std::exception_ptr error;
@@ -540,8 +543,13 @@ void run_prep(const PrepOptions& o) {
             for (int j; !failed && (j = next++) < jobs;) {
                 try {
                     check_interrupt();
-                    const int t = j / 2;
-                    if (j % 2 == 0) fwd[t] = compute_flow(rgb[t], rgb[t + 1], method);
+                    const int t = (j % dense_jobs) / 2;
+                    const bool forward = j % 2 == 0;
+                    if (j >= dense_jobs)
+                        (forward ? own_fwd[t] : own_bwd[t]) =
+                            forward ? object_flows(rgb[t], rgb[t + 1], mask_ids[t], mask_ids[t + 1], method)
+                                    : object_flows(rgb[t + 1], rgb[t], mask_ids[t + 1], mask_ids[t], method);
+                    else if (forward) fwd[t] = compute_flow(rgb[t], rgb[t + 1], method);
                     else bwd[t] = compute_flow(rgb[t + 1], rgb[t], method);
                 } catch (...) {
                     std::lock_guard<std::mutex> lock(error_mutex);
@@ -561,6 +569,15 @@ void run_prep(const PrepOptions& o) {
             cv::Mat g;
             cv::cvtColor(m, g, cv::COLOR_RGB2GRAY);
             grey.push_back(g);
+        }
+        int own_seen = 0, own_used = 0;
+        if (own_flows) {
+            for (int t = 0; t + 1 < T; ++t) {
+                own_seen += (int)own_fwd[t].size();
+                own_used += apply_object_flows(fwd[t], bwd[t], own_fwd[t], own_bwd[t], mask_ids[t], mask_ids[t + 1]);
+            }
+            say("objects' own flow used in " + std::to_string(own_used) + " of " + std::to_string(own_seen) +
+                " (object, frame pair)s");
         }
         const bool registering = o.register_objects && (int)mask_ids.size() == T;
         int seen = 0, reg = 0;
@@ -602,6 +619,7 @@ void run_prep(const PrepOptions& o) {
                       {"mean_occluded_fraction", T > 1 ? occl / (T - 1) : 0.0},
                       {"consistency", {{"alpha", 0.01}, {"beta", 0.5}, {"sigma", 1.0}}},
                       {"mask_occlusion", by_masks}, {"motion_boundary", o.motion_boundary}, {"lk_refine", o.lk_refine}, {"max_colour_jump", o.max_colour_jump},
+                      {"object_flow", {{"on", own_flows}, {"pairs", own_seen}, {"used", own_used}}},
                       {"object_registration", {{"on", registering}, {"pairs", seen}, {"registered", reg}, {"motion", motion}}}};
         say("flow (" + flow_method_name(method) + ") for " + std::to_string(T - 1) + " frame pairs in " +
             std::to_string((int)std::lround(flow_s)) + " s");

@@ -29,6 +29,9 @@ struct PrepOptions {
     // Every chained step of a computed track is refined by Lucas-Kanade from the flow's prediction
     // (chain_tracks; docs/prep.md).
     bool lk_refine = true;
+    // With masks, each object's flow is also computed on the object alone and used on its mask where it
+    // carries the mask better (object_flows, docs/prep.md "Objects' own flow"), before the registration.
+    bool object_flow = true;
     // With masks, each object's motion in the flow is registered between frames (register_objects,
     // docs/prep.md) before the tracks are chained.
     bool register_objects = true;
