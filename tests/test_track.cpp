@@ -338,6 +338,34 @@ TEST_CASE("track: vgr track writes CSV, npz and a video, bad input gets one line
     CHECK(occluded == 1);  // B behind A at frame 3
     CHECK(fs::file_size(d / "t.avi") > 1000);
 
+    // --details: the evidence of each flag. B at frame 3 lies behind what is drawn there by more than the
+    // margin (0.2 of the depth span) and holds little of the weight; every other row is in front of that.
+    out = test::run_cli("track " + (d / "fit").string() + " --queries " + (d / "q.csv").string() + " -o " +
+                            (d / "t2.csv").string() + " --details " + (d / "why.csv").string() + " -q",
+                        &code);
+    REQUIRE(code == 0);
+    {
+        std::ifstream w(d / "why.csv");
+        std::getline(w, line);
+        CHECK(line == "query,t,z,depth,behind,share");
+        int n_rows = 0;
+        while (std::getline(w, line)) {
+            int q = -1, t = -1;
+            float z, depth, behind, share;
+            REQUIRE(std::sscanf(line.c_str(), "%d,%d,%f,%f,%f,%f", &q, &t, &z, &depth, &behind, &share) == 6);
+            INFO(line);
+            ++n_rows;
+            if (q == 1 && t == 3) {
+                CHECK(behind > 0.2f);
+                CHECK(share < 0.1f);
+                CHECK(std::abs(z - 1.5f) < 1e-3);
+            } else {
+                CHECK(behind <= 0.2f);
+            }
+        }
+        CHECK(n_rows == 2 * 5);
+    }
+
     // A grid at another size, to npz.
     out = test::run_cli("track " + (d / "fit" / "model").string() + " --grid 16 --grid-frame 1 --size 128x96 -o " + (d / "g.npz").string() + " -q",
               &code);
@@ -370,6 +398,8 @@ TEST_CASE("track: vgr track writes CSV, npz and a video, bad input gets one line
     refused("track " + (d / "nothing").string() + " --grid 8" + o, "nothing");
     refused("track " + fit + " --grid 8 --grid-frame 7" + o, "--grid-frame");
     refused("track " + fit + " --grid 8 -o " + (d / "bad.txt").string(), "bad.txt");
+    refused("track " + fit + " --grid 8" + o + " --details " + (d / "why.txt").string(), "why.txt");
+    CHECK(!fs::exists(d / "why.txt"));
 }
 
 TEST_CASE("track: with label channels a query follows the object the model labels there, not the depth median") {

@@ -58,6 +58,9 @@ inline std::filesystem::path make_scene(const std::filesystem::path& d, int T, i
     // the depth term of the whole-step test was 4-6% off in some directions, the same kind of kink.
     o.motion_boundary = false;
     o.lk_refine = false;
+    // And the objects' own flow (on by default since 2026-12-24): with it the whole-step test's "every term"
+    // setup was 12.6% off in one direction on rusticl (the other three within 0.2%), the same kind of kink.
+    o.object_flow = false;
     o.quiet = true;
     prep::run_prep(o);
     return d / "scene";

@@ -42,7 +42,7 @@ void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occl
 
 void add_track_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("track", "Dense point tracks read out of a fitted model");
-    static std::string model, queries, output, size, viz, device, occlusion;
+    static std::string model, queries, output, size, viz, details, device, occlusion;
     static eval::TrackOptions to;
     static int grid = 0, grid_frame = 0;
     static bool quiet = false;
@@ -53,6 +53,8 @@ void add_track_command(CLI::App& app, Action& action) {
     cmd->add_option("-o,--output", output, "Tracks to write: .csv (query,t,x,y,occluded) or .npz (TAP-Vid)")->required();
     cmd->add_option("--size", size, "Queries and tracks in this pixel size WxH instead of the model's working size");
     cmd->add_option("--viz", viz, "Also write a video of the tracks (.mp4, .avi, .mkv)");
+    cmd->add_option("--details", details,
+                    "Also write the evidence of every occlusion flag to this .csv: query,t,z,depth,behind,share");
     add_readout_options(cmd, to, occlusion);
     cmd->add_flag("-q,--quiet", quiet, "No progress output");
     add_device_option(cmd, device);
@@ -65,6 +67,10 @@ void add_track_command(CLI::App& app, Action& action) {
             if (!(to.margin >= 0)) throw InputError("--margin must be >= 0");
             if (!(to.min_share >= 0 && to.min_share <= 1)) throw InputError("--min-share must be in [0, 1]");
             if (!std::isfinite(to.gate)) throw InputError("--gate must be a number (< 0: all Gaussians)");
+            if (!details.empty() && io::lower_extension(details) != ".csv")
+                throw InputError("--details " + details + ": use a .csv file name");
+            if (!details.empty() && (details == output || details == viz))
+                throw InputError("--details " + details + ": the same file as another output");
             if (!viz.empty() && !io::is_video_path(viz)) throw InputError("--viz " + viz + ": use a .mp4, .mov, .m4v, .avi or .mkv file name");
             const HostModel m = load_model(model_folder(model));
             const int W = m.config.width, H = m.config.height, T = m.config.frames;
@@ -102,6 +108,7 @@ void add_track_command(CLI::App& app, Action& action) {
             auto r = eval::track_model(rt, m, qm, to, viz.empty() ? nullptr : &frames);
             const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             if (!viz.empty()) eval::write_track_video(viz, frames, W, H, r.tracks);
+            if (!details.empty()) eval::write_readout_details_csv(details, r, to.rule);
             eval::TrackSet out = (qw == W && qh == H) ? r.tracks : r.tracks.scaled(qw, qh);
             out.queries = q.queries;  // exactly as given
             if (oext == ".csv") eval::write_tracks_csv(output, out);

@@ -4,10 +4,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <memory>
 
 #include "host/errors.hpp"
+#include "io/atomic_file.hpp"
 #include "vgr/splat.hpp"
 
 namespace vgr::eval {
@@ -74,6 +76,25 @@ void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float mi
             const bool other = min_share > 0 && !r.share.empty() && r.share[k] < min_share;
             s.occluded[k] = (outside || behind || other) && t != (int)s.queries[3 * n] ? 1 : 0;
         }
+}
+
+void write_readout_details_csv(const std::string& path, const TrackReadout& r, OcclusionRule rule) {
+    const TrackSet& s = r.tracks;
+    const size_t T = (size_t)s.frames, N = s.size();
+    const auto& d = rule == OcclusionRule::Alpha ? r.d_alpha : r.d_background;
+    if (r.z.size() != N * T || d.size() != N * T || r.share.size() != N * T)
+        throw InputError("cannot write " + path + ": the read-out holds no depths for its tracks");
+    const float span = std::max(r.depth_span, 1e-6f);
+    std::string text = "query,t,z,depth,behind,share\n";
+    char row[160];
+    for (size_t n = 0; n < N; ++n)
+        for (size_t t = 0; t < T; ++t) {
+            const size_t k = n * T + t;
+            std::snprintf(row, sizeof row, "%zu,%zu,%.6g,%.6g,%.6g,%.6g\n", n, t, r.z[k], d[k], (r.z[k] - d[k]) / span,
+                          r.share[k]);
+            text += row;
+        }
+    io::write_file_atomic(path, text);
 }
 
 TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, const TrackOptions& o,

@@ -5,6 +5,7 @@
 // rendered at t at its position (or outside the image). Renders and trajectories on the device.
 #pragma once
 
+#include <string>
 #include <vector>
 
 #include "eval/tracks.hpp"
@@ -56,6 +57,11 @@ struct TrackOptions {
 TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, const TrackOptions& o = {},
                          std::vector<std::vector<float>>* frames_out = nullptr);
 
+// The evidence behind each occlusion flag, for `vgr track --details` (docs/formats.md "Track files"): CSV with
+// header `query,t,z,depth,behind,share`, one row per query per frame; z the tracked point's depth, depth the
+// depth rendered at its position by `rule`, behind = (z - depth) / depth_span (occluded where it exceeds the
+// margin), share as TrackReadout::share. Written atomically.
+void write_readout_details_csv(const std::string& path, const TrackReadout& r, OcclusionRule rule);
 // Re-decides the occlusion flags of a read-out with another rule or margin (no rendering).
 void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float min_share = 0.f);
 
