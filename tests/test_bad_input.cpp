@@ -350,6 +350,8 @@ Group prep_cases() {
     v.push_back(P("--query-every 0", "{syn}", "--query-every", {}, " --query-every 0"));
     v.push_back(P("--max-query-frames 0", "{syn}", "--max-query-frames", {}, " --max-query-frames 0"));
     v.push_back(P("--flow nosuch", "{syn}", "unknown flow method 'nosuch'", {}, " --flow nosuch"));
+    // OpenCV's RLOF below about 40 px grew until the process was killed.
+    v.push_back(P("--flow rlof on a 32x24 clip", "{syn}", "--flow rlof needs a working size of at least 48x48", {}, " --flow rlof"));
     v.push_back(P("-o exists and is not empty", "{syn}", "not empty", [](const Ctx& x) { put_bytes(x.d / "out" / "x", "x"); }));
     v.back().out = "";
     v.push_back(P("-o is a file", "{syn}", "not a folder", [](const Ctx& x) { put_bytes(x.d / "out", "x"); }));

@@ -763,6 +763,16 @@ TEST_CASE("prep: an object's own flow replaces the dense flow on its mask where 
     CHECK(cv::norm(b2, b2_before, cv::NORM_INF) == 0.0);
     // An object smaller than min_pixels in either frame gets no flow of its own.
     CHECK(prep::object_flows(rgb0, rgb1, ids[0], ids[1], prep::FlowMethod::DeepFlow, 100000).empty());
+    // A small object in a corner (a crop of 24 x 24) with every flow method: a flow of the crop's size, or
+    // none, never an error.
+    cv::Mat corner = cv::Mat::zeros(H, W, CV_8U);
+    corner(cv::Rect(0, 0, 8, 8)).setTo(1);
+    for (const auto method : prep::all_flow_methods()) {
+        INFO(prep::flow_method_name(method));
+        std::vector<prep::ObjectFlow> small;
+        CHECK_NOTHROW(small = prep::object_flows(rgb0, rgb1, corner, corner, method));
+        for (const auto& o : small) CHECK(o.flow.size() == o.box.size());
+    }
 }
 
 TEST_CASE("prep: with masks the computed prior registers the objects' motion, and says so in scene.json") {

@@ -80,6 +80,10 @@ cv::Mat compute_flow(const cv::Mat& a, const cv::Mat& b, FlowMethod method) {
         case FlowMethod::PCAFlow: cv::optflow::createOptFlow_PCAFlow()->calc(ga, gb, flow); break;
         case FlowMethod::SparseToDense: cv::optflow::calcOpticalFlowSparseToDense(ga, gb, flow); break;
         case FlowMethod::Rlof: {
+            if (std::min(a.cols, a.rows) < kRlofMinSide)
+                throw InputError("--flow rlof needs frames of at least " + std::to_string(kRlofMinSide) + "x" +
+                                 std::to_string(kRlofMinSide) + " pixels (OpenCV's RLOF fails below); these are " +
+                                 std::to_string(a.cols) + "x" + std::to_string(a.rows));
             cv::Mat ba, bb;
             cv::cvtColor(a, ba, cv::COLOR_RGB2BGR);
             cv::cvtColor(b, bb, cv::COLOR_RGB2BGR);
@@ -439,6 +443,7 @@ std::vector<ObjectFlow> object_flows(const cv::Mat& a_rgb8, const cv::Mat& b_rgb
         const int m = std::max(16, (int)std::lround(0.3 * std::max(u.width, u.height)));
         cv::Rect box(u.x - m, u.y - m, u.width + 2 * m, u.height + 2 * m);
         box &= frame;
+        if (box.width < 16 || box.height < 16) continue;  // too small a crop for the flow methods' pyramids
         // The fill: far from the object's mean grey, so that the mask's outline is an edge the flow follows.
         const double mean = 0.5 * (cv::mean(grey_a, in_a)[0] + cv::mean(grey_b, in_b)[0]);
         const uint8_t fill = mean < 128 ? 255 : 0;
@@ -451,7 +456,13 @@ std::vector<ObjectFlow> object_flows(const cv::Mat& a_rgb8, const cv::Mat& b_rgb
         ObjectFlow f;
         f.id = k;
         f.box = box;
-        f.flow = compute_flow(alone(grey_a, in_a), alone(grey_b, in_b), method);
+        try {
+            f.flow = compute_flow(alone(grey_a, in_a), alone(grey_b, in_b), method);
+        } catch (const std::exception&) {
+            // A method that cannot take this crop (OpenCV 4.6's RLOF throws std::bad_alloc on a 24 x 24 one):
+            // the dense flow stays on the object.
+            continue;
+        }
         out.push_back(std::move(f));
     }
     return out;

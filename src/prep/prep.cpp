@@ -371,6 +371,10 @@ void run_prep(const PrepOptions& o) {
     if (computed_tracks && (o.grid / 2 >= W || o.grid / 2 >= H))
         throw InputError("--grid " + std::to_string(o.grid) + " leaves no query point in a " + std::to_string(W) + "x" +
                          std::to_string(H) + " frame (the points sit at grid/2, grid/2 + grid, ...)");
+    if (computed_tracks && method == FlowMethod::Rlof && std::min(W, H) < kRlofMinSide)
+        throw InputError("--flow rlof needs a working size of at least " + std::to_string(kRlofMinSide) + "x" +
+                         std::to_string(kRlofMinSide) + " (OpenCV's RLOF fails below); this clip is " + std::to_string(W) +
+                         "x" + std::to_string(H) + ": use another --flow or a larger --size");
     const std::vector<int> sel = [&] {
         if (src.kind == "video") {
             std::vector<int> v;
@@ -545,10 +549,8 @@ void run_prep(const PrepOptions& o) {
                     check_interrupt();
                     const int t = (j % dense_jobs) / 2;
                     const bool forward = j % 2 == 0;
-                    if (j >= dense_jobs)
-                        (forward ? own_fwd[t] : own_bwd[t]) =
-                            forward ? object_flows(rgb[t], rgb[t + 1], mask_ids[t], mask_ids[t + 1], method)
-                                    : object_flows(rgb[t + 1], rgb[t], mask_ids[t + 1], mask_ids[t], method);
+                    if (j >= dense_jobs && forward) own_fwd[t] = object_flows(rgb[t], rgb[t + 1], mask_ids[t], mask_ids[t + 1], method);
+                    else if (j >= dense_jobs) own_bwd[t] = object_flows(rgb[t + 1], rgb[t], mask_ids[t + 1], mask_ids[t], method);
                     else if (forward) fwd[t] = compute_flow(rgb[t], rgb[t + 1], method);
                     else bwd[t] = compute_flow(rgb[t + 1], rgb[t], method);
                 } catch (...) {
