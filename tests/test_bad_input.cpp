@@ -350,8 +350,9 @@ Group prep_cases() {
     v.push_back(P("--query-every 0", "{syn}", "--query-every", {}, " --query-every 0"));
     v.push_back(P("--max-query-frames 0", "{syn}", "--max-query-frames", {}, " --max-query-frames 0"));
     v.push_back(P("--flow nosuch", "{syn}", "unknown flow method 'nosuch'", {}, " --flow nosuch"));
-    // OpenCV's RLOF below about 40 px grew until the process was killed.
+    // OpenCV's RLOF below about 40 px grew until the process was killed; PCAFlow corrupted the heap at 48x64.
     v.push_back(P("--flow rlof on a 32x24 clip", "{syn}", "--flow rlof needs a working size of at least 48x48", {}, " --flow rlof"));
+    v.push_back(P("--flow pcaflow on a 32x24 clip", "{syn}", "--flow pcaflow needs a working size of at least 64x64", {}, " --flow pcaflow"));
     v.push_back(P("-o exists and is not empty", "{syn}", "not empty", [](const Ctx& x) { put_bytes(x.d / "out" / "x", "x"); }));
     v.back().out = "";
     v.push_back(P("-o is a file", "{syn}", "not a folder", [](const Ctx& x) { put_bytes(x.d / "out", "x"); }));

@@ -46,8 +46,24 @@ std::vector<FlowMethod> all_flow_methods() {
     return v;
 }
 
+int flow_min_side(FlowMethod m) {
+    switch (m) {
+        case FlowMethod::Rlof: return 48;
+        case FlowMethod::PCAFlow: return 64;
+        case FlowMethod::SparseToDense: return 16;
+        case FlowMethod::DisUltrafast:
+        case FlowMethod::DisFast:
+        case FlowMethod::DisMedium: return 12;
+        default: return 1;
+    }
+}
+
 cv::Mat compute_flow(const cv::Mat& a, const cv::Mat& b, FlowMethod method) {
     CV_Assert(a.type() == CV_8UC3 && b.type() == CV_8UC3 && a.size() == b.size());
+    if (const int m = flow_min_side(method); std::min(a.cols, a.rows) < m)
+        throw InputError("--flow " + flow_method_name(method) + " needs frames of at least " + std::to_string(m) + "x" +
+                         std::to_string(m) + " pixels (OpenCV's fails below); these are " + std::to_string(a.cols) + "x" +
+                         std::to_string(a.rows));
     cv::Mat ga, gb, flow;
     cv::cvtColor(a, ga, cv::COLOR_RGB2GRAY);
     cv::cvtColor(b, gb, cv::COLOR_RGB2GRAY);
@@ -80,10 +96,6 @@ cv::Mat compute_flow(const cv::Mat& a, const cv::Mat& b, FlowMethod method) {
         case FlowMethod::PCAFlow: cv::optflow::createOptFlow_PCAFlow()->calc(ga, gb, flow); break;
         case FlowMethod::SparseToDense: cv::optflow::calcOpticalFlowSparseToDense(ga, gb, flow); break;
         case FlowMethod::Rlof: {
-            if (std::min(a.cols, a.rows) < kRlofMinSide)
-                throw InputError("--flow rlof needs frames of at least " + std::to_string(kRlofMinSide) + "x" +
-                                 std::to_string(kRlofMinSide) + " pixels (OpenCV's RLOF fails below); these are " +
-                                 std::to_string(a.cols) + "x" + std::to_string(a.rows));
             cv::Mat ba, bb;
             cv::cvtColor(a, ba, cv::COLOR_RGB2BGR);
             cv::cvtColor(b, bb, cv::COLOR_RGB2BGR);
@@ -443,7 +455,7 @@ std::vector<ObjectFlow> object_flows(const cv::Mat& a_rgb8, const cv::Mat& b_rgb
         const int m = std::max(16, (int)std::lround(0.3 * std::max(u.width, u.height)));
         cv::Rect box(u.x - m, u.y - m, u.width + 2 * m, u.height + 2 * m);
         box &= frame;
-        if (box.width < 16 || box.height < 16) continue;  // too small a crop for the flow methods' pyramids
+        if (std::min(box.width, box.height) < std::max(16, flow_min_side(method))) continue;  // too small a crop
         // The fill: far from the object's mean grey, so that the mask's outline is an edge the flow follows.
         const double mean = 0.5 * (cv::mean(grey_a, in_a)[0] + cv::mean(grey_b, in_b)[0]);
         const uint8_t fill = mean < 128 ? 255 : 0;
@@ -459,8 +471,7 @@ std::vector<ObjectFlow> object_flows(const cv::Mat& a_rgb8, const cv::Mat& b_rgb
         try {
             f.flow = compute_flow(alone(grey_a, in_a), alone(grey_b, in_b), method);
         } catch (const std::exception&) {
-            // A method that cannot take this crop (OpenCV 4.6's RLOF throws std::bad_alloc on a 24 x 24 one):
-            // the dense flow stays on the object.
+            // A method that cannot take this crop after all: the dense flow stays on the object.
             continue;
         }
         out.push_back(std::move(f));

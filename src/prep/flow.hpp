@@ -17,10 +17,12 @@ FlowMethod flow_method_from_name(const std::string& name);
 std::string flow_method_name(FlowMethod m);
 std::vector<FlowMethod> all_flow_methods();
 
-// OpenCV 4.6's dense RLOF fails on frames narrower or lower than about 40 px: it throws std::bad_alloc, or
-// without a memory limit grows until the process is killed (a 20x20 clip took a 24 GB machine). Below this
-// side compute_flow refuses it (InputError), and prep before anything is written.
-constexpr int kRlofMinSide = 48;
+// The smallest frame side each method takes. OpenCV 4.6 fails below these, measured on random frames: RLOF
+// under about 40 px throws std::bad_alloc, or without a memory limit grows until the process is killed (a
+// 20x20 clip took a 24 GB machine); PCAFlow corrupts the heap at 48x64 (abort) and throws below; sparse-to-
+// dense crashes (SIGSEGV) at 8x8; DIS refuses under 12. compute_flow refuses a smaller frame (InputError),
+// and prep a smaller working size before anything is written.
+int flow_min_side(FlowMethod m);
 // Dense flow from a to b (8-bit RGB frames, same size): CV_32FC2, flow(p) = where p of a lands in b, minus p.
 cv::Mat compute_flow(const cv::Mat& a_rgb8, const cv::Mat& b_rgb8, FlowMethod method);
 
