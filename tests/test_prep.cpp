@@ -745,13 +745,13 @@ TEST_CASE("prep: an object's own flow replaces the dense flow on its mask where 
     cv::split(bwd, ch);
     CHECK(cv::countNonZero((ch[0] != 0) & (ids[1] == 0)) == 0);
 
-    // A dense flow that carries the mask better is kept: here the disc's mask in b is put back where it was
-    // in a, and a flow of 0 carries it onto itself exactly. The object's own flow, which follows the
-    // outline and the texture inside it, is not used.
+    // A dense flow that carries the mask better is kept: here b's mask is a's moved 4 px right (not with
+    // the pixels, which move (3, 1)), and a dense flow of exactly that shift carries it onto itself. The
+    // object's own flow, which follows the outline and the texture inside it, carries it less well and is
+    // not used.
     cv::Mat f2(H, W, CV_32FC2, cv::Scalar(0.f, 0.f)), b2 = f2.clone();
     cv::Mat shifted = cv::Mat::zeros(H, W, CV_8U);
-    ids[0](cv::Rect(0, 0, W - 4, H)).copyTo(shifted(cv::Rect(4, 0, W - 4, H)));  // the mask 4 px right in b
-    // Where the dense flow carries a 4 px shift and the object alone shows 3 px, the dense flow carries better.
+    ids[0](cv::Rect(0, 0, W - 4, H)).copyTo(shifted(cv::Rect(4, 0, W - 4, H)));
     f2.setTo(cv::Scalar(4.f, 0.f), ids[0]);
     b2.setTo(cv::Scalar(-4.f, 0.f), shifted);
     const cv::Mat f2_before = f2.clone(), b2_before = b2.clone();
