@@ -1083,6 +1083,8 @@ Group other_cases() {
     Bn("sweep --gaussians-list 0", "sweep --gaussians-list 0,10 --json {d}/b.json", "--gaussians-list: '0' is not a count");
     Bn("sweep --sizes 0x0", "sweep --sizes 0x0,64x64 --json {d}/b.json", "--sizes '0x0'");
     Bn("flow --methods nosuch", "flow --input {syn}/images --size 32x24 --methods nosuch --json {d}/b.json", "unknown flow method 'nosuch'");
+    Bn("flow --methods pcaflow at 32x24", "flow --input {syn}/images --size 32x24 --methods pcaflow --json {d}/b.json",
+       "--methods pcaflow needs a --size of at least 64x64");
     Bn("flow --size 0x0", "flow --input {syn}/images --size 0x0 --json {d}/b.json", "--size '0x0'");
     Bn("flow --input missing", "flow --input {d}/none.avi --size 32x24 --methods dis-fast --json {d}/b.json", "{d}/none.avi");
     Bn("flow --input a corrupt video", "flow --input {d}/v.avi --size 32x24 --methods dis-fast --json {d}/b.json", "cannot decode video",

@@ -21,6 +21,7 @@
 #include "bench/sweep.hpp"
 #include "io/image_io.hpp"
 #include "io/video.hpp"
+#include "prep/flow.hpp"
 #include "prep/flow_eval.hpp"
 #include "splat/random_gaussians.hpp"
 #include "vgr/splat.hpp"
@@ -188,11 +189,26 @@ int run_flow_bench(const FlowBenchOptions& o) {
     for (size_t i = 0; i < (size_t)W * H * 3; ++i)
         rgb.data[i] = (uint8_t)std::lround(std::clamp(img.data[i], 0.f, 1.f) * 255.f);
     std::vector<prep::FlowMethod> methods;
-    if (o.methods == "all") methods = prep::all_flow_methods();
-    else {
+    std::string skipped;  // with "all": the methods that cannot take this size (prep::flow_min_side)
+    nlohmann::json skipped_names = nlohmann::json::array();
+    if (o.methods == "all") {
+        for (const auto m : prep::all_flow_methods()) {
+            const int side = prep::flow_min_side(m);
+            if (std::min(W, H) >= side) methods.push_back(m);
+            else {
+                skipped += (skipped.empty() ? "" : ", ") + prep::flow_method_name(m) + " (needs " + std::to_string(side) + "x" +
+                           std::to_string(side) + ")";
+                skipped_names.push_back(prep::flow_method_name(m));
+            }
+        }
+    } else {
         std::stringstream ss(o.methods);
         std::string m;
         while (std::getline(ss, m, ',')) methods.push_back(prep::flow_method_from_name(m));
+        for (const auto f : methods)
+            if (const int side = prep::flow_min_side(f); std::min(W, H) < side)
+                throw InputError("--methods " + prep::flow_method_name(f) + " needs a --size of at least " + std::to_string(side) +
+                                 "x" + std::to_string(side) + " (OpenCV's fails below)");
     }
     nlohmann::json j;
     j["benchmark"] = "flow";
@@ -201,7 +217,9 @@ int run_flow_bench(const FlowBenchOptions& o) {
     j["width"] = W;
     j["height"] = H;
     j["flow"] = nlohmann::json::array();
+    j["skipped"] = skipped_names;
     std::printf("optical flow on %s frame %d at %dx%d (synthetic known motion)\n", o.input.c_str(), o.frame, W, H);
+    if (!skipped.empty()) std::printf("  skipped at this size: %s\n", skipped.c_str());
     std::printf("  %-16s %-38s %8s %9s %9s\n", "method", "motion", "EPE px", ">3px", "ms");
     for (const auto& s : prep::evaluate_flow(rgb, methods, 7)) {
         std::printf("  %-16s %-38s %8.3f %8.1f%% %9.1f\n", s.method.c_str(), s.motion.c_str(), s.epe,
