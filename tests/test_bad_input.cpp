@@ -858,6 +858,7 @@ Group track_cases() {
     T("--device nosuch", " --grid 8 --device nosuch", "unknown device selector 'nosuch'");
     v.push_back(C("VGR_KERNEL_DIR with the tracking kernel broken", "track {fit} -o {d}/t.csv --grid 8 -q", "OpenCL program 'track/track.cl' failed to build", out,
                   broken_kernels("track/track.cl"), "VGR_KERNEL_DIR={d}/k"));
+    T("--min-surface-share 2", " --grid 8 --min-surface-share 2", "--min-surface-share must be in [0, 1]");
     return g;
 }
 
@@ -922,6 +923,8 @@ Group eval_cases() {
     E("--device nosuch", " --device nosuch", "unknown device selector 'nosuch'");
     v.push_back(C("VGR_KERNEL_DIR with the loss kernels broken", "eval {fit} --json {d}/e.json -q", "OpenCL program 'loss/ssim.cl' failed to build", out,
                   broken_kernels("loss/ssim.cl"), "VGR_KERNEL_DIR={d}/k"));
+    E("--min-share 2", " --min-share 2", "--min-share must be in [0, 1]");
+    E("--gate nan", " --gate nan", "--gate must be a number");
     return g;
 }
 

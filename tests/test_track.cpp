@@ -347,12 +347,12 @@ TEST_CASE("track: vgr track writes CSV, npz and a video, bad input gets one line
     {
         std::ifstream w(d / "why.csv");
         std::getline(w, line);
-        CHECK(line == "query,t,z,depth,behind,share");
+        CHECK(line == "query,t,z,depth,behind,share,surface_share");
         int n_rows = 0;
         while (std::getline(w, line)) {
             int q = -1, t = -1;
-            float z, depth, behind, share;
-            REQUIRE(std::sscanf(line.c_str(), "%d,%d,%f,%f,%f,%f", &q, &t, &z, &depth, &behind, &share) == 6);
+            float z, depth, behind, share, surface_share;
+            REQUIRE(std::sscanf(line.c_str(), "%d,%d,%f,%f,%f,%f,%f", &q, &t, &z, &depth, &behind, &share, &surface_share) == 7);
             INFO(line);
             ++n_rows;
             if (q == 1 && t == 3) {
@@ -434,5 +434,58 @@ TEST_CASE("track: with label channels a query follows the object the model label
         unlabelled.attributes[0] = 0.2f;
         const auto bg = eval::track_model(rt, unlabelled, q, {});
         CHECK(std::abs(bg.tracks.xy[2 * 4] - bg.tracks.xy[0]) < 0.05f);
+    });
+}
+
+TEST_CASE("track: the surface-share test hides an object's point where the labels show something else there, at any depth") {
+    // 64x48, 5 frames, one label channel. A (the object, label 1.0, z 0.8) moves 8 px a frame from x 15.5. Two
+    // still, nearly opaque Gaussians lie on its path just in front of it, closer than the depth margin: C, of
+    // the same object (label 1.0, z 0.78), where A is at frame 1, and B, labelled background (0.0, z 0.75),
+    // where A is at frame 3. D (background, z 2.0) in a corner widens the depth span, so the depth rule
+    // hides neither. The share test (A's own Gaussians) hides A's point at both frames; the surface-share test
+    // only at frame 3, where what is drawn is not the object.
+    HostModel m;
+    m.config.width = 64, m.config.height = 48, m.config.frames = 5, m.config.P = 1, m.config.L = 0, m.config.labels = 1;
+    m.resize(4);
+    const float x[4] = {-0.5f, 0.25f, -0.25f, -0.9f}, y[4] = {0.f, 0.f, 0.f, -0.9f}, z[4] = {0.8f, 0.75f, 0.78f, 2.0f};
+    const float vel[4] = {1.f, 0.f, 0.f, 0.f}, opacity[4] = {0.9f, 0.98f, 0.98f, 0.98f}, label[4] = {1.f, 0.f, 1.f, 0.f};
+    const float px[4] = {1.f, 2.f, 2.f, 1.f};  // sigma in pixels
+    for (int i = 0; i < 4; ++i) {
+        m.means[3 * i] = x[i], m.means[3 * i + 1] = y[i], m.means[3 * i + 2] = z[i];
+        m.pos_coefs[3 * i] = vel[i];
+        for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = 0.5f;
+        m.quats[4 * i] = 1;
+        m.log_scales[3 * i] = std::log(2.f * px[i] / 64), m.log_scales[3 * i + 1] = std::log(2.f * px[i] / 48);
+        m.log_scales[3 * i + 2] = std::log(0.05f);
+        m.opacity_logits[i] = logit(opacity[i]);
+        m.attributes[i] = label[i];
+    }
+    const auto q = queries_at(m, {{0, 0}});
+    for_each_device([&](Runtime& rt) {
+        const auto r = eval::track_model(rt, m, q, {});
+        for (int t = 0; t < 5; ++t) {
+            INFO("frame " << t);
+            CHECK(std::abs(r.tracks.xy[2 * t] - (15.5f + 8.f * t)) < 0.05f);
+            CHECK(r.tracks.occluded[t] == 0);  // in front of C and B by less than the margin
+        }
+        MESSAGE("share at frames 1 and 3: " << r.share[1] << ", " << r.share[3] << "; surface share " << r.surface_share[1]
+                                            << ", " << r.surface_share[3]);
+        CHECK(r.share[1] < 0.2f);
+        CHECK(r.share[3] < 0.2f);
+        CHECK(r.surface_share[1] > 0.9f);
+        CHECK(r.surface_share[3] < 0.2f);
+        for (int t : {0, 2, 4}) CHECK(r.surface_share[t] > 0.9f);
+        eval::TrackOptions surface;
+        surface.min_surface_share = 0.5f;
+        const auto rs = eval::track_model(rt, m, q, surface);
+        for (int t = 0; t < 5; ++t) CHECK(rs.tracks.occluded[t] == (t == 3 ? 1 : 0));
+        auto own = r;
+        eval::apply_occlusion(own, eval::OcclusionRule::Alpha, 0.2f, 0.5f);
+        for (int t = 0; t < 5; ++t) CHECK(own.tracks.occluded[t] == (t == 1 || t == 3 ? 1 : 0));
+        // Without the label surface a query names no surface: the test has nothing to compare and stays off.
+        eval::TrackOptions plain = surface;
+        plain.label_surface = false;
+        const auto rp = eval::track_model(rt, m, q, plain);
+        for (int t = 0; t < 5; ++t) CHECK(rp.surface_share[t] == 1.f);
     });
 }

@@ -15,6 +15,7 @@ namespace vgr::app {
 // cmd_track.cpp
 eval::OcclusionRule parse_occlusion_rule(const std::string& s);
 void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occlusion);
+void check_readout_options(const std::string& occlusion, eval::TrackOptions& o);
 
 void add_eval_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("eval", "Image quality, tracking (TAP-Vid metrics), labels and mask adherence of a fitted model");
@@ -35,8 +36,7 @@ void add_eval_command(CLI::App& app, Action& action) {
             o.gt_tracks = gt;
             o.quiet = quiet;
             o.track = to;
-            o.track.rule = parse_occlusion_rule(occlusion);
-            if (!(to.margin >= 0)) throw InputError("--margin must be >= 0");
+            check_readout_options(occlusion, o.track);
             {
                 std::stringstream ss(baseline);
                 std::string b;

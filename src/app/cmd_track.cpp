@@ -33,11 +33,23 @@ void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occl
                     "Also occluded where less than this share of the weight drawn at the tracked position is the query's own "
                     "Gaussians (0: off)")
         ->capture_default_str();
+    cmd->add_option("--min-surface-share", o.min_surface_share,
+                    "Also occluded where less than this share of the weight drawn at the tracked position belongs to the "
+                    "object (or background) the labels showed at the query (0: off)")
+        ->capture_default_str();
     cmd->add_flag_function("--no-label-surface", [&o](int64_t) { o.label_surface = false; },
                   "Choose the surface a query pixel shows by depth alone, not by the model's label channels");
     cmd->add_option("--gate", o.gate,
                     "Average only the Gaussians within this fraction of the depth span of the surface a query pixel shows (< 0: all)")
         ->capture_default_str();
+}
+
+void check_readout_options(const std::string& occlusion, eval::TrackOptions& o) {
+    o.rule = parse_occlusion_rule(occlusion);
+    if (!(o.margin >= 0)) throw InputError("--margin must be >= 0");
+    if (!(o.min_share >= 0 && o.min_share <= 1)) throw InputError("--min-share must be in [0, 1]");
+    if (!(o.min_surface_share >= 0 && o.min_surface_share <= 1)) throw InputError("--min-surface-share must be in [0, 1]");
+    if (!std::isfinite(o.gate)) throw InputError("--gate must be a number (< 0: all Gaussians)");
 }
 
 void add_track_command(CLI::App& app, Action& action) {
@@ -54,7 +66,7 @@ void add_track_command(CLI::App& app, Action& action) {
     cmd->add_option("--size", size, "Queries and tracks in this pixel size WxH instead of the model's working size");
     cmd->add_option("--viz", viz, "Also write a video of the tracks (.mp4, .avi, .mkv)");
     cmd->add_option("--details", details,
-                    "Also write the evidence of every occlusion flag to this .csv: query,t,z,depth,behind,share");
+                    "Also write the evidence of every occlusion flag to this .csv: query,t,z,depth,behind,share,surface_share");
     add_readout_options(cmd, to, occlusion);
     cmd->add_flag("-q,--quiet", quiet, "No progress output");
     add_device_option(cmd, device);
@@ -63,10 +75,7 @@ void add_track_command(CLI::App& app, Action& action) {
             const std::string oext = io::lower_extension(output);
             if (oext != ".csv" && oext != ".npz") throw InputError("-o " + output + ": use a .csv or .npz file name");
             if (queries.empty() == (grid <= 0)) throw InputError("give exactly one of --queries FILE and --grid N");
-            to.rule = parse_occlusion_rule(occlusion);
-            if (!(to.margin >= 0)) throw InputError("--margin must be >= 0");
-            if (!(to.min_share >= 0 && to.min_share <= 1)) throw InputError("--min-share must be in [0, 1]");
-            if (!std::isfinite(to.gate)) throw InputError("--gate must be a number (< 0: all Gaussians)");
+            check_readout_options(occlusion, to);
             if (!details.empty() && io::lower_extension(details) != ".csv")
                 throw InputError("--details " + details + ": use a .csv file name");
             if (!details.empty() && (details == output || details == viz))

@@ -215,6 +215,14 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
                 std::snprintf(name, sizeof name, "share_%.2f", ms);
                 rules[name] = {{"aj", mm.aj}, {"oa", mm.oa}};
             }
+            for (float ms : {0.25f, 0.5f}) {
+                TrackReadout rr = r;
+                apply_occlusion(rr, o.track.rule, o.track.margin, 0.f, ms);
+                const auto mm = tapvid_metrics(q, rr.tracks, mode);
+                char name[32];
+                std::snprintf(name, sizeof name, "surface_%.2f", ms);
+                rules[name] = {{"aj", mm.aj}, {"oa", mm.oa}};
+            }
             TrackReadout never = r;
             apply_occlusion(never, o.track.rule, 1e30f);
             {
@@ -265,6 +273,13 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
                 apply_occlusion(rr, o.track.rule, o.track.margin, ms);
                 char name[32];
                 std::snprintf(name, sizeof name, "model_share_%.2f", ms);
+                aj[name] = mask_adherence(rr.tracks, ids, W, H);
+            }
+            for (float ms : {0.25f, 0.5f}) {
+                TrackReadout rr = r;
+                apply_occlusion(rr, o.track.rule, o.track.margin, 0.f, ms);
+                char name[32];
+                std::snprintf(name, sizeof name, "model_surface_%.2f", ms);
                 aj[name] = mask_adherence(rr.tracks, ids, W, H);
             }
             say("mask adherence " + std::to_string(ma) + " (" + std::to_string(q.size()) + " queries)");

@@ -30,39 +30,53 @@ float depth_span(const HostModel& m) {
 // channels name an object (the largest channel, if above half the pixel's weight) or the background; kept
 // are the Gaussians whose own largest label is that object's and above 0.5, or, on the background, those
 // with no label above 0.5. Where the kept ones hold less than a fifth of the weight, or the model has no
-// labels, all are kept. Returns the kept weight.
-float label_surface(const HostModel& m, const uint32_t* hid, const float* hw, int K, float total, std::vector<uint8_t>& keep) {
+// labels, all are kept. Returns the kept weight; *surface <- the surface's class (surface_classes()), or
+// kAnySurface where all are kept.
+constexpr int kAnySurface = -2;
+float label_surface(const HostModel& m, const std::vector<int>& cls, const uint32_t* hid, const float* hw, int K,
+                    float total, std::vector<uint8_t>& keep, int* surface) {
     keep.assign((size_t)K, 1);
+    *surface = kAnySurface;
     const int NL = m.config.labels, A = m.config.attributes();
     if (NL <= 0) return total;
-    auto label_of = [&](uint32_t i, float* value) {  // a Gaussian's largest label channel and its value
-        const float* a = &m.attributes[(size_t)i * A];
-        int best = 0;
-        for (int j = 1; j < NL; ++j)
-            if (a[j] > a[best]) best = j;
-        *value = a[best];
-        return best;
-    };
     std::vector<float> blended((size_t)NL, 0.f);
     for (int e = 0; e < K && hid[e] != 0xffffffffu; ++e)
         for (int j = 0; j < NL; ++j) blended[(size_t)j] += hw[e] * m.attributes[(size_t)hid[e] * A + j];
     const int obj = (int)(std::max_element(blended.begin(), blended.end()) - blended.begin());
-    const bool on_object = blended[(size_t)obj] > 0.5f * total;
+    const int want = blended[(size_t)obj] > 0.5f * total ? obj : -1;
     float kept = 0.f;
     for (int e = 0; e < K && hid[e] != 0xffffffffu; ++e) {
-        float v = 0.f;
-        const int j = label_of(hid[e], &v);
-        keep[(size_t)e] = on_object ? (j == obj && v > 0.5f) : !(v > 0.5f);
+        keep[(size_t)e] = cls[hid[e]] == want;
         if (keep[(size_t)e]) kept += hw[e];
     }
-    if (kept >= 0.2f * total) return kept;
+    if (kept >= 0.2f * total) {
+        *surface = want;
+        return kept;
+    }
     keep.assign((size_t)K, 1);
     return total;
 }
 
+// Every Gaussian's labelled surface: its largest label channel where that is above 0.5, else -1 (the
+// background); empty without label channels.
+std::vector<int> surface_classes(const HostModel& m) {
+    const int NL = m.config.labels, A = m.config.attributes();
+    std::vector<int> cls;
+    if (NL <= 0) return cls;
+    cls.resize(m.count);
+    for (size_t i = 0; i < m.count; ++i) {
+        const float* a = &m.attributes[i * A];
+        int best = 0;
+        for (int j = 1; j < NL; ++j)
+            if (a[j] > a[best]) best = j;
+        cls[i] = a[best] > 0.5f ? best : -1;
+    }
+    return cls;
+}
+
 }  // namespace
 
-void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float min_share) {
+void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float min_share, float min_surface_share) {
     TrackSet& s = r.tracks;
     const int T = s.frames;
     const float eps = margin * std::max(r.depth_span, 1e-6f);
@@ -74,7 +88,9 @@ void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float mi
             const bool outside = !(x >= -0.5f && y >= -0.5f && x < s.width - 0.5f && y < s.height - 0.5f);
             const bool behind = r.z[k] > d[k] + eps;
             const bool other = min_share > 0 && !r.share.empty() && r.share[k] < min_share;
-            s.occluded[k] = (outside || behind || other) && t != (int)s.queries[3 * n] ? 1 : 0;
+            const bool off_surface =
+                min_surface_share > 0 && !r.surface_share.empty() && r.surface_share[k] < min_surface_share;
+            s.occluded[k] = (outside || behind || other || off_surface) && t != (int)s.queries[3 * n] ? 1 : 0;
         }
 }
 
@@ -82,16 +98,16 @@ void write_readout_details_csv(const std::string& path, const TrackReadout& r, O
     const TrackSet& s = r.tracks;
     const size_t T = (size_t)s.frames, N = s.size();
     const auto& d = rule == OcclusionRule::Alpha ? r.d_alpha : r.d_background;
-    if (r.z.size() != N * T || d.size() != N * T || r.share.size() != N * T)
+    if (r.z.size() != N * T || d.size() != N * T || r.share.size() != N * T || r.surface_share.size() != N * T)
         throw InputError("cannot write " + path + ": the read-out holds no depths for its tracks");
     const float span = std::max(r.depth_span, 1e-6f);
-    std::string text = "query,t,z,depth,behind,share\n";
-    char row[160];
+    std::string text = "query,t,z,depth,behind,share,surface_share\n";
+    char row[192];
     for (size_t n = 0; n < N; ++n)
         for (size_t t = 0; t < T; ++t) {
             const size_t k = n * T + t;
-            std::snprintf(row, sizeof row, "%zu,%zu,%.6g,%.6g,%.6g,%.6g\n", n, t, r.z[k], d[k], (r.z[k] - d[k]) / span,
-                          r.share[k]);
+            std::snprintf(row, sizeof row, "%zu,%zu,%.6g,%.6g,%.6g,%.6g,%.6g\n", n, t, r.z[k], d[k],
+                          (r.z[k] - d[k]) / span, r.share[k], r.surface_share[k]);
             text += row;
         }
     io::write_file_atomic(path, text);
@@ -116,6 +132,7 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
     r.d_background.assign(N * T, 0.f);
     r.support.assign(N, 0.f);
     r.share.assign(N * T, 1.f);
+    r.surface_share.assign(N * T, 1.f);
     r.depth_span = depth_span(m);
 
     const GaussianBuffers g = upload_model(rt, m, m.count);
@@ -137,6 +154,8 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
     const GaussianBuffers view = g.view(none, g.count);
 
     // 1. The weights pass at each query frame, then the depth gate on the host.
+    const std::vector<int> cls = surface_classes(m);
+    std::vector<int> surface(N, kAnySurface);  // the labelled surface each query shows
     std::vector<uint32_t> ids(N * K, 0xffffffffu);
     std::vector<float> wts(N * K, 0.f);
     {
@@ -165,7 +184,9 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
                 for (int e = 0; e < K; ++e) total += hw[k * K + e];
                 r.support[n] = total;
                 std::vector<uint8_t> keep((size_t)K, 1);
-                const float shown = o.label_surface ? label_surface(m, &hid[k * K], &hw[k * K], K, total, keep) : total;
+                const float shown = o.label_surface
+                                        ? label_surface(m, cls, &hid[k * K], &hw[k * K], K, total, keep, &surface[n])
+                                        : total;
                 float zstar = 0.f, cum = 0.f;
                 for (int e = 0; e < K && hid[k * K + e] != 0xffffffffu; ++e) {
                     if (!keep[(size_t)e]) continue;
@@ -259,16 +280,19 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
             const auto hid = rt.read(tids);
             const auto hw = rt.read(tw);
             for (size_t n = 0; n < N; ++n) {
-                double mine = 0, all = 0;
+                double mine = 0, same = 0, all = 0;
                 for (int e = 0; e < K && hid[n * K + e] != 0xffffffffu; ++e) {
+                    const uint32_t i = hid[n * K + e];
                     all += hw[n * K + e];
-                    if (std::binary_search(own[n].begin(), own[n].end(), hid[n * K + e])) mine += hw[n * K + e];
+                    if (std::binary_search(own[n].begin(), own[n].end(), i)) mine += hw[n * K + e];
+                    if (surface[n] != kAnySurface && cls[i] == surface[n]) same += hw[n * K + e];
                 }
                 r.share[n * T + t] = all > 0 ? (float)(mine / all) : 0.f;
+                if (surface[n] != kAnySurface) r.surface_share[n * T + t] = all > 0 ? (float)(same / all) : 0.f;
             }
         }
     }
-    apply_occlusion(r, o.rule, o.margin, o.min_share);
+    apply_occlusion(r, o.rule, o.margin, o.min_share, o.min_surface_share);
     return r;
 }
 

@@ -29,6 +29,10 @@ struct TrackReadout {
     // (gated) Gaussians: near 1 where the tracked surface is what is drawn there, near 0 where something
     // else is (an occluder, or the point has left its surface).
     std::vector<float> share;
+    // [N,T] the same share for the query's labelled surface (TrackOptions::label_surface): the part of the
+    // weight drawn at the tracked position that belongs to Gaussians of the object (or the background) the
+    // query pixel showed; 1 where the model has no labels or the query showed no labelled surface.
+    std::vector<float> surface_share;
     float depth_span = 0;     // robust spread of the Gaussians' depths (98th - 2nd percentile)
 };
 
@@ -46,6 +50,10 @@ struct TrackOptions {
     // Also occluded where less than this share of what is drawn at the tracked position is the query's own
     // Gaussians (0: off; the depth rule alone).
     float min_share = 0.f;
+    // Also occluded where less than this share of what is drawn at the tracked position belongs to the
+    // query's labelled surface (surface_share; 0: off). Catches an object point carried onto what the labels
+    // call something else: behind an occluder, or off its object.
+    float min_surface_share = 0.f;
     // The blended centre of the Gaussians drawn at a query pixel is not the query point itself (it is off by
     // up to their size): with displacement on, the track is the query plus the blended motion from the query
     // frame, x(t) = q + P(t) - P(t_q), which removes that offset; off, x(t) = P(t), the paper's read-out.
@@ -58,11 +66,12 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
                          std::vector<std::vector<float>>* frames_out = nullptr);
 
 // The evidence behind each occlusion flag, for `vgr track --details` (docs/formats.md "Track files"): CSV with
-// header `query,t,z,depth,behind,share`, one row per query per frame; z the tracked point's depth, depth the
+// header `query,t,z,depth,behind,share,surface_share`, one row per query per frame; z the tracked point's depth, depth the
 // depth rendered at its position by `rule`, behind = (z - depth) / depth_span (occluded where it exceeds the
-// margin), share as TrackReadout::share. Written atomically.
+// margin), share and surface_share as TrackReadout's. Written atomically.
 void write_readout_details_csv(const std::string& path, const TrackReadout& r, OcclusionRule rule);
 // Re-decides the occlusion flags of a read-out with another rule or margin (no rendering).
-void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float min_share = 0.f);
+void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float min_share = 0.f,
+                     float min_surface_share = 0.f);
 
 }  // namespace vgr::eval
