@@ -712,13 +712,11 @@ TEST_CASE("prep: an object's own flow replaces the dense flow on its mask where 
     const int W = 96, H = 72;
     std::vector<cv::Mat> grey, ids;
     moving_disc(2, W, H, grey, ids);
-    cv::Mat rgb0, rgb1;
-    cv::cvtColor(grey[0], rgb0, cv::COLOR_GRAY2RGB);
-    cv::cvtColor(grey[1], rgb1, cv::COLOR_GRAY2RGB);
+    const cv::Mat &g0 = grey[0], &g1 = grey[1];
     // Dense flow that took the still background's motion everywhere, the disc included.
     cv::Mat fwd(H, W, CV_32FC2, cv::Scalar(0.f, 0.f)), bwd = fwd.clone();
-    const auto of = prep::object_flows(rgb0, rgb1, ids[0], ids[1], prep::FlowMethod::DeepFlow);
-    const auto ob = prep::object_flows(rgb1, rgb0, ids[1], ids[0], prep::FlowMethod::DeepFlow);
+    const auto of = prep::object_flows(g0, g1, ids[0], ids[1], prep::FlowMethod::DeepFlow);
+    const auto ob = prep::object_flows(g1, g0, ids[1], ids[0], prep::FlowMethod::DeepFlow);
     REQUIRE(of.size() == 1);
     REQUIRE(ob.size() == 1);
     CHECK(of[0].id == 1);
@@ -755,14 +753,14 @@ TEST_CASE("prep: an object's own flow replaces the dense flow on its mask where 
     f2.setTo(cv::Scalar(4.f, 0.f), ids[0]);
     b2.setTo(cv::Scalar(-4.f, 0.f), shifted);
     const cv::Mat f2_before = f2.clone(), b2_before = b2.clone();
-    const auto of2 = prep::object_flows(rgb0, rgb1, ids[0], shifted, prep::FlowMethod::DeepFlow);
-    const auto ob2 = prep::object_flows(rgb1, rgb0, shifted, ids[0], prep::FlowMethod::DeepFlow);
+    const auto of2 = prep::object_flows(g0, g1, ids[0], shifted, prep::FlowMethod::DeepFlow);
+    const auto ob2 = prep::object_flows(g1, g0, shifted, ids[0], prep::FlowMethod::DeepFlow);
     const int used2 = prep::apply_object_flows(f2, b2, of2, ob2, ids[0], shifted);
     CHECK(used2 == 0);
     CHECK(cv::norm(f2, f2_before, cv::NORM_INF) == 0.0);
     CHECK(cv::norm(b2, b2_before, cv::NORM_INF) == 0.0);
     // An object smaller than min_pixels in either frame gets no flow of its own.
-    CHECK(prep::object_flows(rgb0, rgb1, ids[0], ids[1], prep::FlowMethod::DeepFlow, 100000).empty());
+    CHECK(prep::object_flows(g0, g1, ids[0], ids[1], prep::FlowMethod::DeepFlow, 100000).empty());
     // A small object in a corner (a crop of 24 x 24) with every flow method: a flow of the crop's size, or
     // none, never an error.
     cv::Mat corner = cv::Mat::zeros(H, W, CV_8U);
@@ -770,7 +768,7 @@ TEST_CASE("prep: an object's own flow replaces the dense flow on its mask where 
     for (const auto method : prep::all_flow_methods()) {
         INFO(prep::flow_method_name(method));
         std::vector<prep::ObjectFlow> small;
-        CHECK_NOTHROW(small = prep::object_flows(rgb0, rgb1, corner, corner, method));
+        CHECK_NOTHROW(small = prep::object_flows(g0, g1, corner, corner, method));
         for (const auto& o : small) CHECK(o.flow.size() == o.box.size());
     }
 }

@@ -437,17 +437,15 @@ ObjectRegistration register_objects(cv::Mat& fwd, cv::Mat& bwd, const cv::Mat& g
     return out;
 }
 
-std::vector<ObjectFlow> object_flows(const cv::Mat& a_rgb8, const cv::Mat& b_rgb8, const cv::Mat& ids_a,
+std::vector<ObjectFlow> object_flows(const cv::Mat& grey_a, const cv::Mat& grey_b, const cv::Mat& ids_a,
                                      const cv::Mat& ids_b, FlowMethod method, int min_pixels) {
-    CV_Assert(a_rgb8.size() == ids_a.size() && b_rgb8.size() == ids_b.size() && ids_a.size() == ids_b.size());
+    CV_Assert(grey_a.type() == CV_8U && grey_b.type() == CV_8U);
+    CV_Assert(grey_a.size() == ids_a.size() && grey_b.size() == ids_b.size() && ids_a.size() == ids_b.size());
     std::vector<ObjectFlow> out;
     double lo, hi_a, hi_b;
     cv::minMaxLoc(ids_a, &lo, &hi_a);
     cv::minMaxLoc(ids_b, &lo, &hi_b);
     const cv::Rect frame(0, 0, ids_a.cols, ids_a.rows);
-    cv::Mat grey_a, grey_b;
-    cv::cvtColor(a_rgb8, grey_a, cv::COLOR_RGB2GRAY);
-    cv::cvtColor(b_rgb8, grey_b, cv::COLOR_RGB2GRAY);
     for (int k = 1; k <= (int)std::min(hi_a, hi_b); ++k) {
         const cv::Mat in_a = ids_a == k, in_b = ids_b == k;
         if (cv::countNonZero(in_a) < min_pixels || cv::countNonZero(in_b) < min_pixels) continue;

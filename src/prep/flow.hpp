@@ -96,7 +96,8 @@ struct ObjectFlow {
     cv::Rect box;   // the crop, in pixels of the frame
     cv::Mat flow;   // CV_32FC2 [box], a -> b
 };
-std::vector<ObjectFlow> object_flows(const cv::Mat& a_rgb8, const cv::Mat& b_rgb8, const cv::Mat& ids_a,
+// grey_a, grey_b: CV_8U frames (the flow methods' own grey conversion of the RGB frames).
+std::vector<ObjectFlow> object_flows(const cv::Mat& grey_a, const cv::Mat& grey_b, const cv::Mat& ids_a,
                                      const cv::Mat& ids_b, FlowMethod method, int min_pixels = 64);
 // Puts the objects' own flows (fwd_objects: a -> b, bwd_objects: b -> a, from object_flows) into the dense
 // flows on each object's mask (fwd on ids_a == k, bwd on ids_b == k), both directions or neither: where the

@@ -531,7 +531,11 @@ void run_prep(const PrepOptions& o) {
     } else if (o.compute_tracks && T >= 2) {
         const auto tf = clock::now();
         std::vector<cv::Mat> rgb, fwd(T - 1), bwd(T - 1);
-        for (const auto& f : frames) rgb.push_back(to_rgb8(f));
+        std::vector<cv::Mat> grey(T);  // for the objects' own flows and the registration
+        for (const auto& f : frames) {
+            rgb.push_back(to_rgb8(f));
+            cv::cvtColor(rgb.back(), grey[rgb.size() - 1], cv::COLOR_RGB2GRAY);
+        }
         std::vector<Consistency> cf(T - 1), cb(T - 1);
         // The 2 (T - 1) flows are independent: one worker per core takes the next one (most of the methods
         // run on one core); the first error or an interrupt stops the others and is rethrown here.
@@ -549,8 +553,8 @@ void run_prep(const PrepOptions& o) {
                     check_interrupt();
                     const int t = (j % dense_jobs) / 2;
                     const bool forward = j % 2 == 0;
-                    if (j >= dense_jobs && forward) own_fwd[t] = object_flows(rgb[t], rgb[t + 1], mask_ids[t], mask_ids[t + 1], method);
-                    else if (j >= dense_jobs) own_bwd[t] = object_flows(rgb[t + 1], rgb[t], mask_ids[t + 1], mask_ids[t], method);
+                    if (j >= dense_jobs && forward) own_fwd[t] = object_flows(grey[t], grey[t + 1], mask_ids[t], mask_ids[t + 1], method);
+                    else if (j >= dense_jobs) own_bwd[t] = object_flows(grey[t + 1], grey[t], mask_ids[t + 1], mask_ids[t], method);
                     else if (forward) fwd[t] = compute_flow(rgb[t], rgb[t + 1], method);
                     else bwd[t] = compute_flow(rgb[t + 1], rgb[t], method);
                 } catch (...) {
@@ -566,12 +570,6 @@ void run_prep(const PrepOptions& o) {
         worker();
         for (auto& th : pool) th.join();
         if (error) std::rethrow_exception(error);
-        std::vector<cv::Mat> grey;
-        for (const auto& m : rgb) {
-            cv::Mat g;
-            cv::cvtColor(m, g, cv::COLOR_RGB2GRAY);
-            grey.push_back(g);
-        }
         int own_seen = 0, own_used = 0;
         if (own_flows) {
             for (int t = 0; t + 1 < T; ++t) {
