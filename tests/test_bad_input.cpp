@@ -351,8 +351,8 @@ Group prep_cases() {
     v.push_back(P("--max-query-frames 0", "{syn}", "--max-query-frames", {}, " --max-query-frames 0"));
     v.push_back(P("--flow nosuch", "{syn}", "unknown flow method 'nosuch'", {}, " --flow nosuch"));
     // OpenCV's RLOF below about 40 px grew until the process was killed; PCAFlow corrupted the heap at 48x64.
-    v.push_back(P("--flow rlof on a 32x24 clip", "{syn}", "--flow rlof needs a working size of at least 48x48", {}, " --flow rlof"));
-    v.push_back(P("--flow pcaflow on a 32x24 clip", "{syn}", "--flow pcaflow needs a working size of at least 64x64", {}, " --flow pcaflow"));
+    v.push_back(P("--flow rlof on a 32x24 clip", "{syn}", "--flow rlof needs frames of at least 48x48 px (OpenCV's fails below), not 32x24: use another --flow", {}, " --flow rlof"));
+    v.push_back(P("--flow pcaflow on a 32x24 clip", "{syn}", "--flow pcaflow needs frames of at least 64x64", {}, " --flow pcaflow"));
     v.push_back(P("-o exists and is not empty", "{syn}", "not empty", [](const Ctx& x) { put_bytes(x.d / "out" / "x", "x"); }));
     v.back().out = "";
     v.push_back(P("-o is a file", "{syn}", "not a folder", [](const Ctx& x) { put_bytes(x.d / "out", "x"); }));
@@ -1087,7 +1087,7 @@ Group other_cases() {
     Bn("sweep --sizes 0x0", "sweep --sizes 0x0,64x64 --json {d}/b.json", "--sizes '0x0'");
     Bn("flow --methods nosuch", "flow --input {syn}/images --size 32x24 --methods nosuch --json {d}/b.json", "unknown flow method 'nosuch'");
     Bn("flow --methods pcaflow at 32x24", "flow --input {syn}/images --size 32x24 --methods pcaflow --json {d}/b.json",
-       "--methods pcaflow needs a --size of at least 64x64");
+       "--methods pcaflow needs frames of at least 64x64 px (OpenCV's fails below), not 32x24: give a larger --size");
     Bn("flow --size 0x0", "flow --input {syn}/images --size 0x0 --json {d}/b.json", "--size '0x0'");
     Bn("flow --input missing", "flow --input {d}/none.avi --size 32x24 --methods dis-fast --json {d}/b.json", "{d}/none.avi");
     Bn("flow --input a corrupt video", "flow --input {d}/v.avi --size 32x24 --methods dis-fast --json {d}/b.json", "cannot decode video",

@@ -852,3 +852,35 @@ TEST_CASE("prep: with masks the computed prior registers the objects' motion, an
     CHECK_THROWS_AS(load_scene((d / "registered").string()), InputError);
     fs::remove_all(d);
 }
+
+TEST_CASE("prep: compute_flow refuses frames below a method's smallest side, in the one message prep and bench use") {
+    // DIS and PCAFlow throw OpenCV's own errors below their sides (a cv::Exception, not an InputError).
+    for (const auto& [method, side] : {std::pair{prep::FlowMethod::DisFast, 12}, std::pair{prep::FlowMethod::PCAFlow, 64}}) {
+        INFO(prep::flow_method_name(method));
+        CHECK(prep::flow_min_side(method) == side);
+        const cv::Mat a(side - 1, side + 8, CV_8UC3, cv::Scalar(90, 120, 150)), b = a.clone();
+        try {
+            prep::compute_flow(a, b, method);
+            FAIL("no refusal");
+        } catch (const InputError& e) {
+            const std::string want = "--flow " + prep::flow_method_name(method) + " needs frames of at least " +
+                                     std::to_string(side) + "x" + std::to_string(side) + " px (OpenCV's fails below), not " +
+                                     std::to_string(side + 8) + "x" + std::to_string(side - 1);
+            CHECK(std::string(e.what()) == want);
+        }
+        cv::Mat c(side, side, CV_8UC3);
+        cv::randu(c, 0, 255);
+        CHECK(prep::compute_flow(c, c.clone(), method).size() == c.size());
+    }
+}
+
+TEST_CASE("prep: a flat frame pair gets a zero flow from every method (the feature-based ones asserted in OpenCV)") {
+    const cv::Mat a(72, 96, CV_8UC3, cv::Scalar(120, 120, 120)), b = a.clone();
+    for (const auto method : prep::all_flow_methods()) {
+        INFO(prep::flow_method_name(method));
+        cv::Mat f;
+        REQUIRE_NOTHROW(f = prep::compute_flow(a, b, method));
+        REQUIRE(f.size() == a.size());
+        CHECK(cv::norm(f, cv::NORM_INF) < 0.01);
+    }
+}

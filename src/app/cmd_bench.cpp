@@ -205,10 +205,7 @@ int run_flow_bench(const FlowBenchOptions& o) {
         std::stringstream ss(o.methods);
         std::string m;
         while (std::getline(ss, m, ',')) methods.push_back(prep::flow_method_from_name(m));
-        for (const auto f : methods)
-            if (const int side = prep::flow_min_side(f); std::min(W, H) < side)
-                throw InputError("--methods " + prep::flow_method_name(f) + " needs a --size of at least " + std::to_string(side) +
-                                 "x" + std::to_string(side) + " (OpenCV's fails below)");
+        for (const auto f : methods) prep::require_flow_size(f, W, H, "--methods", ": give a larger --size");
     }
     nlohmann::json j;
     j["benchmark"] = "flow";

@@ -143,7 +143,12 @@ int main(int argc, char** argv) {
         std::cerr << "vgr: error: out of host memory\n";
         return 1;
     } catch (const std::exception& e) {
-        std::cerr << "vgr: error: " << e.what() << "\n";
+        // A library's message (OpenCV's end in a newline and may hold several lines) on one line.
+        std::string msg = e.what();
+        for (char& c : msg)
+            if (c == '\n' || c == '\r') c = ' ';
+        while (!msg.empty() && msg.back() == ' ') msg.pop_back();
+        std::cerr << "vgr: error: " << msg << "\n";
         return 1;
     }
 }

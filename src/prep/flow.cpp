@@ -58,12 +58,16 @@ int flow_min_side(FlowMethod m) {
     }
 }
 
+void require_flow_size(FlowMethod method, int w, int h, const std::string& option, const std::string& advice) {
+    if (const int m = flow_min_side(method); std::min(w, h) < m)
+        throw InputError(option + " " + flow_method_name(method) + " needs frames of at least " + std::to_string(m) + "x" +
+                         std::to_string(m) + " px (OpenCV's fails below), not " + std::to_string(w) + "x" +
+                         std::to_string(h) + advice);
+}
+
 cv::Mat compute_flow(const cv::Mat& a, const cv::Mat& b, FlowMethod method) {
     CV_Assert(a.type() == CV_8UC3 && b.type() == CV_8UC3 && a.size() == b.size());
-    if (const int m = flow_min_side(method); std::min(a.cols, a.rows) < m)
-        throw InputError("--flow " + flow_method_name(method) + " needs frames of at least " + std::to_string(m) + "x" +
-                         std::to_string(m) + " pixels (OpenCV's fails below); these are " + std::to_string(a.cols) + "x" +
-                         std::to_string(a.rows));
+    require_flow_size(method, a.cols, a.rows, "--flow");
     cv::Mat ga, gb, flow;
     cv::cvtColor(a, ga, cv::COLOR_RGB2GRAY);
     cv::cvtColor(b, gb, cv::COLOR_RGB2GRAY);
@@ -93,8 +97,20 @@ cv::Mat compute_flow(const cv::Mat& a, const cv::Mat& b, FlowMethod method) {
             tv->calc(ga, gb, flow);
             break;
         }
-        case FlowMethod::PCAFlow: cv::optflow::createOptFlow_PCAFlow()->calc(ga, gb, flow); break;
-        case FlowMethod::SparseToDense: cv::optflow::calcOpticalFlowSparseToDense(ga, gb, flow); break;
+        case FlowMethod::PCAFlow:
+        case FlowMethod::SparseToDense:
+            // Both start from sparse features; OpenCV 4.6 asserts when a frame has none to follow (a flat or
+            // black frame). Such a pair holds no motion to measure: its flow is zero, as the dense methods give.
+            try {
+                if (method == FlowMethod::PCAFlow) cv::optflow::createOptFlow_PCAFlow()->calc(ga, gb, flow);
+                else cv::optflow::calcOpticalFlowSparseToDense(ga, gb, flow);
+            } catch (const cv::Exception&) {
+                std::vector<cv::Point2f> corners;
+                cv::goodFeaturesToTrack(ga, corners, 1, 0.01, 1);
+                if (!corners.empty()) throw;
+                flow = cv::Mat(ga.size(), CV_32FC2, cv::Scalar(0.f, 0.f));
+            }
+            break;
         case FlowMethod::Rlof: {
             cv::Mat ba, bb;
             cv::cvtColor(a, ba, cv::COLOR_RGB2BGR);

@@ -23,6 +23,9 @@ std::vector<FlowMethod> all_flow_methods();
 // dense crashes (SIGSEGV) at 8x8; DIS refuses under 12. compute_flow refuses a smaller frame (InputError),
 // and prep a smaller working size before anything is written.
 int flow_min_side(FlowMethod m);
+// The one refusal of that rule: InputError "OPTION NAME needs frames of at least MxM px (OpenCV's fails below),
+// not WxH" + advice, where min(w, h) < flow_min_side(method).
+void require_flow_size(FlowMethod method, int w, int h, const std::string& option, const std::string& advice = "");
 // Dense flow from a to b (8-bit RGB frames, same size): CV_32FC2, flow(p) = where p of a lands in b, minus p.
 cv::Mat compute_flow(const cv::Mat& a_rgb8, const cv::Mat& b_rgb8, FlowMethod method);
 

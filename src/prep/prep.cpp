@@ -371,10 +371,7 @@ void run_prep(const PrepOptions& o) {
     if (computed_tracks && (o.grid / 2 >= W || o.grid / 2 >= H))
         throw InputError("--grid " + std::to_string(o.grid) + " leaves no query point in a " + std::to_string(W) + "x" +
                          std::to_string(H) + " frame (the points sit at grid/2, grid/2 + grid, ...)");
-    if (const int m = flow_min_side(method); computed_tracks && std::min(W, H) < m)
-        throw InputError("--flow " + o.flow_method + " needs a working size of at least " + std::to_string(m) + "x" +
-                         std::to_string(m) + " (OpenCV's fails below); this clip is " + std::to_string(W) + "x" +
-                         std::to_string(H) + ": use another --flow or a larger --size");
+    if (computed_tracks) require_flow_size(method, W, H, "--flow", ": use another --flow or a larger --size");
     const std::vector<int> sel = [&] {
         if (src.kind == "video") {
             std::vector<int> v;
