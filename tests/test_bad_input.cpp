@@ -560,6 +560,21 @@ Group fit_cases() {
     }));
     v.push_back(S("tracks visibility 7", "tracks/q00001.npy: track 0 at frame 0 is not x, y (within 1e6 px), visible (0 or 1), confidence (0..1)", [](const fs::path& s) { poke_f32(s / "tracks/q00001.npy", 2, 7.f); }));
     v.push_back(S("tracks positions 1e30", "tracks/q00001.npy: track 1 at frame 0 is not x, y (within 1e6 px)", [](const fs::path& s) { poke_f32(s / "tracks/q00001.npy", 4, 1e30f); }));
+    auto order = [](const fs::path& s, const std::vector<size_t>& shape, const std::vector<float>& rows) {
+        scene_json(s, [](json& j) { j["priors"]["order"] = {{"path", "order/pairs.npy"}, {"kind", "occlusion"}}; });
+        fs::create_directories(s / "order");
+        write_f32(s / "order/pairs.npy", shape, rows);
+    };
+    v.push_back(S("order pairs of the wrong shape", "order/pairs.npy: expected [P,5]", [=](const fs::path& s) { order(s, {3, 4}, std::vector<float>(12, 1.f)); }));
+    v.push_back(S("order pair outside the image", "order/pairs.npy: pair 0 is not a frame and two pixels inside the 4 frames of 32x24",
+                  [=](const fs::path& s) { order(s, {1, 5}, {1, 99, 0, 1, 1}); }));
+    v.push_back(S("order pair holding NaN", "order/pairs.npy: pair 1 is not a frame and two pixels", [=](const fs::path& s) { order(s, {2, 5}, {1, 3, 3, 4, 4, 2, NAN, 1, 1, 1}); }));
+    v.push_back(S("order pairs sharing a pixel", "order/pairs.npy: pair 1 uses a pixel of frame 1 that another pair uses",
+                  [=](const fs::path& s) { order(s, {2, 5}, {1, 1, 1, 2, 2, 1, 3, 3, 1, 1}); }));
+    v.push_back(S("order declared, file missing", "cannot open {d}/s/order/pairs.npy", [](const fs::path& s) {
+        scene_json(s, [](json& j) { j["priors"]["order"] = {{"path", "order/pairs.npy"}}; });
+        fs::remove_all(s / "order");
+    }));
     v.push_back(S("features declared, folder missing", "cannot open {d}/s/features/00000.npy", [](const fs::path& s) {
         scene_json(s, [](json& j) { j["priors"]["features"] = {{"channels", 2}}; });
     }));

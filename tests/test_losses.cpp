@@ -13,6 +13,8 @@
 #include "train/depth_loss.hpp"
 #include "train/image_loss.hpp"
 #include "train/loss_sums.hpp"
+#include "train/order_loss.hpp"
+#include "train/scene.hpp"
 #include "train/smooth_term.hpp"
 
 using namespace vgr;
@@ -550,5 +552,70 @@ TEST_CASE("loss: the smoothness term and its gradient match a CPU reference on e
         double worst = 0;
         for (size_t k = 0; k < got.size(); ++k) worst = std::max(worst, std::abs(got[k] - g_ref[k]));
         CHECK(worst < 1e-5);
+    });
+}
+
+TEST_CASE("loss: the occlusion-order hinge matches its reference on every device, and the reference its finite differences") {
+    // 40x30, 3 frames; frame 1 holds 300 pairs on distinct pixels, frame 0 none, frame 2 five. Depths at
+    // least 0.01 from every hinge's kink, so central differences with step 1e-4 see no kink.
+    const int W = 40, H = 30, T = 3;
+    std::mt19937 rng(23);
+    std::vector<int> perm(W * H);
+    std::iota(perm.begin(), perm.end(), 0);
+    std::shuffle(perm.begin(), perm.end(), rng);
+    Scene s;
+    s.width = W, s.height = H, s.frames = T;
+    std::vector<int> frame1;  // x, y behind, x, y in front
+    for (int i = 0; i < 305; ++i) {
+        const int t = i < 300 ? 1 : 2, b = perm[2 * i], f = perm[2 * i + 1];
+        s.order_pairs.insert(s.order_pairs.end(), {(float)t, (float)(b % W), (float)(b / W), (float)(f % W), (float)(f / W)});
+        if (t == 1) frame1.insert(frame1.end(), {b % W, b / W, f % W, f / W});
+    }
+    const double margin = 0.03, w = 0.8;
+    std::vector<double> D(W * H);
+    for (auto& d : D) d = 0.5 + uni(rng);
+    for (size_t i = 0; i < frame1.size() / 4; ++i) {  // move each front pixel off its kink
+        const size_t b = (size_t)frame1[4 * i + 1] * W + frame1[4 * i], f = (size_t)frame1[4 * i + 3] * W + frame1[4 * i + 2];
+        if (std::abs(D[f] - D[b] + margin) < 0.01) D[f] += 0.02;
+    }
+    std::vector<float> Df(D.begin(), D.end());
+    for (size_t k = 0; k < D.size(); ++k) D[k] = Df[k];
+    const auto ref = ref::order_loss(D, W, frame1, margin, w);
+    int active = 0;
+    for (double g : ref.grad) active += g > 0;
+    MESSAGE("active hinges: " << active << " of 300, loss " << ref.loss);
+    CHECK(active > 50);
+    CHECK(active < 250);
+    {  // the reference against central differences of its own loss
+        double worst = 0;
+        for (int k = 0; k < 60; ++k) {
+            const size_t p = (size_t)perm[k];
+            auto Dp = D, Dm = D;
+            Dp[p] += 1e-4, Dm[p] -= 1e-4;
+            const double fd = w * (ref::order_loss(Dp, W, frame1, margin).loss - ref::order_loss(Dm, W, frame1, margin).loss) / 2e-4;
+            worst = std::max(worst, std::abs(fd - ref.grad[p]));
+        }
+        CHECK(worst < 1e-6);
+    }
+    for_each_device([&](Runtime& rt) {
+        OrderLoss term(rt, s);
+        CHECK(term.pairs() == 305);
+        CHECK(!term.has(0));
+        CHECK(term.has(1));
+        CHECK(term.has(2));
+        auto depth = rt.upload(Df, "depth");
+        std::vector<float> before(W * H);
+        for (auto& g : before) g = (float)(uni(rng) - 0.5);
+        auto grad = rt.upload(before, "grad");
+        term.compute(0, depth, (float)w, (float)margin, grad);  // no pairs: nothing
+        CHECK(rt.read(grad) == before);
+        term.compute(1, depth, (float)w, (float)margin, grad);
+        const auto st = rt.read(term.stats());
+        CHECK(st[0] == doctest::Approx(ref.loss).epsilon(1e-5));
+        CHECK(st[1] == 300.f);
+        const auto got = rt.read(grad);
+        double worst = 0;
+        for (size_t k = 0; k < got.size(); ++k) worst = std::max(worst, std::abs(got[k] - before[k] - ref.grad[k]));
+        CHECK(worst < 1e-6);
     });
 }

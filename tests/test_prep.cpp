@@ -4,6 +4,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
+#include <tuple>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -883,4 +885,39 @@ TEST_CASE("prep: a flat frame pair gets a zero flow from every method (the featu
         REQUIRE(f.size() == a.size());
         CHECK(cv::norm(f, cv::NORM_INF) < 0.01);
     }
+}
+
+TEST_CASE("prep: occlusion-order pairs put the pixels a moving disc covers behind the disc") {
+    // A textured disc moving (3, 1) px a frame over a still background, deepflow both ways: the background
+    // pixels ahead of the disc are lost at the next frame, the ones behind it uncovered. Pairs sit on frames
+    // 1 .. T - 2, no pixel twice in a frame; most put the disc in front, a few (at its blurred edge) both
+    // pixels on one side of the mask's outline, hardly any the background in front (measured: 28, 10, 2).
+    const int T = 5, W = 96, H = 72;
+    std::vector<cv::Mat> grey, ids, fwd, bwd;
+    moving_disc(T, W, H, grey, ids);
+    for (int t = 0; t + 1 < T; ++t) {
+        cv::Mat a, b;
+        cv::cvtColor(grey[t], a, cv::COLOR_GRAY2RGB);
+        cv::cvtColor(grey[t + 1], b, cv::COLOR_GRAY2RGB);
+        fwd.push_back(prep::compute_flow(a, b, prep::FlowMethod::DeepFlow));
+        bwd.push_back(prep::compute_flow(b, a, prep::FlowMethod::DeepFlow));
+    }
+    const auto pairs = prep::occlusion_order_pairs(fwd, bwd);
+    int right = 0, wrong = 0, same = 0;
+    std::set<std::tuple<int, int, int>> used;
+    for (const auto& p : pairs) {
+        CHECK(p.t >= 1);
+        CHECK(p.t <= T - 2);
+        CHECK(used.insert({p.t, p.bx, p.by}).second);
+        CHECK(used.insert({p.t, p.fx, p.fy}).second);
+        const bool b_on = ids[p.t].at<uint8_t>(p.by, p.bx) != 0, f_on = ids[p.t].at<uint8_t>(p.fy, p.fx) != 0;
+        right += f_on && !b_on;
+        wrong += b_on && !f_on;
+        same += b_on == f_on;
+    }
+    MESSAGE(pairs.size() << " pairs: disc in front " << right << ", background in front " << wrong << ", one surface " << same);
+    CHECK(right >= 20);
+    CHECK(wrong * 10 <= right);
+    CHECK(same * 2 <= right);
+    CHECK(prep::occlusion_order_pairs(fwd, bwd, 3).size() <= 3 * (T - 2));
 }

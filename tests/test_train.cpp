@@ -33,6 +33,7 @@
 #include "train/gauss_mask_loss.hpp"
 #include "train/image_loss.hpp"
 #include "train/trainer.hpp"
+#include "serve/model_render.hpp"
 
 using namespace vgr;
 using namespace vgr::test;
@@ -2984,4 +2985,68 @@ TEST_CASE("train: with init_labels a seed on an object starts labelled as it, th
         const HostModel z = initialise_model(rt, s, cfg);
         CHECK(max_abs(to_d(z.attributes)) == 0.0);
     });
+}
+
+TEST_CASE("train: the occlusion-order term puts the pixels its pairs name in front, without a depth prior") {
+    // A textured disc moving left over a still texture, without depth or masks: prep's occlusion pairs say
+    // the disc covers the texture at its edges. Fitted with and without the term, the rendered depth of each
+    // pair's front pixel is nearer than its behind pixel's in most pairs with it, and in about as many as
+    // chance gives without it (every depth starts at 1).
+    auto d = test::scratch_dir("train-order");
+    const int T = 8, W = 128, H = 96;
+    fs::create_directories(d / "in");
+    for (int t = 0; t < T; ++t) {
+        std::vector<uint8_t> rgb((size_t)W * H * 3);
+        const double cx = 84 - 3.0 * t, cy = 48;
+        for (int y = 0; y < H; ++y)
+            for (int x = 0; x < W; ++x)
+                for (int c = 0; c < 3; ++c) {
+                    const double u = x - cx, v = y - cy;  // the disc's texture moves with it
+                    const double val = std::hypot(u, v) <= 18
+                                           ? 0.6 + 0.3 * std::sin(0.9 * u + 1.3 * c) * std::cos(0.7 * v - c)
+                                           : 0.45 + 0.25 * std::sin(0.5 * x + 0.4 * y + c) + 0.15 * std::cos(0.3 * x - 0.6 * y);
+                    rgb[((size_t)y * W + x) * 3 + c] = (uint8_t)std::lround(255 * std::clamp(val, 0.0, 1.0));
+                }
+        char name[32];
+        std::snprintf(name, sizeof name, "%03d.png", t);
+        io::write_png_u8((d / "in" / name).string(), W, H, 3, rgb.data());
+    }
+    prep::PrepOptions po;
+    po.input = (d / "in").string();
+    po.output = (d / "scene").string();
+    po.grid = 4;
+    po.occlusion_order = true;
+    po.quiet = true;
+    prep::run_prep(po);
+    const fs::path scene = d / "scene";
+    const Scene s = load_scene(scene.string());
+    const size_t P = s.order_pairs.size() / 5;
+    MESSAGE(P << " order pairs");
+    REQUIRE(P >= 10);
+    REQUIRE(!s.has_depth());
+    auto nearer_share = [&](const fs::path& fit) {
+        const HostModel m = load_model((fit / "model").string());
+        Runtime rt(test::test_devices().front());
+        serve::ModelRenderer r(rt, m, serve::Channels::None);
+        const SplatCamera cam = serve::view_camera(m.config, {}, serve::scene_centre_depth(m));
+        serve::RenderMaps maps;
+        int nearer = 0, last = -1;
+        for (size_t i = 0; i < P; ++i) {
+            const float* p = &s.order_pairs[5 * i];
+            if ((int)p[0] != last) r.render(p[0], cam, maps), last = (int)p[0];
+            const float db = maps.depth[(size_t)p[2] * W + (size_t)p[1]], df = maps.depth[(size_t)p[4] * W + (size_t)p[3]];
+            nearer += df < db - 0.01f;
+        }
+        return (double)nearer / P;
+    };
+    TrainConfig on = small_config(150);
+    on.densify_from = 1000;
+    TrainConfig off = on;
+    off.use_order = false;
+    run_fit(scene, d / "on", on);
+    run_fit(scene, d / "off", off);
+    const double with = nearer_share(d / "on"), without = nearer_share(d / "off");
+    MESSAGE("front pixel nearer by 0.01: " << with << " of the pairs with the term, " << without << " without");
+    CHECK(with > 0.7);
+    CHECK(without < 0.5);
 }

@@ -18,7 +18,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("fit", "Fit a Video Gaussian Representation to a scene (or a video)");
     static FitOptions o;
     static std::string input, config_file, size, frames;
-    static bool no_depth = false, no_flow = false, no_arap = false, no_labels = false, no_features = false, no_gflow = false, no_gmask = false, no_mask_depth = false;
+    static bool no_depth = false, no_flow = false, no_arap = false, no_labels = false, no_features = false, no_gflow = false, no_gmask = false, no_mask_depth = false, no_order = false;
     static TrainConfig& c = o.config;
     static CLI::App* cmd_ptr = cmd;
     cmd->add_option("scene", input, "Scene folder from vgr prep, or a video / frame folder")->required();
@@ -38,6 +38,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_option("--w-gflow", c.w_gflow, "Per-Gaussian motion term weight")->capture_default_str();
     cmd->add_option("--w-gmask", c.w_gmask, "Per-Gaussian mask term weight (labelled Gaussians kept on their masks)")->capture_default_str();
     cmd->add_option("--w-smooth", c.w_smooth, "Smooth-trajectory term weight (squared acceleration over the clip)")->capture_default_str();
+    cmd->add_option("--w-order", c.w_order, "Occlusion-order term weight (depth order from the prior's occlusions)")->capture_default_str();
     cmd->add_option("--w-label", c.w_label, "Label (mask) loss weight")->capture_default_str();
     cmd->add_option("--w-feature", c.w_feature, "Feature loss weight")->capture_default_str();
     cmd->add_flag("--no-depth", no_depth, "Switch the depth loss off");
@@ -45,6 +46,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_flag("--no-arap", no_arap, "Switch the ARAP neighbour term off");
     cmd->add_flag("--no-gflow", no_gflow, "Switch the per-Gaussian motion term off");
     cmd->add_flag("--no-gmask", no_gmask, "Switch the per-Gaussian mask term off");
+    cmd->add_flag("--no-order", no_order, "Switch the occlusion-order term off");
     cmd->add_flag("--no-mask-depth", no_mask_depth, "Without a depth prior, do not derive a layered one from the masks");
     cmd->add_flag("--no-labels", no_labels, "Switch the label loss off");
     cmd->add_flag("--no-features", no_features, "Switch the feature loss off");
@@ -95,6 +97,7 @@ void add_fit_command(CLI::App& app, Action& action) {
             keep("--w-gflow", &TrainConfig::w_gflow);
             keep("--w-gmask", &TrainConfig::w_gmask);
             keep("--w-smooth", &TrainConfig::w_smooth);
+            keep("--w-order", &TrainConfig::w_order);
             keep("--w-label", &TrainConfig::w_label);
             keep("--w-feature", &TrainConfig::w_feature);
             keep("--checkpoint-every", &TrainConfig::checkpoint_every);
@@ -104,6 +107,7 @@ void add_fit_command(CLI::App& app, Action& action) {
             if (no_arap) base.use_arap = false;
             if (no_gflow) base.use_gflow = false;
             if (no_gmask) base.use_gmask = false;
+            if (no_order) base.use_order = false;
             if (no_mask_depth) base.depth_from_masks = false;
             if (no_labels) base.use_labels = false;
             if (no_features) base.use_features = false;

@@ -45,6 +45,9 @@ void add_prep_command(CLI::App& app, Action& action) {
     cmd->add_flag("--object-flow,!--no-object-flow", o.object_flow,
                   "With masks: compute each object's flow on the object alone and use it on its mask where it "
                   "carries the mask better (on by default, --no-object-flow switches it off)");
+    cmd->add_flag("--occlusion-order,!--no-occlusion-order", o.occlusion_order,
+                  "With computed tracks: also write depth-order pairs from the flows' occlusions, which vgr fit's "
+                  "occlusion-order term uses (off by default)");
     cmd->add_flag("--register-objects,!--no-register-objects", o.register_objects,
                   "With masks: register each object's motion between frames and correct the flow's (on by default, "
                   "--no-register-objects switches it off)");

@@ -266,7 +266,7 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
         j["terms"] = {{"flow", cfg.use_flow}, {"gauss_flow", cfg.use_gflow},
                       {"gauss_mask", cfg.use_gmask && cfg.w_gmask > 0 && mc.labels > 0}, {"arap", cfg.use_arap},
                       {"depth", depth_prior}, {"labels", mc.labels > 0}, {"features", mc.features > 0},
-                      {"smooth", cfg.w_smooth > 0}};
+                      {"smooth", cfg.w_smooth > 0}, {"order", cfg.use_order && cfg.w_order > 0 && !scene.order_pairs.empty()}};
         j["config"] = w.config;
         j["warmup"] = w.warmup;
         j["repeats"] = w.repeats;

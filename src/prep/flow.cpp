@@ -535,3 +535,72 @@ int apply_object_flows(cv::Mat& fwd, cv::Mat& bwd, const std::vector<ObjectFlow>
 }
 
 }  // namespace vgr::prep
+
+namespace vgr::prep {
+
+std::vector<OrderPair> occlusion_order_pairs(const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
+                                             int max_per_frame) {
+    const int T = (int)fwd.size() + 1;
+    CV_Assert(bwd.size() == fwd.size());
+    std::vector<OrderPair> out;
+    if (T < 3) return out;
+    const int W = fwd[0].cols, H = fwd[0].rows;
+    // lost[t]: pixels of t not seen at t + 1; gained[t]: pixels of t + 1 not seen at t (plain check).
+    std::vector<cv::Mat> lost(T - 1), gained(T - 1);
+    for (int t = 0; t + 1 < T; ++t) {
+        lost[t] = forward_backward(fwd[t], bwd[t]).occluded;
+        gained[t] = forward_backward(bwd[t], fwd[t]).occluded;
+    }
+    auto pixel = [&](float x, float y, int* xi, int* yi) {
+        *xi = (int)std::lround(x), *yi = (int)std::lround(y);
+        return *xi >= 0 && *yi >= 0 && *xi < W && *yi < H;
+    };
+    for (int t = 1; t + 1 < T; ++t) {
+        std::vector<OrderPair> frame;
+        for (int y = 0; y < H; ++y)
+            for (int x = 0; x < W; ++x) {
+                const bool losing = lost[t].at<uint8_t>(y, x) && !gained[t - 1].at<uint8_t>(y, x);
+                const bool uncovered = gained[t - 1].at<uint8_t>(y, x) && !lost[t].at<uint8_t>(y, x);
+                if (!losing && !uncovered) continue;
+                int xi, yi, qi, qj;
+                cv::Vec2f v, w;  // p's own motion (per frame), the covering surface's
+                if (losing) {
+                    v = -bwd[t - 1].at<cv::Vec2f>(y, x);  // t - 1 -> t at p
+                    if (!pixel(x + v[0], y + v[1], &xi, &yi) || gained[t].at<uint8_t>(yi, xi)) continue;
+                    w = -bwd[t].at<cv::Vec2f>(yi, xi);     // the cover's t -> t + 1
+                    if (!pixel(x + v[0] - w[0], y + v[1] - w[1], &qi, &qj) || lost[t].at<uint8_t>(qj, qi)) continue;
+                } else {
+                    v = fwd[t].at<cv::Vec2f>(y, x);       // t -> t + 1 at p
+                    if (!pixel(x - v[0], y - v[1], &xi, &yi) || lost[t - 1].at<uint8_t>(yi, xi)) continue;
+                    w = fwd[t - 1].at<cv::Vec2f>(yi, xi); // the cover's t - 1 -> t
+                    if (!pixel(x - v[0] + w[0], y - v[1] + w[1], &qi, &qj) || gained[t - 1].at<uint8_t>(qj, qi)) continue;
+                }
+                const float dq = std::hypot((float)(qi - x), (float)(qj - y)), dv = (float)cv::norm(v - w);
+                if (dq < 2.f || dv < 1.f) continue;
+                // q must lie inside the cover, not on a flow smoothed across its edge: q's own motion at frame t,
+                // there and 2 px further from p, is the cover's (within 0.5 px).
+                const float ux = (qi - x) / dq, uy = (qj - y) / dq;
+                auto motion_at = [&](float px, float py) {
+                    return losing ? sample2(fwd[t], px, py) : cv::Vec2f(-sample2(bwd[t - 1], px, py));
+                };
+                if (cv::norm(motion_at((float)qi, (float)qj) - w) > 0.5 ||
+                    cv::norm(motion_at(qi + 2.f * ux, qj + 2.f * uy) - w) > 0.5)
+                    continue;
+                frame.push_back({t, x, y, qi, qj});
+            }
+        // Each q once, and no q that is some pair's p (the loss writes both pixels' gradients without atomics).
+        cv::Mat behind = cv::Mat::zeros(H, W, CV_8U), front = cv::Mat::zeros(H, W, CV_8U);
+        for (const auto& p : frame) behind.at<uint8_t>(p.by, p.bx) = 1;
+        std::vector<OrderPair> kept;
+        for (const auto& p : frame) {
+            if (behind.at<uint8_t>(p.fy, p.fx) || front.at<uint8_t>(p.fy, p.fx)) continue;
+            front.at<uint8_t>(p.fy, p.fx) = 1;
+            kept.push_back(p);
+        }
+        const size_t every = (kept.size() + max_per_frame - 1) / std::max(1, max_per_frame);
+        for (size_t i = 0; i < kept.size(); i += std::max<size_t>(every, 1)) out.push_back(kept[i]);
+    }
+    return out;
+}
+
+}  // namespace vgr::prep

@@ -113,3 +113,26 @@ int apply_object_flows(cv::Mat& fwd, cv::Mat& bwd, const std::vector<ObjectFlow>
 std::vector<cv::Mat> lab_frames(const std::vector<cv::Mat>& rgb8);
 
 }  // namespace vgr::prep
+
+namespace vgr::prep {
+
+// Depth order from occlusions (issue 8; docs/prep.md "Occlusion order"). Where a surface is about to be
+// covered, the pixels it loses are behind the surface that covers them. For a pixel p of frame t whose flow
+// to t + 1 fails the forward-backward check (default ConsistencyParams, no motion-boundary test) but which was
+// seen from t - 1, its motion from t - 1 (the backward flow at p, reversed) says where it would be at t + 1;
+// what is seen there at t + 1 came from q = that point + the backward flow there, the covering surface at t.
+// Symmetrically for a pixel just uncovered (seen from t + 1 but not from t - 1): its motion to t + 1, taken
+// back to t - 1, finds the surface that covered it there, and that surface's forward flow brings it to q.
+// A pair is kept when q is in the image, seen (consistent) itself, at least 2 px from p, and moves by at least
+// 1 px differently. Per frame: each p once, each q once (the first), no q that is also some pair's p.
+struct OrderPair {
+    int t;       // frame
+    int bx, by;  // the pixel behind
+    int fx, fy;  // the pixel in front
+};
+// fwd[t]: t -> t + 1, bwd[t]: t + 1 -> t (CV_32FC2), T - 1 of each. At most max_per_frame pairs a frame (every
+// k-th, in raster order of p).
+std::vector<OrderPair> occlusion_order_pairs(const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
+                                             int max_per_frame = 4096);
+
+}  // namespace vgr::prep

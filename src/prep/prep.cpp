@@ -521,6 +521,7 @@ void run_prep(const PrepOptions& o) {
     if (tracks_dir.empty() && src.kind == "vgr-layout" && fs::is_directory(fs::path(o.input) / "bootstapir", ec))
         tracks_dir = (fs::path(o.input) / "bootstapir").string();
     std::vector<QueryTracks> tracks;
+    std::vector<OrderPair> order_pairs;
     nlohmann::json track_info;
     if (!tracks_dir.empty()) {
         tracks = import_bootstapir(tracks_dir, sel, src.source_count, sx, sy);
@@ -599,6 +600,7 @@ void run_prep(const PrepOptions& o) {
             cf[t] = forward_backward(fwd[t], bwd[t], cp);
             cb[t] = forward_backward(bwd[t], fwd[t], cp);
         }
+        if (o.occlusion_order) order_pairs = occlusion_order_pairs(fwd, bwd);
         const double flow_s = std::chrono::duration<double>(clock::now() - tf).count();
         const bool by_masks = o.mask_occlusion && (int)mask_ids.size() == T;
         const std::vector<cv::Mat> lab = o.max_colour_jump > 0 ? lab_frames(rgb) : std::vector<cv::Mat>();
@@ -634,6 +636,22 @@ void run_prep(const PrepOptions& o) {
         track_info["query_frames"] = qs;
         track_info["points"] = tracks[0].points;
         priors["tracks"] = track_info;
+    }
+    if (o.occlusion_order && !tracks.empty() && track_info.value("kind", "") == "computed") {
+        fs::create_directories(tmp / "order", ec);
+        std::vector<float> rows;
+        rows.reserve(order_pairs.size() * 5);
+        std::set<int> frames_with;
+        for (const auto& p : order_pairs) {
+            rows.insert(rows.end(), {(float)p.t, (float)p.bx, (float)p.by, (float)p.fx, (float)p.fy});
+            frames_with.insert(p.t);
+        }
+        io::write_npy((tmp / "order" / "pairs.npy").string(), {order_pairs.size(), 5}, rows.data());
+        priors["order"] = {{"path", "order/pairs.npy"}, {"kind", "occlusion"},
+                           {"format", "npy float32 [P,5]: t, x, y of the pixel behind, x, y of the pixel in front"},
+                           {"pairs", order_pairs.size()}, {"frames", frames_with.size()}};
+        say("occlusion order: " + std::to_string(order_pairs.size()) + " pairs on " + std::to_string(frames_with.size()) +
+            " frames");
     }
     check_interrupt();
     manifest["priors"] = priors;

@@ -35,6 +35,9 @@ struct PrepOptions {
     // With masks, each object's motion in the flow is registered between frames (register_objects,
     // docs/prep.md) before the tracks are chained.
     bool register_objects = true;
+    // With computed tracks, depth-order pairs from the flows' occlusions are written too
+    // (occlusion_order_pairs, docs/prep.md "Occlusion order"; order/pairs.npy). Off: measured, no gain.
+    bool occlusion_order = false;
     // Computed tracks end where the colour under them jumps by more than this CIE76 delta E between frames
     // (0: off; chain_tracks, docs/prep.md).
     float max_colour_jump = 0.f;

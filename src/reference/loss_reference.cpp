@@ -182,4 +182,21 @@ void adam_step(std::vector<double>& p, const std::vector<double>& g, std::vector
     }
 }
 
+OrderLossResult order_loss(const std::vector<double>& D, int W, const std::vector<int>& pairs, double margin,
+                           double weight) {
+    OrderLossResult r;
+    r.grad.assign(D.size(), 0.0);
+    const size_t n = pairs.size() / 4;
+    if (n == 0) return r;
+    for (size_t i = 0; i < n; ++i) {
+        const size_t behind = (size_t)pairs[4 * i + 1] * W + pairs[4 * i], front = (size_t)pairs[4 * i + 3] * W + pairs[4 * i + 2];
+        const double h = D[front] - D[behind] + margin;
+        if (h <= 0) continue;
+        r.loss += h / n;
+        r.grad[front] += weight / n;
+        r.grad[behind] -= weight / n;
+    }
+    return r;
+}
+
 }  // namespace vgr::ref

@@ -1,5 +1,6 @@
 // Plain double-precision CPU reference of the trainer's losses and optimiser (docs/losses.md): the render
-// loss (L1 + SSIM with a direct 2D window), MSE, the scale- and shift-invariant depth loss and Adam.
+// loss (L1 + SSIM with a direct 2D window), MSE, the scale- and shift-invariant depth loss, the occlusion-order
+// hinge and Adam.
 // Owns: nothing but the formulas, written independently of kernels/loss and kernels/optim; slow on purpose.
 #pragma once
 
@@ -42,6 +43,16 @@ struct DepthLossResult {
 };
 DepthLossResult depth_loss(const std::vector<double>& D, const std::vector<double>& Pn,
                            const std::vector<uint8_t>& mask, double weight = 1.0);
+
+// Occlusion order (kernels/loss/order.cl): pairs [n,4] of pixels (x, y behind, x, y in front) of a [H,W]
+// depth D; L = (1/n) sum max(0, D[front] - D[behind] + margin); grad [H,W] = weight * dL/dD (the hinge's
+// derivative 1 where it is positive, 0 elsewhere).
+struct OrderLossResult {
+    double loss = 0;
+    std::vector<double> grad;
+};
+OrderLossResult order_loss(const std::vector<double>& D, int W, const std::vector<int>& pairs, double margin,
+                           double weight = 1.0);
 
 // One Adam step in place (t >= 1): m = b1 m + (1-b1) g; v = b2 v + (1-b2) g^2;
 // p -= lr (m / (1 - b1^t)) / (sqrt(v / (1 - b2^t)) + eps).

@@ -57,6 +57,12 @@ struct TrainConfig {
     float label_balance = 0.5f;
     bool use_gmask = true;
     float gmask_range = 32.f;
+    // Occlusion order (kernels/loss/order.cl): where the flows' occlusions say which of two pixels is behind
+    // (vgr prep's order/pairs.npy), the rendered depth in front must be nearer by margin x the lifted depth
+    // range (1.5); the term moves depths only, as the depth loss does (docs/training.md "Occlusion order").
+    float w_order = 1.f;
+    bool use_order = true;
+    float order_margin = 0.02f;
     // Smooth trajectories (kernels/loss/smooth.cl): weight of each Gaussian's squared acceleration integrated
     // over the clip (mean over Gaussians). Off by default: at 1e-3 it cost 0.03-0.045 AJ (first) on the
     // synthetic clips for +0.1 to +1 dB between frames (docs/training.md).

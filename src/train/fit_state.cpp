@@ -104,6 +104,7 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
     if (cfg.use_gmask && cfg.w_gmask > 0 && mc_.labels > 0 && mc_.labels == s.objects && !s.label_ids.empty())
         gmask_.emplace(rt, s, mc_, cfg.gmask_range);
     if (cfg.w_smooth > 0 && s.frames > 1 && mc_.nb() > 0) smooth_.emplace(rt, mc_);
+    if (cfg.use_order && cfg.w_order > 0 && !s.order_pairs.empty()) order_.emplace(rt, s);
     up_ = RenderGrads::allocate(rt, sc);
     set_model(init);
 }
@@ -194,6 +195,12 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
         else rt_.fill(up_.depth, 0.f);
         rt_.fill(up_.alpha, 0.f);
         if (C_ > 0) rt_.fill(up_.extras, 0.f);
+    }
+    if (order_ && order_->has(t1)) {
+        StageScope stage(rt_, "order_loss");
+        // The lifted depths span [0.5, 2] (initialise_model): the margin is a fraction of that range.
+        order_->compute(t1, engine_->depth(), cfg_.w_order, cfg_.order_margin * 1.5f, up_.depth);
+        ran.order = true;
     }
     if (flow_ && tracks) {
         StageScope stage(rt_, "flow_loss");
@@ -327,6 +334,7 @@ StepLoss FitState::loss(int t1, int t2) {
     if (ran.flow) l.flow = cfg_.w_flow * (double)rt_.read(flow_->stats(), 1)[0];
     if (ran.gflow) l.gflow = cfg_.w_gflow * (double)rt_.read(gflow_->stats(), 1)[0];
     if (ran.gmask) l.gmask = cfg_.w_gmask * (double)rt_.read(gmask_->stats(), 1)[0];
+    if (ran.order) l.order = cfg_.w_order * (double)rt_.read(order_->stats(), 1)[0];
     const auto attr = rt_.read(attr_loss_.values());
     if (mc_.labels > 0 && cfg_.w_label > 0) l.label = cfg_.w_label * (double)attr[0];
     if (mc_.features > 0 && cfg_.w_feature > 0) l.feature = cfg_.w_feature * (double)attr[1];
@@ -373,6 +381,7 @@ void FitState::request_losses() {
     sums_.gather(gflow_ ? gflow_->stats() : zeros_, 1);
     sums_.gather(smooth_ ? smooth_->energy() : zeros_, 1);
     sums_.gather(gmask_ ? gmask_->stats() : zeros_, 1);
+    sums_.gather(order_ ? order_->stats() : zeros_, 1);
     sums_.gather(adam_.flags(), 3 * kGroupCount);
     sums_.start_read();
 }
@@ -415,8 +424,8 @@ std::string describe_flags(const std::vector<float>& flags, const ModelConfig& m
 
 std::string FitState::numeric_problem() const {
     if (auto f = describe_flags(flags_, mc_); !f.empty()) return f;
-    static const char* names[] = {"l1", "ssim", "mse", "depth", "flow", "label", "feature", "arap", "gflow", "smooth", "gmask"};
-    for (size_t i = 0; i < losses_.size() && i < 11; ++i)
+    static const char* names[] = {"l1", "ssim", "mse", "depth", "flow", "label", "feature", "arap", "gflow", "smooth", "gmask", "order"};
+    for (size_t i = 0; i < losses_.size() && i < 12; ++i)
         if (!std::isfinite(losses_[i])) return std::string("a non-finite loss term '") + names[i] + "'";
     return {};
 }

@@ -22,6 +22,7 @@
 #include "train/flow_loss.hpp"
 #include "train/gauss_flow_loss.hpp"
 #include "train/gauss_mask_loss.hpp"
+#include "train/order_loss.hpp"
 #include "train/image_loss.hpp"
 #include "train/loss_sums.hpp"
 #include "train/smooth_term.hpp"
@@ -34,8 +35,8 @@ namespace vgr {
 // The weighted loss terms of one step (each term times its weight; ARAP's weight is inside its energy).
 // A term that does not run on the step (switched off, no query points at t1, too few Gaussians) is 0.
 struct StepLoss {
-    double render = 0, depth = 0, flow = 0, gflow = 0, gmask = 0, label = 0, feature = 0, arap = 0, smooth = 0;
-    double total() const { return render + depth + flow + gflow + gmask + label + feature + arap + smooth; }
+    double render = 0, depth = 0, flow = 0, gflow = 0, gmask = 0, label = 0, feature = 0, arap = 0, smooth = 0, order = 0;
+    double total() const { return render + depth + flow + gflow + gmask + label + feature + arap + smooth + order; }
 };
 
 class FitState {
@@ -65,7 +66,7 @@ public:
 
     // Enqueues the copy of this step's loss terms and one non-blocking read.
     void request_losses();
-    // [l1, ssim, mse, depth, flow, label, feature, arap, gflow, smooth, gmask] of the last request (before the weights).
+    // [l1, ssim, mse, depth, flow, label, feature, arap, gflow, smooth, gmask, order] of the last request (before the weights).
     std::vector<float> losses();
     // The numerical guard, as of the last losses(): a non-finite loss term of that request, or the first
     // parameter group whose gradient or updated value was not finite on any step so far (Adam's flags, read
@@ -99,7 +100,7 @@ public:
 private:
     // Which terms ran in the last pass().
     struct Ran {
-        bool flow = false, gflow = false, gmask = false, arap = false, smooth = false;
+        bool flow = false, gflow = false, gmask = false, arap = false, smooth = false, order = false;
     };
     void write_bases(int t1, int t2);
     // The forward render, every loss and (with backward) the gradient of the step at t1, t2 into grads_.
@@ -123,6 +124,7 @@ private:
     std::optional<FlowLoss> flow_;
     std::optional<GaussFlowLoss> gflow_;
     std::optional<GaussMaskLoss> gmask_;
+    std::optional<OrderLoss> order_;
     std::optional<ArapTerm> arap_;
     std::optional<SmoothTerm> smooth_;
     Densifier densifier_;

@@ -67,7 +67,7 @@ void FitLog::add(int step, const std::vector<float>& v, size_t gaussians, double
     const double loss = ImageLoss::loss(v[0], v[1]);
     nlohmann::json j = {{"step", step}, {"loss", loss}, {"l1", v[0]}, {"ssim", v[1]}, {"mse", v[2]},
                         {"psnr", psnr}, {"depth", v[3]}, {"flow", v[4]}, {"label", v[5]}, {"feature", v[6]}, {"arap", v[7]},
-                        {"gflow", v.size() > 8 ? v[8] : 0.f}, {"smooth", v.size() > 9 ? v[9] : 0.f}, {"gmask", v.size() > 10 ? v[10] : 0.f}, {"gaussians", gaussians}, {"seconds", secs}};
+                        {"gflow", v.size() > 8 ? v[8] : 0.f}, {"smooth", v.size() > 9 ? v[9] : 0.f}, {"gmask", v.size() > 10 ? v[10] : 0.f}, {"order", v.size() > 11 ? v[11] : 0.f}, {"gaussians", gaussians}, {"seconds", secs}};
     log_ << j.dump() << "\n";
     log_.flush();
     curve_.push_back({step, {v[0], v[1], v[2]}});

@@ -199,6 +199,34 @@ Scene load_scene(const std::string& dir) {
             }
         }
     }
+    if (priors.contains("order")) {
+        // [P,5] float32: t, x, y behind, x, y in front; whole pixels inside the image, each pixel of a frame in at
+        // most one pair (OrderLoss writes both ends' gradients without atomics).
+        const auto path = (root / "order" / "pairs.npy").string();
+        auto a = io::read_npy(path);
+        if (a.shape.size() != 2 || a.shape[1] != 5) throw InputError(path + ": expected [P,5] (t, behind x, y, front x, y)");
+        std::vector<std::vector<uint8_t>> used;
+        for (size_t i = 0; i < a.shape[0]; ++i) {
+            const float* r = &a.data[5 * i];
+            const bool whole = std::isfinite(r[0]) && std::isfinite(r[1]) && std::isfinite(r[2]) && std::isfinite(r[3]) &&
+                               std::isfinite(r[4]) && r[0] == std::floor(r[0]) && r[1] == std::floor(r[1]) &&
+                               r[2] == std::floor(r[2]) && r[3] == std::floor(r[3]) && r[4] == std::floor(r[4]);
+            if (!whole || r[0] < 0 || r[0] >= s.frames || r[1] < 0 || r[3] < 0 || r[1] >= s.width || r[3] >= s.width ||
+                r[2] < 0 || r[4] < 0 || r[2] >= s.height || r[4] >= s.height)
+                throw InputError(path + ": pair " + std::to_string(i) + " is not a frame and two pixels inside the " +
+                                 std::to_string(s.frames) + " frames of " + std::to_string(s.width) + "x" + std::to_string(s.height));
+            if (used.empty()) used.assign(s.frames, std::vector<uint8_t>());
+            auto& u = used[(size_t)r[0]];
+            if (u.empty()) u.assign((size_t)s.width * s.height, 0);
+            for (int e : {0, 1}) {
+                uint8_t& m = u[(size_t)r[2 + 2 * e] * s.width + (size_t)r[1 + 2 * e]];
+                if (m) throw InputError(path + ": pair " + std::to_string(i) + " uses a pixel of frame " + std::to_string((int)r[0]) +
+                                        " that another pair uses");
+                m = 1;
+            }
+        }
+        s.order_pairs = std::move(a.data);
+    }
     return s;
 }
 

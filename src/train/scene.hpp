@@ -27,6 +27,9 @@ struct Scene {
     // The objects' motion registered by prep (scene.json priors.tracks.object_registration.motion):
     // [objects][T - 1] of dx, dy, registered (1, else 0) for frame pair t -> t + 1; empty when not given.
     std::vector<std::vector<std::array<float, 3>>> object_motion;
+    // Depth-order pairs from the flows' occlusions (priors.order, order/pairs.npy): [P,5] of t, x, y of the
+    // pixel behind, x, y of the pixel in front; empty when not given.
+    std::vector<float> order_pairs;
     std::string depth_source = "prior";        // "prior", or "masks" (layered_depth_from_masks)
     bool has_depth() const { return !depth.empty(); }
     bool has_tracks() const { return !tracks.empty(); }
