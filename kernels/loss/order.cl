@@ -36,18 +36,5 @@ __kernel void order_reduce(const uint groups,
                            __global const float* partials,  // [3,G] from order_hinge
                            __global float* out) {           // [2] mean hinge, pairs
     __local float rs[WG], rc[WG];
-    const uint l = get_local_id(0);
-    float s = 0.f, c = 0.f;
-    for (uint g = l; g < groups; g += WG) {
-        s += partials[g];
-        c += partials[groups + g];
-    }
-    rs[l] = s;
-    rc[l] = c;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    if (l != 0) return;
-    s = 0.f, c = 0.f;
-    for (int k = 0; k < WG; ++k) s += rs[k], c += rc[k];
-    out[0] = c > 0.f ? s / c : 0.f;
-    out[1] = c;
+    partials_mean(groups, 1, 1, partials, out, rs, rc);  // sum / (count max(1, 1))
 }

@@ -597,8 +597,8 @@ std::vector<OrderPair> occlusion_order_pairs(const std::vector<cv::Mat>& fwd, co
             front.at<uint8_t>(p.fy, p.fx) = 1;
             kept.push_back(p);
         }
-        const size_t every = (kept.size() + max_per_frame - 1) / std::max(1, max_per_frame);
-        for (size_t i = 0; i < kept.size(); i += std::max<size_t>(every, 1)) out.push_back(kept[i]);
+        const size_t cap = (size_t)std::max(1, max_per_frame), every = std::max<size_t>(1, (kept.size() + cap - 1) / cap);
+        for (size_t i = 0; i < kept.size(); i += every) out.push_back(kept[i]);
     }
     return out;
 }
