@@ -920,4 +920,22 @@ TEST_CASE("prep: occlusion-order pairs put the pixels a moving disc covers behin
     CHECK(wrong * 10 <= right);
     CHECK(same * 2 <= right);
     CHECK(prep::occlusion_order_pairs(fwd, bwd, 3).size() <= 3 * (T - 2));
+    // Prep passes its own checks, made with the motion-boundary test: the pairs read the plain test alone.
+    std::vector<prep::Consistency> cf, cb;
+    prep::ConsistencyParams cp;
+    cp.motion_boundary = true;
+    for (int t = 0; t + 1 < T; ++t) {
+        cf.push_back(prep::forward_backward(fwd[t], bwd[t], cp));
+        cb.push_back(prep::forward_backward(bwd[t], fwd[t], cp));
+    }
+    CHECK(cv::countNonZero(cf[1].occluded != cf[1].fb_occluded) > 0);  // the boundary test did mark more
+    const auto again = prep::occlusion_order_pairs(fwd, bwd, cf, cb);
+    REQUIRE(again.size() == pairs.size());
+    for (size_t i = 0; i < pairs.size(); ++i) {
+        CHECK(again[i].t == pairs[i].t);
+        CHECK(again[i].bx == pairs[i].bx);
+        CHECK(again[i].by == pairs[i].by);
+        CHECK(again[i].fx == pairs[i].fx);
+        CHECK(again[i].fy == pairs[i].fy);
+    }
 }

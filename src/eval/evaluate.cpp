@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <initializer_list>
 
 #include "eval/tapvid.hpp"
 #include "host/errors.hpp"
@@ -94,6 +95,23 @@ std::vector<std::vector<uint8_t>> grey_frames(const Scene& s) {
     return g;
 }
 
+// The read-out with each extra occlusion test vgr eval reports beside its own (docs/evaluation.md): the
+// share test at each S of `shares` as PREFIX "share_S", the surface-share test at each S of `surfaces` as
+// PREFIX "surface_S" (S with two decimals), under the read-out's rule and margin; score(name, readout).
+template <class Score>
+void score_occlusion_variants(const TrackReadout& r, const TrackOptions& t, const std::string& prefix,
+                              std::initializer_list<float> shares, std::initializer_list<float> surfaces,
+                              Score&& score) {
+    auto one = [&](const char* test, float share, float surface) {
+        TrackReadout rr = r;
+        apply_occlusion(rr, t.rule, t.margin, share, surface);
+        char name[32];
+        std::snprintf(name, sizeof name, "%s_%.2f", test, share > 0.f ? share : surface);
+        score(prefix + name, rr);
+    };
+    for (float ms : shares) one("share", ms, 0.f);
+    for (float ms : surfaces) one("surface", 0.f, ms);
+}
 
 }  // namespace
 
@@ -207,22 +225,11 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
                 const auto mm = tapvid_metrics(q, rr.tracks, mode);
                 rules[occlusion_rule_name(rule)] = {{"aj", mm.aj}, {"oa", mm.oa}};
             }
-            for (float ms : {0.02f, 0.05f, 0.1f, 0.2f}) {
-                TrackReadout rr = r;
-                apply_occlusion(rr, o.track.rule, o.track.margin, ms);
-                const auto mm = tapvid_metrics(q, rr.tracks, mode);
-                char name[32];
-                std::snprintf(name, sizeof name, "share_%.2f", ms);
-                rules[name] = {{"aj", mm.aj}, {"oa", mm.oa}};
-            }
-            for (float ms : {0.25f, 0.5f}) {
-                TrackReadout rr = r;
-                apply_occlusion(rr, o.track.rule, o.track.margin, 0.f, ms);
-                const auto mm = tapvid_metrics(q, rr.tracks, mode);
-                char name[32];
-                std::snprintf(name, sizeof name, "surface_%.2f", ms);
-                rules[name] = {{"aj", mm.aj}, {"oa", mm.oa}};
-            }
+            score_occlusion_variants(r, o.track, "", {0.02f, 0.05f, 0.1f, 0.2f}, {0.25f, 0.5f},
+                                     [&](const std::string& name, const TrackReadout& rr) {
+                                         const auto mm = tapvid_metrics(q, rr.tracks, mode);
+                                         rules[name] = {{"aj", mm.aj}, {"oa", mm.oa}};
+                                     });
             TrackReadout never = r;
             apply_occlusion(never, o.track.rule, 1e30f);
             {
@@ -268,20 +275,10 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
             TrackReadout r = track_model(rt, m, q, o.track);
             const double ma = mask_adherence(r.tracks, ids, W, H);
             nlohmann::json aj = {{"queries", q.size()}, {"model", ma}};
-            for (float ms : {0.05f, 0.1f, 0.2f}) {
-                TrackReadout rr = r;
-                apply_occlusion(rr, o.track.rule, o.track.margin, ms);
-                char name[32];
-                std::snprintf(name, sizeof name, "model_share_%.2f", ms);
-                aj[name] = mask_adherence(rr.tracks, ids, W, H);
-            }
-            for (float ms : {0.25f, 0.5f}) {
-                TrackReadout rr = r;
-                apply_occlusion(rr, o.track.rule, o.track.margin, 0.f, ms);
-                char name[32];
-                std::snprintf(name, sizeof name, "model_surface_%.2f", ms);
-                aj[name] = mask_adherence(rr.tracks, ids, W, H);
-            }
+            score_occlusion_variants(r, o.track, "model_", {0.05f, 0.1f, 0.2f}, {0.25f, 0.5f},
+                                     [&](const std::string& name, const TrackReadout& rr) {
+                                         aj[name] = mask_adherence(rr.tracks, ids, W, H);
+                                     });
             say("mask adherence " + std::to_string(ma) + " (" + std::to_string(q.size()) + " queries)");
             if (o.baseline_lk) {
                 if (grey.empty()) grey = grey_frames(*scene);

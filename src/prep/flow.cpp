@@ -150,12 +150,14 @@ Consistency forward_backward(const cv::Mat& fwd, const cv::Mat& bwd, const Consi
     Consistency c;
     c.confidence = cv::Mat(fwd.size(), CV_32F);
     c.occluded = cv::Mat(fwd.size(), CV_8U);
+    c.fb_occluded = cv::Mat(fwd.size(), CV_8U);
     const float W = (float)fwd.cols, H = (float)fwd.rows;
     for (int y = 0; y < fwd.rows; ++y)
         for (int x = 0; x < fwd.cols; ++x) {
             const cv::Vec2f f = fwd.at<cv::Vec2f>(y, x);
             const float tx = x + f[0], ty = y + f[1];
             bool occ = !(tx >= -0.5f && ty >= -0.5f && tx <= W - 0.5f && ty <= H - 0.5f);
+            bool fb_occ = occ;
             float conf = 0.f;
             if (!occ) {
                 const cv::Vec2f b = sample2(bwd, tx, ty);
@@ -163,6 +165,7 @@ Consistency forward_backward(const cv::Mat& fwd, const cv::Mat& bwd, const Consi
                 const float e2 = ex * ex + ey * ey;
                 const float m2 = f.dot(f) + b.dot(b);
                 occ = e2 > p.alpha * m2 + p.beta;
+                fb_occ = occ;
                 if (!occ && p.motion_boundary) {
                     const cv::Vec2f gx = (fwd.at<cv::Vec2f>(y, std::min(x + 1, fwd.cols - 1)) -
                                           fwd.at<cv::Vec2f>(y, std::max(x - 1, 0))) * 0.5f;
@@ -174,6 +177,7 @@ Consistency forward_backward(const cv::Mat& fwd, const cv::Mat& bwd, const Consi
             }
             c.confidence.at<float>(y, x) = conf;
             c.occluded.at<uint8_t>(y, x) = occ ? 1 : 0;
+            c.fb_occluded.at<uint8_t>(y, x) = fb_occ ? 1 : 0;
         }
     return c;
 }
@@ -540,16 +544,27 @@ namespace vgr::prep {
 
 std::vector<OrderPair> occlusion_order_pairs(const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
                                              int max_per_frame) {
+    std::vector<Consistency> cf(fwd.size()), cb(fwd.size());
+    for (size_t t = 0; t < fwd.size() && t < bwd.size(); ++t) {
+        cf[t] = forward_backward(fwd[t], bwd[t]);
+        cb[t] = forward_backward(bwd[t], fwd[t]);
+    }
+    return occlusion_order_pairs(fwd, bwd, cf, cb, max_per_frame);
+}
+
+std::vector<OrderPair> occlusion_order_pairs(const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
+                                             const std::vector<Consistency>& cf, const std::vector<Consistency>& cb,
+                                             int max_per_frame) {
     const int T = (int)fwd.size() + 1;
-    CV_Assert(bwd.size() == fwd.size());
+    CV_Assert(bwd.size() == fwd.size() && cf.size() == fwd.size() && cb.size() == fwd.size());
     std::vector<OrderPair> out;
     if (T < 3) return out;
     const int W = fwd[0].cols, H = fwd[0].rows;
-    // lost[t]: pixels of t not seen at t + 1; gained[t]: pixels of t + 1 not seen at t (plain check).
+    // lost[t]: pixels of t not seen at t + 1; gained[t]: pixels of t + 1 not seen at t (the plain check).
     std::vector<cv::Mat> lost(T - 1), gained(T - 1);
     for (int t = 0; t + 1 < T; ++t) {
-        lost[t] = forward_backward(fwd[t], bwd[t]).occluded;
-        gained[t] = forward_backward(bwd[t], fwd[t]).occluded;
+        lost[t] = cf[t].fb_occluded;
+        gained[t] = cb[t].fb_occluded;
     }
     auto pixel = [&](float x, float y, int* xi, int* yi) {
         *xi = (int)std::lround(x), *yi = (int)std::lround(y);

@@ -36,8 +36,9 @@ cv::Mat compute_flow(const cv::Mat& a_rgb8, const cv::Mat& b_rgb8, FlowMethod me
 // |grad u|^2 + |grad v|^2 > boundary_alpha |fwd|^2 + boundary_beta (central differences of fwd), since
 // smoothed flow there carries points of one surface with the other.
 struct Consistency {
-    cv::Mat confidence;  // CV_32F [H,W] in [0,1]
-    cv::Mat occluded;    // CV_8U [H,W], 1 = occluded
+    cv::Mat confidence;   // CV_32F [H,W] in [0,1]
+    cv::Mat occluded;     // CV_8U [H,W], 1 = occluded
+    cv::Mat fb_occluded;  // CV_8U [H,W], 1 = occluded by the forward-backward test alone (no motion boundary)
 };
 struct ConsistencyParams {
     double alpha = 0.01, beta = 0.5, sigma = 1.0;
@@ -131,7 +132,12 @@ struct OrderPair {
     int fx, fy;  // the pixel in front
 };
 // fwd[t]: t -> t + 1, bwd[t]: t + 1 -> t (CV_32FC2), T - 1 of each. At most max_per_frame pairs a frame (every
-// k-th, in raster order of p).
+// k-th, in raster order of p). cf[t], cb[t]: forward_backward(fwd[t], bwd[t]) and (bwd[t], fwd[t]) with the
+// default thresholds (their fb_occluded maps are read; prep passes the checks it made); without them the
+// checks are made here.
+std::vector<OrderPair> occlusion_order_pairs(const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
+                                             const std::vector<Consistency>& cf, const std::vector<Consistency>& cb,
+                                             int max_per_frame = 4096);
 std::vector<OrderPair> occlusion_order_pairs(const std::vector<cv::Mat>& fwd, const std::vector<cv::Mat>& bwd,
                                              int max_per_frame = 4096);
 

@@ -600,7 +600,7 @@ void run_prep(const PrepOptions& o) {
             cf[t] = forward_backward(fwd[t], bwd[t], cp);
             cb[t] = forward_backward(bwd[t], fwd[t], cp);
         }
-        if (o.occlusion_order) order_pairs = occlusion_order_pairs(fwd, bwd);
+        if (o.occlusion_order) order_pairs = occlusion_order_pairs(fwd, bwd, cf, cb);  // their plain checks
         const double flow_s = std::chrono::duration<double>(clock::now() - tf).count();
         const bool by_masks = o.mask_occlusion && (int)mask_ids.size() == T;
         const std::vector<cv::Mat> lab = o.max_colour_jump > 0 ? lab_frames(rgb) : std::vector<cv::Mat>();
