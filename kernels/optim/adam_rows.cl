@@ -37,12 +37,13 @@ __kernel void adam_rows_blocks(const uint n, const int width, const int split, c
                                __global float* flags) {   // [3 * slots]
     const uint i0 = get_global_id(0) * BLK, i1 = min(n, i0 + BLK);
     uint bad_p = 0u, bad_g = 0u, bad_n = 0u;
-    const float lr1 = split > 0 ? lr_a : lr_b;  // the rate when width is 1 (every group of the trainer)
+    const float step_a = lr_a / c1, step_b = lr_b / c1, inv_sc2 = adam_inv_sc2(c2);
+    const float step1 = split > 0 ? step_a : step_b;  // the rate when width is 1 (every group of the trainer)
     for (uint i = i0; i < i1; ++i) {
-        const float lr = width == 1 ? lr1 : (((int)(i % (uint)width) < split) ? lr_a : lr_b);
+        const float step = width == 1 ? step1 : (((int)(i % (uint)width) < split) ? step_a : step_b);
         const float gi = g[i];
         float pi;
-        const float pn = adam_value(i, gi, lr, beta1, beta2, eps, c1, c2, p, m, v, &pi);
+        const float pn = adam_value(i, gi, step, beta1, beta2, eps, inv_sc2, p, m, v, &pi);
         bad_p |= adam_not_finite(pi);
         bad_g |= adam_not_finite(gi);
         bad_n |= adam_not_finite(pn);

@@ -91,10 +91,12 @@ __kernel void adam_traj(const uint n, const int split, const float lr_a,
     adam_update(i, traj_grad(i, ga, gb, wa, wb, gs), lr, beta1, beta2, eps, c1, c2, p, m, v, slot, t, flags);
 }
 
-// The same update for CPU devices: one work-item (work-group 1) per block of RB rows. The rates and basis
-// weights of each row position are made once; per row, its gradient is formed first, then the update runs
-// along the row with the guard's tests ORed up as integers, so that the compiler vectorises the loop (one
-// work-item per float gathers ga, wa there, and the guard's branches turn into lane shuffles).
+// The same update for CPU devices: one work-item (work-group 1) per block of RB rows. The steps (lr / c1)
+// of each row position and the basis weights are made once; per row, its gradient is formed first, basis
+// value by basis value (COMPS floats each: indexing the row's values by e % COMPS kept that loop scalar, a
+// quarter of the kernel's time on PoCL), then the update runs along the row with the guard's tests ORed up
+// as integers, so that the compiler vectorises the loop (one work-item per float gathers ga, wa there, and
+// the guard's branches turn into lane shuffles).
 #ifndef RB
 #define RB 32u
 #endif
@@ -114,13 +116,13 @@ __kernel void adam_traj_rows(const uint rows, const int split, const float lr_a,
     const uint r0 = get_global_id(0) * RB;
     const uint r1 = min(rows, r0 + RB);
 #define ROW (NB * COMPS)
-    // Per row position e = j COMPS + d: its rate and basis weights.
-    float lr[ROW], ka[ROW], kb[ROW];
-    for (uint e = 0; e < ROW; ++e) {
-        const uint j = e / COMPS;
-        lr[e] = (int)j < split ? lr_a : lr_b;
-        ka[e] = wa[j];
-        kb[e] = USE_B ? wb[j] : 0.f;
+    // Per row position e = j COMPS + d: its step; per basis index j: its weights.
+    float step[ROW], ka[NB], kb[NB];
+    const float step_a = lr_a / c1, step_b = lr_b / c1, inv_sc2 = adam_inv_sc2(c2);
+    for (uint e = 0; e < ROW; ++e) step[e] = (int)(e / COMPS) < split ? step_a : step_b;
+    for (uint j = 0; j < NB; ++j) {
+        ka[j] = wa[j];
+        kb[j] = USE_B ? wb[j] : 0.f;
     }
     // The guard's tests as integer ORs (adam_not_finite), which vectorise.
     uint bad_p = 0u, bad_g = 0u, bad_n = 0u;
@@ -132,10 +134,12 @@ __kernel void adam_traj_rows(const uint rows, const int split, const float lr_a,
             b[d] = USE_B ? gb[r * COMPS + d] : 0.f;
         }
         const uint base = r * ROW;
-        for (uint e = 0; e < ROW; ++e) g[e] = traj_grad_of(base + e, ka[e], a[e % COMPS], kb[e], b[e % COMPS], gs);
+        for (uint j = 0; j < NB; ++j)
+            for (uint d = 0; d < COMPS; ++d)
+                g[j * COMPS + d] = traj_grad_of(base + j * COMPS + d, ka[j], a[d], kb[j], b[d], gs);
         for (uint e = 0; e < ROW; ++e) {
             float pi;
-            const float pn = adam_value(base + e, g[e], lr[e], beta1, beta2, eps, c1, c2, p, m, v, &pi);
+            const float pn = adam_value(base + e, g[e], step[e], beta1, beta2, eps, inv_sc2, p, m, v, &pi);
             bad_p |= adam_not_finite(pi);
             bad_g |= adam_not_finite(g[e]);
             bad_n |= adam_not_finite(pn);
