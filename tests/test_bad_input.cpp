@@ -632,6 +632,8 @@ Group fit_cases() {
     cfg("--config background of 2 numbers", "{\"background\": [1, 2]}", "c.json: option 'background' must be 3 numbers");
     cfg("--config background NaN-like string", "{\"background\": [\"nan\", 0, 0]}", "c.json: option 'background' must be a number within float's range (is \"nan\")");
     cfg("--config checkpoint_minutes -2", "{\"checkpoint_minutes\": -2}", "--checkpoint-minutes");
+    cfg("--config pair_near 1.5", "{\"pair_near\": 1.5}", "pair_near must be in [0, 1]");
+    cfg("--config pair_near_range 0", "{\"pair_near\": 0.5, \"pair_near_range\": 0}", "pair_near_range must be >= 1");
     // checkpoints (beyond tests/test_reliability.cpp)
     const std::string resume = "fit {scene} -o {d}/f --resume -q";
     auto R = [&](const std::string& in, const std::string& needle, const std::function<void(const fs::path&)>& f) {

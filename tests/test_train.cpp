@@ -196,6 +196,39 @@ int point_at_rank(const ref::FlowResult& r, size_t rank) {
 // ---------------------------------------------------------------------------------------------------
 // Flow / track loss
 
+TEST_CASE("train: the frame pairing draws t2 near t1 on its share of the steps, and uniformly as before when off") {
+    const int T = 20;
+    {  // Off: the same draws as the uniform pairing (one rng() % T each), so fits without it keep their bits.
+        std::mt19937 a(7), b(7);
+        for (int k = 0; k < 200; ++k) CHECK(pair_frame(k % T, T, 0.f, 2, a) == (int)(b() % (uint32_t)T));
+    }
+    std::mt19937 rng(3);
+    int near = 0, n = 4000;
+    std::vector<int> hits(T, 0);
+    for (int k = 0; k < n; ++k) {
+        const int t1 = k % T;
+        const int t2 = pair_frame(t1, T, 0.5f, 2, rng);
+        REQUIRE(t2 >= 0);
+        REQUIRE(t2 < T);
+        ++hits[(size_t)t2];
+        near += std::abs(t2 - t1) >= 1 && std::abs(t2 - t1) <= 2;
+    }
+    // Half the steps near (|d| in 1..2), plus the uniform half's own near draws (4 of 20 frames for most t1).
+    MESSAGE("near pairs " << near << " of " << n);
+    CHECK(near > n * 0.5 + n * 0.5 * 0.1);
+    CHECK(near < n * 0.5 + n * 0.5 * 0.3);
+    for (int t = 0; t < T; ++t) CHECK(hits[(size_t)t] > 0);  // every frame is still some step's t2
+    // Reflected at the ends, never t1 itself; one frame: t1.
+    for (int k = 0; k < 200; ++k) {
+        CHECK(pair_frame(0, T, 1.f, 3, rng) >= 1);
+        CHECK(pair_frame(0, T, 1.f, 3, rng) <= 3);
+        CHECK(pair_frame(T - 1, T, 1.f, 3, rng) >= T - 4);
+        CHECK(pair_frame(T - 1, T, 1.f, 3, rng) <= T - 2);
+        CHECK(pair_frame(0, 2, 1.f, 5, rng) == 1);
+    }
+    CHECK(pair_frame(0, 1, 1.f, 2, rng) == 0);
+}
+
 TEST_CASE("train: reference flow loss gradient matches central finite differences") {
     // Continuous random data: every |du|, |dv| >= 0.02 (no kink within h), the threshold point apart from
     // its neighbours in the order; the dropped points have zero gradient.

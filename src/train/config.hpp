@@ -63,6 +63,12 @@ struct TrainConfig {
     float w_order = 1.f;
     bool use_order = true;
     float order_margin = 0.02f;
+    // Frame pairing: t2 is uniform over the clip (the public code's), except on a share pair_near of the
+    // steps, where it is drawn within pair_near_range frames of t1 (uniform over t1 +- 1 .. range, reflected
+    // at the clip's ends): computed tracks that live a few frames (a fast or often hidden object's) then reach
+    // the flow terms on more than a few steps of the fit (docs/training.md "Frame pairing"). 0: off.
+    float pair_near = 0.f;
+    int pair_near_range = 2;
     // Smooth trajectories (kernels/loss/smooth.cl): weight of each Gaussian's squared acceleration integrated
     // over the clip (mean over Gaussians). Off by default: at 1e-3 it cost 0.03-0.045 AJ (first) on the
     // synthetic clips for +0.1 to +1 dB between frames (docs/training.md).

@@ -25,6 +25,16 @@ AdamParams adam_params(const TrainConfig& cfg) {
 
 }  // namespace
 
+int pair_frame(int t1, int T, float near_share, int near_range, std::mt19937& rng) {
+    if (T <= 1) return t1;
+    if (near_share <= 0.f || rng() / 4294967296.0 >= near_share) return (int)(rng() % (uint32_t)T);
+    const int R = std::max(1, std::min(near_range, T - 1));
+    int d = 1 + (int)(rng() % (uint32_t)R);
+    if (rng() & 1u) d = -d;
+    const int t2 = t1 + d >= 0 && t1 + d < T ? t1 + d : t1 - d;  // reflected at the clip's ends
+    return std::clamp(t2, 0, T - 1);
+}
+
 FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const HostModel& init)
     : rt_(rt), s_(s), cfg_(cfg), mc_(init.config), adam_(rt, adam_params(cfg)), image_loss_(rt, s.width, s.height),
       depth_loss_(rt, s.width, s.height), attr_loss_(rt, (size_t)s.width * s.height), densifier_(rt, cfg, init.config),
@@ -261,7 +271,7 @@ void FitState::step(int it, std::mt19937& rng, std::vector<int>& order) {
     const int t1 = order[it % T];
     // t2 is drawn on every step: the flow term runs where t1 has query points, ARAP on every step (it
     // compares the neighbourhoods at t1 and t2, so a step with t2 = t1 would hold no ARAP term at all).
-    const int t2 = T > 1 ? (int)(rng() % (uint32_t)T) : t1;
+    const int t2 = pair_frame(t1, T, cfg_.pair_near, cfg_.pair_near_range, rng);
     {
         StageScope stage(rt_, "basis");
         write_bases(t1, t2);

@@ -32,6 +32,11 @@
 
 namespace vgr {
 
+// A step's second frame for first frame t1 of T (TrainConfig::pair_near): uniform over the clip, or on a share
+// near_share of the calls within near_range frames of t1 (never t1 itself when T > 1). With near_share 0 it
+// draws exactly as the uniform pairing always did (one rng() call), so fits without it keep their bits.
+int pair_frame(int t1, int T, float near_share, int near_range, std::mt19937& rng);
+
 // The weighted loss terms of one step (each term times its weight; ARAP's weight is inside its energy).
 // A term that does not run on the step (switched off, no query points at t1, too few Gaussians) is 0.
 struct StepLoss {
