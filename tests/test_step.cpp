@@ -233,16 +233,28 @@ TEST_CASE("step: the gradient of a whole training step matches finite difference
                 if (su.dirs == Dirs::Attributes || su.dirs == Dirs::Total)
                     v[Group::Attributes] = scaled(Group::Attributes, rademacher(n * start.config.attributes()));
                 const auto [gv, scale] = dot(v, g);
-                write(v, su.h);
-                const double lp = st.loss(t1, t2).total();
-                write(v, -su.h);
-                const double lm = st.loss(t1, t2).total();
-                write(v, 0);
-                const double fd = (lp - lm) / (2 * su.h);
+                auto loss_at = [&](double h) {
+                    write(v, h);
+                    const double l = st.loss(t1, t2).total();
+                    write(v, 0);
+                    return l;
+                };
+                const double lp = loss_at(su.h), lm = loss_at(-su.h), lp3 = loss_at(3 * su.h), lm3 = loss_at(-3 * su.h);
+                // A jump of the loss within h on one side (a pixel's alpha crossing 1/255, a transmittance
+                // crossing the early stop) adds J / h to that side's one-sided difference: it changes with h
+                // (by 2 J / 3h from h to 3h) where the smooth side's hardly does. Such a direction is measured on
+                // its smooth side; a gradient that is wrong is off on both sides.
+                const double l0t = l0.total();
+                const double fp = (lp - l0t) / su.h, fm = (l0t - lm) / su.h;
+                const double jp = std::abs(fp - (lp3 - l0t) / (3 * su.h)), jm = std::abs(fm - (l0t - lm3) / (3 * su.h));
+                const double spread = std::max(jp, jm), calm = std::min(jp, jm);
+                const bool jump = spread > 0.1 * std::max(std::abs(gv), 1e-30) && spread > 8 * calm;
+                const double fd = !jump ? (lp - lm) / (2 * su.h) : jp > jm ? fm : fp;
                 const double err = std::abs(fd - gv) / std::max(scale, 1e-30);
                 errors.push_back(err);
-                MESSAGE(std::string(su.name) << " direction " << k << ": g.v " << gv << ", central difference " << fd
-                                             << ", relative error " << err);
+                MESSAGE(std::string(su.name) << " direction " << k << ": g.v " << gv << ", "
+                                             << std::string(!jump ? "central" : jp > jm ? "one-sided (-, a jump on +)" : "one-sided (+, a jump on -)")
+                                             << " difference " << fd << ", relative error " << err);
                 CHECK(scale > 0);
             }
             // Kinks (L1, the sign subgradients, the 2% residual drop, pixels changing) leave some directions a
