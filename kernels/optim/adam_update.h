@@ -8,10 +8,10 @@
 // 1 / sqrt(c2), the second bias correction's factor (adam_value).
 inline float adam_inv_sc2(const float c2) { return 1.f / sqrt(c2); }
 
-// The update of element i alone: m, v, p written; returns the value before it in *before. With the bias
-// corrections c1, c2 folded into the two factors a caller makes once (adam_factors): step = lr / c1 and
-// inv_sc2 = 1 / sqrt(c2), so lr (m / c1) / (sqrt(v / c2) + eps) is one division and one square root per
-// element (three divisions before; on CPU devices their latency was 40% of the trajectory update's time).
+// The update of element i alone: m, v, p written; returns the value before it in *before. The bias
+// corrections c1, c2 come folded into two factors a caller makes once: step = lr / c1 and inv_sc2 =
+// 1 / sqrt(c2) (adam_inv_sc2), so lr (m / c1) / (sqrt(v / c2) + eps) is one division and one square root
+// per element (three divisions before; on CPU devices their latency was 40% of the trajectory update's time).
 inline float adam_value(const uint i, const float gi, const float step, const float beta1, const float beta2,
                         const float eps, const float inv_sc2,
                         __global float* p,       // [n]
