@@ -1294,9 +1294,10 @@ TEST_CASE("train: adam_rows matches a reference Adam with the learning rate by c
                 const float lr_a = (float)(1e-2 / t), lr_b = (float)(3e-4 / t);
                 rt.write(dg, to_f(g));
                 ref::adam_rows_step(p, g, m, v, c.width, c.split, lr_a, lr_b, t, b1, b2, eps);
-                const double c1 = 1.0 - std::pow(0.9, t), c2 = 1.0 - std::pow(0.999, t);  // as FitState::optimise
-                k.args((uint32_t)n, c.width, c.split, lr_a, lr_b, b1, b2, eps, (float)c1, (float)c2, dp, dg, dm, dv, -1,
-                       (float)t, flags);
+                // The rates with the bias corrections folded in, as Adam makes them (src/train/adam.cpp).
+                const double c1 = 1.0 - std::pow(0.9, t), c2 = 1.0 - std::pow(0.999, t);
+                k.args((uint32_t)n, c.width, c.split, (float)(lr_a / c1), (float)(lr_b / c1), b1, b2, eps,
+                       (float)(1.0 / std::sqrt(c2)), dp, dg, dm, dv, -1, (float)t, flags);
                 rt.launch(k, Range(round_up(n, wg)), Range(wg));
             }
             const auto ep = compare(p, rt.read(dp)), em = compare(m, rt.read(dm)), ev = compare(v, rt.read(dv));

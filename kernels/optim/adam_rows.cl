@@ -1,16 +1,18 @@
 // Owns: Adam for parameter arrays whose rows mix two learning rates: columns [0, split) of each row of
-// `width` floats use lr_a, the rest lr_b (trajectory coefficients: polynomial terms first, Fourier after).
+// `width` floats use lr_a (step_a), the rest lr_b (step_b) (trajectory coefficients: polynomial terms
+// first, Fourier after).
 // One work-item per float (adam_rows, GPUs) or per block of BLK floats (adam_rows_blocks, CPU devices: the
-// loop vectorises with the guard's tests ORed up, as adam_traj_rows); bias corrections c1 = 1 - beta1^t,
-// c2 = 1 - beta2^t come from the host in double.
+// loop vectorises with the guard's tests ORed up, as adam_traj_rows). The rates come folded with the bias
+// corrections c1 = 1 - beta1^t, c2 = 1 - beta2^t, made by the host in double (src/train/adam.cpp): step_a =
+// lr_a / c1, step_b = lr_b / c1 and inv_sc2 = 1 / sqrt(c2) (optim/adam_update.h).
 // A single rate is width = split = 1 (src/train/adam.cpp). The numerical guard: with slot >= 0, the first
 // step t at which a parameter was non-finite before the update sets flags[3 slot], a gradient flags[3 slot + 1],
 // an updated value flags[3 slot + 2] (0 = never; within a launch every writer writes the same t, later
 // launches keep the first, so no atomics; the host clears them).
 #include "optim/adam_update.h"
 
-__kernel void adam_rows(const uint n, const int width, const int split, const float lr_a, const float lr_b,
-                        const float beta1, const float beta2, const float eps, const float c1, const float c2,
+__kernel void adam_rows(const uint n, const int width, const int split, const float step_a, const float step_b,
+                        const float beta1, const float beta2, const float eps, const float inv_sc2,
                         __global float* p,         // [n]
                         __global const float* g,   // [n]
                         __global float* m,         // [n]
@@ -19,16 +21,16 @@ __kernel void adam_rows(const uint n, const int width, const int split, const fl
                         __global float* flags) {   // [3 * slots]
     const uint i = get_global_id(0);
     if (i >= n) return;
-    const float lr = ((int)(i % (uint)width) < split) ? lr_a : lr_b;
-    adam_update(i, g[i], lr, beta1, beta2, eps, c1, c2, p, m, v, slot, t, flags);
+    const float step = ((int)(i % (uint)width) < split) ? step_a : step_b;
+    adam_update(i, g[i], step, beta1, beta2, eps, inv_sc2, p, m, v, slot, t, flags);
 }
 
 #ifndef BLK
 #define BLK 256u
 #endif
-__kernel void adam_rows_blocks(const uint n, const int width, const int split, const float lr_a, const float lr_b,
-                               const float beta1, const float beta2, const float eps, const float c1,
-                               const float c2,
+__kernel void adam_rows_blocks(const uint n, const int width, const int split, const float step_a,
+                               const float step_b, const float beta1, const float beta2, const float eps,
+                               const float inv_sc2,
                                __global float* p,         // [n]
                                __global const float* g,   // [n]
                                __global float* m,         // [n]
@@ -37,7 +39,6 @@ __kernel void adam_rows_blocks(const uint n, const int width, const int split, c
                                __global float* flags) {   // [3 * slots]
     const uint i0 = get_global_id(0) * BLK, i1 = min(n, i0 + BLK);
     uint bad_p = 0u, bad_g = 0u, bad_n = 0u;
-    const float step_a = lr_a / c1, step_b = lr_b / c1, inv_sc2 = adam_inv_sc2(c2);
     const float step1 = split > 0 ? step_a : step_b;  // the rate when width is 1 (every group of the trainer)
     for (uint i = i0; i < i1; ++i) {
         const float step = width == 1 ? step1 : (((int)(i % (uint)width) < split) ? step_a : step_b);

@@ -70,10 +70,11 @@ inline float traj_grad(const uint i, __global const float* ga, __global const fl
     return traj_grad_of(i, wa[j], ga[k], USE_B ? wb[j] : 0.f, USE_B ? gb[k] : 0.f, gs);
 }
 
-// One work-item per float of p [R, NB, COMPS]; basis index j < split takes lr_a, the rest lr_b.
-__kernel void adam_traj(const uint n, const int split, const float lr_a,
-                        const float lr_b, const float beta1, const float beta2, const float eps, const float c1,
-                        const float c2,
+// One work-item per float of p [R, NB, COMPS]; basis index j < split takes step_a, the rest step_b (the
+// rates lr / c1, and inv_sc2 = 1 / sqrt(c2), made by the host in double: optim/adam_update.h).
+__kernel void adam_traj(const uint n, const int split, const float step_a,
+                        const float step_b, const float beta1, const float beta2, const float eps,
+                        const float inv_sc2,
                         __global float* p,          // [R,NB,COMPS], n = R NB COMPS
                         __global const float* ga,   // [R,COMPS] dL/d(value at t1)
                         __global const float* gb,   // [R,COMPS] dL/d(value at t2) (USE_B)
@@ -87,11 +88,11 @@ __kernel void adam_traj(const uint n, const int split, const float lr_a,
     const uint i = get_global_id(0);
     if (i >= n) return;
     if (traj_row_untouched(i / (NB * COMPS), ga, gb)) return;
-    const float lr = ((int)((i / COMPS) % NB) < split) ? lr_a : lr_b;
-    adam_update(i, traj_grad(i, ga, gb, wa, wb, gs), lr, beta1, beta2, eps, c1, c2, p, m, v, slot, t, flags);
+    const float step = ((int)((i / COMPS) % NB) < split) ? step_a : step_b;
+    adam_update(i, traj_grad(i, ga, gb, wa, wb, gs), step, beta1, beta2, eps, inv_sc2, p, m, v, slot, t, flags);
 }
 
-// The same update for CPU devices: one work-item (work-group 1) per block of RB rows. The steps (lr / c1)
+// The same update for CPU devices: one work-item (work-group 1) per block of RB rows. The steps
 // of each row position and the basis weights are made once; per row, its gradient is formed first, basis
 // value by basis value (COMPS floats each: indexing the row's values by e % COMPS kept that loop scalar, a
 // quarter of the kernel's time on PoCL), then the update runs along the row with the guard's tests ORed up
@@ -100,9 +101,9 @@ __kernel void adam_traj(const uint n, const int split, const float lr_a,
 #ifndef RB
 #define RB 32u
 #endif
-__kernel void adam_traj_rows(const uint rows, const int split, const float lr_a,
-                             const float lr_b, const float beta1, const float beta2, const float eps, const float c1,
-                             const float c2,
+__kernel void adam_traj_rows(const uint rows, const int split, const float step_a,
+                             const float step_b, const float beta1, const float beta2, const float eps,
+                             const float inv_sc2,
                              __global float* p,          // [R,NB,COMPS]
                              __global const float* ga,   // [R,COMPS]
                              __global const float* gb,   // [R,COMPS] (USE_B)
@@ -118,7 +119,6 @@ __kernel void adam_traj_rows(const uint rows, const int split, const float lr_a,
 #define ROW (NB * COMPS)
     // Per row position e = j COMPS + d: its step; per basis index j: its weights.
     float step[ROW], ka[NB], kb[NB];
-    const float step_a = lr_a / c1, step_b = lr_b / c1, inv_sc2 = adam_inv_sc2(c2);
     for (uint e = 0; e < ROW; ++e) step[e] = (int)(e / COMPS) < split ? step_a : step_b;
     for (uint j = 0; j < NB; ++j) {
         ka[j] = wa[j];

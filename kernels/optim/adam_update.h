@@ -5,13 +5,11 @@
 #ifndef VGR_ADAM_UPDATE_H
 #define VGR_ADAM_UPDATE_H
 
-// 1 / sqrt(c2), the second bias correction's factor (adam_value).
-inline float adam_inv_sc2(const float c2) { return 1.f / sqrt(c2); }
-
 // The update of element i alone: m, v, p written; returns the value before it in *before. The bias
-// corrections c1, c2 come folded into two factors a caller makes once: step = lr / c1 and inv_sc2 =
-// 1 / sqrt(c2) (adam_inv_sc2), so lr (m / c1) / (sqrt(v / c2) + eps) is one division and one square root
-// per element (three divisions before; on CPU devices their latency was 40% of the trajectory update's time).
+// corrections c1 = 1 - beta1^t, c2 = 1 - beta2^t come folded into two factors the host makes once a launch,
+// in double (src/train/adam.cpp, fold_rates): step = lr / c1 and inv_sc2 = 1 / sqrt(c2), so
+// lr (m / c1) / (sqrt(v / c2) + eps) is one division and one square root per element (three divisions
+// before; on CPU devices their latency was 40% of the trajectory update's time).
 inline float adam_value(const uint i, const float gi, const float step, const float beta1, const float beta2,
                         const float eps, const float inv_sc2,
                         __global float* p,       // [n]
@@ -43,15 +41,15 @@ inline void adam_flags(const bool bad_before, const bool bad_grad, const bool ba
     if (bad_after && flags[3 * slot + 2] == 0.f) flags[3 * slot + 2] = t;
 }
 
-inline void adam_update(const uint i, const float gi, const float lr, const float beta1, const float beta2,
-                        const float eps, const float c1, const float c2,
+inline void adam_update(const uint i, const float gi, const float step, const float beta1, const float beta2,
+                        const float eps, const float inv_sc2,
                         __global float* p,       // [n]
                         __global float* m,       // [n]
                         __global float* v,       // [n]
                         const int slot, const float t,
                         __global float* flags) { // [3 * slots]
     float pi;
-    const float pn = adam_value(i, gi, lr / c1, beta1, beta2, eps, adam_inv_sc2(c2), p, m, v, &pi);
+    const float pn = adam_value(i, gi, step, beta1, beta2, eps, inv_sc2, p, m, v, &pi);
     if (slot >= 0) adam_flags(!isfinite(pi), !isfinite(gi), !isfinite(pn), slot, t, flags);
 }
 

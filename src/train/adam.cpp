@@ -15,6 +15,16 @@ bool choose_rows(AdamLayout layout, const DeviceInfo& d) {
     return d.type == "cpu" && d.implementation() != "rusticl";
 }
 
+// The rates with the bias corrections c1 = 1 - beta1^t, c2 = 1 - beta2^t folded in, made here in double once
+// a launch: step = lr / c1 and inv_sc2 = 1 / sqrt(c2) (kernels/optim/adam_update.h).
+struct FoldedRates {
+    float step_a, step_b, inv_sc2;
+};
+FoldedRates fold_rates(float lr_a, float lr_b, const AdamParams& p, int t) {
+    const double c1 = 1.0 - std::pow((double)p.beta1, t), c2 = 1.0 - std::pow((double)p.beta2, t);
+    return {(float)((double)lr_a / c1), (float)((double)lr_b / c1), (float)(1.0 / std::sqrt(c2))};
+}
+
 }  // namespace
 
 Adam::Adam(Runtime& rt, AdamParams params) : rt_(rt), params_(params) {
@@ -50,9 +60,8 @@ void Adam::step_rows(Buffer<float>& p, const Buffer<float>& g, Buffer<float>& m,
         throw LaunchError("Adam: buffer '" + g.name() + "' holds " + std::to_string(g.size()) + " values, " +
                           std::to_string(n) + " needed");
     if (n == 0) return;
-    const float bc1 = (float)(1.0 - std::pow((double)params_.beta1, t));
-    const float bc2 = (float)(1.0 - std::pow((double)params_.beta2, t));
-    k_.args((uint32_t)n, width, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, g, m, v,
+    const FoldedRates f = fold_rates(lr_a, lr_b, params_, t);
+    k_.args((uint32_t)n, width, split, f.step_a, f.step_b, params_.beta1, params_.beta2, params_.eps, f.inv_sc2, p, g, m, v,
             slot < 0 ? -1 : slot, (float)t, flags_);
     if (rows_) rt_.launch(k_, Range((n + kBlock - 1) / kBlock), Range(1));
     else rt_.launch(k_, Range(round_up(n, wg_)), Range(wg_));
@@ -101,18 +110,17 @@ void Adam::step_traj(Buffer<float>& p, const TrajGrad& g, Buffer<float>& m, Buff
             throw LaunchError("Adam: buffer '" + b->name() + "' holds " + std::to_string(b->size()) + " values, " +
                               std::to_string(n) + " needed");
     if (n == 0) return;
-    const float bc1 = (float)(1.0 - std::pow((double)params_.beta1, t));
-    const float bc2 = (float)(1.0 - std::pow((double)params_.beta2, t));
+    const FoldedRates f = fold_rates(lr_a, lr_b, params_, t);
     // Unused inputs get a valid buffer that is never read.
     Kernel& k = *traj_kernels(g).first;
     if (rows_) {
-        k.args((uint32_t)rows, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, *g.ga,
+        k.args((uint32_t)rows, split, f.step_a, f.step_b, params_.beta1, params_.beta2, params_.eps, f.inv_sc2, p, *g.ga,
                g.gb ? *g.gb : *g.ga, *g.wa, g.wb ? *g.wb : *g.wa, g.gs ? *g.gs : *g.ga, m, v, slot < 0 ? -1 : slot,
                (float)t, flags_);
         rt_.launch(k, Range((rows + kRowsPerItem - 1) / kRowsPerItem), Range(1));
         return;
     }
-    k.args((uint32_t)n, split, lr_a, lr_b, params_.beta1, params_.beta2, params_.eps, bc1, bc2, p, *g.ga,
+    k.args((uint32_t)n, split, f.step_a, f.step_b, params_.beta1, params_.beta2, params_.eps, f.inv_sc2, p, *g.ga,
            g.gb ? *g.gb : *g.ga, *g.wa, g.wb ? *g.wb : *g.wa, g.gs ? *g.gs : *g.ga, m, v, slot < 0 ? -1 : slot,
            (float)t, flags_);
     const size_t wg = std::max<size_t>(1, std::min(wg_, k.max_work_group()));
