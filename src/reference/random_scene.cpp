@@ -39,16 +39,6 @@ private:
 
 double to_float(double x) { return static_cast<double>(static_cast<float>(x)); }
 
-std::vector<double> trajectory_basis(double tau, int P, int L) {
-    std::vector<double> b(P + 2 * L);
-    for (int j = 0; j < P; ++j) b[j] = std::pow(tau, j + 1);
-    for (int l = 1; l <= L; ++l) {
-        b[P + 2 * (l - 1)] = std::cos(l * kPi * tau);
-        b[P + 2 * (l - 1) + 1] = std::sin(l * kPi * tau);
-    }
-    return b;
-}
-
 enum class Kind { Regular, Tiny, Huge, Faint, Offscreen, Culled };
 
 double dist_to_integer(double x) { return std::abs(x - std::round(x)); }

@@ -31,17 +31,6 @@ using Vec4 = Eigen::Vector4d;
 
 int tiles_along(int pixels) { return (pixels + kTile - 1) / kTile; }
 
-// Trajectory basis: tau^(j+1) for j < P, then cos(l pi tau), sin(l pi tau) for l = 1..L.
-std::vector<double> trajectory_basis(double tau, int P, int L) {
-    std::vector<double> b(P + 2 * L);
-    for (int j = 0; j < P; ++j) b[j] = std::pow(tau, j + 1);
-    for (int l = 1; l <= L; ++l) {
-        b[P + 2 * (l - 1)] = std::cos(l * kPi * tau);
-        b[P + 2 * (l - 1) + 1] = std::sin(l * kPi * tau);
-    }
-    return b;
-}
-
 Mat3 view_rotation(const Camera& cam) {
     Mat3 Rv;
     for (int r = 0; r < 3; ++r)
@@ -196,6 +185,16 @@ Image blank_image(int W, int H, int C) {
 }
 
 }  // namespace
+
+std::vector<double> trajectory_basis(double tau, int P, int L) {
+    std::vector<double> b(P + 2 * L);
+    for (int j = 0; j < P; ++j) b[j] = std::pow(tau, j + 1);
+    for (int l = 1; l <= L; ++l) {
+        b[P + 2 * (l - 1)] = std::cos(l * kPi * tau);
+        b[P + 2 * (l - 1) + 1] = std::sin(l * kPi * tau);
+    }
+    return b;
+}
 
 Projected project(const Gaussians& g, const Camera& cam, double tau) {
     check_gaussians(g);

@@ -77,6 +77,9 @@ struct Grads {
     std::vector<double> grad2d_norm;  // [N] densification statistic (docs/conventions.md)
 };
 
+// The trajectory basis at tau: tau^(j+1) for j < P, then cos(l pi tau), sin(l pi tau) for l = 1..L (the
+// reference's own; the engine's is trajectory_basis in include/vgr/splat.hpp).
+std::vector<double> trajectory_basis(double tau, int P, int L);
 Projected project(const Gaussians& g, const Camera& cam, double tau);
 // The smallest sigma of Gaussian i over the pixel centres' rectangle of tile (tx, ty), minus the sigma up
 // to which it can reach alpha 1/255 (log(255 o) with project.cl's margins): a tile of a rectangle of more
