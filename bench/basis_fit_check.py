@@ -5,7 +5,9 @@
 # least-squares fit of the initialisation (docs/training.md: mean + P = L = 8 basis, ridge 0.01 T on the
 # coefficients but the linear term) over its visible frames only, and per track the median distance of the
 # fit from the track at those frames and the median error of its one-frame steps against the track's.
-# Medians over tracks are printed. With SYN (the `vgr synth` folder the scene was prepared from) the same
+# Medians over tracks are printed, and the share of `vgr eval`'s mask-adherence queries (every max(2,
+# min(W, H) / 40) px inside the objects of frames 0, T/4, ...) that lie within 2 px of their object's edge
+# (OpenCV's distance transform). With SYN (the `vgr synth` folder the scene was prepared from) the same
 # for its exact tracks queried on objects (gt_tracks.npz), as a reference of what the basis does on motion
 # it can hold. Needs python3-opencv and NumPy.
 # Usage: bench/basis_fit_check.py SCENE [SYN] [MIN=12]
@@ -74,6 +76,17 @@ for tq in range(0, T, 4):
         if vis.sum() >= MIN:
             rows.append((vis.sum(),) + fit_errors(tr[:, i, :2], vis))
 report("the prior's tracks", rows)
+
+step, near, total = max(2, min(W, H) // 40), 0, 0
+for t in range(0, T, max(1, T // 4)):
+    m = (M[t] > 0).astype(np.uint8)
+    d = cv2.distanceTransform(m, cv2.DIST_L2, 5)
+    ys, xs = np.mgrid[step // 2:H:step, step // 2:W:step]
+    inside = m[ys, xs] > 0
+    near += int((d[ys, xs][inside] <= 2).sum())
+    total += int(inside.sum())
+if total:
+    print(f"adherence queries: {total}, within 2 px of their object's edge: {near / total:.2f}")
 
 if syn:
     g = np.load(os.path.join(syn, "gt_tracks.npz"))
