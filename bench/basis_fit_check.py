@@ -2,15 +2,15 @@
 # How closely a Gaussian's trajectory can follow the motion prior on an object (issue 8; RESULTS.md "How far
 # the trajectory basis follows the prior's own tracks"). For each track of the scene's prior (query frames
 # 0, 4, 8, ...) whose query point lies on an object's mask and that is visible in at least MIN frames, the
-# least-squares fit of the initialisation (docs/training.md: mean + P = L = 8 basis, ridge 0.01 T on the
-# coefficients but the linear term) over its visible frames only, and per track the median distance of the
+# least-squares fit of the initialisation (docs/training.md: mean + P = 8, L = $L (default 8) basis, ridge
+# 0.01 T on the coefficients but the linear term) over its visible frames only, and per track the median distance of the
 # fit from the track at those frames and the median error of its one-frame steps against the track's.
 # Medians over tracks are printed, and the share of `vgr eval`'s mask-adherence queries (every max(2,
 # min(W, H) / 40) px inside the objects of frames 0, T/4, ...) that lie within 2 px of their object's edge
 # (OpenCV's distance transform). With SYN (the `vgr synth` folder the scene was prepared from) the same
 # for its exact tracks queried on objects (gt_tracks.npz), as a reference of what the basis does on motion
 # it can hold. Needs python3-opencv and NumPy.
-# Usage: bench/basis_fit_check.py SCENE [SYN] [MIN=12]
+# Usage: [L=12] bench/basis_fit_check.py SCENE [SYN] [MIN=12]
 import os, sys
 import cv2
 import numpy as np
@@ -21,7 +21,7 @@ MIN = int(sys.argv[-1]) if sys.argv[-1].isdigit() else 12
 files = sorted(os.listdir(os.path.join(scene, "masks")))
 M = [cv2.imread(os.path.join(scene, "masks", f), cv2.IMREAD_UNCHANGED) for f in files]
 T, (H, W) = len(M), M[0].shape
-P = L = 8
+P, L = 8, int(os.environ.get("L", "8"))
 
 
 def basis(tau):

@@ -1850,6 +1850,31 @@ TEST_CASE("train: initialisation lifts the tracks and fits their trajectories on
     });
 }
 
+TEST_CASE("train: the default Fourier terms follow the clip's length, and an explicit L is kept") {
+    // clamp((T - 1) / 4, 8, 12): short clips keep the paper's 8, 49 frames and more get 12 (docs/training.md).
+    const std::pair<int, int> want[] = {{1, 8}, {24, 8}, {36, 8}, {37, 9}, {41, 10}, {45, 11}, {48, 11},
+                                        {49, 12}, {50, 12}, {500, 12}};
+    for (const auto& [frames, L] : want) {
+        INFO(frames << " frames");
+        CHECK(auto_fourier_terms(frames) == L);
+    }
+    TrainConfig cfg;
+    CHECK(cfg.L == -1);
+    CHECK_NOTHROW(cfg.validate());
+    Scene s = noise_scene(16, 12, 50, 3);
+    CHECK(model_config(s, cfg).L == 12);
+    CHECK(model_config(s, cfg).P == 8);
+    cfg.L = 5;
+    CHECK(model_config(s, cfg).L == 5);
+    cfg.L = 0;
+    CHECK(model_config(s, cfg).L == 0);
+    CHECK_NOTHROW(cfg.validate());
+    cfg.L = -2;
+    CHECK_THROWS_AS(cfg.validate(), InputError);
+    cfg.L = -1, cfg.P = 41;  // 41 + 2 x 12 > 64
+    CHECK_THROWS_AS(cfg.validate(), InputError);
+}
+
 TEST_CASE("train: the initial trajectory of a uniform motion is not pulled in at the clip's ends") {
     // 64x48, 24 frames, the default basis (P = L = 8: 25 unknowns for 24 positions, so the ridge decides the
     // solution): a track moving 2.5 px a frame to the right and 1 px a frame up, visible throughout. A ridge
@@ -1866,7 +1891,7 @@ TEST_CASE("train: the initial trajectory of a uniform motion is not pulled in at
     TrainConfig cfg;
     cfg.init_gaussians = 10, cfg.use_labels = cfg.use_features = false;
     REQUIRE(cfg.P == 8);
-    REQUIRE(cfg.L == 8);
+    REQUIRE(cfg.fourier_terms(s.frames) == 8);
     for_each_device([&](Runtime& rt) {
         const auto m = initialise_model(rt, s, cfg);
         REQUIRE(m.count == 1);

@@ -11,10 +11,16 @@
 
 namespace vgr {
 
+// The Fourier terms of a clip of `frames` frames when none are asked for: clamp((frames - 1) / 4, 8, 12), so
+// that the highest term's period, 2 (frames - 1) / L frames, is at least 8 frames past 36 frames.
+int auto_fourier_terms(int frames);
+
 struct TrainConfig {
     int iters = 3000;
     uint32_t seed = 1;
-    int P = 8, L = 8;
+    // Trajectory basis: P polynomial and L Fourier terms; L < 0 (the default) picks L by the clip's length
+    // (fourier_terms, auto_fourier_terms; docs/training.md "Fourier terms").
+    int P = 8, L = -1;
     // Loss weights (the paper's) and switches.
     float w_render = 5.f, w_depth = 1.f, w_flow = 2.f, w_arap = 0.1f, w_label = 1.f, w_feature = 1.f;
     bool use_depth = true, use_flow = true, use_arap = true, use_labels = true, use_features = true;
@@ -133,6 +139,8 @@ struct TrainConfig {
     // Sets fields from a JSON object of the same names; InputError on an unknown key or a bad value.
     void apply_json(const nlohmann::json& j, const std::string& source);
     void validate() const;
+    // L, or auto_fourier_terms(frames) when L < 0.
+    int fourier_terms(int frames) const { return L >= 0 ? L : auto_fourier_terms(frames); }
 
     // Every option's name (the JSON keys), in a fixed order.
     static std::vector<std::string> keys();

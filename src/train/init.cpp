@@ -23,7 +23,7 @@ ModelConfig model_config(const Scene& s, const TrainConfig& cfg) {
     c.height = s.height;
     c.frames = s.frames;
     c.P = cfg.P;
-    c.L = cfg.L;
+    c.L = cfg.fourier_terms(s.frames);
     c.labels = cfg.use_labels ? s.objects : 0;
     c.features = cfg.use_features ? s.feature_channels : 0;
     for (int k = 0; k < 3; ++k) c.background[k] = cfg.background[k];
