@@ -1873,6 +1873,8 @@ TEST_CASE("train: the default Fourier terms follow the clip's length, and an exp
     CHECK_THROWS_AS(cfg.validate(), InputError);
     cfg.L = -1, cfg.P = 41;  // 41 + 2 x 12 > 64
     CHECK_THROWS_AS(cfg.validate(), InputError);
+    cfg.L = 5;  // 41 + 2 x 5 <= 64: an explicit L is checked as given
+    CHECK_NOTHROW(cfg.validate());
 }
 
 TEST_CASE("train: the initial trajectory of a uniform motion is not pulled in at the clip's ends") {
