@@ -82,12 +82,12 @@ void TrainConfig::apply_json(const nlohmann::json& j, const std::string& source)
     }
 }
 
-int auto_fourier_terms(int frames) { return std::clamp((frames - 1) / 4, 8, 12); }
+int auto_fourier_terms(int frames) { return std::clamp((frames - 1) / 4, kAutoFourierMin, kAutoFourierMax); }
 
 void TrainConfig::validate() const {
     auto bad = [](const std::string& m) { throw InputError(m); };
     if (iters < 0) bad("--iters must be >= 0");
-    if (P < 0 || L < -1 || P + 2 * (L >= 0 ? L : 12) > 64)  // -1: auto_fourier_terms, at most 12
+    if (P < 0 || L < -1 || P + 2 * (L >= 0 ? L : kAutoFourierMax) > 64)  // -1: auto_fourier_terms
         bad("trajectory degrees need P >= 0, L >= 0 or -1 (by the clip's length, up to 12), and P + 2L <= 64");
     if (arap_nodes < 1 || arap_every < 1 || !(arap_radius > 0)) bad("ARAP needs arap_nodes, arap_every >= 1 and arap_radius > 0");
     if (!(gflow_margin >= 0) || !(gflow_max_spread >= 0)) bad("gflow_margin and gflow_max_spread must be >= 0");

@@ -14,6 +14,7 @@ namespace vgr {
 // The Fourier terms of a clip of `frames` frames when none are asked for: clamp((frames - 1) / 4, 8, 12), so
 // that the highest term's period, 2 (frames - 1) / L frames, is at least 8 frames past 36 frames.
 int auto_fourier_terms(int frames);
+constexpr int kAutoFourierMin = 8, kAutoFourierMax = 12;  // its range
 
 struct TrainConfig {
     int iters = 3000;
