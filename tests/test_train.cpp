@@ -2245,7 +2245,7 @@ TEST_CASE("train: with the masks' layered depth a carried target far off its mas
     // missed the object's edge), are snapped onto the bar as before, in front.
     Scene s = bar_and_square_scene();
     const int T = s.frames;
-    REQUIRE(layered_depth_from_masks(s));
+    REQUIRE(layered_depth_from_masks(s, false));
     tracks_seen_at_frame0(s, {{8.f, 14.f}, {8.f, 5.f}});
     TrainConfig cfg = carry_config(2);
     for_each_device([&](Runtime& rt) {
@@ -2277,6 +2277,113 @@ TEST_CASE("train: with the masks' layered depth a carried target far off its mas
             }
         }
     });
+}
+
+// 96x32, 14 frames, one object: a 24x10 rectangle (rows 10-19) whose left edge is at 4 + 3t (the prep's
+// registered motion says so), with a 4x4 notch in its lower edge (rows 16-19, its columns 10-13), behind a
+// still bar (columns 40-44, the background) that cuts it from frame 5 on.
+static Scene rectangle_behind_bar_scene() {
+    Scene s = noise_scene(96, 32, 14, 150);
+    s.objects = 1;
+    const int W = s.width;
+    for (int t = 0; t < s.frames; ++t) {
+        std::vector<uint8_t> ids((size_t)W * s.height, 0);
+        const int left = 4 + 3 * t;
+        for (int y = 10; y < 20; ++y)
+            for (int x = left; x < left + 24; ++x) {
+                const bool notch = y >= 16 && x - left >= 10 && x - left < 14, bar = x >= 40 && x <= 44;
+                if (!notch && !bar) ids[(size_t)y * W + x] = 1;
+            }
+        s.label_ids.push_back(ids);
+    }
+    s.object_motion.assign(1, std::vector<std::array<float, 3>>((size_t)s.frames - 1, {3.f, 0.f, 1.f}));
+    return s;
+}
+
+TEST_CASE("train: the masks' occluders are what crosses an object, not the object's own notch") {
+    // The bar hides the columns of the rectangle it covers (frames 5-12); the rectangle moves 3 px a frame, so
+    // the frames before and after show those columns. At frames 6 and 7 the bar's pixels inside the
+    // rectangle, less the column next to the mask on each side (41-43, rows 10-19), are occluders. Frames with
+    // fewer than four frames before or after them hold none (0-3, 10-13), nor frame 4 (the bar is beside the
+    // rectangle then). The notch moves with the rectangle and is never covered: nothing but the bar is marked.
+    const Scene s = rectangle_behind_bar_scene();
+    const int W = s.width;
+    const auto occ = mask_occluders(s);
+    REQUIRE((int)occ.size() == s.frames);
+    for (int t = 0; t < s.frames; ++t) {
+        int on_bar = 0, elsewhere = 0;
+        for (int y = 0; y < s.height; ++y)
+            for (int x = 0; x < W; ++x)
+                if (occ[(size_t)t][(size_t)y * W + x]) (x >= 41 && x <= 43 && y >= 10 && y < 20 ? on_bar : elsewhere) += 1;
+        CAPTURE(t);
+        CHECK(elsewhere == 0);
+        if (t == 6 || t == 7) CHECK(on_bar == 30);
+        else if (t < 5 || t > 9) CHECK(on_bar == 0);
+    }
+    // The layered depth puts them in front of the object: 0.4 against the object's 0.5 and the background's 1.
+    Scene l = s;
+    REQUIRE(layered_depth_from_masks(l, true));
+    CHECK(l.depth[6][(size_t)14 * W + 42] == kLayerOccluder);
+    CHECK(l.depth[6][(size_t)14 * W + 30] == kLayerObject);
+    CHECK(l.depth[4][(size_t)14 * W + 42] == kLayerBackground);
+    Scene plain = s;
+    REQUIRE(layered_depth_from_masks(plain, false));
+    CHECK(plain.depth[6][(size_t)14 * W + 42] == kLayerBackground);
+}
+
+TEST_CASE("train: background tracks over the masks' occluders start in front, and objects' targets behind them stay") {
+    // rectangle_behind_bar_scene with its layered depth. A background track on the bar inside the
+    // rectangle's rows (42, 14), seen in every frame, lies on an occluder at frames 6 and 7: it starts in
+    // front of the object (lifted depth 0.2) at every frame; one on the bar below the rectangle (42, 25)
+    // stays behind (2). An object seed at (24, 14) seen at frame 0 only is carried with the rectangle
+    // (24 + 3t) and lands on the bar's occluder pixels at frame 6 (x 42): with the occluders it stays there
+    // (hidden), so its straight path is kept; without them it is snapped to the mask's edge at frame 6.
+    for (bool occluders : {true, false}) {
+        Scene s = rectangle_behind_bar_scene();
+        REQUIRE(layered_depth_from_masks(s, occluders));
+        const size_t T = (size_t)s.frames;
+        const std::vector<std::array<float, 2>> pts = {{42.f, 14.f}, {42.f, 25.f}, {24.f, 14.f}};
+        s.track_points = (int)pts.size();
+        std::vector<float> tr(T * pts.size() * 4, 0.f);
+        for (size_t t = 0; t < T; ++t)
+            for (size_t p = 0; p < pts.size(); ++p) {
+                float* a = &tr[(t * pts.size() + p) * 4];
+                a[0] = pts[p][0], a[1] = pts[p][1], a[2] = (p < 2 || t == 0) ? 1.f : 0.f, a[3] = 1.f;
+            }
+        s.tracks[0] = tr;
+        TrainConfig cfg = carry_config(3);
+        for_each_device([&](Runtime& rt) {
+            std::string how;
+            const auto m = initialise_model(rt, s, cfg, &how);
+            REQUIRE(m.count == 3);
+            CHECK((how.find("background tracks over occluders in front") != std::string::npos) == occluders);
+            auto z_at = [&](size_t i, int t) {
+                const auto b = trajectory_basis(m.config.P, m.config.L, m.config.tau(t));
+                double z = m.means[3 * i + 2];
+                for (int j = 0; j < m.config.nb(); ++j) z += b[j] * m.pos_coefs[(i * m.config.nb() + j) * 3 + 2];
+                return z;
+            };
+            size_t front = 3, below = 3, obj = 3;
+            for (size_t i = 0; i < 3; ++i) {
+                const double x = pixel_at(m, s, i, 0, 0), y = pixel_at(m, s, i, 0, 1);
+                if (std::abs(x - 42) < 0.5) (y < 20 ? front : below) = i;
+                else obj = i;
+            }
+            REQUIRE(front < 3);
+            REQUIRE(below < 3);
+            REQUIRE(obj < 3);
+            MESSAGE("occluders " << occluders << ": depth of the track over the bar " << z_at(front, 0) << " / "
+                                 << z_at(front, 7) << ", below it " << z_at(below, 7) << "; the object seed's x at frame 6 "
+                                 << pixel_at(m, s, obj, 6, 0));
+            for (int t : {0, 6, 13}) {
+                CHECK(std::abs(z_at(front, t) - (occluders ? 0.2 : 2.0)) < 1e-3);
+                CHECK(std::abs(z_at(below, t) - 2.0) < 1e-3);
+                CHECK(z_at(obj, t) < 0.6);  // the object's layer
+            }
+            if (occluders) CHECK(std::abs(pixel_at(m, s, obj, 6, 0) - 42.0) < 0.05);
+            else CHECK(std::abs(pixel_at(m, s, obj, 6, 0) - 42.0) > 0.3);
+        });
+    }
 }
 
 TEST_CASE("train: co-moving neighbours do not carry an object's seed off its mask") {

@@ -185,7 +185,7 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
     const bool real = !w.scene_dir.empty();
     Scene scene = real ? load_scene(w.scene_dir) : synthetic_scene(w);
     const TrainConfig cfg = bench_train_config(w);
-    if (real && cfg.use_depth && cfg.depth_from_masks) layered_depth_from_masks(scene);  // as vgr fit does
+    if (real && cfg.use_depth && cfg.depth_from_masks) layered_depth_from_masks(scene, cfg.depth_occluders);  // as vgr fit does
     const ModelConfig mc = model_config(scene, cfg);
     RuntimeOptions ro;
     ro.profiling = true;

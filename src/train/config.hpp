@@ -27,6 +27,10 @@ struct TrainConfig {
     bool use_depth = true, use_flow = true, use_arap = true, use_labels = true, use_features = true;
     // Without a depth prior, masks give a layered one (objects in front of the background; scene.hpp).
     bool depth_from_masks = true;
+    // In that layered depth, background pixels that hide part of an object in front of it (mask_occluders,
+    // scene.hpp: a trunk the masks call background crossing the object); the initialisation gives the
+    // background tracks that pass over them that depth and leaves an object's targets hidden behind them.
+    bool depth_occluders = true;
     // The depth loss moves each Gaussian's depth only, not its opacity, position or shape (the rendered depth
     // blended with opacity detached, SplatConfig::depth_detached; docs/training.md has the measurement).
     bool depth_detached = true;

@@ -35,21 +35,33 @@ ModelConfig model_config(const Scene& s, const TrainConfig& cfg) {
 
 namespace {
 
-// Depth prior -> z in [0.5, 2] by the clip's 2nd and 98th percentiles.
+// Depth prior -> z in [0.5, 2] by the clip's 2nd and 98th percentiles. The masks' layered depth maps its
+// levels exactly: objects 0.5, background 2, occluders in front of the objects (kLiftedOccluder).
 struct DepthMap {
-    double lo = 0, hi = 1;
+    double lo = 0, hi = 1, lowest = 0;  // lowest: the clamp's lower end, in units of hi - lo from lo
     bool on = false;
     float z(const Scene& s, int t, float x, float y) const {
         if (!on) return 1.0f;
         const int xi = std::clamp((int)std::lround(x), 0, s.width - 1), yi = std::clamp((int)std::lround(y), 0, s.height - 1);
         const double d = s.depth[t][(size_t)yi * s.width + xi];
-        return (float)(0.5 + 1.5 * std::clamp((d - lo) / std::max(hi - lo, 1e-12), 0.0, 1.0));
+        return (float)(0.5 + 1.5 * std::clamp((d - lo) / std::max(hi - lo, 1e-12), lowest, 1.0));
+    }
+    // Whether the masks' layered depth marks an occluder at (x, y) of frame t (mask_occluders).
+    static bool occluder(const Scene& s, int t, float x, float y) {
+        if (s.depth_source != "masks" || !s.has_depth()) return false;
+        const int xi = std::clamp((int)std::lround(x), 0, s.width - 1), yi = std::clamp((int)std::lround(y), 0, s.height - 1);
+        return s.depth[t][(size_t)yi * s.width + xi] < 0.5f * (kLayerOccluder + kLayerObject);
     }
 };
 
 DepthMap depth_map(const Scene& s) {
     DepthMap m;
     if (!s.has_depth()) return m;
+    if (s.depth_source == "masks") {
+        m.lo = kLayerObject, m.hi = kLayerBackground, m.on = true;
+        m.lowest = (kLayerOccluder - kLayerObject) / (kLayerBackground - kLayerObject);
+        return m;
+    }
     std::vector<float> sample;
     for (const auto& d : s.depth)
         for (size_t i = 0; i < d.size(); i += 7) sample.push_back(d[i]);
@@ -69,6 +81,10 @@ constexpr float kHidePx = 3.f, kHideDepth = 2.75f;
 // moving (lifted depths span [0.5, 2]); a larger jump is the depth of something else at the tracked position
 // (an occluder the prior missed, a boundary), and the depth before it is held instead.
 constexpr float kMaxDepthStep = 0.2f;
+
+// How many frames a background track must be seen on an occluder of the masks' layered depth to be put in
+// front (one could be a stray pixel of mask_occluders).
+constexpr int kOccluderFrames = 2;
 
 // Walks seed i's lifted depths X[t, 3i + 2] out from its query frame q in both directions, holding the last
 // accepted depth over every jump larger than max_step.
@@ -343,6 +359,8 @@ void snap_to_masks(const Scene& s, const MaskMoments& mm, const std::vector<int>
                 const double x = (p[0] + 1.0) * 0.5 * W - 0.5, y = (p[1] + 1.0) * 0.5 * H - 0.5;
                 const int xi = (int)std::lround(x), yi = (int)std::lround(y);
                 if (xi < 0 || yi < 0 || xi >= W || yi >= H || ids[(size_t)yi * W + xi] != 0) continue;
+                // Behind an occluder the layered depth shows in front of the object: hidden there, not misplaced.
+                if (DepthMap::occluder(s, t, (float)x, (float)y)) continue;
                 if (!built) {
                     // Zeros at k's pixels; each pixel's label names its nearest zero pixel.
                     pts.clear();
@@ -491,6 +509,7 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
         std::vector<float> px(T), py(T);
         std::vector<uint8_t> known(T);
         std::vector<int> seed_obj(n);  // each seed's object (0: the background)
+        size_t front_seeds = 0;         // background seeds put in front on occluders
         for (size_t i = 0; i < n; ++i) {
             const auto& sd = seeds[i];
             const auto& tr = s.tracks.at(sd.t);
@@ -550,8 +569,22 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                 X[(size_t)t * 3 * n + 3 * i + 2] = dm.z(s, w, at(w)[0], at(w)[1]);
             }
             if (cfg.init_depth_hold) hold_depth_jumps(X, T, n, i, sd.t, kMaxDepthStep);
+            if (obj == 0 && dm.on && s.depth_source == "masks") {
+                // A background track seen on an occluder of the masks' layered depth in kOccluderFrames frames
+                // or more is that occluder's surface: in front of the objects in every frame, so that it hides
+                // them where it crosses them, and not only in the frames the masks show it doing so.
+                int on_occluder = 0;
+                for (int t = 0; t < T; ++t)
+                    if (visible[t] && DepthMap::occluder(s, t, at(t)[0], at(t)[1])) ++on_occluder;
+                if (on_occluder >= kOccluderFrames) {
+                    const float zf = (float)(0.5 + 1.5 * dm.lowest);
+                    for (int t = 0; t < T; ++t) X[(size_t)t * 3 * n + 3 * i + 2] = zf;
+                    ++front_seeds;
+                }
+            }
             for (int c = 0; c < 3; ++c) m.colors[3 * i + c] = colour(sd.t, sd.x, sd.y, c);
         }
+        if (front_seeds) method += ", " + std::to_string(front_seeds) + " background tracks over occluders in front";
         if (centroids && cfg.init_mask_snap) snap_to_masks(s, *centroids, seed_obj, X, n, hide ? kHidePx : 0.f, kHideDepth);
         const int K = 1 + NB;
         Eigen::MatrixXd Am(T, K);

@@ -230,13 +230,93 @@ Scene load_scene(const std::string& dir) {
     return s;
 }
 
-bool layered_depth_from_masks(Scene& s) {
+std::vector<std::vector<uint8_t>> mask_occluders(const Scene& s) {
+    const int T = s.frames, W = s.width, H = s.height;
+    const size_t hw = (size_t)W * H;
+    std::vector<std::vector<uint8_t>> occ((size_t)T, std::vector<uint8_t>(hw, 0));
+    if ((int)s.label_ids.size() != T) return occ;
+    std::vector<uint8_t> before(hw), after(hw), cand(hw);
+    std::vector<int> stack, piece;
+    for (int k = 1; k <= s.objects; ++k) {
+        // The object's place in each frame: its centroid, and its offset from frame 0 along the pair motions
+        // (the registered translation where prep kept one, else the centroid's shift; 0 across frames
+        // without the mask).
+        std::vector<double> cx((size_t)T, 0), cy((size_t)T, 0), cnt((size_t)T, 0);
+        for (int t = 0; t < T; ++t)
+            for (size_t p = 0; p < hw; ++p)
+                if (s.label_ids[t][p] == k) cx[t] += (double)(p % W), cy[t] += (double)(p / W), cnt[t] += 1;
+        for (int t = 0; t < T; ++t)
+            if (cnt[t] > 0) cx[t] /= cnt[t], cy[t] /= cnt[t];
+        std::vector<double> ox((size_t)T, 0), oy((size_t)T, 0);
+        const auto* reg = (size_t)k <= s.object_motion.size() ? &s.object_motion[(size_t)k - 1] : nullptr;
+        for (int t = 0; t + 1 < T; ++t) {
+            double dx = 0, dy = 0;
+            if (reg && (*reg)[(size_t)t][2] > 0.5f) dx = (*reg)[(size_t)t][0], dy = (*reg)[(size_t)t][1];
+            else if (cnt[t] > 0 && cnt[t + 1] > 0) dx = cx[t + 1] - cx[t], dy = cy[t + 1] - cy[t];
+            ox[t + 1] = ox[t] + dx, oy[t + 1] = oy[t] + dy;
+        }
+        for (int t = 0; t < T; ++t) {
+            if (cnt[t] == 0) continue;
+            std::fill(before.begin(), before.end(), 0);
+            std::fill(after.begin(), after.end(), 0);
+            for (int u = std::max(0, t - kOccluderWindow); u <= std::min(T - 1, t + kOccluderWindow); ++u) {
+                if (u == t || cnt[u] == 0) continue;
+                auto& votes = u < t ? before : after;
+                const int sx = (int)std::lround(ox[t] - ox[u]), sy = (int)std::lround(oy[t] - oy[u]);
+                for (size_t p = 0; p < hw; ++p) {
+                    if (s.label_ids[u][p] != k) continue;
+                    const int x = (int)(p % W) + sx, y = (int)(p / W) + sy;
+                    if (x >= 0 && y >= 0 && x < W && y < H) votes[(size_t)y * W + x] += 1;
+                }
+            }
+            const auto& ids = s.label_ids[t];
+            for (int y = 0; y < H; ++y)
+                for (int x = 0; x < W; ++x) {
+                    const size_t p = (size_t)y * W + x;
+                    bool ok = ids[p] == 0 && before[p] >= kOccluderVotes && after[p] >= kOccluderVotes;
+                    for (int dy = -1; ok && dy <= 1; ++dy)
+                        for (int dx = -1; ok && dx <= 1; ++dx) {
+                            const int xx = x + dx, yy = y + dy;
+                            if (xx >= 0 && yy >= 0 && xx < W && yy < H && ids[(size_t)yy * W + xx] == k) ok = false;
+                        }
+                    cand[p] = ok ? 1 : 0;
+                }
+            // Pieces (4-connected) of at least kOccluderMinArea pixels.
+            for (size_t p0 = 0; p0 < hw; ++p0) {
+                if (cand[p0] != 1) continue;
+                piece.clear();
+                stack.assign(1, (int)p0);
+                cand[p0] = 2;
+                while (!stack.empty()) {
+                    const int p = stack.back();
+                    stack.pop_back();
+                    piece.push_back(p);
+                    const int x = p % W, y = p / W;
+                    const int nb[4][2] = {{x - 1, y}, {x + 1, y}, {x, y - 1}, {x, y + 1}};
+                    for (const auto& q : nb)
+                        if (q[0] >= 0 && q[1] >= 0 && q[0] < W && q[1] < H && cand[(size_t)q[1] * W + q[0]] == 1) {
+                            cand[(size_t)q[1] * W + q[0]] = 2;
+                            stack.push_back(q[1] * W + q[0]);
+                        }
+                }
+                if ((int)piece.size() >= kOccluderMinArea)
+                    for (int p : piece) occ[(size_t)t][(size_t)p] = 1;
+            }
+        }
+    }
+    return occ;
+}
+
+bool layered_depth_from_masks(Scene& s, bool occluders) {
     if (s.has_depth() || s.objects == 0) return false;
     const size_t hw = (size_t)s.width * s.height;
-    s.depth.assign(s.frames, std::vector<float>(hw, 1.0f));
+    const auto occ = occluders ? mask_occluders(s) : std::vector<std::vector<uint8_t>>{};
+    s.depth.assign(s.frames, std::vector<float>(hw, kLayerBackground));
     for (int t = 0; t < s.frames; ++t)
-        for (size_t p = 0; p < hw; ++p)
-            if (s.label_ids[t][p] > 0) s.depth[t][p] = 0.5f;
+        for (size_t p = 0; p < hw; ++p) {
+            if (s.label_ids[t][p] > 0) s.depth[t][p] = kLayerObject;
+            else if (!occ.empty() && occ[(size_t)t][p]) s.depth[t][p] = kLayerOccluder;
+        }
     s.depth_source = "masks";
     return true;
 }

@@ -48,9 +48,23 @@ constexpr float kMaxTrackPixels = 1e6f;
 // confidence in [0, 1], positions within 1e6 px, query frames inside the clip).
 Scene load_scene(const std::string& dir);
 
+// The levels of the masks' layered depth (larger = farther, as depth priors are): occluders, objects,
+// background.
+constexpr float kLayerOccluder = 0.4f, kLayerObject = 0.5f, kLayerBackground = 1.0f;
+
 // A layered relative depth from the masks, for scenes without a depth prior: every object in front of the
-// background (objects 0.5, background 1.0; larger = farther, as depth priors are). Objects are not ordered
-// among themselves. Returns false (and changes nothing) when the scene has a depth prior or no masks.
-bool layered_depth_from_masks(Scene& s);
+// background (kLayerObject, kLayerBackground). Objects are not ordered among themselves. With `occluders`,
+// background pixels that cover an object (mask_occluders) are put in front of it (kLayerOccluder). Returns
+// false (and changes nothing) when the scene has a depth prior or no masks.
+bool layered_depth_from_masks(Scene& s, bool occluders);
+
+// The background pixels of each frame that hide part of an object, [T] of [H,W] (1: occluder): pixels the
+// masks call background that the object's mask, moved with the object (its registered motion, else its
+// centroid's), covers in at least kOccluderVotes of the kOccluderWindow frames before and as many of those
+// after, at least one pixel from the frame's own mask (its edge moves with the masks' noise), in pieces of
+// at least kOccluderMinArea pixels. A pole or trunk crossing the object cuts its mask for a few frames while
+// the object is seen whole on both sides; a concavity of the object's outline is not filled from both.
+constexpr int kOccluderWindow = 6, kOccluderVotes = 4, kOccluderMinArea = 6;
+std::vector<std::vector<uint8_t>> mask_occluders(const Scene& s);
 
 }  // namespace vgr
