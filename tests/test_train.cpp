@@ -2326,6 +2326,11 @@ TEST_CASE("train: the masks' occluders are what crosses an object, not the objec
     CHECK(l.depth[6][(size_t)14 * W + 42] == kLayerOccluder);
     CHECK(l.depth[6][(size_t)14 * W + 30] == kLayerObject);
     CHECK(l.depth[4][(size_t)14 * W + 42] == kLayerBackground);
+    // The mask term does not pull the object's Gaussians out from behind them (as on another object's mask).
+    const auto field = mask_distance_field(l);
+    const size_t hw = (size_t)W * s.height;
+    CHECK(field[6 * hw + (size_t)14 * W + 42] == GaussMaskLoss::kOther);
+    CHECK(field[4 * hw + (size_t)14 * W + 42] == 3 * GaussMaskLoss::kScale);  // beside the rectangle (39) then
     Scene plain = s;
     REQUIRE(layered_depth_from_masks(plain, false));
     CHECK(plain.depth[6][(size_t)14 * W + 42] == kLayerBackground);

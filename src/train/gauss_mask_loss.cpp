@@ -32,8 +32,10 @@ std::vector<uint16_t> mask_distance_field(const Scene& s) {
                 for (int x = 0; x < W; ++x) {
                     const size_t p = (size_t)y * W + x;
                     const float d = std::round(dist.at<float>(y, x) * GaussMaskLoss::kScale);
-                    o[p] = ids[p] != 0 && ids[p] != k + 1 ? GaussMaskLoss::kOther
-                                                          : (uint16_t)std::min(d, (float)(GaussMaskLoss::kOther - 1));
+                    // Another object's pixels, and occluders of the masks' layered depth: k may be hidden there.
+                    o[p] = (ids[p] != 0 && ids[p] != k + 1) || is_mask_occluder(s, t, p)
+                               ? GaussMaskLoss::kOther
+                               : (uint16_t)std::min(d, (float)(GaussMaskLoss::kOther - 1));
                 }
         }
     return out;

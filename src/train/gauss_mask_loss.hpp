@@ -14,8 +14,9 @@
 namespace vgr {
 
 // The distance field the term reads: [objects, T, H, W] of the distance in px from object k's mask at frame t
-// (0 on the mask) in units of 1/32 px, at most 65533; 65534 on another object's mask (k may be hidden behind
-// it there: no pull); 65535 everywhere in frames where k is not seen.
+// (0 on the mask) in units of 1/32 px, at most 65533; 65534 on another object's mask and on the occluders of
+// the masks' layered depth (k may be hidden behind them there: no pull); 65535 everywhere in frames where k
+// is not seen.
 std::vector<uint16_t> mask_distance_field(const Scene& s);
 
 class GaussMaskLoss {

@@ -48,9 +48,8 @@ struct DepthMap {
     }
     // Whether the masks' layered depth marks an occluder at (x, y) of frame t (mask_occluders).
     static bool occluder(const Scene& s, int t, float x, float y) {
-        if (s.depth_source != "masks" || !s.has_depth()) return false;
         const int xi = std::clamp((int)std::lround(x), 0, s.width - 1), yi = std::clamp((int)std::lround(y), 0, s.height - 1);
-        return s.depth[t][(size_t)yi * s.width + xi] < 0.5f * (kLayerOccluder + kLayerObject);
+        return is_mask_occluder(s, t, (size_t)yi * s.width + xi);
     }
 };
 

@@ -68,4 +68,10 @@ bool layered_depth_from_masks(Scene& s, bool occluders);
 constexpr int kOccluderWindow = 6, kOccluderVotes = 4, kOccluderMinArea = 6;
 std::vector<std::vector<uint8_t>> mask_occluders(const Scene& s);
 
+// Whether pixel p of frame t is an occluder of the masks' layered depth (layered_depth_from_masks with
+// occluders): false for any other depth prior.
+inline bool is_mask_occluder(const Scene& s, int t, size_t p) {
+    return s.depth_source == "masks" && s.has_depth() && s.depth[(size_t)t][p] < 0.5f * (kLayerOccluder + kLayerObject);
+}
+
 }  // namespace vgr
