@@ -36,16 +36,15 @@ ModelConfig model_config(const Scene& s, const TrainConfig& cfg) {
 namespace {
 
 // Depth prior -> z in [0.5, 2] by the clip's 2nd and 98th percentiles. The masks' layered depth maps its
-// levels exactly, its nearest level present to 0.5 and the background to 2: objects 0.5 (1 where the scene
-// has occluders, which lift to 0.5).
+// levels exactly: objects 0.5, background 2, occluders in front of the objects (kLiftedOccluder).
 struct DepthMap {
-    double lo = 0, hi = 1;
+    double lo = 0, hi = 1, lowest = 0;  // lowest: the clamp's lower end, in units of hi - lo from lo
     bool on = false;
     float z(const Scene& s, int t, float x, float y) const {
         if (!on) return 1.0f;
         const int xi = std::clamp((int)std::lround(x), 0, s.width - 1), yi = std::clamp((int)std::lround(y), 0, s.height - 1);
         const double d = s.depth[t][(size_t)yi * s.width + xi];
-        return (float)(0.5 + 1.5 * std::clamp((d - lo) / std::max(hi - lo, 1e-12), 0.0, 1.0));
+        return (float)(0.5 + 1.5 * std::clamp((d - lo) / std::max(hi - lo, 1e-12), lowest, 1.0));
     }
     // Whether the masks' layered depth marks an occluder at (x, y) of frame t (mask_occluders).
     static bool occluder(const Scene& s, int t, float x, float y) {
@@ -58,10 +57,8 @@ DepthMap depth_map(const Scene& s) {
     DepthMap m;
     if (!s.has_depth()) return m;
     if (s.depth_source == "masks") {
-        bool occluders = false;
-        for (int t = 0; t < s.frames && !occluders; ++t)
-            for (size_t p = 0; p < s.depth[(size_t)t].size() && !occluders; ++p) occluders = is_mask_occluder(s, t, p);
-        m.lo = occluders ? kLayerOccluder : kLayerObject, m.hi = kLayerBackground, m.on = true;
+        m.lo = kLayerObject, m.hi = kLayerBackground, m.on = true;
+        m.lowest = (kLayerOccluder - kLayerObject) / (kLayerBackground - kLayerObject);
         return m;
     }
     std::vector<float> sample;
@@ -579,7 +576,8 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
                 for (int t = 0; t < T; ++t)
                     if (visible[t] && DepthMap::occluder(s, t, at(t)[0], at(t)[1])) ++on_occluder;
                 if (on_occluder >= kOccluderFrames) {
-                    for (int t = 0; t < T; ++t) X[(size_t)t * 3 * n + 3 * i + 2] = 0.5f;  // kLayerOccluder, lifted
+                    const float zf = (float)(0.5 + 1.5 * dm.lowest);
+                    for (int t = 0; t < T; ++t) X[(size_t)t * 3 * n + 3 * i + 2] = zf;
                     ++front_seeds;
                 }
             }

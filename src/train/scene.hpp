@@ -49,10 +49,9 @@ constexpr float kMaxTrackPixels = 1e6f;
 Scene load_scene(const std::string& dir);
 
 // The levels of the masks' layered depth (larger = farther, as depth priors are): occluders, objects,
-// background. Lifted to z (init.cpp) they are 0.5, 1 and 2 where the scene has occluders (0.5 and 2
-// without): an object behind an occluder starts 0.5 behind it, past the read-out's occlusion margin
-// (0.2 of the depths' span: docs/tracking.md) also after the fit has moved the object's depth a little.
-constexpr float kLayerOccluder = 0.25f, kLayerObject = 0.5f, kLayerBackground = 1.0f;
+// background. Lifted to z (init.cpp) they are 0.1, 0.5 and 2: an object behind an occluder lies 0.4
+// behind it, past the read-out's occlusion margin (0.2 of the depths' span, 1.5: docs/tracking.md).
+constexpr float kLayerOccluder = 11.f / 30.f, kLayerObject = 0.5f, kLayerBackground = 1.0f;
 
 // A layered relative depth from the masks, for scenes without a depth prior: every object in front of the
 // background (kLayerObject, kLayerBackground). Objects are not ordered among themselves. With `occluders`,
