@@ -3,7 +3,8 @@
 # Queries as `vgr eval` makes them (every max(2, min(W, H) / 40) px inside a mask, in every T/4-th frame),
 # tracked with `vgr track --details`; the pairs (query, later frame where the point is visible) split by the
 # query's place (line: the mask at most 1.5 px thick around it; boundary: within 1.5 px of its edge; inner),
-# the off-mask pairs' distance from the mask, the miss rate per frame, and for the frames of --frames A:B
+# the off-mask pairs' distance from the mask, the pairs read hidden on and off the object's mask (on it, the
+# frame shows the point's object there), the miss rate per frame, and for the frames of --frames A:B
 # the depth behind what is drawn (`behind` x the depth span, i.e. z - depth) and the share, on and off the
 # mask. Needs python3-opencv and NumPy.
 # Usage: bench/adherence_breakdown.py SCENE MODEL OUT_PREFIX [VGR] [--frames A:B ...] [-- TRACK_ARGS...]
@@ -37,7 +38,7 @@ for r in csv.DictReader(open(out + "_why.csv")):
     why[(int(r["query"]), int(r["t"]))] = (float(r["z"]) - float(r["depth"]), float(r["share"]))
 inside = [cv2.distanceTransform((m > 0).astype(np.uint8), cv2.DIST_L2, 3) for m in M]
 outside = [cv2.distanceTransform((m == 0).astype(np.uint8), cv2.DIST_L2, 3) for m in M]
-cats, off, frame = {}, [], np.zeros((T, 2))
+cats, off, frame, hidden = {}, [], np.zeros((T, 2)), [0, 0]
 near = {rg: ([], []) for rg in ranges}
 for i, (tq, x, y) in enumerate(Q):
     k, d = M[tq][y, x], inside[tq]
@@ -51,6 +52,8 @@ for i, (tq, x, y) in enumerate(Q):
         for (a, b), (ons, offs) in near.items():
             if a <= t <= b and t > tq and seen:
                 (ons if on else offs).append(why[(i, t)])
+        if t > tq and occ and seen:
+            hidden[0 if on else 1] += 1  # read hidden where the frame shows the point's object, or elsewhere
         if t <= tq or occ:
             continue
         c[1] += 1
@@ -60,6 +63,7 @@ for i, (tq, x, y) in enumerate(Q):
             off.append(outside[t][fy, fx])
 n, hit = sum(c[1] for c in cats.values()), sum(c[2] for c in cats.values())
 print("adherence %.4f over %d pairs" % (hit / n, n))
+print("read hidden: %d pairs on the object's mask, %d off it" % tuple(hidden))
 for k, c in cats.items():
     print("%-8s queries %d pairs %d rate %.3f" % (k, c[0], c[1], c[2] / max(1, c[1])))
 off = np.array(off)
