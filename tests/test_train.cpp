@@ -2391,6 +2391,30 @@ TEST_CASE("train: background tracks over the masks' occluders start in front, an
     }
 }
 
+TEST_CASE("train: the masks' layered depth sets the initial depths; the depth loss runs on it only when asked") {
+    // make_scene's clip without its depth prior: the masks' layered depth stands in. By default the step's
+    // depth term is off on it (mask_depth_loss false), and on with mask_depth_loss; a real depth prior keeps it.
+    auto d = test::scratch_dir("mask-depth-loss");
+    const Scene prior = load_scene(make_scene(d, 6, 48, 32).string());
+    Scene layered = prior;
+    layered.depth.clear();
+    REQUIRE(layered_depth_from_masks(layered, true));
+    for_each_device([&](Runtime& rt) {
+        for (const Scene* s : {(const Scene*)&layered, &prior})
+            for (bool on : {false, true}) {
+                TrainConfig cfg;
+                cfg.P = 2, cfg.L = 2, cfg.init_gaussians = 300, cfg.mask_depth_loss = on;
+                const HostModel init = initialise_model(rt, *s, cfg);
+                FitState st(rt, *s, cfg, init);
+                const double depth = st.loss(1, 4).depth;
+                CAPTURE(s->depth_source);
+                CAPTURE(on);
+                if (s == &layered && !on) CHECK(depth == 0.0);
+                else CHECK(depth > 0.0);
+            }
+    });
+}
+
 TEST_CASE("train: co-moving neighbours do not carry an object's seed off its mask") {
     // 48x32, 12 frames, no depth prior, one object: an 8x8 square (rows 8-15) whose left edge is at 6 + 2t.
     // Query frame 5 has a seed on it at (10 + 2t, 12) visible at frames 4-6 only, and two tracks beside it

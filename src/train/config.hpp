@@ -31,6 +31,11 @@ struct TrainConfig {
     // scene.hpp: a trunk the masks call background crossing the object); the initialisation gives the
     // background tracks that pass over them that depth and leaves an object's targets hidden behind them.
     bool depth_occluders = true;
+    // The depth loss on that layered depth too. Off: the layers set the initial depths only. The loss
+    // normalises a map by its median and mean absolute deviation (losses.md); with most pixels on one
+    // layer that deviation is small, and the loss pushed the objects ever nearer (libby's dog from 0.5 to a
+    // median 0.2 over a fit), level with the occluders in front of them (docs/RESULTS.md).
+    bool mask_depth_loss = false;
     // The depth loss moves each Gaussian's depth only, not its opacity, position or shape (the rendered depth
     // blended with opacity detached, SplatConfig::depth_detached; docs/training.md has the measurement).
     bool depth_detached = true;

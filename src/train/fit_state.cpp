@@ -90,7 +90,7 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
             label_w_.push_back(rt.upload(w, "label.pix_w"));
         }
     if (mc_.features > 0) feature_w_ = rt.upload(std::vector<float>(2 * (size_t)mc_.features, 1.f), "feature.pix_w");
-    use_depth_ = cfg.use_depth && cfg.w_depth > 0 && s.has_depth();
+    use_depth_ = cfg.use_depth && cfg.w_depth > 0 && s.has_depth() && (s.depth_source != "masks" || cfg.mask_depth_loss);
     if (use_depth_)
         for (int t = 0; t < s.frames; ++t) {
             auto raw = rt.upload(s.depth[t], "depth.prior");
