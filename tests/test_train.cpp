@@ -1760,6 +1760,13 @@ double pixel_at(const HostModel& m, const Scene& s, size_t i, int t, int c) {
     return (mu[c] + 1) * (c == 0 ? s.width : s.height) / 2 - 0.5;
 }
 
+// The depth (z) of Gaussian i of model m at frame t.
+double depth_at(const HostModel& m, size_t i, int t) {
+    double mu[3];
+    position_at(m, i, trajectory_basis(m.config.P, m.config.L, m.config.tau(t)), mu);
+    return mu[2];
+}
+
 // A W x H scene of T frames of uniform noise (frame t drawn with seed image_seed + t), nothing else yet.
 Scene noise_scene(int W, int H, int T, uint32_t image_seed) {
     Scene s;
@@ -2255,12 +2262,7 @@ TEST_CASE("train: with the masks' layered depth a carried target far off its mas
             const auto m = initialise_model(rt, s, cfg, &how);
             REQUIRE(m.count == 2);
             CHECK((how.find("hidden behind the background") != std::string::npos) == hide);
-            auto z_at = [&](size_t i, int t) {
-                const auto b = trajectory_basis(m.config.P, m.config.L, m.config.tau(t));
-                double z = m.means[3 * i + 2];
-                for (int j = 0; j < m.config.nb(); ++j) z += b[j] * m.pos_coefs[(i * m.config.nb() + j) * 3 + 2];
-                return z;
-            };
+            auto z_at = [&](size_t i, int t) { return depth_at(m, i, t); };
             const size_t mid = pixel_at(m, s, 0, 0, 1) > 10 ? 0 : 1, top = 1 - mid;
             MESSAGE("init_mask_hide " << hide << ": row 14 seed x at frame 11 " << pixel_at(m, s, mid, 11, 0) << ", depth at frames 0 / 11 "
                                       << z_at(mid, 0) << " / " << z_at(mid, 11) << "; row 5 seed x " << pixel_at(m, s, top, 11, 0)
@@ -2362,12 +2364,7 @@ TEST_CASE("train: background tracks over the masks' occluders start in front, an
             const auto m = initialise_model(rt, s, cfg, &how);
             REQUIRE(m.count == 3);
             CHECK((how.find("background tracks over occluders in front") != std::string::npos) == occluders);
-            auto z_at = [&](size_t i, int t) {
-                const auto b = trajectory_basis(m.config.P, m.config.L, m.config.tau(t));
-                double z = m.means[3 * i + 2];
-                for (int j = 0; j < m.config.nb(); ++j) z += b[j] * m.pos_coefs[(i * m.config.nb() + j) * 3 + 2];
-                return z;
-            };
+            auto z_at = [&](size_t i, int t) { return depth_at(m, i, t); };
             size_t front = 3, below = 3, obj = 3;
             for (size_t i = 0; i < 3; ++i) {
                 const double x = pixel_at(m, s, i, 0, 0), y = pixel_at(m, s, i, 0, 1);
