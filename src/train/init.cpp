@@ -36,7 +36,8 @@ ModelConfig model_config(const Scene& s, const TrainConfig& cfg) {
 namespace {
 
 // Depth prior -> z in [0.5, 2] by the clip's 2nd and 98th percentiles. The masks' layered depth maps its
-// levels exactly: objects 0.5, background 2, occluders in front of the objects (kLiftedOccluder).
+// levels exactly: objects 0.5, background 2, occluders 0.1 in front of the objects (also where the objects
+// cover under 2% of the clip, which the percentiles collapsed onto the background).
 struct DepthMap {
     double lo = 0, hi = 1, lowest = 0;  // lowest: the clamp's lower end, in units of hi - lo from lo
     bool on = false;
