@@ -2388,7 +2388,7 @@ TEST_CASE("train: background tracks over the masks' occluders start in front, an
     }
 }
 
-TEST_CASE("train: the masks' layered depth sets the initial depths; the depth loss runs on it only when asked") {
+TEST_CASE("train: the masks' layered depth sets the initial depths, and the depth loss runs on it only when asked") {
     // make_scene's clip without its depth prior: the masks' layered depth stands in. By default the step's
     // depth term is off on it (mask_depth_loss false), and on with mask_depth_loss; a real depth prior keeps it.
     auto d = test::scratch_dir("mask-depth-loss");
