@@ -262,7 +262,9 @@ std::vector<std::vector<uint8_t>> mask_occluders(const Scene& s) {
             for (int u = std::max(0, t - kOccluderWindow); u <= std::min(T - 1, t + kOccluderWindow); ++u) {
                 if (u == t || cnt[u] == 0) continue;
                 auto& votes = u < t ? before : after;
-                const int sx = (int)std::lround(ox[t] - ox[u]), sy = (int)std::lround(oy[t] - oy[u]);
+                const double fx = ox[t] - ox[u], fy = oy[t] - oy[u];
+                if (!(std::abs(fx) < W && std::abs(fy) < H)) continue;  // moved out of the image (or not finite)
+                const int sx = (int)std::lround(fx), sy = (int)std::lround(fy);
                 for (size_t p = 0; p < hw; ++p) {
                     if (s.label_ids[u][p] != k) continue;
                     const int x = (int)(p % W) + sx, y = (int)(p / W) + sy;

@@ -100,7 +100,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
         VGR_FUZZ_REQUIRE(tr.size() == T * (size_t)s.track_points * 4, "[T,N,4] tracks");
     }
     const bool had_depth = s.has_depth();
-    if (layered_depth_from_masks(s)) {
+    if (layered_depth_from_masks(s, true)) {  // with the occluders (the masks moved by object_motion)
         VGR_FUZZ_REQUIRE(!had_depth && s.depth.size() == T, "a layered depth for every frame");
         for (const auto& d : s.depth) VGR_FUZZ_REQUIRE(d.size() == hw, "[H,W] layered depth");
     }
