@@ -33,8 +33,8 @@ struct TrainConfig {
     bool depth_occluders = true;
     // The depth loss on that layered depth too. Off: the layers set the initial depths only. The loss
     // normalises a map by its median and mean absolute deviation (losses.md); with most pixels on one
-    // layer that deviation is small, and the loss pushed the objects ever nearer (libby's dog from 0.5 to a
-    // median 0.2 over a fit), level with the occluders in front of them (docs/RESULTS.md).
+    // layer that deviation is small, and the loss pushed the objects ever nearer (libby's dog from 0.5 to
+    // medians of 0.2-0.4 over a fit), level with the occluders in front of them (docs/RESULTS.md).
     bool mask_depth_loss = false;
     // The depth loss moves each Gaussian's depth only, not its opacity, position or shape (the rendered depth
     // blended with opacity detached, SplatConfig::depth_detached; docs/training.md has the measurement).

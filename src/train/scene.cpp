@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "host/errors.hpp"
 #include "io/image_io.hpp"
@@ -236,7 +237,6 @@ std::vector<std::vector<uint8_t>> mask_occluders(const Scene& s) {
     std::vector<std::vector<uint8_t>> occ((size_t)T, std::vector<uint8_t>(hw, 0));
     if ((int)s.label_ids.size() != T) return occ;
     std::vector<uint8_t> before(hw), after(hw), cand(hw);
-    std::vector<int> stack, piece;
     for (int k = 1; k <= s.objects; ++k) {
         // The object's place in each frame: its centroid, and its offset from frame 0 along the pair motions
         // (the registered translation where prep kept one, else the centroid's shift; 0 across frames
@@ -284,26 +284,14 @@ std::vector<std::vector<uint8_t>> mask_occluders(const Scene& s) {
                     cand[p] = ok ? 1 : 0;
                 }
             // Pieces (4-connected) of at least kOccluderMinArea pixels.
-            for (size_t p0 = 0; p0 < hw; ++p0) {
-                if (cand[p0] != 1) continue;
-                piece.clear();
-                stack.assign(1, (int)p0);
-                cand[p0] = 2;
-                while (!stack.empty()) {
-                    const int p = stack.back();
-                    stack.pop_back();
-                    piece.push_back(p);
-                    const int x = p % W, y = p / W;
-                    const int nb[4][2] = {{x - 1, y}, {x + 1, y}, {x, y - 1}, {x, y + 1}};
-                    for (const auto& q : nb)
-                        if (q[0] >= 0 && q[1] >= 0 && q[0] < W && q[1] < H && cand[(size_t)q[1] * W + q[0]] == 1) {
-                            cand[(size_t)q[1] * W + q[0]] = 2;
-                            stack.push_back(q[1] * W + q[0]);
-                        }
+            cv::Mat labels, stats, centroids;
+            const cv::Mat cm(H, W, CV_8U, cand.data());
+            cv::connectedComponentsWithStats(cm, labels, stats, centroids, 4, CV_32S);
+            for (int y = 0; y < H; ++y)
+                for (int x = 0; x < W; ++x) {
+                    const int c = labels.at<int>(y, x);
+                    if (c > 0 && stats.at<int>(c, cv::CC_STAT_AREA) >= kOccluderMinArea) occ[(size_t)t][(size_t)y * W + x] = 1;
                 }
-                if ((int)piece.size() >= kOccluderMinArea)
-                    for (int p : piece) occ[(size_t)t][(size_t)p] = 1;
-            }
         }
     }
     return occ;
