@@ -343,6 +343,78 @@ TEST_CASE("loss: depth loss and gradient match the reference on every device") {
     });
 }
 
+TEST_CASE("loss: the metric depth term matches its reference and finite differences on every device") {
+    struct Case { int W, H; bool masked; };
+    const Case cases[] = {{37, 23, false}, {41, 29, true}, {7, 5, true}, {384, 288, true}};
+    for_each_device([&](Runtime& rt) {
+        for (const auto& c : cases) {
+            const size_t n = (size_t)c.W * c.H;
+            INFO(c.W << "x" << c.H << (c.masked ? " masked" : ""));
+            const auto D = random_floats(n, 51 + c.W, 0.1, 2.0);
+            const auto P = random_floats(n, 53 + c.W, 0.1, 2.0);
+            const auto mask = c.masked ? random_mask(n, 23, 0.7) : std::vector<uint8_t>{};
+            const double weight = 1.5;
+            // Reference: L = mean over valid (D - P)^2, dL/dD = 2 (D - P) / n.
+            double sum = 0;
+            size_t nv = 0;
+            for (size_t i = 0; i < n; ++i)
+                if (mask.empty() || mask[i]) sum += ((double)D[i] - P[i]) * ((double)D[i] - P[i]), ++nv;
+            const double loss = sum / (double)nv;
+            std::vector<double> g(n, 0.0);
+            for (size_t i = 0; i < n; ++i)
+                if (mask.empty() || mask[i]) g[i] = weight * 2.0 * ((double)D[i] - P[i]) / (double)nv;
+            DepthLoss dl(rt, c.W, c.H);
+            auto dD = rt.upload(D, "D");
+            auto dP = rt.upload(P, "P");
+            auto grad = rt.alloc<float>(n, "v_depth");
+            Buffer<uint8_t> dm;
+            if (c.masked) dm = rt.upload(mask, "mask");
+            const Buffer<uint8_t>* mp = c.masked ? &dm : nullptr;
+            dl.compute_metric(dD, dP, mp, (float)weight, grad, false);
+            const auto t = rt.read(dl.terms());
+            CHECK(std::abs(t[0] - loss) <= 1e-5 * loss);
+            CHECK(t[1] == 0.0f);
+            CHECK(t[2] == 1.0f);
+            CHECK(t[3] == (float)nv);
+            const auto got = rt.read(grad);
+            CHECK(compare(g, got).max_abs <= 1e-5 * max_abs(g));
+            // Central differences of the device's own loss at a few valid pixels (the loss is quadratic in
+            // D, so they are exact up to rounding; on small maps, where one pixel moves the float mean).
+            std::mt19937 rng(7);
+            int checked = 0;
+            const int fd_points = n <= 2000 ? 6 : 0;
+            for (int k = 0; k < 40 && checked < fd_points; ++k) {
+                const size_t i = rng() % n;
+                if (!(mask.empty() || mask[i])) continue;
+                const float h = 0.1f;
+                auto at = [&](float v) {
+                    auto Dh = D;
+                    Dh[i] = v;
+                    rt.write(dD, Dh);
+                    dl.compute_metric(dD, dP, mp, (float)weight, grad, false);
+                    return (double)rt.read(dl.terms())[0];
+                };
+                const double fd = weight * (at(D[i] + h) - at(D[i] - h)) / (2.0 * h);
+                CHECK(std::abs(fd - got[i]) <= 2e-3 * max_abs(g) + 1e-7);
+                ++checked;
+            }
+            CHECK(checked == fd_points);
+            // Accumulate adds; invalid pixels get exactly 0 added.
+            rt.write(dD, D);
+            const auto pre = random_floats(n, 5, -1, 1);
+            rt.write(grad, pre);
+            dl.compute_metric(dD, dP, mp, (float)weight, grad, true);
+            const auto acc = rt.read(grad);
+            std::vector<double> want(n);
+            for (size_t i = 0; i < n; ++i) want[i] = (double)pre[i] + g[i];
+            CHECK(compare(want, acc).max_abs <= 1e-5);
+            if (c.masked)
+                for (size_t i = 0; i < n; ++i)
+                    if (!mask[i]) CHECK(acc[i] == pre[i]);
+        }
+    });
+}
+
 TEST_CASE("loss: depth loss edge cases (ties at the median, empty mask, constant depth)") {
     for_each_device([&](Runtime& rt) {
         const int W = 9, H = 7;

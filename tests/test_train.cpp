@@ -2388,7 +2388,7 @@ TEST_CASE("train: background tracks over the masks' occluders start in front, an
     }
 }
 
-TEST_CASE("train: the masks' layered depth sets the initial depths, and the depth loss runs on it only when asked") {
+TEST_CASE("train: the masks' layered depth sets the initial depths, and the depth loss runs on it only when asked, the metric term too") {
     // make_scene's clip without its depth prior: the masks' layered depth stands in. By default the step's
     // depth term is off on it (mask_depth_loss false), and on with mask_depth_loss; a real depth prior keeps it.
     auto d = test::scratch_dir("mask-depth-loss");
@@ -2409,6 +2409,34 @@ TEST_CASE("train: the masks' layered depth sets the initial depths, and the dept
                 if (s == &layered && !on) CHECK(depth == 0.0);
                 else CHECK(depth > 0.0);
             }
+        // w_mask_depth: the metric term holds the rendered depth at the layers' lifted values, and its
+        // gradient reaches the Gaussians' depths.
+        const auto lifted = lifted_depths(layered);
+        REQUIRE(lifted.size() == (size_t)layered.frames);
+        std::vector<float> gz[2];
+        for (float w : {0.f, 2.f}) {
+            TrainConfig cfg;
+            cfg.P = 2, cfg.L = 2, cfg.init_gaussians = 300, cfg.w_mask_depth = w;
+            const HostModel init = initialise_model(rt, layered, cfg);
+            FitState st(rt, layered, cfg, init);
+            const double depth = st.loss(1, 4).depth;
+            CAPTURE(w);
+            if (w == 0.f) CHECK(depth == 0.0);
+            else {
+                const auto D = rt.read(st.engine().depth());
+                double sum = 0;
+                for (size_t i = 0; i < D.size(); ++i) sum += ((double)D[i] - lifted[1][i]) * ((double)D[i] - lifted[1][i]);
+                const double want = w * sum / (double)D.size();
+                CHECK(want > 1e-4);
+                CHECK(std::abs(depth - want) <= 1e-4 * want);
+            }
+            st.gradient(1, 4);
+            const auto g = rt.read(st.gradients().means, 3 * st.count());
+            for (size_t i = 0; i < st.count(); ++i) gz[w > 0].push_back(g[3 * i + 2]);
+        }
+        double diff = 0;
+        for (size_t i = 0; i < gz[0].size(); ++i) diff = std::max(diff, (double)std::abs(gz[1][i] - gz[0][i]));
+        CHECK(diff > 1e-6);
     });
 }
 

@@ -1,6 +1,7 @@
 // Owns: the scale- and shift-invariant depth loss on [H,W] maps with an optional uint8 validity mask:
 // the exact device median (radix select, 4 passes of 8 bits over order-preserving float keys, chunked,
-// no atomics), the normalisation (X - median) / mean|X - median|, L = mean (Dn - Pn)^2 and dL/dD.
+// no atomics), the normalisation (X - median) / mean|X - median|, L = mean (Dn - Pn)^2 and dL/dD;
+// and its metric form without the normalisation, L = mean (D - P)^2, for a prior of the depths themselves.
 // Per-pixel kernels: global round_up(n, WG), local WG, per-work-group partial sums reduced by reduce.cl.
 #include "loss/loss_constants.h"
 
@@ -214,5 +215,52 @@ __kernel void depth_grad(const uint n, const int use_mask, const int accumulate,
         g = coefs[0] * (r - sign(d) * coefs[1]);
         if (float_key(dv) == mkey) g += coefs[2];
     }
+    grad[i] = accumulate ? grad[i] + g : g;
+}
+
+// --- the metric form: no normalisation ----------------------------------------------------------------
+// For a prior that already holds the depths the render should have (the masks' layered depth, lifted as
+// the initialisation lifts it): L = mean over valid pixels of (D - P)^2.
+
+// Partial sums over valid pixels of (D - P)^2 and of the valid pixels.
+__kernel void depth_metric_stats(const uint n, const int use_mask,
+                                 __global const float* D,      // [H,W]
+                                 __global const float* P,      // [H,W]
+                                 __global const uchar* mask,   // [H,W]
+                                 __global float* partials) {   // [3,G]
+    __local float red[3][WG];
+    const uint i = get_global_id(0), lid = get_local_id(0);
+    float a = 0.0f, b = 0.0f;
+    if (i < n && is_valid(i, use_mask, mask)) {
+        const float r = D[i] - P[i];
+        a = r * r;
+        b = 1.0f;
+    }
+    group_sum3(red, lid, a, b, 0.0f, get_num_groups(0), get_group_id(0), partials);
+}
+
+// One work-item: terms = [L, 0, 1, n_valid] (the normalised form's layout: median 0, scale 1).
+__kernel void depth_metric_finish(__global const float* sums,    // [3] sum r^2, n_valid, 0
+                                  __global float* terms) {       // [4]
+    if (get_global_id(0) != 0) return;
+    const float n = sums[1];
+    terms[0] = n > 0.0f ? sums[0] / n : 0.0f;
+    terms[1] = 0.0f;
+    terms[2] = 1.0f;
+    terms[3] = n;
+}
+
+// dL/dD = weight 2 (D - P) / n on valid pixels, 0 elsewhere; written or added.
+__kernel void depth_metric_grad(const uint n, const int use_mask, const int accumulate, const float weight,
+                                __global const float* D,      // [H,W]
+                                __global const float* P,      // [H,W]
+                                __global const uchar* mask,   // [H,W]
+                                __global const float* sums,   // [3] from depth_metric_stats
+                                __global float* grad) {       // [H,W]
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    float g = 0.0f;
+    const float nv = sums[1];
+    if (nv > 0.0f && is_valid(i, use_mask, mask)) g = weight * 2.0f * (D[i] - P[i]) / nv;
     grad[i] = accumulate ? grad[i] + g : g;
 }

@@ -39,6 +39,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_option("--w-gmask", c.w_gmask, "Per-Gaussian mask term weight (labelled Gaussians kept on their masks)")->capture_default_str();
     cmd->add_option("--w-smooth", c.w_smooth, "Smooth-trajectory term weight (squared acceleration over the clip)")->capture_default_str();
     cmd->add_option("--w-order", c.w_order, "Occlusion-order term weight (depth order from the prior's occlusions)")->capture_default_str();
+    cmd->add_option("--w-mask-depth", c.w_mask_depth, "Metric depth term on the masks' layered depth (no depth prior; 0 = off)")->capture_default_str();
     cmd->add_option("--w-label", c.w_label, "Label (mask) loss weight")->capture_default_str();
     cmd->add_option("--w-feature", c.w_feature, "Feature loss weight")->capture_default_str();
     cmd->add_flag("--no-depth", no_depth, "Switch the depth loss off");
@@ -98,6 +99,7 @@ void add_fit_command(CLI::App& app, Action& action) {
             keep("--w-gmask", &TrainConfig::w_gmask);
             keep("--w-smooth", &TrainConfig::w_smooth);
             keep("--w-order", &TrainConfig::w_order);
+            keep("--w-mask-depth", &TrainConfig::w_mask_depth);
             keep("--w-label", &TrainConfig::w_label);
             keep("--w-feature", &TrainConfig::w_feature);
             keep("--checkpoint-every", &TrainConfig::checkpoint_every);

@@ -16,7 +16,7 @@ namespace vgr {
 // Configuration as JSON: one table of fields, used by --config, the checkpoint and summary.json.
 #define VGR_TRAIN_FIELDS(X)                                                                              \
     X(iters) X(seed) X(P) X(L) X(w_render) X(w_depth) X(w_flow) X(w_arap) X(w_label) X(w_feature)       \
-    X(use_depth) X(depth_from_masks) X(depth_occluders) X(mask_depth_loss) X(depth_detached) X(labels_attached) X(deterministic) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
+    X(use_depth) X(depth_from_masks) X(depth_occluders) X(mask_depth_loss) X(w_mask_depth) X(depth_detached) X(labels_attached) X(deterministic) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
     X(arap_radius) X(flow_min_alpha) X(w_gflow) X(use_gflow) X(w_gmask) X(label_balance) X(use_gmask) X(gmask_range) X(w_order) X(use_order) X(order_margin) X(w_smooth) X(pair_near) X(pair_near_range) X(adam_selective) X(init_depth_hold) X(init_extrapolate) X(init_neighbours) X(init_mask_carry) X(init_mask_turn) X(init_mask_snap) X(init_mask_hide) X(init_labels) X(gflow_margin) X(gflow_max_spread) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
     X(lr_opacity) X(lr_attr) X(lr_poly0) X(lr_poly1) X(lr_fourier0) X(lr_fourier1) X(densify_from)      \
     X(densify_every) X(densify_until) X(opacity_reset_every) X(grad_threshold) X(min_opacity)           \
@@ -96,11 +96,13 @@ void TrainConfig::validate() const {
     if (!(label_balance >= 0 && label_balance <= 1)) bad("label_balance must be in [0, 1]");
     if (!(pair_near >= 0 && pair_near <= 1)) bad("pair_near must be in [0, 1]");
     if (pair_near_range < 1) bad("pair_near_range must be >= 1");
-    for (float w : {w_render, w_depth, w_flow, w_arap, w_label, w_feature, w_gflow, w_gmask, w_smooth, w_order})
+    for (float w : {w_render, w_depth, w_flow, w_arap, w_label, w_feature, w_gflow, w_gmask, w_smooth, w_order, w_mask_depth})
         if (!(w >= 0) || !std::isfinite(w)) bad("loss weights must be finite and >= 0");
     for (float lr : {lr_pos0, lr_pos1, lr_color, lr_scale, lr_rot, lr_opacity, lr_attr, lr_poly0, lr_poly1,
                      lr_fourier0, lr_fourier1})
         if (!(lr >= 0) || !std::isfinite(lr)) bad("learning rates must be finite and >= 0");
+    if (mask_depth_loss && w_mask_depth > 0)
+        bad("mask_depth_loss and w_mask_depth > 0 both ask for a depth term on the masks' layered depth: pick one");
     if (densify_every < 1) bad("densify_every must be >= 1");
     if (init_gaussians < 1 || init_gaussians > max_gaussians)
         bad("init_gaussians (" + std::to_string(init_gaussians) + ") must be in 1..max_gaussians (" + std::to_string(max_gaussians) + ")");

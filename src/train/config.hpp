@@ -36,6 +36,10 @@ struct TrainConfig {
     // layer that deviation is small, and the loss pushed the objects ever nearer (libby's dog from 0.5 to
     // medians of 0.2-0.4 over a fit), level with the occluders in front of them (docs/RESULTS.md).
     bool mask_depth_loss = false;
+    // The metric depth term on that layered depth (DepthLoss::compute_metric): the rendered depth held at the
+    // layers' lifted values (objects 0.5, background 2, occluders 0.1) with this weight, no normalisation;
+    // 0 = off. Not with mask_depth_loss (one depth term on the layers).
+    float w_mask_depth = 0.f;
     // The depth loss moves each Gaussian's depth only, not its opacity, position or shape (the rendered depth
     // blended with opacity detached, SplatConfig::depth_detached; docs/training.md has the measurement).
     bool depth_detached = true;

@@ -25,9 +25,13 @@ DepthLoss::DepthLoss(Runtime& rt, int width, int height) : rt_(rt), W_(width), H
         k_normalize_ = rt.kernel(f, "depth_normalize", opt);
         k_finish_ = rt.kernel(f, "depth_finish", opt);
         k_grad_ = rt.kernel(f, "depth_grad", opt);
+        k_mstats_ = rt.kernel(f, "depth_metric_stats", opt);
+        k_mfinish_ = rt.kernel(f, "depth_metric_finish", opt);
+        k_mgrad_ = rt.kernel(f, "depth_metric_grad", opt);
         k_reduce_ = rt.kernel("loss/reduce.cl", "reduce_partials", opt);
         return std::min({k_count_.max_work_group(), k_digits_.max_work_group(), k_stats_a_.max_work_group(),
                          k_stats_b_.max_work_group(), k_normalize_.max_work_group(), k_grad_.max_work_group(),
+                         k_mstats_.max_work_group(), k_mgrad_.max_work_group(),
                          k_reduce_.max_work_group()});
     });
     groups_ = round_up(n_, wg_) / wg_;
@@ -103,6 +107,24 @@ void DepthLoss::compute(const Buffer<float>& D, const Buffer<float>& Pn, const B
     rt_.launch(k_finish_, Range(1), Range(1));
     k_grad_.args(n, use_mask, (int)(accumulate ? 1 : 0), D, Pn, mk, sel_, coefs_, grad);
     rt_.launch(k_grad_, Range(groups_ * wg_), Range(wg_));
+}
+
+void DepthLoss::compute_metric(const Buffer<float>& D, const Buffer<float>& P, const Buffer<uint8_t>* mask,
+                               float weight, Buffer<float>& grad, bool accumulate) {
+    check(D.name(), D.size());
+    check(P.name(), P.size());
+    check(grad.name(), grad.size());
+    const auto& mk = mask_or_dummy(mask);
+    const int use_mask = mask ? 1 : 0;
+    const uint32_t n = (uint32_t)n_;
+    k_mstats_.args(n, use_mask, D, P, mk, partials_);
+    rt_.launch(k_mstats_, Range(groups_ * wg_), Range(wg_));
+    k_reduce_.args((uint32_t)groups_, 1.0f, partials_, sums_b_);
+    rt_.launch(k_reduce_, Range(wg_, 3), Range(wg_, 1));
+    k_mfinish_.args(sums_b_, terms_);
+    rt_.launch(k_mfinish_, Range(1), Range(1));
+    k_mgrad_.args(n, use_mask, (int)(accumulate ? 1 : 0), weight, D, P, mk, sums_b_, grad);
+    rt_.launch(k_mgrad_, Range(groups_ * wg_), Range(wg_));
 }
 
 }  // namespace vgr

@@ -1,5 +1,6 @@
 // Owns: the scale- and shift-invariant depth loss as device work (kernels/loss/depth.cl): the exact device
-// median, the normalisation of a map over its valid pixels, L = mean (Dn - Pn)^2 and dL/dD. Results stay in
+// median, the normalisation of a map over its valid pixels, L = mean (Dn - Pn)^2 and dL/dD; and its metric
+// form without the normalisation. Results stay in
 // device buffers (read them with LossSums). Formulas and the median's derivative: docs/losses.md.
 #pragma once
 
@@ -24,6 +25,10 @@ public:
     // added when accumulate.
     void compute(const Buffer<float>& D, const Buffer<float>& Pn, const Buffer<uint8_t>* mask, float weight,
                  Buffer<float>& grad, bool accumulate = false);
+    // The metric form (no normalisation), for a prior of the render's own depths: P [H,W] as is.
+    // terms() <- [loss, 0, 1, n_valid]; grad [H,W] <- weight * dL/dD, L = mean over valid (D - P)^2.
+    void compute_metric(const Buffer<float>& D, const Buffer<float>& P, const Buffer<uint8_t>* mask, float weight,
+                        Buffer<float>& grad, bool accumulate = false);
     const Buffer<float>& terms() const { return terms_; }  // [4]
     int width() const { return W_; }
     int height() const { return H_; }
@@ -36,7 +41,7 @@ private:
     Runtime& rt_;
     int W_, H_;
     size_t n_, wg_, groups_, nt_, nt_wg_;
-    Kernel k_count_, k_digits_, k_pick_, k_stats_a_, k_stats_b_, k_normalize_, k_finish_, k_grad_, k_reduce_;
+    Kernel k_count_, k_digits_, k_pick_, k_stats_a_, k_stats_b_, k_normalize_, k_finish_, k_grad_, k_reduce_, k_mstats_, k_mfinish_, k_mgrad_;
     Buffer<uint32_t> sel_;      // [3] key prefix, rank, n_valid
     Buffer<uint32_t> counts_;   // [NT,256]
     Buffer<uint32_t> nvalid_;   // [NT]

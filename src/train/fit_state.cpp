@@ -7,6 +7,8 @@
 #include <limits>
 #include <numeric>
 
+#include "train/init.hpp"
+
 namespace vgr {
 
 namespace {
@@ -90,8 +92,13 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
             label_w_.push_back(rt.upload(w, "label.pix_w"));
         }
     if (mc_.features > 0) feature_w_ = rt.upload(std::vector<float>(2 * (size_t)mc_.features, 1.f), "feature.pix_w");
-    use_depth_ = cfg.use_depth && cfg.w_depth > 0 && s.has_depth() && (s.depth_source != "masks" || cfg.mask_depth_loss);
-    if (use_depth_)
+    const bool layers = s.has_depth() && s.depth_source == "masks";
+    depth_metric_ = cfg.use_depth && layers && !cfg.mask_depth_loss && cfg.w_mask_depth > 0;
+    depth_w_ = depth_metric_ ? cfg.w_mask_depth : cfg.w_depth;
+    use_depth_ = depth_metric_ || (cfg.use_depth && cfg.w_depth > 0 && s.has_depth() && (!layers || cfg.mask_depth_loss));
+    if (depth_metric_)
+        for (auto& z : lifted_depths(s)) depth_n_.push_back(rt.upload(z, "depth.prior_lifted"));
+    else if (use_depth_)
         for (int t = 0; t < s.frames; ++t) {
             auto raw = rt.upload(s.depth[t], "depth.prior");
             auto nd = rt.alloc<float>(hw_, "depth.prior_n");
@@ -201,7 +208,8 @@ FitState::Ran FitState::pass(int t1, int t2, bool backward) {
     }
     {
         StageScope stage(rt_, "depth_loss");
-        if (use_depth_) depth_loss_.compute(engine_->depth(), depth_n_[t1], nullptr, cfg_.w_depth, up_.depth, false);
+        if (depth_metric_) depth_loss_.compute_metric(engine_->depth(), depth_n_[t1], nullptr, depth_w_, up_.depth, false);
+        else if (use_depth_) depth_loss_.compute(engine_->depth(), depth_n_[t1], nullptr, depth_w_, up_.depth, false);
         else rt_.fill(up_.depth, 0.f);
         rt_.fill(up_.alpha, 0.f);
         if (C_ > 0) rt_.fill(up_.extras, 0.f);
@@ -340,7 +348,7 @@ StepLoss FitState::loss(int t1, int t2) {
     StepLoss l;
     const auto img = rt_.read(image_loss_.terms());
     l.render = cfg_.w_render * ImageLoss::loss(img[0], img[1]);
-    if (use_depth_) l.depth = cfg_.w_depth * (double)rt_.read(depth_loss_.terms(), 1)[0];
+    if (use_depth_) l.depth = depth_w_ * (double)rt_.read(depth_loss_.terms(), 1)[0];
     if (ran.flow) l.flow = cfg_.w_flow * (double)rt_.read(flow_->stats(), 1)[0];
     if (ran.gflow) l.gflow = cfg_.w_gflow * (double)rt_.read(gflow_->stats(), 1)[0];
     if (ran.gmask) l.gmask = cfg_.w_gmask * (double)rt_.read(gmask_->stats(), 1)[0];

@@ -138,11 +138,13 @@ private:
     SplatCamera cam_;
     size_t hw_ = 0, wg_ = 64, count_ = 0, cap_ = 0;
     bool use_depth_ = false;
+    bool depth_metric_ = false;  // the metric depth term on the masks' layers (w_mask_depth): depth_n_ lifted
+    float depth_w_ = 0.f;        // the depth term's weight (w_depth, or w_mask_depth)
     int F_ = 0, A_ = 0, C_ = 0;  // extra channels: position at t2 (flow), attributes, both
     Kernel k_build_, k_extras_bwd_, k_pos2_;
     // Targets, uploaded once.
     std::unique_ptr<FrameTargets> targets_;  // frames, labels, features in compact form
-    std::vector<Buffer<float>> depth_n_;
+    std::vector<Buffer<float>> depth_n_;  // [T] of [H,W]: the normalised prior, or lifted (depth_metric_)
     std::map<int, Buffer<float>> tracks_;
     Buffer<float> basis_table_;               // [T, NB] the basis at every frame
     Buffer<float> basis1_, basis2_, zeros_;  // [NB] at t1 and t2; [2] the value of a term that is off

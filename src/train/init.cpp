@@ -72,6 +72,22 @@ DepthMap depth_map(const Scene& s) {
     return m;
 }
 
+}  // namespace
+
+std::vector<std::vector<float>> lifted_depths(const Scene& s) {
+    const DepthMap m = depth_map(s);
+    std::vector<std::vector<float>> out;
+    if (!m.on) return out;
+    for (int t = 0; t < s.frames; ++t) {
+        auto& z = out.emplace_back((size_t)s.width * s.height);
+        for (int y = 0; y < s.height; ++y)
+            for (int x = 0; x < s.width; ++x) z[(size_t)y * s.width + x] = m.z(s, t, (float)x, (float)y);
+    }
+    return out;
+}
+
+namespace {
+
 // How far off its object's mask (px) an object's target is taken to be hidden by an occluder rather than
 // misplaced (init_mask_hide), and the depth it is given then: behind the background (2.0, the far end of the
 // lifted depths) by half the lifted range.

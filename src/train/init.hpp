@@ -3,6 +3,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "host/runtime.hpp"
 #include "model/model.hpp"
@@ -17,6 +18,11 @@ ModelConfig model_config(const Scene& s, const TrainConfig& cfg);
 
 // Initial model from a scene: lifted tracks fitted by least squares (CLBlast), else depth-lifted pixels,
 // else the paper's random box.
+// The scene's depth prior lifted to the Gaussians' z as the initialisation lifts it ([T] of [H,W]): the
+// masks' layered depth exactly (objects 0.5, background 2, occluders 0.1), a depth prior by the clip's 2nd and
+// 98th percentiles onto [0.5, 2]; empty without a depth prior.
+std::vector<std::vector<float>> lifted_depths(const Scene& s);
+
 HostModel initialise_model(Runtime& rt, const Scene& scene, const TrainConfig& cfg, std::string* how = nullptr);
 
 }  // namespace vgr

@@ -135,7 +135,9 @@ FitSummary fit(const FitOptions& o) {
     if (cfg.use_depth && cfg.depth_from_masks && layered_depth_from_masks(scene, cfg.depth_occluders))
         say(std::string("no depth prior: a layered depth from the masks (objects in front of the background") +
             (cfg.depth_occluders ? ", occluders the masks show in front of the objects)" : ")") +
-            (cfg.mask_depth_loss ? "" : " for the initial depths; no depth loss on it (mask_depth_loss)"));
+            (cfg.mask_depth_loss ? ""
+             : cfg.w_mask_depth > 0 ? "; the rendered depth held at its layers (w_mask_depth)"
+                                    : " for the initial depths; no depth loss on it (mask_depth_loss, w_mask_depth)"));
     else if (!scene.has_depth() || !cfg.use_depth)
         say("warning: no depth term (no depth prior and no masks, or --no-depth): which surface is in front is learned "
             "from the frames alone");
