@@ -1,6 +1,6 @@
 // Owns: tests of the dense-tracking read-out (src/eval/track_model.hpp, kernels/track/track.cl) and of
 // `vgr track`: the kernels against plain CPU references, tracks of a hand-made model whose trajectories and
-// occlusions are known exactly, both occlusion rules, and the command's files and bad input.
+// occlusions are known exactly, the occlusion rules, and the command's files and bad input.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -197,6 +197,37 @@ TEST_CASE("track: a hand-made model is tracked exactly, and a point is occluded 
         CHECK(rf.tracks.xy[2 * 4] > 63.5f);
         CHECK(rf.tracks.occluded[4] == 1);
         CHECK(rf.tracks.occluded[0] == 0);
+    });
+}
+
+TEST_CASE("track: the median rule finds a semi-transparent occluder that the blended depth misses") {
+    // crossing_model with A (z 0.8) at opacity 0.55: where it covers B (z 1.5) at frame 3 it holds just over half
+    // the weight drawn there and B the rest, so the depth of what is drawn (alpha rule) is their blend (~1.11)
+    // while the depth where half the weight is reached (median rule) is A's. At a margin of 0.6 x span
+    // (~0.42) the alpha rule reads B visible there, the median rule hidden; alone, B is visible by both.
+    HostModel m = crossing_model();
+    m.opacity_logits[0] = logit(0.55f);
+    for_each_device([&](Runtime& rt) {
+        const auto q = queries_at(m, {{1, 0}, {0, 0}});
+        eval::TrackOptions o;
+        o.margin = 0.6f;
+        auto r = eval::track_model(rt, m, q, o);
+        const size_t b3 = 3, a3 = 5 + 3;  // query 0 is B, query 1 is A
+        CHECK(std::abs(r.d_median[b3] - 0.8f) < 1e-3);
+        CHECK(std::abs(r.d_alpha[b3] - 1.11f) < 0.03);
+        CHECK(std::abs(r.d_median[2] - 1.5f) < 1e-3);  // B alone at frame 2
+        CHECK(std::abs(r.d_median[a3] - 0.8f) < 1e-3);
+        CHECK(r.tracks.occluded[b3] == 0);  // alpha: missed
+        eval::apply_occlusion(r, eval::OcclusionRule::Median, o.margin);
+        for (int t = 0; t < 5; ++t) {
+            INFO("frame " << t);
+            CHECK(r.tracks.occluded[(size_t)t] == (t == 3 ? 1 : 0));
+            CHECK(r.tracks.occluded[5 + (size_t)t] == 0);
+        }
+        o.rule = eval::OcclusionRule::Median;
+        const auto rm = eval::track_model(rt, m, q, o);
+        CHECK(rm.tracks.occluded == r.tracks.occluded);
+        CHECK(std::string(eval::occlusion_rule_name(eval::OcclusionRule::Median)) == "median");
     });
 }
 

@@ -21,12 +21,13 @@ namespace vgr::app {
 eval::OcclusionRule parse_occlusion_rule(const std::string& s) {
     if (s == "alpha") return eval::OcclusionRule::Alpha;
     if (s == "background") return eval::OcclusionRule::Background;
-    throw InputError("--occlusion '" + s + "': use alpha or background");
+    if (s == "median") return eval::OcclusionRule::Median;
+    throw InputError("--occlusion '" + s + "': use alpha, background or median");
 }
 
 void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occlusion) {
     occlusion = eval::occlusion_rule_name(o.rule);
-    cmd->add_option("--occlusion", occlusion, "Occlusion rule: alpha (depth of what is drawn) or background")->capture_default_str();
+    cmd->add_option("--occlusion", occlusion, "Occlusion rule: alpha (depth of what is drawn), background, or median (depth where half the weight is drawn)")->capture_default_str();
     cmd->add_option("--margin", o.margin, "Occluded when behind the rendered depth by more than this fraction of the depth span")
         ->capture_default_str();
     cmd->add_option("--min-share", o.min_share,

@@ -217,9 +217,9 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
             nlohmann::json mj;
             auto model_m = tapvid_metrics(q, r.tracks, mode);
             mj["model"] = metrics_json(model_m);
-            // Both occlusion rules, for the record (docs/tracking.md).
+            // Every occlusion rule, for the record (docs/tracking.md).
             nlohmann::json rules;
-            for (OcclusionRule rule : {OcclusionRule::Alpha, OcclusionRule::Background}) {
+            for (OcclusionRule rule : {OcclusionRule::Alpha, OcclusionRule::Background, OcclusionRule::Median}) {
                 TrackReadout rr = r;
                 apply_occlusion(rr, rule, o.track.margin);
                 const auto mm = tapvid_metrics(q, rr.tracks, mode);
@@ -275,6 +275,12 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
             TrackReadout r = track_model(rt, m, q, o.track);
             const double ma = mask_adherence(r.tracks, ids, W, H);
             nlohmann::json aj = {{"queries", q.size()}, {"model", ma}};
+            // Every occlusion rule at the same margin (the pairs a rule leaves visible are those scored).
+            for (OcclusionRule rule : {OcclusionRule::Alpha, OcclusionRule::Background, OcclusionRule::Median}) {
+                TrackReadout rr = r;
+                apply_occlusion(rr, rule, o.track.margin);
+                aj[std::string("model_rule_") + occlusion_rule_name(rule)] = mask_adherence(rr.tracks, ids, W, H);
+            }
             score_occlusion_variants(r, o.track, "model_", {0.05f, 0.1f, 0.2f}, {0.25f, 0.5f},
                                      [&](const std::string& name, const TrackReadout& rr) {
                                          aj[name] = mask_adherence(rr.tracks, ids, W, H);

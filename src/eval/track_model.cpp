@@ -14,9 +14,32 @@
 
 namespace vgr::eval {
 
-const char* occlusion_rule_name(OcclusionRule r) { return r == OcclusionRule::Alpha ? "alpha" : "background"; }
+const char* occlusion_rule_name(OcclusionRule r) {
+    switch (r) {
+        case OcclusionRule::Alpha: return "alpha";
+        case OcclusionRule::Background: return "background";
+        case OcclusionRule::Median: return "median";
+    }
+    return "?";
+}
+
+const std::vector<float>& TrackReadout::depth_by(OcclusionRule rule) const {
+    switch (rule) {
+        case OcclusionRule::Background: return d_background;
+        case OcclusionRule::Median: return d_median;
+        default: return d_alpha;
+    }
+}
 
 namespace {
+
+// Gaussian i's depth at the frame whose trajectory basis is `basis` ([NB]).
+float gaussian_depth(const HostModel& m, uint32_t i, const std::vector<double>& basis) {
+    const int NB = m.config.nb();
+    double z = m.means[3 * (size_t)i + 2];
+    for (int j = 0; j < NB; ++j) z += basis[(size_t)j] * m.pos_coefs[((size_t)i * NB + j) * 3 + 2];
+    return (float)z;
+}
 
 // 98th minus 2nd percentile of the Gaussians' depths over the clip (a sample of Gaussians and frames).
 float depth_span(const HostModel& m) {
@@ -80,7 +103,7 @@ void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float mi
     TrackSet& s = r.tracks;
     const int T = s.frames;
     const float eps = margin * std::max(r.depth_span, 1e-6f);
-    const auto& d = rule == OcclusionRule::Alpha ? r.d_alpha : r.d_background;
+    const auto& d = r.depth_by(rule);
     for (size_t n = 0; n < s.size(); ++n)
         for (int t = 0; t < T; ++t) {
             const size_t k = n * T + t;
@@ -97,7 +120,7 @@ void apply_occlusion(TrackReadout& r, OcclusionRule rule, float margin, float mi
 void write_readout_details_csv(const std::string& path, const TrackReadout& r, OcclusionRule rule) {
     const TrackSet& s = r.tracks;
     const size_t T = (size_t)s.frames, N = s.size();
-    const auto& d = rule == OcclusionRule::Alpha ? r.d_alpha : r.d_background;
+    const auto& d = r.depth_by(rule);
     if (r.z.size() != N * T || d.size() != N * T || r.share.size() != N * T || r.surface_share.size() != N * T)
         throw InputError("cannot write " + path + ": the read-out holds no depths for its tracks");
     const float span = std::max(r.depth_span, 1e-6f);
@@ -130,6 +153,7 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
     r.z.assign(N * T, 0.f);
     r.d_alpha.assign(N * T, 0.f);
     r.d_background.assign(N * T, 0.f);
+    r.d_median.assign(N * T, 0.f);
     r.support.assign(N, 0.f);
     r.share.assign(N * T, 1.f);
     r.surface_share.assign(N * T, 1.f);
@@ -173,11 +197,7 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
             const auto hid = rt.read(dids);
             const auto hw = rt.read(dw);
             const auto basis = trajectory_basis(c.P, c.L, c.tau(tq));
-            auto z_of = [&](uint32_t i) {
-                double z = m.means[3 * (size_t)i + 2];
-                for (int j = 0; j < NB; ++j) z += basis[j] * m.pos_coefs[((size_t)i * NB + j) * 3 + 2];
-                return (float)z;
-            };
+            auto z_of = [&](uint32_t i) { return gaussian_depth(m, i, basis); };
             for (size_t k = 0; k < rows.size(); ++k) {
                 const size_t n = rows[k];
                 float total = 0.f;
@@ -279,6 +299,7 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
             engine.point_weights(pts, N, K, tids, tw, tcount);
             const auto hid = rt.read(tids);
             const auto hw = rt.read(tw);
+            const auto basis_t = trajectory_basis(c.P, c.L, c.tau(t));
             for (size_t n = 0; n < N; ++n) {
                 double mine = 0, same = 0, all = 0;
                 for (int e = 0; e < K && hid[n * K + e] != 0xffffffffu; ++e) {
@@ -287,6 +308,17 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
                     if (std::binary_search(own[n].begin(), own[n].end(), i)) mine += hw[n * K + e];
                     if (surface[n] != kAnySurface && cls[i] == surface[n]) same += hw[n * K + e];
                 }
+                // The median rule's depth: the Gaussian at which the weight drawn there reaches half.
+                float dm = c.background_depth;
+                double cum = 0;
+                for (int e = 0; all > 1e-6 && e < K && hid[n * K + e] != 0xffffffffu; ++e) {
+                    cum += hw[n * K + e];
+                    if (cum >= 0.5 * all) {
+                        dm = gaussian_depth(m, hid[n * K + e], basis_t);
+                        break;
+                    }
+                }
+                r.d_median[n * T + t] = dm;
                 r.share[n * T + t] = all > 0 ? (float)(mine / all) : 0.f;
                 if (surface[n] != kAnySurface) r.surface_share[n * T + t] = all > 0 ? (float)(same / all) : 0.f;
             }

@@ -16,14 +16,16 @@ namespace vgr::eval {
 
 // How the depth a tracked point is compared with is read from the render at frame t:
 // Alpha      — the blended depth divided by the accumulated alpha (the depth of what is drawn there);
-// Background — the blended depth with the background depth filling the rest (1 - alpha), as rendered.
-enum class OcclusionRule { Alpha, Background };
+// Background — the blended depth with the background depth filling the rest (1 - alpha), as rendered;
+// Median     — the depth of the Gaussian at which the weight drawn there reaches half of its total (the
+//              surface in front, where a semi-transparent one blends with what lies behind it).
+enum class OcclusionRule { Alpha, Background, Median };
 const char* occlusion_rule_name(OcclusionRule r);
 
 struct TrackReadout {
     TrackSet tracks;          // at the model's working size; occluded from the rule chosen in track_model
     std::vector<float> z;     // [N,T] the tracked point's depth
-    std::vector<float> d_alpha, d_background;  // [N,T] depth rendered at its position, by each rule
+    std::vector<float> d_alpha, d_background, d_median;  // [N,T] depth rendered at its position, by each rule
     std::vector<float> support;                // [N] alpha at the query pixel (how much the read-out saw)
     // [N,T] of the weight drawn at the tracked position at frame t, the share that belongs to the query's own
     // (gated) Gaussians: near 1 where the tracked surface is what is drawn there, near 0 where something
@@ -34,6 +36,7 @@ struct TrackReadout {
     // query pixel showed; 1 where the model has no labels or the query showed no labelled surface.
     std::vector<float> surface_share;
     float depth_span = 0;     // robust spread of the Gaussians' depths (98th - 2nd percentile)
+    const std::vector<float>& depth_by(OcclusionRule rule) const;  // d_alpha, d_background or d_median
 };
 
 struct TrackOptions {
