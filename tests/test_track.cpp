@@ -210,6 +210,8 @@ TEST_CASE("track: the median rule finds a semi-transparent occluder that the ble
     for_each_device([&](Runtime& rt) {
         const auto q = queries_at(m, {{1, 0}, {0, 0}});
         eval::TrackOptions o;
+        CHECK(o.rule == eval::OcclusionRule::Median);  // the default
+        o.rule = eval::OcclusionRule::Alpha;
         o.margin = 0.6f;
         auto r = eval::track_model(rt, m, q, o);
         const size_t b3 = 3, a3 = 5 + 3;  // query 0 is B, query 1 is A

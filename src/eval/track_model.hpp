@@ -40,7 +40,7 @@ struct TrackReadout {
 };
 
 struct TrackOptions {
-    OcclusionRule rule = OcclusionRule::Alpha;
+    OcclusionRule rule = OcclusionRule::Median;  // measured against alpha and background in RESULTS.md
     float margin = 0.2f;  // occluded when z > d + margin * depth_span (docs/tracking.md; measured in RESULTS.md)
     // Depth gate: only the Gaussians within gate x span of the depth where the pixel's weight reaches half
     // are averaged (an edge pixel blends two surfaces moving apart); < 0 averages every Gaussian drawn there.
