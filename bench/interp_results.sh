@@ -5,8 +5,8 @@
 # frames beside the blend of the model's two neighbouring frames, on whole frames and where the true
 # neighbours differ by more than 0.1 (what moves), and PSNR of the fitted frames. One table row per run
 # (docs/RESULTS.md "Frame interpolation"). Needs python3-numpy and python3-pil (Debian) for the scoring.
-# Variants: defaults, smooth (--w-smooth 1e-3), hold (init_depth_hold), smooth-hold (both), l8 and l12 (the
-# trajectories' Fourier terms, --L 8 / 12).
+# Variants: defaults, smooth (--w-smooth 1e-3), hold (init_depth_hold), smooth-hold (both), l8, l12 and l16 (the
+# trajectories' Fourier terms, --L 8 / 12 / 16).
 # Usage: bench/interp_results.sh [VGR_BINARY] [OUT_DIR] [SCENES] [VARIANTS] [SIZE] [FRAMES] [ITERS]
 set -euo pipefail
 VGR=${1:-build/vgr}
@@ -26,6 +26,7 @@ flags_of() {
     smooth-hold) echo "--w-smooth 1e-3 --config $OUT/hold.json" ;;
     l8) echo "--L 8" ;;
     l12) echo "--L 12" ;;
+    l16) echo "--L 16" ;;
     *) echo "unknown variant $1" >&2; exit 2 ;;
   esac
 }
