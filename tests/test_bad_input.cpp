@@ -591,9 +591,9 @@ Group fit_cases() {
     v.push_back(F("--iters -3", "{scene}", "--iters must be >= 0", {}, " --iters -3"));
     v.push_back(F("--iters abc", "{scene}", "--iters", {}, " --iters abc"));
     v.push_back(F("--iters 1e12", "{scene}", "--iters", {}, " --iters 1000000000000"));
-    v.push_back(F("--P -1", "{scene}", "trajectory degrees need P >= 0, L >= 0 or -1 (by the clip's length, up to 12), and P + 2L <= 64", {}, " --P -1"));
-    v.push_back(F("--P 70", "{scene}", "trajectory degrees need P >= 0, L >= 0 or -1 (by the clip's length, up to 12), and P + 2L <= 64", {}, " --P 70"));
-    v.push_back(F("--L -2", "{scene}", "trajectory degrees need P >= 0, L >= 0 or -1 (by the clip's length, up to 12), and P + 2L <= 64", {}, " --L -2"));
+    v.push_back(F("--P -1", "{scene}", "trajectory degrees need P >= 0, L >= 0 or -1 (by the clip's length, up to 16), and P + 2L <= 64", {}, " --P -1"));
+    v.push_back(F("--P 70", "{scene}", "trajectory degrees need P >= 0, L >= 0 or -1 (by the clip's length, up to 16), and P + 2L <= 64", {}, " --P 70"));
+    v.push_back(F("--L -2", "{scene}", "trajectory degrees need P >= 0, L >= 0 or -1 (by the clip's length, up to 16), and P + 2L <= 64", {}, " --L -2"));
     v.push_back(F("--seed -1", "{scene}", "--seed: must be >= 0, not -1", {}, " --seed -1"));
     v.push_back(F("--init-gaussians -5", "{scene}", "--init-gaussians: must be >= 0, not -5", {}, " --init-gaussians -5"));
     v.push_back(F("--max-gaussians 0", "{scene}", "init_gaussians (20000) must be in 1..max_gaussians (0)", {}, " --max-gaussians 0"));

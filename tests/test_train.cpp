@@ -1858,9 +1858,9 @@ TEST_CASE("train: initialisation lifts the tracks and fits their trajectories on
 }
 
 TEST_CASE("train: the default Fourier terms follow the clip's length, and an explicit L is kept") {
-    // clamp((T - 1) / 4, 8, 12): short clips keep the paper's 8, 49 frames and more get 12 (docs/training.md).
-    const std::pair<int, int> want[] = {{1, 8}, {24, 8}, {36, 8}, {37, 9}, {41, 10}, {45, 11}, {48, 11},
-                                        {49, 12}, {50, 12}, {500, 12}};
+    // clamp((T - 1) / 3, 8, 16): short clips keep the paper's 8, 49 frames and more get 16 (docs/training.md).
+    const std::pair<int, int> want[] = {{1, 8}, {24, 8}, {25, 8}, {27, 8}, {28, 9}, {37, 12}, {40, 13},
+                                        {48, 15}, {49, 16}, {50, 16}, {500, 16}};
     for (const auto& [frames, L] : want) {
         INFO(frames << " frames");
         CHECK(auto_fourier_terms(frames) == L);
@@ -1869,7 +1869,7 @@ TEST_CASE("train: the default Fourier terms follow the clip's length, and an exp
     CHECK(cfg.L == -1);
     CHECK_NOTHROW(cfg.validate());
     Scene s = noise_scene(16, 12, 50, 3);
-    CHECK(model_config(s, cfg).L == 12);
+    CHECK(model_config(s, cfg).L == 16);
     CHECK(model_config(s, cfg).P == 8);
     cfg.L = 5;
     CHECK(model_config(s, cfg).L == 5);
@@ -1878,7 +1878,7 @@ TEST_CASE("train: the default Fourier terms follow the clip's length, and an exp
     CHECK_NOTHROW(cfg.validate());
     cfg.L = -2;
     CHECK_THROWS_AS(cfg.validate(), InputError);
-    cfg.L = -1, cfg.P = 41;  // 41 + 2 x 12 > 64
+    cfg.L = -1, cfg.P = 41;  // 41 + 2 x 16 > 64
     CHECK_THROWS_AS(cfg.validate(), InputError);
     cfg.L = 5;  // 41 + 2 x 5 <= 64: an explicit L is checked as given
     CHECK_NOTHROW(cfg.validate());

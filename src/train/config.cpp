@@ -82,13 +82,13 @@ void TrainConfig::apply_json(const nlohmann::json& j, const std::string& source)
     }
 }
 
-int auto_fourier_terms(int frames) { return std::clamp((frames - 1) / 4, kAutoFourierMin, kAutoFourierMax); }
+int auto_fourier_terms(int frames) { return std::clamp((frames - 1) / kAutoFourierDivisor, kAutoFourierMin, kAutoFourierMax); }
 
 void TrainConfig::validate() const {
     auto bad = [](const std::string& m) { throw InputError(m); };
     if (iters < 0) bad("--iters must be >= 0");
     if (P < 0 || L < -1 || P + 2 * (L >= 0 ? L : kAutoFourierMax) > 64)  // -1: auto_fourier_terms
-        bad("trajectory degrees need P >= 0, L >= 0 or -1 (by the clip's length, up to 12), and P + 2L <= 64");
+        bad("trajectory degrees need P >= 0, L >= 0 or -1 (by the clip's length, up to 16), and P + 2L <= 64");
     if (arap_nodes < 1 || arap_every < 1 || !(arap_radius > 0)) bad("ARAP needs arap_nodes, arap_every >= 1 and arap_radius > 0");
     if (!(gflow_margin >= 0) || !(gflow_max_spread >= 0)) bad("gflow_margin and gflow_max_spread must be >= 0");
     if (!(gmask_range > 0) || !std::isfinite(gmask_range)) bad("gmask_range must be finite and > 0");

@@ -11,10 +11,11 @@
 
 namespace vgr {
 
-// The Fourier terms of a clip of `frames` frames when none are asked for: clamp((frames - 1) / 4, 8, 12), so
-// that the highest term's period, 2 (frames - 1) / L frames, is at least 8 frames past 36 frames.
+// The Fourier terms of a clip of `frames` frames when none are asked for: clamp((frames - 1) / 3, 8, 16), so
+// that the highest term's period, 2 (frames - 1) / L frames, is at least 6 frames past 25 frames.
 int auto_fourier_terms(int frames);
-constexpr int kAutoFourierMin = 8, kAutoFourierMax = 12;  // its range
+constexpr int kAutoFourierMin = 8, kAutoFourierMax = 16;  // its range
+constexpr int kAutoFourierDivisor = 3;                    // frames - 1 per term
 
 struct TrainConfig {
     int iters = 3000;
