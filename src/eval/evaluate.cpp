@@ -219,7 +219,7 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
             mj["model"] = metrics_json(model_m);
             // Every occlusion rule, for the record (docs/tracking.md).
             nlohmann::json rules;
-            for (OcclusionRule rule : {OcclusionRule::Alpha, OcclusionRule::Background, OcclusionRule::Median}) {
+            for (OcclusionRule rule : kOcclusionRules) {
                 TrackReadout rr = r;
                 apply_occlusion(rr, rule, o.track.margin);
                 const auto mm = tapvid_metrics(q, rr.tracks, mode);
@@ -276,7 +276,7 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
             const double ma = mask_adherence(r.tracks, ids, W, H);
             nlohmann::json aj = {{"queries", q.size()}, {"model", ma}};
             // Every occlusion rule at the same margin (the pairs a rule leaves visible are those scored).
-            for (OcclusionRule rule : {OcclusionRule::Alpha, OcclusionRule::Background, OcclusionRule::Median}) {
+            for (OcclusionRule rule : kOcclusionRules) {
                 TrackReadout rr = r;
                 apply_occlusion(rr, rule, o.track.margin);
                 aj[std::string("model_rule_") + occlusion_rule_name(rule)] = mask_adherence(rr.tracks, ids, W, H);

@@ -20,6 +20,7 @@ namespace vgr::eval {
 // Median     — the depth of the Gaussian at which the weight drawn there reaches half of its total (the
 //              surface in front, where a semi-transparent one blends with what lies behind it).
 enum class OcclusionRule { Alpha, Background, Median };
+inline constexpr OcclusionRule kOcclusionRules[] = {OcclusionRule::Alpha, OcclusionRule::Background, OcclusionRule::Median};
 const char* occlusion_rule_name(OcclusionRule r);
 
 struct TrackReadout {
