@@ -91,6 +91,9 @@ TEST_CASE("readers: model.json with a field of the wrong type or out of range is
     // Trajectory degrees and channels the engine and trajectory_basis refuse or overflow on (P + 2L in int).
     with([](json& j) { j["P"] = 2000000000; }, {"'P'", "0..64"});
     with([](json& j) { j["L"] = 32; }, {"P + 2L"});
+    with([](json& j) { j["L_rot"] = 2; }, {"'L_rot'", "0..1"});
+    // rot_coefs hold P + 2 L_rot basis values a Gaussian: the small model's 3 are not L_rot 0's 1.
+    with([](json& j) { j["L_rot"] = 0; }, {"rot_coefs.npy", "expected [2,4]"});
     with([](json& j) { j["labels"] = -3; }, {"'labels'"});
     with([](json& j) { j["labels"] = 200, j["features"] = 100; }, {"labels + features"});
     with([](json& j) { j["background"] = {0, 0}; }, {"'background'"});
@@ -98,6 +101,23 @@ TEST_CASE("readers: model.json with a field of the wrong type or out of range is
     with([](json& j) { j["background_depth"] = 1e300; }, {"'background_depth'"});
     write_json(d / "model.json", good);
     CHECK(load_model(d.string()).count == 2);
+    CHECK(load_model(d.string()).config.rot_terms() == 1);
+    {  // a model from before L_rot: the rotation had L terms
+        json j = good;
+        j.erase("L_rot");
+        write_json(d / "model.json", j);
+        CHECK(load_model(d.string()).config.rot_terms() == 1);
+    }
+    {  // a model with L_rot 0 saves and reads back with its shorter rotation rows
+        HostModel m = small_model();
+        m.config.Lr = 0;
+        m.resize(2);
+        save_model(d.string(), m);
+        CHECK(read_json(d / "model.json")["L_rot"] == 0);
+        const HostModel back = load_model(d.string());
+        CHECK(back.config.rot_terms() == 0);
+        CHECK(back.rot_coefs.size() == 2 * 4);
+    }
     fs::remove_all(d);
 }
 

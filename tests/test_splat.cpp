@@ -79,6 +79,7 @@ void check_case(Runtime& rt, const Case& cs, const Expected& ex, RasterVariant v
     cfg.attached_first = cs.att_first;
     cfg.attached_count = cs.att_count;
     cfg.tile_lanes = lanes;
+    cfg.Lr = cs.spec.Lr;
     SplatEngine eng(rt, cfg);
     if (reduce == GradReduce::Records && cs.record_groups > 0) CHECK(eng.record_groups() == cs.record_groups);
     auto params = upload_scene(rt, g, cfg);
@@ -182,6 +183,21 @@ TEST_CASE("splat: non-square image, no extra channels, full P=L=8 trajectories, 
     const auto c = make_case("200x72, 3000 Gaussians, P=8 L=8 C=0, view", 3000, 200, 72, 8, 8, 0, 23, true, 0.81);
     const auto ex = expected(c);
     for_each_device([&](Runtime& rt) { check_case(rt, c, ex); });
+}
+
+TEST_CASE("splat: a rotation with fewer Fourier terms (Lr) than the position matches the reference") {
+    // P = 8, L = 7, Lr = 1: rot_coefs [N, 10, 4] against pos_coefs [N, 22, 3], the rotation's basis the
+    // position's first 10 values. Both trajectory sums run their vector passes and their tails (22 = 2 x 8
+    // + 6 in traj_sum3, 10 = 2 x 4 + 2 in traj_sum4).
+    auto c = make_case("120x80, 1200 Gaussians, P=8 L=7 Lr=1 C=2", 1200, 120, 80, 8, 7, 2, 31, false, 0.43);
+    c.spec.Lr = 1;
+    const auto ex = expected(c);
+    for_each_device([&](Runtime& rt) {
+        check_case(rt, c, ex);
+        SplatConfig bad{120, 80, 8, 7, 2};
+        bad.Lr = 8;
+        CHECK_THROWS_WITH_AS(SplatEngine(rt, bad), doctest::Contains("rotation's Fourier terms"), InputError);
+    });
 }
 
 TEST_CASE("splat: depth detached — the depth map's gradient reaches each Gaussian's depth only") {

@@ -3,6 +3,7 @@
 // rendered maps to every Gaussian parameter. Conventions and layouts: docs/conventions.md.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <string>
@@ -67,7 +68,11 @@ struct SplatConfig {
     // device's preferred float vector width (16 with AVX-512, else 8). The results are the same for both.
     int tile_lanes = 0;
     RecordSum record_sum = RecordSum::Auto;
+    // Fourier terms of the rotation's trajectory (0..L; -1: L): rot_coefs are [N, nb_rot(), 4], their basis
+    // the first nb_rot() values of the position's (the same polynomial terms, the first Lr Fourier pairs).
+    int Lr = -1;  // (last, so that the positional initialisers above stay valid)
     int nb() const { return P + 2 * L; }
+    int nb_rot() const { return P + 2 * (Lr < 0 ? L : std::min(Lr, L)); }
 };
 
 // False where a device is known to compute a variant wrongly (docs/devices.md).

@@ -20,7 +20,7 @@ __kernel void project_forward(const uint n, const int width, const int height,
                               __global const float* log_scales,     // [N,3]
                               __global const float* opacity_logits, // [N]
                               __global const float* pos_coefs,      // [N,NB,3]
-                              __global const float* rot_coefs,      // [N,NB,4]
+                              __global const float* rot_coefs,      // [N,NB_ROT,4] (NB_ROT <= NB: common/camera.h)
                               __global const float* basis,          // [NB] trajectory basis at tau
                               __global float* out_uv,               // [N,2]
                               __global float* out_depth,            // [N]

@@ -40,7 +40,7 @@ __kernel void project_backward(const uint n, const int width, const int height, 
                                __global float* v_opacity_logits,     // [N]
                                __global float* v_colors,             // [N,3]
                                __global float* v_pos_coefs,          // [N,NB,3]
-                               __global float* v_rot_coefs,          // [N,NB,4]
+                               __global float* v_rot_coefs,          // [N,NB_ROT,4]
                                __global float* v_extras,             // [N,C]
                                __global float* grad2d_norm) {        // [N]
     const uint i = get_global_id(0);
@@ -142,10 +142,14 @@ __kernel void project_backward(const uint n, const int width, const int height, 
 #if COEF_GRADS
     for (int j = 0; j < TRAJ_NB; ++j) {
         const float b = basis[j];
-        const uint pb = (i * TRAJ_NB + j) * 3, rb = (i * TRAJ_NB + j) * 4;
+        const uint pb = (i * TRAJ_NB + j) * 3;
         OUT(v_pos_coefs, pb + 0, b * v_mu.x);
         OUT(v_pos_coefs, pb + 1, b * v_mu.y);
         OUT(v_pos_coefs, pb + 2, b * v_mu.z);
+    }
+    for (int j = 0; j < TRAJ_NB_ROT; ++j) {
+        const float b = basis[j];
+        const uint rb = (i * TRAJ_NB_ROT + j) * 4;
         OUT(v_rot_coefs, rb + 0, b * v_q.s0);
         OUT(v_rot_coefs, rb + 1, b * v_q.s1);
         OUT(v_rot_coefs, rb + 2, b * v_q.s2);

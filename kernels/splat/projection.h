@@ -9,19 +9,28 @@
 #include "common/quat.h"
 #include "common/splat_constants.h"
 
-// mu(tau) = mean + sum_j basis_j pos_coefs_j; q(tau) = quat + sum_j basis_j rot_coefs_j (unnormalised).
+// sum_j basis_j row_j over a row [NB_ROT,4] of rotation coefficients, four basis values a pass in two float8
+// accumulators (as traj_sum3 in common/camera.h), then the tail.
+inline float4 traj_sum4(__global const float* row, __global const float* basis) {
+    float8 a0 = (float8)(0.f), a1 = (float8)(0.f);
+    int j = 0;
+    for (; j + 4 <= TRAJ_NB_ROT; j += 4) {
+        const float4 b = vload4(0, basis + j);
+        a0 += b.s00001111 * vload8(0, row + 4 * j);
+        a1 += b.s22223333 * vload8(0, row + 4 * j + 8);
+    }
+    const float8 a = a0 + a1;
+    float4 s = a.lo + a.hi;
+    for (; j < TRAJ_NB_ROT; ++j) s += basis[j] * vload4(j, row);
+    return s;
+}
+
+// mu(tau) = mean + sum_j basis_j pos_coefs_j; q(tau) = quat + sum_{j < NB_ROT} basis_j rot_coefs_j (unnormalised).
 inline void trajectory_at(uint i, __global const float* means, __global const float* quats,
                           __global const float* pos_coefs, __global const float* rot_coefs,
                           __global const float* basis, float3* mu_out, float4* q_out) {
-    float3 mu = vload3(i, means);
-    float4 q = vload4(i, quats);
-    for (int j = 0; j < TRAJ_NB; ++j) {
-        const float b = basis[j];
-        mu += b * vload3(i * TRAJ_NB + j, pos_coefs);
-        q += b * vload4(i * TRAJ_NB + j, rot_coefs);
-    }
-    *mu_out = mu;
-    *q_out = q;
+    *mu_out = position_at(i, means, pos_coefs, basis);
+    *q_out = vload4(i, quats) + traj_sum4(rot_coefs + (size_t)i * (TRAJ_NB_ROT * 4), basis);
 }
 
 // Sigma = Rv R S S^T R^T Rv^T and cov2d = J Sigma J^T + lowpass, J = diag(W/2, H/2).

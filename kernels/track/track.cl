@@ -48,8 +48,7 @@ __kernel void track_blend(const uint nq, const int K, const int T, const int wid
         const float w = weights[(size_t)q * K + k];
         if (w <= 0.f) continue;
         const uint i = ids[(size_t)q * K + k];
-        float3 mu = vload3(i, means);
-        for (int j = 0; j < TRAJ_NB; ++j) mu += basis[t * TRAJ_NB + j] * vload3(i * TRAJ_NB + j, pos_coefs);
+        const float3 mu = position_at(i, means, pos_coefs, basis + (size_t)t * TRAJ_NB);
         acc += w * (float3)((mu.x + 1.f) * 0.5f * (float)width - 0.5f, (mu.y + 1.f) * 0.5f * (float)height - 0.5f, mu.z);
         ws += w;
     }

@@ -137,7 +137,7 @@ int run_splat_bench(const SplatBenchOptions& o) {
     j["engine_bytes"] = engine_bytes;
     j["engine_bytes_per_gaussian"] = per_gauss_engine;
     // Parameters of one Gaussian; a fit also holds their gradients and two Adam moments (4x).
-    const size_t param_floats = 14 + 7 * (size_t)cfg.nb() + (size_t)cfg.C;
+    const size_t param_floats = 14 + 3 * (size_t)cfg.nb() + 4 * (size_t)cfg.nb_rot() + (size_t)cfg.C;
     j["parameter_bytes_per_gaussian"] = 4 * param_floats;
     j["training_state_bytes_per_gaussian"] = 16 * param_floats;
 

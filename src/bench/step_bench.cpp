@@ -65,6 +65,7 @@ HostModel random_model(const ModelConfig& mc, size_t n, uint32_t seed) {
     sc.height = mc.height;
     sc.P = mc.P;
     sc.L = mc.L;
+    sc.Lr = mc.Lr;
     sc.C = 0;
     const HostGaussians g = random_gaussians(sc, n, seed);
     HostModel m;
@@ -196,13 +197,15 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
         model = load_model(model_folder(w.model_dir));
         const ModelConfig& fc = model.config;
         if (fc.width != mc.width || fc.height != mc.height || fc.frames != mc.frames || fc.labels != mc.labels ||
-            fc.features != mc.features || fc.P != mc.P || fc.L != mc.L)
+            fc.features != mc.features || fc.P != mc.P || fc.L != mc.L || fc.rot_terms() != mc.rot_terms())
             throw InputError("--model " + w.model_dir + " was not fitted to --scene " + w.scene_dir + " with these options (" +
                              std::to_string(fc.width) + "x" + std::to_string(fc.height) + ", " + std::to_string(fc.frames) +
                              " frames, " + std::to_string(fc.labels) + " labels, " + std::to_string(fc.features) +
-                             " features against the scene's " + std::to_string(mc.width) + "x" + std::to_string(mc.height) +
+                             " features, L " + std::to_string(fc.L) + ", L_rot " + std::to_string(fc.rot_terms()) +
+                             " against the scene's " + std::to_string(mc.width) + "x" + std::to_string(mc.height) +
                              ", " + std::to_string(mc.frames) + ", " + std::to_string(mc.labels) + ", " +
-                             std::to_string(mc.features) + ")");
+                             std::to_string(mc.features) + ", " + std::to_string(mc.L) + ", " +
+                             std::to_string(mc.rot_terms()) + ")");
     } else {
         Runtime rt(device, RuntimeOptions{});
         model = initialise_model(rt, scene, cfg);

@@ -157,6 +157,7 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
         sc.height = H;
         sc.P = c.P;
         sc.L = c.L;
+        sc.Lr = c.Lr;
         sc.C = c.attributes();
         SplatEngine engine(rt, sc);
         ImageLoss il(rt, W, H);

@@ -172,6 +172,7 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
     sc.height = H;
     sc.P = c.P;
     sc.L = c.L;
+    sc.Lr = c.Lr;
     sc.C = 0;
     SplatEngine engine(rt, sc);
     auto none = rt.alloc<float>(1, "track.no_extras");

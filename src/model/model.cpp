@@ -29,7 +29,7 @@ std::vector<ParamGroup> param_groups(const ModelConfig& c) {
             {Group::Opacity, "opacity_logits", 1},
             {Group::Colors, "colors", 3},
             {Group::PosCoefs, "pos_coefs", 3 * c.nb()},
-            {Group::RotCoefs, "rot_coefs", 4 * c.nb()},
+            {Group::RotCoefs, "rot_coefs", 4 * c.nb_rot()},
             {Group::Attributes, "attributes", c.attributes()}};
 }
 Buffer<float>& group_buffer(GaussianBuffers& g, Group group) {
@@ -94,7 +94,7 @@ std::vector<double> sampled_depths(const HostModel& m) {
 GaussianPose pose_at(const HostModel& m, size_t i, const std::vector<double>& basis) {
     GaussianPose p;
     position_at(m, i, basis, p.mu);
-    const int NB = m.config.nb();
+    const int NB = m.config.nb_rot();  // the rotation's basis: the first NB of `basis`
     double n2 = 0;
     for (int k = 0; k < 4; ++k) {
         double v = m.quats[4 * i + k];
@@ -120,6 +120,7 @@ void save_model(const std::string& dir, const HostModel& m, const nlohmann::json
     j["frames"] = c.frames;
     j["P"] = c.P;
     j["L"] = c.L;
+    j["L_rot"] = c.rot_terms();
     j["labels"] = c.labels;
     j["features"] = c.features;
     j["background"] = {c.background[0], c.background[1], c.background[2]};
@@ -165,6 +166,7 @@ HostModel load_model(const std::string& dir) {
     c.P = (int)io::json_int(j, "P", 0, 64, src);
     c.L = (int)io::json_int(j, "L", 0, 32, src);
     if (c.nb() > 64) throw InputError(src + ": trajectory degrees P + 2L must be <= 64 (P " + std::to_string(c.P) + ", L " + std::to_string(c.L) + ")");
+    c.Lr = (int)io::json_int(j, "L_rot", 0, c.L, c.L, src);  // absent (models before it): the rotation had L terms
     c.labels = (int)io::json_int(j, "labels", 0, 256, 0, src);
     c.features = (int)io::json_int(j, "features", 0, 256, 0, src);
     if (c.attributes() > 256) throw InputError(src + ": labels + features must be <= 256");
@@ -205,6 +207,7 @@ GaussianBuffers upload_model(Runtime& rt, const HostModel& m, size_t capacity) {
     SplatConfig sc;
     sc.P = m.config.P;
     sc.L = m.config.L;
+    sc.Lr = m.config.Lr;
     sc.C = m.config.attributes();
     auto g = GaussianBuffers::allocate(rt, sc, std::max(capacity, m.count), "model");
     g.count = m.count;

@@ -17,12 +17,15 @@ struct ModelConfig {
     int width = 0, height = 0;  // the working size the model was fitted at
     int frames = 0;             // T: tau = t / (T - 1)
     int P = 8, L = 8;           // trajectory basis
+    int Lr = -1;                // the rotation's Fourier terms (0..L; -1: L): rot_coefs [N, P + 2 Lr, 4]
     int labels = 0;             // label channels (object masks)
     int features = 0;           // feature channels
     float background[3] = {0, 0, 0};
     float background_depth = 1.0f;
     int attributes() const { return labels + features; }
     int nb() const { return P + 2 * L; }
+    int rot_terms() const { return Lr < 0 ? L : std::min(Lr, L); }
+    int nb_rot() const { return P + 2 * rot_terms(); }
     // tau of a (possibly fractional) frame index.
     double tau(double t) const { return frames > 1 ? t / (frames - 1) : 0.0; }
 };

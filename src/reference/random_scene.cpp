@@ -96,6 +96,7 @@ public:
         g_.n = n;
         g_.P = spec.P;
         g_.L = spec.L;
+        g_.Lr = spec.Lr;
         g_.C = spec.C;
         const int nb = g_.nb();
         g_.means.assign(3 * n, 0.0);
@@ -104,7 +105,7 @@ public:
         g_.opacity_logits.assign(n, 0.0);
         g_.colors.assign(3 * n, 0.0);
         g_.pos_coefs.assign(static_cast<size_t>(n) * nb * 3, 0.0);
-        g_.rot_coefs.assign(static_cast<size_t>(n) * nb * 4, 0.0);
+        g_.rot_coefs.assign(static_cast<size_t>(n) * g_.nb_rot() * 4, 0.0);
         g_.extras.assign(static_cast<size_t>(n) * spec.C, 0.0);
         basis_ = trajectory_basis(spec.tau, spec.P, spec.L);
 
@@ -153,6 +154,7 @@ private:
         one.n = 1;
         one.P = g_.P;
         one.L = g_.L;
+        one.Lr = g_.Lr;
         one.C = C;
         auto slice = [i](const std::vector<double>& v, size_t per) {
             return std::vector<double>(v.begin() + i * per, v.begin() + (i + 1) * per);
@@ -163,7 +165,7 @@ private:
         one.opacity_logits = slice(g_.opacity_logits, 1);
         one.colors = slice(g_.colors, 3);
         one.pos_coefs = slice(g_.pos_coefs, static_cast<size_t>(nb) * 3);
-        one.rot_coefs = slice(g_.rot_coefs, static_cast<size_t>(nb) * 4);
+        one.rot_coefs = slice(g_.rot_coefs, static_cast<size_t>(g_.nb_rot()) * 4);
         one.extras = slice(g_.extras, static_cast<size_t>(C));
         const Projected pr = project(one, cam_, spec_.tau);
         if (near_own_boundary(pr, 0, W, H)) return false;
@@ -223,8 +225,8 @@ private:
         } while (qn < 1e-6);
         const double qscale = rng_.uniform(0.6, 1.6) / std::sqrt(qn);
         for (int k = 0; k < 4; ++k) g_.quats[4 * i + k] = to_float(q[k] * qscale);
-        double* rc = &g_.rot_coefs[static_cast<size_t>(i) * nb * 4];
-        for (int k = 0; k < nb * 4; ++k) rc[k] = to_float(rng_.uniform(-s.rot_coef_max, s.rot_coef_max));
+        double* rc = &g_.rot_coefs[static_cast<size_t>(i) * g_.nb_rot() * 4];
+        for (int k = 0; k < g_.nb_rot() * 4; ++k) rc[k] = to_float(rng_.uniform(-s.rot_coef_max, s.rot_coef_max));
 
         // Scales: a pixel is about 4 / (W + H) NDC units.
         const double ndc_per_px = 4.0 / (s.width + s.height);

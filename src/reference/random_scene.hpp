@@ -14,6 +14,7 @@ struct SceneSpec {
     int width = 128;     // image size (must match the camera's, or the camera's may be left at 0)
     int height = 96;
     int P = 2, L = 1;    // trajectory basis
+    int Lr = -1;         // the rotation's Fourier terms (-1: L)
     int C = 2;           // extra channels
     uint32_t seed = 1;
     double tau = 0.5;    // the time at which the scene is screened for decision boundaries

@@ -96,9 +96,10 @@ Geometry evaluate(const Gaussians& g, const Camera& cam, const Mat3& Rv, const s
         e.mu[k] = g.means[3 * i + k];
         for (int j = 0; j < nb; ++j) e.mu[k] += b[j] * g.pos_coefs[(i * nb + j) * 3 + k];
     }
+    const int nr = g.nb_rot();
     for (int k = 0; k < 4; ++k) {
         e.q[k] = g.quats[4 * i + k];
-        for (int j = 0; j < nb; ++j) e.q[k] += b[j] * g.rot_coefs[(i * nb + j) * 4 + k];
+        for (int j = 0; j < nr; ++j) e.q[k] += b[j] * g.rot_coefs[(i * nr + j) * 4 + k];
     }
     e.qnorm = e.q.norm();
     e.qn = e.q / e.qnorm;
@@ -129,7 +130,7 @@ void check_gaussians(const Gaussians& g) {
     need(g.opacity_logits, n, "opacity_logits");
     need(g.colors, 3 * n, "colors");
     need(g.pos_coefs, n * nb * 3, "pos_coefs");
-    need(g.rot_coefs, n * nb * 4, "rot_coefs");
+    need(g.rot_coefs, n * static_cast<size_t>(g.nb_rot()) * 4, "rot_coefs");
     need(g.extras, n * static_cast<size_t>(g.C), "extras");
 }
 
@@ -407,7 +408,7 @@ Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up,
     out.log_scales.assign(3 * n, 0.0);
     out.opacity_logits.assign(n, 0.0);
     out.pos_coefs.assign(static_cast<size_t>(n) * nb * 3, 0.0);
-    out.rot_coefs.assign(static_cast<size_t>(n) * nb * 4, 0.0);
+    out.rot_coefs.assign(static_cast<size_t>(n) * g.nb_rot() * 4, 0.0);
     out.grad2d_norm.assign(n, 0.0);
     const Mat3 Rv = view_rotation(cam);
     const std::vector<double> basis = trajectory_basis(tau, g.P, g.L);
@@ -462,7 +463,7 @@ Grads vjp(const Gaussians& g, const Camera& cam, double tau, const Upstream& up,
         const Vec4 g_q = (g_qn - e.qn * e.qn.dot(g_qn)) / e.qnorm;
         for (int k = 0; k < 4; ++k) {
             out.quats[4 * i + k] = g_q[k];
-            for (int j = 0; j < nb; ++j) out.rot_coefs[(static_cast<size_t>(i) * nb + j) * 4 + k] = basis[j] * g_q[k];
+            for (int j = 0; j < g.nb_rot(); ++j) out.rot_coefs[(static_cast<size_t>(i) * g.nb_rot() + j) * 4 + k] = basis[j] * g_q[k];
         }
     }
     return out;

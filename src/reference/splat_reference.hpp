@@ -23,15 +23,17 @@ struct Gaussians {
     int P = 0;  // polynomial degree of the trajectories
     int L = 0;  // Fourier terms of the trajectories
     int C = 0;  // extra channels
+    int Lr = -1;  // Fourier terms of the rotation's trajectory (0..L; -1: L)
     std::vector<double> means;           // [N,3]
     std::vector<double> quats;           // [N,4] (w,x,y,z)
     std::vector<double> log_scales;      // [N,3]
     std::vector<double> opacity_logits;  // [N]
     std::vector<double> colors;          // [N,3]
     std::vector<double> pos_coefs;       // [N,NB,3]
-    std::vector<double> rot_coefs;       // [N,NB,4]
+    std::vector<double> rot_coefs;       // [N,NB_ROT,4] (the first NB_ROT basis values)
     std::vector<double> extras;          // [N,C]
     int nb() const { return P + 2 * L; }
+    int nb_rot() const { return P + 2 * (Lr < 0 ? L : Lr); }
 };
 
 // Per-Gaussian projection at one time.

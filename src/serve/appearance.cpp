@@ -44,6 +44,7 @@ SplatConfig colour_engine_config(const ModelConfig& c) {
     sc.height = c.height;
     sc.P = c.P;
     sc.L = c.L;
+    sc.Lr = c.Lr;
     sc.C = 0;
     return sc;
 }

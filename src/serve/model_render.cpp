@@ -148,6 +148,7 @@ SplatConfig engine_config(const ModelConfig& c, Channels ch, int W, int H) {
     sc.height = H;
     sc.P = c.P;
     sc.L = c.L;
+    sc.Lr = c.Lr;
     sc.C = ch == Channels::Attributes ? c.attributes() : ch == Channels::Flow ? 2 : 0;
     return sc;
 }

@@ -240,7 +240,7 @@ RenderSummary render_clip(const RenderOptions& o) {
     const int fw = p.stereo == Stereo::SideBySide ? 2 * p.width : p.width;
     {  // one render's maps on the device (colour, depth, alpha, extras, transmittance, counts) and on the host
         const double px = (double)p.width * p.height, extra = channels_of(p.what) == Channels::None ? 0 : c.attributes() + 2;
-        const double params = (double)m.count * 4 * (14 + 7 * c.nb() + c.attributes());
+        const double params = (double)m.count * 4 * (14 + 3 * c.nb() + 4 * c.nb_rot() + c.attributes());
         const std::string what = "rendering at " + std::to_string(p.width) + "x" + std::to_string(p.height);
         check_device_memory(rt.device(), params + px * 4 * (7 + extra), what);
         check_host_memory(px * 4 * (5 + extra) * (p.stereo == Stereo::None ? 1 : 2) + (double)fw * p.height * 3, what);

@@ -121,7 +121,7 @@ GaussianBuffers GaussianBuffers::allocate(Runtime& rt, const SplatConfig& cfg, s
     g.opacity_logits = mk(1, "opacity_logits");
     g.colors = mk(3, "colors");
     g.pos_coefs = mk((size_t)cfg.nb() * 3, "pos_coefs");
-    g.rot_coefs = mk((size_t)cfg.nb() * 4, "rot_coefs");
+    g.rot_coefs = mk((size_t)cfg.nb_rot() * 4, "rot_coefs");
     g.extras = mk((size_t)cfg.C, "extras");
     return g;
 }
@@ -159,6 +159,9 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
         throw InputError("image size " + std::to_string(cfg.width) + "x" + std::to_string(cfg.height) +
                          " is outside 1..16384");
     if (cfg.P < 0 || cfg.L < 0 || cfg.nb() > 64) throw InputError("trajectory degrees P, L must be >= 0 with P + 2L <= 64");
+    if (cfg.Lr < -1 || cfg.Lr > cfg.L)
+        throw InputError("the rotation's Fourier terms must lie in 0..L (" + std::to_string(cfg.L) + "), got " +
+                         std::to_string(cfg.Lr));
     if (cfg.C < 0 || cfg.C > 256) throw InputError("extra channels C must be in 0..256");
     if (cfg.tile_lanes != 0 && cfg.tile_lanes != 8 && cfg.tile_lanes != 16)
         throw InputError("tile rasterizer lanes must be 8 or 16 (0: the device's choice)");
@@ -175,7 +178,8 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
         throw InputError(std::string("the ") + (raster_ == RasterVariant::Tile ? "tile" : "pixel") +
                          " rasterizer is not supported on " + dev.label() + " with " + std::to_string(cfg.C) +
                          " extra channels (docs/devices.md)");
-    const std::string traj = "-DTRAJ_P=" + std::to_string(cfg.P) + " -DTRAJ_L=" + std::to_string(cfg.L);
+    const std::string traj = "-DTRAJ_P=" + std::to_string(cfg.P) + " -DTRAJ_L=" + std::to_string(cfg.L) +
+                             (cfg.nb_rot() < cfg.nb() ? " -DTRAJ_NB_ROT=" + std::to_string(cfg.nb_rot()) : "");
     const std::string ch = " -DCHANNELS=" + std::to_string(cfg.C);
     const std::string red = std::string(" -DGRAD_ATOMIC=") + (reduce_ == GradReduce::Atomic ? "1" : "0") +
                             (cfg.depth_detached ? " -DDEPTH_DETACHED=1" : "");
@@ -376,7 +380,7 @@ void SplatEngine::render(const GaussianBuffers& g, const SplatCamera& cam, float
     need(g.opacity_logits, 1);
     need(g.colors, 3);
     need(g.pos_coefs, nb * 3);
-    need(g.rot_coefs, nb * 4);
+    need(g.rot_coefs, (size_t)cfg_.nb_rot() * 4);
     need(g.extras, (size_t)cfg_.C);
     ensure_gaussians(std::max<size_t>(n, 1));
     n_ = n;
@@ -484,7 +488,7 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
     need(grads.colors.name(), grads.colors.size(), 3 * n);
     if (cfg_.coef_grads) {
         need(grads.pos_coefs.name(), grads.pos_coefs.size(), nb * 3 * n);
-        need(grads.rot_coefs.name(), grads.rot_coefs.size(), nb * 4 * n);
+        need(grads.rot_coefs.name(), grads.rot_coefs.size(), (size_t)cfg_.nb_rot() * 4 * n);
     }
     need(grads.extras.name(), grads.extras.size(), (size_t)cfg_.C * n);
     need(grad2d_norm.name(), grad2d_norm.size(), n);

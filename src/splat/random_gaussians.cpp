@@ -11,7 +11,7 @@ namespace vgr {
 
 HostGaussians random_gaussians(const SplatConfig& cfg, size_t n, uint32_t seed) {
     // The host arrays first: a request larger than the host is refused before any is filled.
-    check_host_memory(4.0 * (double)n * (14 + 7 * std::max(cfg.nb(), 0) + std::max(cfg.C, 0)),
+    check_host_memory(4.0 * (double)n * (14 + 3 * std::max(cfg.nb(), 0) + 4 * std::max(cfg.nb_rot(), 0) + std::max(cfg.C, 0)),
                       std::to_string(n) + " random Gaussians");
     std::mt19937 rng(seed);
     auto u = [&](double lo, double hi) { return (float)(lo + (hi - lo) * (rng() / 4294967296.0)); };
@@ -24,7 +24,7 @@ HostGaussians random_gaussians(const SplatConfig& cfg, size_t n, uint32_t seed) 
     h.opacity_logits.resize(n);
     h.colors.resize(3 * n);
     h.pos_coefs.assign(n * nb * 3, 0.f);
-    h.rot_coefs.assign(n * nb * 4, 0.f);
+    h.rot_coefs.assign(n * (size_t)cfg.nb_rot() * 4, 0.f);
     h.extras.resize(n * cfg.C);
     const double mean_std_px = std::sqrt((double)cfg.width * cfg.height / (double)std::max<size_t>(n, 1));
     for (size_t i = 0; i < n; ++i) {
@@ -43,8 +43,8 @@ HostGaussians random_gaussians(const SplatConfig& cfg, size_t n, uint32_t seed) 
         for (int k = 0; k < 3; ++k) h.colors[3 * i + k] = u(0, 1);
         for (int j = 0; j < nb; ++j)
             for (int k = 0; k < 3; ++k) h.pos_coefs[(i * nb + j) * 3 + k] = u(-0.01, 0.01);
-        for (int j = 0; j < nb; ++j)
-            for (int k = 0; k < 4; ++k) h.rot_coefs[(i * nb + j) * 4 + k] = u(-0.02, 0.02);
+        for (int j = 0; j < cfg.nb_rot(); ++j)
+            for (int k = 0; k < 4; ++k) h.rot_coefs[(i * cfg.nb_rot() + j) * 4 + k] = u(-0.02, 0.02);
         for (int c = 0; c < cfg.C; ++c) h.extras[i * cfg.C + c] = u(0, 1);
     }
     return h;

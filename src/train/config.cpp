@@ -15,7 +15,7 @@ namespace vgr {
 
 // Configuration as JSON: one table of fields, used by --config, the checkpoint and summary.json.
 #define VGR_TRAIN_FIELDS(X)                                                                              \
-    X(iters) X(seed) X(P) X(L) X(w_render) X(w_depth) X(w_flow) X(w_arap) X(w_label) X(w_feature)       \
+    X(iters) X(seed) X(P) X(L) X(L_rot) X(w_render) X(w_depth) X(w_flow) X(w_arap) X(w_label) X(w_feature)       \
     X(use_depth) X(depth_from_masks) X(depth_occluders) X(mask_depth_loss) X(w_mask_depth) X(depth_detached) X(labels_attached) X(deterministic) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
     X(arap_radius) X(flow_min_alpha) X(w_gflow) X(use_gflow) X(w_gmask) X(label_balance) X(use_gmask) X(gmask_range) X(w_order) X(use_order) X(order_margin) X(w_smooth) X(pair_near) X(pair_near_range) X(adam_selective) X(init_depth_hold) X(init_extrapolate) X(init_neighbours) X(init_mask_carry) X(init_mask_turn) X(init_mask_snap) X(init_mask_hide) X(init_labels) X(gflow_margin) X(gflow_max_spread) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
     X(lr_opacity) X(lr_attr) X(lr_poly0) X(lr_poly1) X(lr_fourier0) X(lr_fourier1) X(densify_from)      \
@@ -89,6 +89,7 @@ void TrainConfig::validate() const {
     if (iters < 0) bad("--iters must be >= 0");
     if (P < 0 || L < -1 || P + 2 * (L >= 0 ? L : kAutoFourierMax) > 64)  // -1: auto_fourier_terms
         bad("trajectory degrees need P >= 0, L >= 0 or -1 (by the clip's length, up to 16), and P + 2L <= 64");
+    if (L_rot < -1) bad("L_rot (the rotation's Fourier terms) must be >= 0, or -1 for L");
     if (arap_nodes < 1 || arap_every < 1 || !(arap_radius > 0)) bad("ARAP needs arap_nodes, arap_every >= 1 and arap_radius > 0");
     if (!(gflow_margin >= 0) || !(gflow_max_spread >= 0)) bad("gflow_margin and gflow_max_spread must be >= 0");
     if (!(gmask_range > 0) || !std::isfinite(gmask_range)) bad("gmask_range must be finite and > 0");

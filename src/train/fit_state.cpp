@@ -52,6 +52,7 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
     sc.height = H;
     sc.P = mc_.P;
     sc.L = mc_.L;
+    sc.Lr = mc_.Lr;
     sc.C = C_;
     sc.depth_detached = cfg.depth_detached;
     if (cfg.labels_attached && mc_.labels > 0 && mc_.labels <= kMaxAttached && cfg.use_labels) {
@@ -306,6 +307,7 @@ void FitState::gradient(int t1, int t2) {
         SplatConfig sc;
         sc.P = mc_.P;
         sc.L = mc_.L;
+        sc.Lr = mc_.Lr;
         sc.C = A_;
         full_grads_ = GaussianBuffers::allocate(rt_, sc, cap_, "grad.full");
     }
@@ -330,7 +332,7 @@ std::optional<TrajGrad> FitState::traj_grad(Group g, bool smooth) const {
             if (smooth && smooth_) tg.gs = &smooth_->gradient();
             return tg;
         case Group::RotCoefs:  // the rotation is rendered at t1 only
-            tg.ga = &grads_.quats, tg.wa = &basis1_, tg.nb = mc_.nb(), tg.comps = 4;
+            tg.ga = &grads_.quats, tg.wa = &basis1_, tg.nb = mc_.nb_rot(), tg.comps = 4;  // basis1_'s first nb_rot()
             return tg;
         default: return std::nullopt;
     }

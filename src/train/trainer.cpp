@@ -103,7 +103,7 @@ FitSummary fit(const FitOptions& o) {
     Runtime rt(o.device);
     const ModelConfig mc = model_config(scene, cfg);
     {  // the fit's arrays (parameters, gradients, two Adam moments, the engine's per-Gaussian scratch) must fit
-        const double per = 4.0 * (14 + 7 * mc.nb() + mc.attributes()) * 4 + 128;
+        const double per = 4.0 * (14 + 3 * mc.nb() + 4 * mc.nb_rot() + mc.attributes()) * 4 + 128;
         const double n = o.resume ? ckpt_state.at("gaussians").get<double>() : (double)cfg.init_gaussians;
         const std::string what = o.resume ? "--resume with " + std::to_string((long long)n) + " Gaussians"
                                           : "--init-gaussians " + std::to_string(cfg.init_gaussians);
@@ -117,7 +117,8 @@ FitSummary fit(const FitOptions& o) {
         // The checkpoint's model must be the one its options make (not another fit's).
         const ModelConfig& got = resume_from.model.config;
         const std::tuple<const char*, int, int> fields[] = {
-            {"P", got.P, mc.P}, {"L", got.L, mc.L}, {"labels", got.labels, mc.labels}, {"features", got.features, mc.features}};
+            {"P", got.P, mc.P}, {"L", got.L, mc.L}, {"L_rot", got.rot_terms(), mc.rot_terms()},
+            {"labels", got.labels, mc.labels}, {"features", got.features, mc.features}};
         for (const auto& [k, a, b] : fields)
             if (a != b)
                 throw InputError("--resume: the checkpoint's model has " + std::string(k) + "=" + std::to_string(a) +
