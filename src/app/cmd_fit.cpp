@@ -29,7 +29,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_option("--seed", c.seed, "Random seed")->capture_default_str()->check(non_negative());
     cmd->add_option("--P", c.P, "Polynomial degree of the trajectories")->capture_default_str();
     cmd->add_option("--L", c.L, "Fourier terms of the trajectories (-1: by the clip's length, 8 to 16)")->capture_default_str();
-    cmd->add_option("--L-rot", c.L_rot, "Fourier terms of the rotation's trajectory, at most L (-1: L)")->capture_default_str();
+    cmd->add_option("--L-rot", c.L_rot, "Fourier terms of the rotation's trajectory, at most L (-1: L; 0: polynomial only)")->capture_default_str();
     cmd->add_option("--init-gaussians", c.init_gaussians, "Gaussians to start from")->capture_default_str()->check(non_negative());
     cmd->add_option("--max-gaussians", c.max_gaussians, "Densification cap")->capture_default_str()->check(non_negative());
     cmd->add_option("--w-render", c.w_render, "Render loss weight")->capture_default_str();

@@ -23,9 +23,10 @@ struct TrainConfig {
     // Trajectory basis: P polynomial and L Fourier terms; L < 0 (the default) picks L by the clip's length
     // (fourier_terms, auto_fourier_terms; docs/training.md "Fourier terms").
     int P = 8, L = -1;
-    // Fourier terms of the rotation's trajectory, at most L (-1: L). Fewer leave the later rotation
-    // coefficients at 0 and out of every step (docs/training.md "Fourier terms").
-    int L_rot = -1;
+    // Fourier terms of the rotation's trajectory, at most L (-1: L). 0 (the default): the rotation moves
+    // by its P polynomial terms only, a fifth of the coefficients L = 16 gives it, at the same tracking
+    // (docs/training.md "The rotation's trajectory").
+    int L_rot = 0;
     // Loss weights (the paper's) and switches.
     float w_render = 5.f, w_depth = 1.f, w_flow = 2.f, w_arap = 0.1f, w_label = 1.f, w_feature = 1.f;
     bool use_depth = true, use_flow = true, use_arap = true, use_labels = true, use_features = true;
