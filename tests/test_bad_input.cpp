@@ -597,7 +597,7 @@ Group fit_cases() {
     v.push_back(F("--seed -1", "{scene}", "--seed: must be >= 0, not -1", {}, " --seed -1"));
     v.push_back(F("--init-gaussians -5", "{scene}", "--init-gaussians: must be >= 0, not -5", {}, " --init-gaussians -5"));
     v.push_back(F("--max-gaussians 0", "{scene}", "init_gaussians (20000) must be in 1..max_gaussians (0)", {}, " --max-gaussians 0"));
-    v.push_back(F("--init-gaussians 2e8 (beyond the device's memory)", "{scene}", "--init-gaussians 200000000 needs about 575.2 GiB of device memory", {},
+    v.push_back(F("--init-gaussians 2e8 (beyond the device's memory)", "{scene}", "--init-gaussians 200000000 needs about 384.4 GiB of device memory", {},
                   " --init-gaussians 200000000 --max-gaussians 200000000"));
     v.push_back(F("--w-depth -1", "{scene}", "loss weights must be finite and >= 0", {}, " --w-depth -1"));
     v.push_back(F("--w-render nan", "{scene}", "loss weights must be finite", {}, " --w-render nan"));

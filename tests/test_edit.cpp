@@ -300,7 +300,8 @@ std::vector<std::vector<float>> render_frames(Runtime& rt, const HostModel& mode
     m.attributes = flags;
     const GaussianBuffers g = upload_model(rt, m, m.count);
     SplatConfig sc;
-    sc.width = m.config.width, sc.height = m.config.height, sc.P = m.config.P, sc.L = m.config.L, sc.C = 1;
+    sc.width = m.config.width, sc.height = m.config.height, sc.C = 1;
+    use_basis(sc, m.config);
     SplatCamera cam;
     cam.bg = {m.config.background[0], m.config.background[1], m.config.background[2]};
     cam.bg_depth = m.config.background_depth;

@@ -63,9 +63,7 @@ HostModel random_model(const ModelConfig& mc, size_t n, uint32_t seed) {
     SplatConfig sc;
     sc.width = mc.width;
     sc.height = mc.height;
-    sc.P = mc.P;
-    sc.L = mc.L;
-    sc.Lr = mc.Lr;
+    use_basis(sc, mc);
     sc.C = 0;
     const HostGaussians g = random_gaussians(sc, n, seed);
     HostModel m;

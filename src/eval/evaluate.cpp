@@ -155,9 +155,7 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
         SplatConfig sc;
         sc.width = W;
         sc.height = H;
-        sc.P = c.P;
-        sc.L = c.L;
-        sc.Lr = c.Lr;
+        use_basis(sc, c);
         sc.C = c.attributes();
         SplatEngine engine(rt, sc);
         ImageLoss il(rt, W, H);

@@ -170,9 +170,7 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
     SplatConfig sc;
     sc.width = W;
     sc.height = H;
-    sc.P = c.P;
-    sc.L = c.L;
-    sc.Lr = c.Lr;
+    use_basis(sc, c);
     sc.C = 0;
     SplatEngine engine(rt, sc);
     auto none = rt.alloc<float>(1, "track.no_extras");

@@ -205,9 +205,7 @@ HostModel load_model(const std::string& dir) {
 
 GaussianBuffers upload_model(Runtime& rt, const HostModel& m, size_t capacity) {
     SplatConfig sc;
-    sc.P = m.config.P;
-    sc.L = m.config.L;
-    sc.Lr = m.config.Lr;
+    use_basis(sc, m.config);
     sc.C = m.config.attributes();
     auto g = GaussianBuffers::allocate(rt, sc, std::max(capacity, m.count), "model");
     g.count = m.count;

@@ -30,6 +30,14 @@ struct ModelConfig {
     double tau(double t) const { return frames > 1 ? t / (frames - 1) : 0.0; }
 };
 
+// The engine's trajectory sizes for a model (P, L and the rotation's Lr): every engine that draws or fits a
+// model takes them from here, so that none misses one (rot_coefs' rows are P + 2 Lr long).
+inline void use_basis(SplatConfig& sc, const ModelConfig& c) {
+    sc.P = c.P;
+    sc.L = c.L;
+    sc.Lr = c.Lr;
+}
+
 // Host copy of every parameter array (shapes as in GaussianBuffers; `extras` holds the attributes [N,A]).
 struct HostModel {
     ModelConfig config;

@@ -42,9 +42,7 @@ SplatConfig colour_engine_config(const ModelConfig& c) {
     SplatConfig sc;
     sc.width = c.width;
     sc.height = c.height;
-    sc.P = c.P;
-    sc.L = c.L;
-    sc.Lr = c.Lr;
+    use_basis(sc, c);
     sc.C = 0;
     return sc;
 }

@@ -146,9 +146,7 @@ SplatConfig engine_config(const ModelConfig& c, Channels ch, int W, int H) {
     SplatConfig sc;
     sc.width = W;
     sc.height = H;
-    sc.P = c.P;
-    sc.L = c.L;
-    sc.Lr = c.Lr;
+    use_basis(sc, c);
     sc.C = ch == Channels::Attributes ? c.attributes() : ch == Channels::Flow ? 2 : 0;
     return sc;
 }

@@ -50,9 +50,7 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
     SplatConfig sc;
     sc.width = W;
     sc.height = H;
-    sc.P = mc_.P;
-    sc.L = mc_.L;
-    sc.Lr = mc_.Lr;
+    use_basis(sc, mc_);
     sc.C = C_;
     sc.depth_detached = cfg.depth_detached;
     if (cfg.labels_attached && mc_.labels > 0 && mc_.labels <= kMaxAttached && cfg.use_labels) {
@@ -305,9 +303,7 @@ void FitState::gradient(int t1, int t2) {
     // Every group's gradient in full, formed as optimise() forms it.
     if (full_grads_.means.size() < grads_.means.size()) {
         SplatConfig sc;
-        sc.P = mc_.P;
-        sc.L = mc_.L;
-        sc.Lr = mc_.Lr;
+        use_basis(sc, mc_);
         sc.C = A_;
         full_grads_ = GaussianBuffers::allocate(rt_, sc, cap_, "grad.full");
     }
