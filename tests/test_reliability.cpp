@@ -25,6 +25,7 @@
 #include "host/device.hpp"
 #include "host/errors.hpp"
 #include "io/atomic_file.hpp"
+#include "io/checksum.hpp"
 #include "model/model.hpp"
 #include "prep/prep.hpp"
 #include "run_cli.hpp"
@@ -525,6 +526,31 @@ TEST_CASE("reliability: --resume refuses another configuration or another scene,
     CHECK(run_vgr({"fit", scene.string(), "-o", (d / "fit").string(), "--resume", "-q", "--checkpoint-every", "7",
                    "--checkpoint-minutes", "1"},
                   d / "ok.txt", &out) == 0);
+    fs::remove_all(d);
+}
+
+TEST_CASE("reliability: a checkpoint from before L_rot (none in its options or its model) resumes with the rotation it had") {
+    // Fits before L_rot gave the rotation L Fourier terms; today's default is 0. Their checkpoints must
+    // resume as they were, not be refused for a rotation they never had.
+    const fs::path d = test::scratch_dir("rel-old-lrot");
+    const fs::path scene = make_small_scene(d), cfg = write_config(d, {{"L_rot", -1}});
+    std::string out;
+    REQUIRE(run_vgr(fit_args(scene, d / "fit", cfg, 20), d / "fit.txt", &out) == 0);
+    const fs::path ck = d / "fit" / "checkpoint";
+    nlohmann::json st = read_json(ck / "state.json"), mj = read_json(ck / "model" / "model.json");
+    REQUIRE(st.at("config").at("L_rot") == -1);
+    REQUIRE(mj.at("L_rot") == 2);
+    REQUIRE(mj.at("arrays").at("rot_coefs").at("shape")[1] == 4 * (2 + 2 * 2));
+    // As an older vgr wrote them (the manifest holds model.json's checksum).
+    st["config"].erase("L_rot");
+    mj.erase("L_rot");
+    const std::string mbytes = mj.dump(2) + "\n";
+    std::ofstream(ck / "model" / "model.json", std::ios::trunc) << mbytes;
+    st["files"]["model/model.json"] = io::crc32_hex(io::crc32_of(mbytes));
+    std::ofstream(ck / "state.json", std::ios::trunc) << st.dump(2) << "\n";
+    INFO(out);
+    CHECK(run_vgr({"fit", scene.string(), "-o", (d / "fit").string(), "--resume", "-q"}, d / "resume.txt", &out) == 0);
+    CHECK(read_json(d / "fit" / "model" / "model.json").at("L_rot") == 2);
     fs::remove_all(d);
 }
 

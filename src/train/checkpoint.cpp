@@ -133,6 +133,8 @@ nlohmann::json read_checkpoint_state(const fs::path& dir) {
 
 TrainConfig checkpoint_config(const nlohmann::json& state, const fs::path& dir) {
     TrainConfig c;
+    // A checkpoint from before L_rot: its rotation had L Fourier terms (the default then), not today's 0.
+    if (state.at("config").is_object() && !state.at("config").contains("L_rot")) c.L_rot = -1;
     c.apply_json(state.at("config"), (dir / "state.json").string());
     return c;
 }
