@@ -35,7 +35,7 @@ struct ModelConfig {
 inline void use_basis(SplatConfig& sc, const ModelConfig& c) {
     sc.P = c.P;
     sc.L = c.L;
-    sc.Lr = c.Lr;
+    sc.Lr = c.rot_terms();
 }
 
 // Host copy of every parameter array (shapes as in GaussianBuffers; `extras` holds the attributes [N,A]).

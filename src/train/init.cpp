@@ -24,7 +24,7 @@ ModelConfig model_config(const Scene& s, const TrainConfig& cfg) {
     c.frames = s.frames;
     c.P = cfg.P;
     c.L = cfg.fourier_terms(s.frames);
-    c.Lr = cfg.L_rot < 0 ? c.L : std::min(cfg.L_rot, c.L);
+    c.Lr = cfg.L_rot;  // -1 or above L: ModelConfig::rot_terms() reads it as L
     c.labels = cfg.use_labels ? s.objects : 0;
     c.features = cfg.use_features ? s.feature_channels : 0;
     for (int k = 0; k < 3; ++k) c.background[k] = cfg.background[k];
