@@ -266,13 +266,14 @@ void replace_checked(const fs::path& ck, const std::string& name, const std::str
     edit_json(ck / "state.json", [&](json& s) { s["files"][name] = io::crc32_hex(io::crc32_of(bytes)); });
 }
 void state_json(const fs::path& ck, const std::function<void(json&)>& e) { edit_json(ck / "state.json", e); }
-// A copy of the kernels with one file made not to compile.
-Setup broken_kernels(const std::string& file) {
-    return [file](const Ctx& x) {
+// A copy of the kernels with some files made not to compile.
+Setup broken_kernels(const std::vector<std::string>& files) {
+    return [files](const Ctx& x) {
         copy_tree(x.src / "kernels", x.d / "k");
-        std::ofstream(x.d / "k" / file, std::ios::app) << "\nthis is not OpenCL C;\n";
+        for (const auto& file : files) std::ofstream(x.d / "k" / file, std::ios::app) << "\nthis is not OpenCL C;\n";
     };
 }
+Setup broken_kernels(const std::string& file) { return broken_kernels(std::vector<std::string>{file}); }
 // The model's size (from the fixture): 32x24, 4 frames.
 const int W = 32, H = 24;
 
@@ -806,9 +807,9 @@ Group render_cases() {
     Rn("-o in a folder that is a file", "", "cannot write a 32x24 video to {d}/f/out.mp4", [](const Ctx& x) { put_bytes(x.d / "f", "x"); }, "{d}/f/out.mp4");
     v.back().out = "";
     Rn("--device nosuch", " --device nosuch", "unknown device selector 'nosuch'");
-    v.push_back(C("VGR_KERNEL_DIR with a kernel that does not compile", "render {fit} -o {d}/out.mp4 -q", "OpenCL program 'splat/project.cl' failed to build", out,
-                  broken_kernels("splat/project.cl"), "VGR_KERNEL_DIR={d}/k"));
-    v.push_back(C("VGR_KERNEL_DIR with a broken shared header", "render {fit} -o {d}/out -q --what depth", "OpenCL program 'splat/project.cl' failed to build", "{d}/out",
+    v.push_back(C("VGR_KERNEL_DIR with a kernel that does not compile", "render {fit} -o {d}/out.mp4 -q", "OpenCL program 'splat/project", out,
+                  broken_kernels(std::vector<std::string>{"splat/project.cl", "splat/project_lanes.cl"}), "VGR_KERNEL_DIR={d}/k"));
+    v.push_back(C("VGR_KERNEL_DIR with a broken shared header", "render {fit} -o {d}/out -q --what depth", "OpenCL program 'splat/project", "{d}/out",
                   broken_kernels("common/camera.h"), "VGR_KERNEL_DIR={d}/k"));
     v.push_back(C("VGR_KERNEL_DIR not a folder", "render {fit} -o {d}/out.mp4 -q", "VGR_KERNEL_DIR '{d}/nok' is not a directory", out, {},
                   "VGR_KERNEL_DIR={d}/nok"));

@@ -191,6 +191,8 @@ private:
     GradReduce reduce_ = GradReduce::Records;
     RecordSum record_sum_ = RecordSum::Inline;
     size_t small_wg_ = 64;   // work-group of the per-Gaussian kernels
+    static constexpr size_t kProjectLanes = 8;  // Gaussians per work-item of project_forward_lanes
+    size_t project_lanes_ = 1;                  // 1: project_forward (one Gaussian a work-item)
     Kernel k_project_, k_project_bwd_, k_sum_records_, k_gather_counts_, k_emit_, k_ranges_, k_fwd_, k_bwd_, k_weights_, k_pack_splats_, k_gather_entries_;
     DeviceSort sort_;
 

@@ -183,7 +183,10 @@ SplatEngine::SplatEngine(Runtime& rt, const SplatConfig& cfg) : rt_(rt), cfg_(cf
     const std::string ch = " -DCHANNELS=" + std::to_string(cfg.C);
     const std::string red = std::string(" -DGRAD_ATOMIC=") + (reduce_ == GradReduce::Atomic ? "1" : "0") +
                             (cfg.depth_detached ? " -DDEPTH_DETACHED=1" : "");
-    k_project_ = rt.kernel("splat/project.cl", "project_forward", traj);
+    // CPU devices (the tile variant) project eight Gaussians a work-item in SIMD lanes (splat/project_lanes.cl).
+    project_lanes_ = raster_ == RasterVariant::Tile ? kProjectLanes : 1;
+    k_project_ = project_lanes_ > 1 ? rt.kernel("splat/project_lanes.cl", "project_forward_lanes", traj)
+                                    : rt.kernel("splat/project.cl", "project_forward", traj);
     project_bwd_opts_ = traj + ch + red + (cfg.coef_grads ? "" : " -DCOEF_GRADS=0") +
                         (record_sum_ == RecordSum::Apart ? " -DRECORDS_SUMMED=1" : "");
     k_gather_counts_ = rt.kernel("splat/intersect.cl", "gather_tile_counts");
@@ -280,7 +283,9 @@ void SplatEngine::build_record_kernels(int groups) {
         rec += " -DATT0=" + std::to_string(cfg_.attached_first) + " -DNATT=" + std::to_string(cfg_.attached_count);
     if (raster_ == RasterVariant::Tile) k_bwd_ = rt_.kernel("splat/rasterize_bwd_tile.cl", "rasterize_backward_tile", raster_opts_ + rec);
     else k_bwd_ = rt_.kernel("splat/rasterize_bwd.cl", "rasterize_backward", raster_opts_ + rec);
-    k_project_bwd_ = rt_.kernel("splat/project_bwd.cl", "project_backward", project_bwd_opts_ + rec);
+    k_project_bwd_ = project_lanes_ > 1
+                         ? rt_.kernel("splat/project_bwd_lanes.cl", "project_backward_lanes", project_bwd_opts_ + rec)
+                         : rt_.kernel("splat/project_bwd.cl", "project_backward", project_bwd_opts_ + rec);
     if (record_sum_ == RecordSum::Apart)
         k_sum_records_ = rt_.kernel("splat/sum_records.cl", "sum_records",
                                     " -DCHANNELS=" + std::to_string(cfg_.C) + " -DROWS=" + std::to_string(kSumRows) + rec);
@@ -392,7 +397,8 @@ void SplatEngine::render(const GaussianBuffers& g, const SplatCamera& cam, float
     k_project_.args(nn, cfg_.width, cfg_.height, view, g.means, g.quats, g.log_scales, g.opacity_logits,
                     g.pos_coefs, g.rot_coefs, basis_, uv_, pdepth_, conic_, opacity_, rect_, extent_, ntiles_, tile_mask_, depth_key_, depth_order_,
                     mu_tau_, q_tau_);
-    rt_.launch(k_project_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
+    const size_t project_items = (std::max<size_t>(n, 1) + project_lanes_ - 1) / project_lanes_;
+    rt_.launch(k_project_, Range(round_up(project_items, small_wg_)), Range(small_wg_));
     sort_.sort_pairs(depth_key_, depth_order_, key_tmp_, val_tmp_, n, 32);
 
     k_gather_counts_.args(nn, depth_order_, ntiles_, counts_);
@@ -515,7 +521,8 @@ void SplatEngine::backward(const GaussianBuffers& g, const RenderGrads& up, Gaus
                         rec(0), rec(1), rec(2), grads.means, grads.quats, grads.log_scales, grads.opacity_logits, grads.colors,
                         cfg_.coef_grads ? grads.pos_coefs : grads.means, cfg_.coef_grads ? grads.rot_coefs : grads.quats,
                         grads.extras, grad2d_norm);
-    rt_.launch(k_project_bwd_, Range(round_up(std::max<size_t>(n, 1), small_wg_)), Range(small_wg_));
+    const size_t items = (std::max<size_t>(n, 1) + project_lanes_ - 1) / project_lanes_;
+    rt_.launch(k_project_bwd_, Range(round_up(items, small_wg_)), Range(small_wg_));
 }
 
 void SplatEngine::collect_pending_count() {
