@@ -1,6 +1,7 @@
 // Owns: the backward of the projection stage in lanes, for CPU devices (project_forward_lanes'
 // counterpart, splat/project_lanes.cl). One work-item handles PL = 8 Gaussians: each lane's gradient record
-// is summed as project_backward (project_bwd.cl) sums it, then the carry back through the orthographic EWA
+// is summed as project_backward (project_bwd.cl) sums it (read from sum_records' sums on CPU devices by
+// default: summed here, as one stream of eight Gaussians' entries, it measured slower), then the carry back through the orthographic EWA
 // projection, the view transform and the opacity runs on float8 lanes, and the outputs are written lane by
 // lane. Same outputs, modes (accumulate, COEF_GRADS, RECORDS_SUMMED, GRAD_ATOMIC, record groups) and rules as
 // project_backward, to float rounding.
@@ -41,30 +42,33 @@ __kernel void project_backward_lanes(const uint n, const int width, const int he
                                      __global float* grad2d_norm) {        // [N]
     const uint g0 = get_global_id(0) * PL;
     if (g0 >= n) return;
-    // The records' first VGR_REC_EXTRAS components per lane (the extra channels are copied lane by lane at
-    // the end), and the lane inputs; lanes past n repeat Gaussian n - 1 and are never written.
+    // Each lane's record sums (its entries lie one after another in emission order, and the lanes' entries
+    // follow each other: one stream); the extra channels' sums are written at once, the first
+    // VGR_REC_EXTRAS kept for the lanes. Lanes past n repeat Gaussian n - 1 and are never written.
     float a_r[VGR_REC_EXTRAS][PL];
     float a_qw[PL], a_qx[PL], a_qy[PL], a_qz[PL], a_sx[PL], a_sy[PL], a_sz[PL], a_lo[PL];
     int a_vis[PL];
     for (int l = 0; l < PL; ++l) {
         const uint i = min(g0 + (uint)l, n - 1u);
-        float r[VGR_REC_EXTRAS];
-        for (int c = 0; c < VGR_REC_EXTRAS; ++c) r[c] = 0.f;
+        float r[REC];
+        for (int c = 0; c < REC; ++c) r[c] = 0.f;
         const uint cnt = ntiles[i];
 #if RECORDS_SUMMED
         if (cnt > 0)
-            for (int c = 0; c < VGR_REC_EXTRAS; ++c) r[c] = records[(size_t)i * REC + c];
+            for (int c = 0; c < REC; ++c) r[c] = records[(size_t)i * REC + c];
 #elif GRAD_ATOMIC
         if (cnt > 0)
-            for (int c = 0; c < VGR_REC_EXTRAS; ++c) r[c] = *REC_PTR(records, records1, records2, records3, i, c);
+            for (int c = 0; c < REC; ++c) r[c] = *REC_PTR(records, records1, records2, records3, i, c);
 #else
         if (cnt > 0) {
             const uint off = gauss_offset[i];
             for (uint e = 0; e < cnt && off + e < cap; ++e)  // entries past the capacity were dropped
-                for (int c = 0; c < VGR_REC_EXTRAS; ++c) r[c] += *REC_PTR(records, records1, records2, records3, off + e, c);
+                for (int c = 0; c < REC; ++c) r[c] += *REC_PTR(records, records1, records2, records3, off + e, c);
         }
 #endif
         for (int c = 0; c < VGR_REC_EXTRAS; ++c) a_r[c][l] = r[c];
+        if (g0 + (uint)l < n)
+            for (int c = 0; c < CHANNELS; ++c) OUT(v_extras, i * CHANNELS + c, r[VGR_REC_EXTRAS + c]);
         a_vis[l] = cnt > 0 ? -1 : 0;
         const float4 q = vload4(i, q_tau);
         a_qw[l] = q.s0;
@@ -177,28 +181,6 @@ __kernel void project_backward_lanes(const uint n, const int width, const int he
         for (int c = 0; c < 3; ++c) OUT(v_log_scales, 3 * i + c, o_ls[c][l]);
         OUT(v_opacity_logits, i, o_lo[l]);
         for (int c = 0; c < 3; ++c) OUT(v_colors, 3 * i + c, a_r[VGR_REC_COLOR + c][l]);
-#if CHANNELS > 0
-        {  // the extra channels' sums, read again lane by lane (as the records were summed above)
-            float r[CHANNELS];
-            for (int c = 0; c < CHANNELS; ++c) r[c] = 0.f;
-            const uint cnt = ntiles[i];
-#if RECORDS_SUMMED
-            if (cnt > 0)
-                for (int c = 0; c < CHANNELS; ++c) r[c] = records[(size_t)i * REC + VGR_REC_EXTRAS + c];
-#elif GRAD_ATOMIC
-            if (cnt > 0)
-                for (int c = 0; c < CHANNELS; ++c) r[c] = *REC_PTR(records, records1, records2, records3, i, VGR_REC_EXTRAS + c);
-#else
-            if (cnt > 0) {
-                const uint off = gauss_offset[i];
-                for (uint e = 0; e < cnt && off + e < cap; ++e)
-                    for (int c = 0; c < CHANNELS; ++c)
-                        r[c] += *REC_PTR(records, records1, records2, records3, off + e, VGR_REC_EXTRAS + c);
-            }
-#endif
-            for (int c = 0; c < CHANNELS; ++c) OUT(v_extras, i * CHANNELS + c, r[c]);
-        }
-#endif
 #if COEF_GRADS
         for (int j = 0; j < TRAJ_NB; ++j) {
             const float b = basis[j];
