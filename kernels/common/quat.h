@@ -3,17 +3,21 @@
 #ifndef VGR_QUAT_H
 #define VGR_QUAT_H
 
-inline void quat_to_rot(float w, float x, float y, float z, float* R) {
-    R[0] = 1.f - 2.f * (y * y + z * z);
-    R[1] = 2.f * (x * y - w * z);
-    R[2] = 2.f * (x * z + w * y);
-    R[3] = 2.f * (x * y + w * z);
-    R[4] = 1.f - 2.f * (x * x + z * z);
-    R[5] = 2.f * (y * z - w * x);
-    R[6] = 2.f * (x * z - w * y);
-    R[7] = 2.f * (y * z + w * x);
-    R[8] = 1.f - 2.f * (x * x + y * y);
-}
+// The rotation of (w, x, y, z) into R[0..9), for scalars or lanes alike (splat/projection_lanes.h).
+#define VGR_QUAT_TO_ROT(w, x, y, z, R)               \
+    do {                                             \
+        (R)[0] = 1.f - 2.f * ((y) * (y) + (z) * (z)); \
+        (R)[1] = 2.f * ((x) * (y) - (w) * (z));       \
+        (R)[2] = 2.f * ((x) * (z) + (w) * (y));       \
+        (R)[3] = 2.f * ((x) * (y) + (w) * (z));       \
+        (R)[4] = 1.f - 2.f * ((x) * (x) + (z) * (z)); \
+        (R)[5] = 2.f * ((y) * (z) - (w) * (x));       \
+        (R)[6] = 2.f * ((x) * (z) - (w) * (y));       \
+        (R)[7] = 2.f * ((y) * (z) + (w) * (x));       \
+        (R)[8] = 1.f - 2.f * ((x) * (x) + (y) * (y)); \
+    } while (0)
+
+inline void quat_to_rot(float w, float x, float y, float z, float* R) { VGR_QUAT_TO_ROT(w, x, y, z, R); }
 
 // Given dL/dR (row-major), returns dL/d(w,x,y,z) of the normalised quaternion.
 inline float4 quat_to_rot_vjp(float w, float x, float y, float z, const float* v_R) {

@@ -81,15 +81,8 @@ __kernel void project_forward(const uint n, const int width, const int height,
         if (rect.z <= rect.x || rect.w <= rect.y) visible = false;
     }
     if (!visible) {
-        vstore2((float2)(0.f, 0.f), i, out_uv);
         out_depth[i] = p.z;
-        vstore3((float3)(0.f, 0.f, 0.f), i, out_conic);
-        vstore2((float2)(-1.f, -1.f), i, out_extent);
-        out_opacity[i] = 0.f;
-        vstore4((int4)(0, 0, 0, 0), i, out_rect);
-        out_ntiles[i] = 0u;
-        out_tile_mask[i] = 0u;
-        out_depth_key[i] = 0xffffffffu;
+        store_culled(i, out_uv, out_conic, out_extent, out_opacity, out_rect, out_ntiles, out_tile_mask, out_depth_key);
         return;
     }
     vstore2((float2)(u, v), i, out_uv);

@@ -7,6 +7,7 @@
 // project_backward, to float rounding.
 // Defines: TRAJ_P, TRAJ_L, TRAJ_NB_ROT, CHANNELS, COEF_GRADS (default 1), RECORDS_SUMMED (default 0).
 #include "splat/projection.h"
+#include "splat/projection_lanes.h"
 #include "splat/grad_record.h"
 
 #ifndef COEF_GRADS
@@ -84,37 +85,17 @@ __kernel void project_backward_lanes(const uint n, const int width, const int he
     const int8 visible = vload8(0, a_vis);
 
     // Recompute the forward (ewa_covariance in splat/projection.h) on lanes.
-    const float8 q0 = vload8(0, a_qw), q1 = vload8(0, a_qx), q2 = vload8(0, a_qy), q3 = vload8(0, a_qz);
-    const float8 qn = rsqrt(fmax(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3, (float8)(1e-30f)));
-    const float8 w = q0 * qn, x = q1 * qn, y = q2 * qn, z = q3 * qn;
-    float8 R[9];
-    R[0] = 1.f - 2.f * (y * y + z * z);
-    R[1] = 2.f * (x * y - w * z);
-    R[2] = 2.f * (x * z + w * y);
-    R[3] = 2.f * (x * y + w * z);
-    R[4] = 1.f - 2.f * (x * x + z * z);
-    R[5] = 2.f * (y * z - w * x);
-    R[6] = 2.f * (x * z - w * y);
-    R[7] = 2.f * (y * z + w * x);
-    R[8] = 1.f - 2.f * (x * x + y * y);
-    const float8 s[3] = {exp(vload8(0, a_sx)), exp(vload8(0, a_sy)), exp(vload8(0, a_sz))};
     float V[16];
     vstore16(view, 0, V);
-    // Rows 0 and 1 of Wm = Rv R and U = Wm S: the depth row does not reach the 2D covariance.
-    float8 Wm[6], U[6];
-    for (int a = 0; a < 2; ++a)
-        for (int c = 0; c < 3; ++c) {
-            Wm[a * 3 + c] = V[a * 3 + 0] * R[0 * 3 + c] + V[a * 3 + 1] * R[1 * 3 + c] + V[a * 3 + 2] * R[2 * 3 + c];
-            U[a * 3 + c] = Wm[a * 3 + c] * s[c];
-        }
-    const float8 sxx = U[0] * U[0] + U[1] * U[1] + U[2] * U[2];
-    const float8 sxy = U[0] * U[3] + U[1] * U[4] + U[2] * U[5];
-    const float8 syy = U[3] * U[3] + U[4] * U[4] + U[5] * U[5];
+    EwaLanes ec;
+    ewa_covariance_lanes(vload8(0, a_qw), vload8(0, a_qx), vload8(0, a_qy), vload8(0, a_qz), vload8(0, a_sx),
+                         vload8(0, a_sy), vload8(0, a_sz), V, width, height, &ec);
+    const float8 w = ec.w, x = ec.x, y = ec.y, z = ec.z, qn = ec.qn;
+    const float8* s = ec.s;
+    const float8* Wm = ec.Wm;
+    const float8* U = ec.U;
+    const float8 c00 = ec.c00, c01 = ec.c01, c11 = ec.c11, det = ec.det;
     const float fx = 0.5f * (float)width, fy = 0.5f * (float)height;
-    const float8 c00 = fx * fx * sxx + VGR_LOWPASS;
-    const float8 c01 = fx * fy * sxy;
-    const float8 c11 = fy * fy * syy + VGR_LOWPASS;
-    const float8 det = c00 * c11 - c01 * c01;
     const float8 ia = c11 / det, ib = -c01 / det, ic = c00 / det;  // conic
 
     // conic -> covariance: dL/dCov = -Inv G Inv with G = [[va, vb/2], [vb/2, vc]] (as project_backward).

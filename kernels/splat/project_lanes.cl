@@ -9,6 +9,7 @@
 // Defines: TRAJ_P, TRAJ_L, TRAJ_NB_ROT (common/camera.h).
 #include "splat/lanes.h"  // seg_any (LW 8)
 #include "splat/projection.h"
+#include "splat/projection_lanes.h"
 
 #define PL 8
 
@@ -89,38 +90,13 @@ __kernel void project_forward_lanes(const uint n, const int width, const int hei
     const float8 py = view.s3 * mx + view.s4 * my + view.s5 * mz + view.sa;
     const float8 pz = view.s6 * mx + view.s7 * my + view.s8 * mz + view.sb;
 
-    // ewa_covariance (splat/projection.h) on lanes: only the first two rows of Rv R S reach cov2d.
-    float8 qw = vload8(0, a_qw), qx = vload8(0, a_qx), qy = vload8(0, a_qy), qz = vload8(0, a_qz);
-    const float8 qn = rsqrt(fmax(qw * qw + qx * qx + qy * qy + qz * qz, (float8)(1e-30f)));
-    qw *= qn;
-    qx *= qn;
-    qy *= qn;
-    qz *= qn;
-    float8 R[9];
-    R[0] = 1.f - 2.f * (qy * qy + qz * qz);
-    R[1] = 2.f * (qx * qy - qw * qz);
-    R[2] = 2.f * (qx * qz + qw * qy);
-    R[3] = 2.f * (qx * qy + qw * qz);
-    R[4] = 1.f - 2.f * (qx * qx + qz * qz);
-    R[5] = 2.f * (qy * qz - qw * qx);
-    R[6] = 2.f * (qx * qz - qw * qy);
-    R[7] = 2.f * (qy * qz + qw * qx);
-    R[8] = 1.f - 2.f * (qx * qx + qy * qy);
-    const float8 s[3] = {exp(vload8(0, a_sx)), exp(vload8(0, a_sy)), exp(vload8(0, a_sz))};
     float V[16];
     vstore16(view, 0, V);
-    float8 U[6];
-    for (int a = 0; a < 2; ++a)
-        for (int c = 0; c < 3; ++c)
-            U[a * 3 + c] = (V[a * 3 + 0] * R[0 * 3 + c] + V[a * 3 + 1] * R[1 * 3 + c] + V[a * 3 + 2] * R[2 * 3 + c]) * s[c];
-    const float8 sxx = U[0] * U[0] + U[1] * U[1] + U[2] * U[2];
-    const float8 sxy = U[0] * U[3] + U[1] * U[4] + U[2] * U[5];
-    const float8 syy = U[3] * U[3] + U[4] * U[4] + U[5] * U[5];
+    EwaLanes ec;
+    ewa_covariance_lanes(vload8(0, a_qw), vload8(0, a_qx), vload8(0, a_qy), vload8(0, a_qz), vload8(0, a_sx),
+                         vload8(0, a_sy), vload8(0, a_sz), V, width, height, &ec);
+    const float8 c00 = ec.c00, c01 = ec.c01, c11 = ec.c11, det = ec.det;
     const float fx = 0.5f * (float)width, fy = 0.5f * (float)height;
-    const float8 c00 = fx * fx * sxx + VGR_LOWPASS;
-    const float8 c01 = fx * fy * sxy;
-    const float8 c11 = fy * fy * syy + VGR_LOWPASS;
-    const float8 det = c00 * c11 - c01 * c01;
 
     const float8 u = (px + 1.f) * fx - 0.5f;
     const float8 v = (py + 1.f) * fy - 0.5f;
@@ -197,14 +173,7 @@ __kernel void project_forward_lanes(const uint n, const int width, const int hei
         if (i >= n) break;
         out_depth[i] = a_z[l];
         if (!a_vis[l]) {
-            vstore2((float2)(0.f, 0.f), i, out_uv);
-            vstore3((float3)(0.f, 0.f, 0.f), i, out_conic);
-            vstore2((float2)(-1.f, -1.f), i, out_extent);
-            out_opacity[i] = 0.f;
-            vstore4((int4)(0, 0, 0, 0), i, out_rect);
-            out_ntiles[i] = 0u;
-            out_tile_mask[i] = 0u;
-            out_depth_key[i] = 0xffffffffu;
+            store_culled(i, out_uv, out_conic, out_extent, out_opacity, out_rect, out_ntiles, out_tile_mask, out_depth_key);
             continue;
         }
         const float2 uv = (float2)(a_u[l], a_v[l]);

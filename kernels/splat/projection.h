@@ -69,6 +69,21 @@ inline void ewa_covariance(float4 q, float3 log_scale, const float* V, int width
     e->det = e->c00 * e->c11 - e->c01 * e->c01;
 }
 
+// What project_forward (and its lanes form) writes for a culled Gaussian i besides its depth: no splat,
+// no tiles, a depth key that sorts last.
+inline void store_culled(uint i, __global float* out_uv, __global float* out_conic, __global float* out_extent,
+                         __global float* out_opacity, __global int* out_rect, __global uint* out_ntiles,
+                         __global uint* out_tile_mask, __global uint* out_depth_key) {
+    vstore2((float2)(0.f, 0.f), i, out_uv);
+    vstore3((float3)(0.f, 0.f, 0.f), i, out_conic);
+    vstore2((float2)(-1.f, -1.f), i, out_extent);
+    out_opacity[i] = 0.f;
+    vstore4((int4)(0, 0, 0, 0), i, out_rect);
+    out_ntiles[i] = 0u;
+    out_tile_mask[i] = 0u;
+    out_depth_key[i] = 0xffffffffu;
+}
+
 // The sigma up to which alpha = o exp(-sigma) can reach 1/255, with margins that cover the float rounding
 // of sigma: log(255 o) (1 + 1e-3) + 1e-3 (<= 0: nowhere).
 inline float alpha_reach(float o) {
