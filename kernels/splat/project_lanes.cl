@@ -1,11 +1,11 @@
 // Owns: the forward projection in lanes, for CPU devices (the "tile" variant's projection). One work-item
 // projects PL = 8 Gaussians, lane l Gaussian 8 g + l: their trajectories are evaluated one by one (rows of
 // coefficients, splat/projection.h), then the per-Gaussian math (view transform, EWA covariance, opacity,
-// the alpha >= 1/255 box, the tile rectangle) runs on float8 lanes, and the outputs and the tile masks are
+// the alpha >= 1/255 box, the tile rectangle and its tile mask) runs on float8 lanes, and the outputs are
 // written lane by lane. Why: PoCL runs project_forward (project.cl) one work-item at a time in scalar code
-// (its body uses vector types and calls, which its work-group vectoriser does not widen); in lanes that math
-// costs an eighth. Same outputs and rules as project_forward, to float rounding (the host picks the kernel
-// with the rasterizer variant; tests compare both with the CPU reference).
+// (its body uses vector types and calls, which its work-group vectoriser does not widen); in lanes the
+// kernel takes about half the time (docs/RESULTS.md). Same outputs and rules as project_forward, to float
+// rounding (the host picks the kernel with the rasterizer variant; tests compare both with the CPU reference).
 // Defines: TRAJ_P, TRAJ_L, TRAJ_NB_ROT (common/camera.h).
 #include "splat/lanes.h"  // seg_any (LW 8)
 #include "splat/projection.h"
