@@ -122,7 +122,7 @@ __kernel void project_forward_lanes(const uint n, const int width, const int hei
     const int8 r3 = clamp(convert_int8_sat(floor((v + ry) / ts)) + 1, 0, tiles_y);
     visible &= (r2 > r0) & (r3 > r1);
 
-    // The tiles of a rectangle of at most VGR_MASK_TILES that the alpha >= 1/255 ellipse reaches
+    // The conic, and the tiles of a rectangle of at most VGR_MASK_TILES that the alpha >= 1/255 ellipse reaches
     // (splat_tile_mask in splat/projection.h, bit (ty - rect.y) width + (tx - rect.x)), on lanes; a rectangle
     // of one tile is taken as reached, a larger one is counted lane by lane below.
     const float8 cox = c11 / det, coy = -c01 / det, coz = c00 / det;
@@ -146,15 +146,14 @@ __kernel void project_forward_lanes(const uint n, const int width, const int hei
         }
     }
 
-    float a_u[PL], a_v[PL], a_z[PL], a_c00[PL], a_c01[PL], a_c11[PL], a_det[PL], a_o[PL], a_tm[PL], a_ex[PL], a_ey[PL];
+    float a_u[PL], a_v[PL], a_z[PL], a_cx[PL], a_cy[PL], a_cz[PL], a_o[PL], a_tm[PL], a_ex[PL], a_ey[PL];
     int a_r0[PL], a_r1[PL], a_r2[PL], a_r3[PL], a_vis[PL];
     vstore8(u, 0, a_u);
     vstore8(v, 0, a_v);
     vstore8(pz, 0, a_z);
-    vstore8(c00, 0, a_c00);
-    vstore8(c01, 0, a_c01);
-    vstore8(c11, 0, a_c11);
-    vstore8(det, 0, a_det);
+    vstore8(cox, 0, a_cx);
+    vstore8(coy, 0, a_cy);
+    vstore8(coz, 0, a_cz);
     vstore8(o, 0, a_o);
     vstore8(tm, 0, a_tm);
     vstore8(ext_x, 0, a_ex);
@@ -178,7 +177,7 @@ __kernel void project_forward_lanes(const uint n, const int width, const int hei
         }
         const float2 uv = (float2)(a_u[l], a_v[l]);
         vstore2(uv, i, out_uv);
-        const float3 co = (float3)(a_c11[l] / a_det[l], -a_c01[l] / a_det[l], a_c00[l] / a_det[l]);
+        const float3 co = (float3)(a_cx[l], a_cy[l], a_cz[l]);
         vstore3(co, i, out_conic);
         out_opacity[i] = a_o[l];
         vstore2((float2)(a_ex[l], a_ey[l]), i, out_extent);
