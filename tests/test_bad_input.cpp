@@ -877,6 +877,8 @@ Group track_cases() {
     v.push_back(C("VGR_KERNEL_DIR with the tracking kernel broken", "track {fit} -o {d}/t.csv --grid 8 -q", "OpenCL program 'track/track.cl' failed to build", out,
                   broken_kernels("track/track.cl"), "VGR_KERNEL_DIR={d}/k"));
     T("--min-surface-share 2", " --grid 8 --min-surface-share 2", "--min-surface-share must be in [0, 1]");
+    T("--blend nosuch", " --grid 8 --blend nosuch", "--blend 'nosuch': use trimmed, median or mean");
+    T("--trim 0", " --grid 8 --trim 0", "--trim must be in (0, 1]");
     return g;
 }
 
@@ -943,6 +945,8 @@ Group eval_cases() {
                   broken_kernels("loss/ssim.cl"), "VGR_KERNEL_DIR={d}/k"));
     E("--min-share 2", " --min-share 2", "--min-share must be in [0, 1]");
     E("--gate nan", " --gate nan", "--gate must be a number");
+    E("--blend nosuch", " --blend nosuch", "--blend 'nosuch'");
+    E("--trim 2", " --trim 2", "--trim must be in (0, 1]");
     return g;
 }
 

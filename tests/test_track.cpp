@@ -1,6 +1,8 @@
 // Owns: tests of the dense-tracking read-out (src/eval/track_model.hpp, kernels/track/track.cl) and of
 // `vgr track`: the kernels against plain CPU references, tracks of a hand-made model whose trajectories and
 // occlusions are known exactly, the occlusion rules, and the command's files and bad input.
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -137,6 +139,137 @@ TEST_CASE("track: track_blend and track_sample match CPU references on every dev
                                     fx * fy * at(x1, y1);
                 CHECK(std::abs(want - s[(size_t)q * 3 + c]) < 1e-5);
             }
+        }
+    });
+}
+
+// The robust blend's CPU reference (track_blend_robust in kernels/track/track.cl), in double: per query and
+// frame, the kept Gaussians' pixel motion from the query frame (qframe < 0: positions), its weighted median
+// per axis, and the weighted mean (with depth) of the motions within trim px of it (trim <= 0: the medians).
+// *margin <- the smallest |distance - trim| met, so a test can see that float rounding cannot flip an inlier.
+std::vector<double> robust_blend_ref(int Q, int K, int T, int W, int H, double trim, const std::vector<uint32_t>& ids,
+                                     const std::vector<float>& w, const std::vector<int32_t>& qf,
+                                     const std::vector<float>& means, const std::vector<float>& coefs,
+                                     const std::vector<float>& basis, int NB, double* margin) {
+    auto pos = [&](uint32_t i, int t, double* p) {
+        double mu[3] = {means[3 * i], means[3 * i + 1], means[3 * i + 2]};
+        for (int j = 0; j < NB; ++j)
+            for (int c = 0; c < 3; ++c) mu[c] += (double)basis[(size_t)t * NB + j] * coefs[((size_t)i * NB + j) * 3 + c];
+        p[0] = (mu[0] + 1) * 0.5 * W - 0.5, p[1] = (mu[1] + 1) * 0.5 * H - 0.5, p[2] = mu[2];
+    };
+    auto wmedian = [](std::vector<std::pair<double, double>> a, double total) {
+        std::sort(a.begin(), a.end());
+        double c = 0;
+        for (const auto& [v, wk] : a)
+            if ((c += wk) >= 0.5 * total) return v;
+        return a.back().first;
+    };
+    std::vector<double> out((size_t)Q * T * 4, 0.0);
+    *margin = 1e9;
+    for (int q = 0; q < Q; ++q)
+        for (int t = 0; t < T; ++t) {
+            std::vector<std::array<double, 4>> d;  // du, dv, z, w
+            double total = 0;
+            for (int k = 0; k < K; ++k) {
+                const double wk = w[(size_t)q * K + k];
+                if (wk <= 0) continue;
+                double p[3], p0[3] = {0, 0, 0};
+                pos(ids[(size_t)q * K + k], t, p);
+                if (qf[(size_t)q] >= 0) pos(ids[(size_t)q * K + k], qf[(size_t)q], p0);
+                d.push_back({p[0] - p0[0], p[1] - p0[1], p[2], wk});
+                total += wk;
+            }
+            if (d.empty()) continue;
+            std::vector<std::pair<double, double>> xs, ys, zs;
+            for (const auto& e : d) xs.push_back({e[0], e[3]}), ys.push_back({e[1], e[3]}), zs.push_back({e[2], e[3]});
+            const double mx = wmedian(xs, total), my = wmedian(ys, total);
+            double* o = &out[((size_t)q * T + t) * 4];
+            double su = 0, sv = 0, sz = 0, sw = 0;
+            for (const auto& e : d) {
+                const double dist = std::hypot(e[0] - mx, e[1] - my);
+                if (trim > 0) *margin = std::min(*margin, std::abs(dist - trim));
+                if (trim > 0 && dist <= trim) su += e[3] * e[0], sv += e[3] * e[1], sz += e[3] * e[2], sw += e[3];
+            }
+            if (sw > 0) o[0] = su / sw, o[1] = sv / sw, o[2] = sz / sw, o[3] = sw;
+            else o[0] = mx, o[1] = my, o[2] = wmedian(zs, total), o[3] = total;
+        }
+    return out;
+}
+
+TEST_CASE("track: track_blend_robust matches its CPU reference and follows the majority's motion where the mean does not") {
+    for_each_device([&](Runtime& rt) {
+        auto k = rt.kernel("track/track.cl", "track_blend_robust", "-DTRAJ_P=2 -DTRAJ_L=1");
+        const int P = 2, L = 1, NB = P + 2 * L;
+        auto run = [&](int Q, int K, int T, int W, int H, float trim, const std::vector<uint32_t>& ids, const std::vector<float>& w,
+                       const std::vector<int32_t>& qf, const std::vector<float>& means, const std::vector<float>& coefs,
+                       const std::vector<float>& basis) {
+            auto di = rt.upload(ids, "ids");
+            auto dq = rt.upload(qf, "qf");
+            auto dw = rt.upload(w, "w"), dm = rt.upload(means, "m"), dc = rt.upload(coefs, "c"), db = rt.upload(basis, "b");
+            auto out = rt.alloc<float>((size_t)Q * T * 4, "out");
+            k.args((uint32_t)Q, K, T, W, H, trim, di, dw, dq, dm, dc, db, out);
+            rt.launch(k, Range(64, (size_t)T), Range(64, 1));
+            return rt.read(out);
+        };
+        {  // Random Gaussians, weights, query frames (one query reads positions), every trim and the median.
+            const int n = 41, Q = 7, K = 9, T = 4, W = 31, H = 19;
+            std::mt19937 rng(5);
+            std::uniform_real_distribution<float> u(-1, 1);
+            std::vector<float> means(3 * n), coefs((size_t)n * NB * 3), basis((size_t)T * NB), w((size_t)Q * K);
+            std::vector<uint32_t> ids((size_t)Q * K);
+            std::vector<int32_t> qf(Q);
+            for (auto& v : means) v = u(rng);
+            for (auto& v : coefs) v = 0.3f * u(rng);
+            for (int t = 0; t < T; ++t) {
+                const auto b = trajectory_basis(P, L, 0.1 + 0.25 * t);
+                for (int j = 0; j < NB; ++j) basis[(size_t)t * NB + j] = (float)b[j];
+            }
+            for (size_t e = 0; e < ids.size(); ++e) {
+                ids[e] = rng() % n;
+                w[e] = e % 4 == 3 ? 0.f : 0.5f + 0.5f * u(rng);  // some left out by the gate
+            }
+            for (int e = 0; e < K; ++e) w[(size_t)(Q - 1) * K + e] = 0.f;  // a query with nothing left
+            for (int q = 0; q < Q; ++q) qf[q] = q == 2 ? -1 : (int)(rng() % T);
+            for (float trim : {0.f, 1.5f, 4.f}) {
+                CAPTURE(trim);
+                double margin = 0;
+                const auto want = robust_blend_ref(Q, K, T, W, H, trim, ids, w, qf, means, coefs, basis, NB, &margin);
+                REQUIRE(margin > 1e-3);  // no inlier decision within float rounding of the radius (a fixed seed)
+                const auto got = run(Q, K, T, W, H, trim, ids, w, qf, means, coefs, basis);
+                double worst = 0;
+                for (size_t e = 0; e < want.size(); ++e) worst = std::max(worst, std::abs(want[e] - got[e]));
+                CHECK(worst < 1e-4);
+                for (int t = 0; t < T; ++t)  // at its own frame a query's motion is zero
+                    if (t == qf[0]) CHECK(got[(size_t)t * 4] == 0.f);
+            }
+        }
+        {  // Three Gaussians at one query pixel: two (weight 0.75) move 5 px right, one (0.25) 20 px down.
+            const int T = 2, W = 40, H = 40;
+            std::vector<float> means = {0.f, 0.f, 1.f, 0.02f, 0.f, 1.f, 0.f, 0.03f, 1.f}, coefs((size_t)3 * NB * 3, 0.f),
+                               basis((size_t)T * NB, 0.f);
+            basis[0] = 0.f, basis[NB] = 1.f;  // b_0 = 0 at frame 0, 1 at frame 1; the other functions 0
+            coefs[0 * NB * 3 + 0] = coefs[1 * NB * 3 + 0] = 5.f * 2.f / W;  // x: 5 px
+            coefs[2 * NB * 3 + 1] = 20.f * 2.f / H;                          // y: 20 px
+            const std::vector<uint32_t> ids = {0, 1, 2};
+            const std::vector<float> w = {0.4f, 0.35f, 0.25f};
+            const std::vector<int32_t> qf = {0};
+            const auto trimmed = run(1, 3, T, W, H, 1.f, ids, w, qf, means, coefs, basis);
+            CHECK(trimmed[4] == doctest::Approx(5.f));  // frame 1: the majority's motion
+            CHECK(trimmed[5] == doctest::Approx(0.f));
+            CHECK(trimmed[7] == doctest::Approx(0.75f));  // the inliers' weight
+            const auto median = run(1, 3, T, W, H, 0.f, ids, w, qf, means, coefs, basis);
+            CHECK(median[4] == doctest::Approx(5.f));
+            CHECK(median[5] == doctest::Approx(0.f));
+            // The weighted mean (track_blend) lands between the two motions, on neither: (3.75, 5).
+            auto k_mean = rt.kernel("track/track.cl", "track_blend", "-DTRAJ_P=2 -DTRAJ_L=1");
+            auto di = rt.upload(ids, "ids");
+            auto dw = rt.upload(w, "w"), dm = rt.upload(means, "m"), dc = rt.upload(coefs, "c"), db = rt.upload(basis, "b");
+            auto out = rt.alloc<float>((size_t)T * 4, "out");
+            k_mean.args(1u, 3, T, W, H, di, dw, dm, dc, db, out);
+            rt.launch(k_mean, Range(64, (size_t)T), Range(64, 1));
+            const auto mean = rt.read(out);
+            CHECK(mean[4] - mean[0] == doctest::Approx(3.75f));
+            CHECK(mean[5] - mean[1] == doctest::Approx(5.f));
         }
     });
 }
@@ -323,17 +456,24 @@ TEST_CASE("track: at an edge the depth gate follows the surface the pixel shows,
         edge.means[3 * 0] = 0.25f - 0.75f - 4.0f / 32;  // A reaches 4 px left of B at frame 3 (tau 0.75)
         auto q = queries_at(edge, {{1, 3}});
         q.queries[1] -= 2.0f;
-        eval::TrackOptions all;
-        all.gate = -1.f;
+        eval::TrackOptions all, all_trimmed;
+        all.gate = -1.f;  // every Gaussian drawn there, averaged: the paper's plain blend
+        all.blend = eval::Blend::Mean;
+        all_trimmed.gate = -1.f;
         const auto gated = eval::track_model(rt, edge, q, {}), mixed = eval::track_model(rt, edge, q, all);
+        const auto trimmed = eval::track_model(rt, edge, q, all_trimmed);
         // A moves 8 px a frame; B is still. The gated read-out follows one surface (the front one, A, which holds
-        // most of the weight), so from frame 3 to 4 it moves by A's 8 px; the mixture moves by less.
+        // most of the weight), so from frame 3 to 4 it moves by A's 8 px; the mixture moves by less. Without the
+        // gate the trimmed blend follows A as well: B's motion lies far from the weighted median, A's.
         const float gated_step = gated.tracks.xy[2 * 4] - gated.tracks.xy[2 * 3];
         const float mixed_step = mixed.tracks.xy[2 * 4] - mixed.tracks.xy[2 * 3];
-        MESSAGE("edge query: gated step " << gated_step << " px, mixed " << mixed_step << " px");
+        const float trimmed_step = trimmed.tracks.xy[2 * 4] - trimmed.tracks.xy[2 * 3];
+        MESSAGE("edge query: gated step " << gated_step << " px, mixed " << mixed_step << " px, ungated trimmed "
+                                          << trimmed_step << " px");
         CHECK(std::abs(gated_step - 8.f) < 0.05f);
         CHECK(mixed_step < 7.5f);
         CHECK(mixed_step > 0.5f);
+        CHECK(std::abs(trimmed_step - 8.f) < 0.05f);
         auto bad = q;
         bad.queries[0] = 5;  // frame outside the clip
         CHECK_THROWS_AS(eval::track_model(rt, m, bad, {}), InputError);

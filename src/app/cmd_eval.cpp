@@ -14,12 +14,12 @@ namespace vgr::app {
 
 // cmd_track.cpp
 eval::OcclusionRule parse_occlusion_rule(const std::string& s);
-void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occlusion);
-void check_readout_options(const std::string& occlusion, eval::TrackOptions& o);
+void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occlusion, std::string& blend);
+void check_readout_options(const std::string& occlusion, const std::string& blend, eval::TrackOptions& o);
 
 void add_eval_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("eval", "Image quality, tracking (TAP-Vid metrics), labels and mask adherence of a fitted model");
-    static std::string model, scene, gt, json, baseline, device, occlusion;
+    static std::string model, scene, gt, json, baseline, device, occlusion, blend;
     static eval::TrackOptions to;
     static bool quiet = false;
     cmd->add_option("model", model, "Fit folder (MODEL_DIR) or its model/ folder")->required();
@@ -27,7 +27,7 @@ void add_eval_command(CLI::App& app, Action& action) {
     cmd->add_option("--gt-tracks", gt, "Ground-truth tracks, TAP-Vid .npz (default: the scene source's gt_tracks.npz)");
     cmd->add_option("--baseline", baseline, "Also score baselines on the same queries: lk (OpenCV Lucas-Kanade), prior (the scene's own motion prior), or lk,prior");
     cmd->add_option("--json", json, "Write the results here (docs/formats.md)")->required();
-    add_readout_options(cmd, to, occlusion);
+    add_readout_options(cmd, to, occlusion, blend);
     cmd->add_flag("-q,--quiet", quiet, "No progress output");
     add_device_option(cmd, device);
     cmd->callback([&action] {
@@ -36,7 +36,7 @@ void add_eval_command(CLI::App& app, Action& action) {
             o.gt_tracks = gt;
             o.quiet = quiet;
             o.track = to;
-            check_readout_options(occlusion, o.track);
+            check_readout_options(occlusion, blend, o.track);
             {
                 std::stringstream ss(baseline);
                 std::string b;

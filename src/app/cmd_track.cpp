@@ -25,8 +25,16 @@ eval::OcclusionRule parse_occlusion_rule(const std::string& s) {
     throw InputError("--occlusion '" + s + "': use alpha, background or median");
 }
 
-void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occlusion) {
+eval::Blend parse_blend(const std::string& s) {
+    if (s == "mean") return eval::Blend::Mean;
+    if (s == "median") return eval::Blend::Median;
+    if (s == "trimmed") return eval::Blend::Trimmed;
+    throw InputError("--blend '" + s + "': use trimmed, median or mean");
+}
+
+void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occlusion, std::string& blend) {
     occlusion = eval::occlusion_rule_name(o.rule);
+    blend = eval::blend_name(o.blend);
     cmd->add_option("--occlusion", occlusion, "Occlusion rule: alpha (depth of what is drawn), background, or median (depth where half the weight is drawn)")->capture_default_str();
     cmd->add_option("--margin", o.margin, "Occluded when behind the rendered depth by more than this fraction of the depth span")
         ->capture_default_str();
@@ -43,19 +51,28 @@ void add_readout_options(CLI::App* cmd, eval::TrackOptions& o, std::string& occl
     cmd->add_option("--gate", o.gate,
                     "Average only the Gaussians within this fraction of the depth span of the surface a query pixel shows (< 0: all)")
         ->capture_default_str();
+    cmd->add_option("--blend", blend,
+                    "How the kept Gaussians' motions become the point's: trimmed (mean of those near their weighted median), "
+                    "median, or mean (the paper's)")
+        ->capture_default_str();
+    cmd->add_option("--trim", o.trim,
+                    "trimmed blend: average the motions within this fraction of the image's shorter side of their median")
+        ->capture_default_str();
 }
 
-void check_readout_options(const std::string& occlusion, eval::TrackOptions& o) {
+void check_readout_options(const std::string& occlusion, const std::string& blend, eval::TrackOptions& o) {
     o.rule = parse_occlusion_rule(occlusion);
+    o.blend = parse_blend(blend);
     if (!(o.margin >= 0)) throw InputError("--margin must be >= 0");
     if (!(o.min_share >= 0 && o.min_share <= 1)) throw InputError("--min-share must be in [0, 1]");
     if (!(o.min_surface_share >= 0 && o.min_surface_share <= 1)) throw InputError("--min-surface-share must be in [0, 1]");
     if (!std::isfinite(o.gate)) throw InputError("--gate must be a number (< 0: all Gaussians)");
+    if (!(o.trim > 0 && o.trim <= 1)) throw InputError("--trim must be in (0, 1] (a fraction of the image's shorter side)");
 }
 
 void add_track_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("track", "Dense point tracks read out of a fitted model");
-    static std::string model, queries, output, size, viz, details, device, occlusion;
+    static std::string model, queries, output, size, viz, details, device, occlusion, blend;
     static eval::TrackOptions to;
     static int grid = 0, grid_frame = 0;
     static bool quiet = false;
@@ -68,7 +85,7 @@ void add_track_command(CLI::App& app, Action& action) {
     cmd->add_option("--viz", viz, "Also write a video of the tracks (.mp4, .avi, .mkv)");
     cmd->add_option("--details", details,
                     "Also write the evidence of every occlusion flag to this .csv: query,t,z,depth,behind,share,surface_share");
-    add_readout_options(cmd, to, occlusion);
+    add_readout_options(cmd, to, occlusion, blend);
     cmd->add_flag("-q,--quiet", quiet, "No progress output");
     add_device_option(cmd, device);
     cmd->callback([&action] {
@@ -76,7 +93,7 @@ void add_track_command(CLI::App& app, Action& action) {
             const std::string oext = io::lower_extension(output);
             if (oext != ".csv" && oext != ".npz") throw InputError("-o " + output + ": use a .csv or .npz file name");
             if (queries.empty() == (grid <= 0)) throw InputError("give exactly one of --queries FILE and --grid N");
-            check_readout_options(occlusion, to);
+            check_readout_options(occlusion, blend, to);
             if (!details.empty() && io::lower_extension(details) != ".csv")
                 throw InputError("--details " + details + ": use a .csv file name");
             if (!details.empty() && (details == output || details == viz))

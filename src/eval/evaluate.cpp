@@ -144,7 +144,8 @@ nlohmann::json evaluate_model(Runtime& rt, const HostModel& m, const Scene* scen
     }
     nlohmann::json out = {{"device", rt.device().name}, {"platform", rt.device().platform_name}, {"frames", T},
                           {"width", W}, {"height", H}, {"gaussians", m.count},
-                          {"occlusion_rule", occlusion_rule_name(o.track.rule)}, {"occlusion_margin", o.track.margin}};
+                          {"occlusion_rule", occlusion_rule_name(o.track.rule)}, {"occlusion_margin", o.track.margin},
+                          {"blend", blend_name(o.track.blend)}, {"blend_trim", o.track.trim}};
     const GaussianBuffers g = upload_model(rt, m, std::max<size_t>(m.count, 1));
     SplatCamera cam;
     cam.bg = {c.background[0], c.background[1], c.background[2]};

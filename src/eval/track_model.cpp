@@ -1,5 +1,6 @@
-// Owns: the implementation of track_model.hpp — the read-out renders (positions of K target frames as
-// render channels at each query frame), the per-frame depth renders for occlusion, and the decision rule.
+// Owns: the implementation of track_model.hpp — the weights pass at each query frame, the surface and depth
+// gate on the host, the blend of the kept Gaussians' trajectories on the device, the per-frame renders for
+// occlusion, and the decision rule.
 #include "eval/track_model.hpp"
 
 #include <algorithm>
@@ -7,6 +8,8 @@
 #include <cstdio>
 #include <map>
 #include <memory>
+
+#include "../../kernels/track/track_constants.h"
 
 #include "host/errors.hpp"
 #include "io/atomic_file.hpp"
@@ -19,6 +22,15 @@ const char* occlusion_rule_name(OcclusionRule r) {
         case OcclusionRule::Alpha: return "alpha";
         case OcclusionRule::Background: return "background";
         case OcclusionRule::Median: return "median";
+    }
+    return "?";
+}
+
+const char* blend_name(Blend b) {
+    switch (b) {
+        case Blend::Mean: return "mean";
+        case Blend::Median: return "median";
+        case Blend::Trimmed: return "trimmed";
     }
     return "?";
 }
@@ -143,6 +155,11 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
     if (m.count == 0) throw InputError("the model holds no Gaussian to track");
     check_queries(q, T, W, H, "queries");
     const int K = std::max(1, o.max_gaussians);
+    if (o.blend != Blend::Mean && K > VGR_TRACK_MAX_K)
+        throw InputError("the " + std::string(blend_name(o.blend)) + " blend reads at most " + std::to_string(VGR_TRACK_MAX_K) +
+                         " Gaussians per query pixel (asked for " + std::to_string(K) + ")");
+    if (o.blend == Blend::Trimmed && !(o.trim > 0 && o.trim <= 1))
+        throw InputError("--trim must be in (0, 1] (a fraction of the image's shorter side)");
     const size_t N = q.size();
     TrackReadout r;
     r.tracks = q;
@@ -161,7 +178,8 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
 
     const GaussianBuffers g = upload_model(rt, m, m.count);
     const std::string traj = "-DTRAJ_P=" + std::to_string(c.P) + " -DTRAJ_L=" + std::to_string(c.L);
-    Kernel k_blend = rt.kernel("track/track.cl", "track_blend", traj);
+    const bool robust = o.blend != Blend::Mean;
+    Kernel k_blend = rt.kernel("track/track.cl", robust ? "track_blend_robust" : "track_blend", traj);
     Kernel k_sample = rt.kernel("track/track.cl", "track_sample");
     const size_t wg = std::min<size_t>(64, rt.device().max_work_group_size);
     SplatCamera cam;
@@ -237,7 +255,16 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
         auto dids = rt.upload(ids, "track.ids");
         auto dw = rt.upload(wts, "track.gated_weights");
         auto dout = rt.alloc<float>(N * T * 4, "track.blended");
-        k_blend.args((uint32_t)N, K, T, W, H, dids, dw, g.means, g.pos_coefs, dbasis, dout);
+        // The motion from each query's frame (or, without `displacement`, the positions), robustly blended.
+        std::vector<int32_t> qframes(robust ? N : 1, -1);
+        for (size_t n = 0; robust && o.displacement && n < N; ++n) qframes[n] = (int32_t)q.queries[3 * n];
+        auto dq = rt.upload(qframes, "track.query_frames");  // alive until the launch below has run
+        if (robust) {
+            const float trim_px = o.blend == Blend::Trimmed ? o.trim * (float)std::min(W, H) : 0.f;
+            k_blend.args((uint32_t)N, K, T, W, H, trim_px, dids, dw, dq, g.means, g.pos_coefs, dbasis, dout);
+        } else {
+            k_blend.args((uint32_t)N, K, T, W, H, dids, dw, g.means, g.pos_coefs, dbasis, dout);
+        }
         rt.launch(k_blend, Range(round_up(N, wg), (size_t)T), Range(wg, 1));
         const auto out = rt.read(dout);
         for (size_t n = 0; n < N; ++n) {
@@ -245,9 +272,11 @@ TrackReadout track_model(Runtime& rt, const HostModel& m, const TrackSet& q, con
             const float qx = q.queries[3 * n + 1], qy = q.queries[3 * n + 2];
             const float* at_q = &out[(n * T + tq) * 4];
             const bool drawn = at_q[3] > 1e-6f;
-            // With `displacement`, the query plus the blended motion from the query frame; nothing drawn at the
-            // query: the point stays where it was queried.
-            const float ox = drawn && o.displacement ? qx - at_q[0] : 0.f, oy = drawn && o.displacement ? qy - at_q[1] : 0.f;
+            // With `displacement`, the query plus the blended motion from the query frame (the robust blends give
+            // that motion itself, zero at the query frame); nothing drawn at the query: the point stays where it
+            // was queried.
+            const float ox = drawn && o.displacement ? (robust ? qx : qx - at_q[0]) : 0.f;
+            const float oy = drawn && o.displacement ? (robust ? qy : qy - at_q[1]) : 0.f;
             for (int t = 0; t < T; ++t) {
                 const size_t e = n * T + t;
                 const float* v = &out[e * 4];

@@ -1,7 +1,8 @@
 // Owns: reading dense point tracks out of a fitted model (docs/tracking.md): for a query pixel at its frame,
-// the trajectories of the Gaussians composited there (the rasterizer's weights pass), averaged with their
-// blending weights over the surface the pixel shows (a depth gate around the depth where half the weight is
-// reached), give the point at every frame; the point is occluded at frame t when it lies behind the depth
+// the trajectories of the Gaussians composited there (the rasterizer's weights pass), blended with their
+// weights over the surface the pixel shows (a depth gate around the depth where half the weight is
+// reached; by default the trimmed mean of their motion around its weighted median), give the point at
+// every frame; the point is occluded at frame t when it lies behind the depth
 // rendered at t at its position (or outside the image). Renders and trajectories on the device.
 #pragma once
 
@@ -22,6 +23,14 @@ namespace vgr::eval {
 enum class OcclusionRule { Alpha, Background, Median };
 inline constexpr OcclusionRule kOcclusionRules[] = {OcclusionRule::Alpha, OcclusionRule::Background, OcclusionRule::Median};
 const char* occlusion_rule_name(OcclusionRule r);
+
+// How the motions of the Gaussians kept at a query pixel become the point's (docs/tracking.md "The blend"):
+// Mean    — their weighted mean (the paper's read-out);
+// Median  — their weighted median, per axis;
+// Trimmed — the weighted mean of those within TrackOptions::trim of the weighted median (the default): a
+//           minority that moves another way does not pull the point between the two motions.
+enum class Blend { Mean, Median, Trimmed };
+const char* blend_name(Blend b);
 
 struct TrackReadout {
     TrackSet tracks;          // at the model's working size; occluded from the rule chosen in track_model
@@ -62,6 +71,8 @@ struct TrackOptions {
     // up to their size): with displacement on, the track is the query plus the blended motion from the query
     // frame, x(t) = q + P(t) - P(t_q), which removes that offset; off, x(t) = P(t), the paper's read-out.
     bool displacement = true;
+    Blend blend = Blend::Trimmed;  // measured against Mean and Median in RESULTS.md
+    float trim = 0.025f;  // Trimmed: the inliers' radius around the median, a fraction of the shorter image side
 };
 
 // Tracks every query of `q` (working-size pixels; frames in [0, T)) through every frame of the model.
