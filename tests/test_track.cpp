@@ -67,6 +67,32 @@ eval::TrackSet queries_at(const HostModel& m, const std::vector<std::array<int, 
 }
 
 
+// Random inputs of the blend kernels: n Gaussians with P + 2L basis functions at T times tau0 + dtau t, and
+// Q queries of K (id, weight) pairs, every `skip`-th weight 0 (left out by the gate), the last query empty.
+struct BlendInputs {
+    std::vector<float> means, coefs, basis, w;
+    std::vector<uint32_t> ids;
+};
+BlendInputs random_blend_inputs(std::mt19937& rng, int n, int Q, int K, int T, int P, int L, double tau0, double dtau, int skip) {
+    const int NB = P + 2 * L;
+    std::uniform_real_distribution<float> u(-1, 1);
+    BlendInputs b;
+    b.means.resize(3 * (size_t)n), b.coefs.resize((size_t)n * NB * 3), b.basis.resize((size_t)T * NB);
+    b.w.resize((size_t)Q * K), b.ids.resize((size_t)Q * K);
+    for (auto& v : b.means) v = u(rng);
+    for (auto& v : b.coefs) v = 0.3f * u(rng);
+    for (int t = 0; t < T; ++t) {
+        const auto f = trajectory_basis(P, L, tau0 + dtau * t);
+        for (int j = 0; j < NB; ++j) b.basis[(size_t)t * NB + j] = (float)f[j];
+    }
+    for (size_t k = 0; k < b.ids.size(); ++k) {
+        b.ids[k] = rng() % n;
+        b.w[k] = (int)(k % skip) == skip - 1 ? 0.f : 0.5f + 0.5f * u(rng);
+    }
+    for (int k = 0; k < K; ++k) b.w[(size_t)(Q - 1) * K + k] = 0.f;
+    return b;
+}
+
 }  // namespace
 
 TEST_CASE("track: track_blend and track_sample match CPU references on every device") {
@@ -74,19 +100,9 @@ TEST_CASE("track: track_blend and track_sample match CPU references on every dev
         const int n = 37, Q = 5, K = 4, T = 3, W = 23, H = 17, P = 2, L = 1, NB = P + 2 * L;
         std::mt19937 rng(3);
         std::uniform_real_distribution<float> u(-1, 1);
-        std::vector<float> means(3 * n), coefs((size_t)n * NB * 3), basis((size_t)T * NB), w((size_t)Q * K);
-        std::vector<uint32_t> ids((size_t)Q * K);
-        for (auto& v : means) v = u(rng);
-        for (auto& v : coefs) v = 0.3f * u(rng);
-        for (int t = 0; t < T; ++t) {
-            const auto b = trajectory_basis(P, L, 0.2 + 0.3 * t);
-            for (int j = 0; j < NB; ++j) basis[(size_t)t * NB + j] = (float)b[j];
-        }
-        for (size_t k = 0; k < ids.size(); ++k) {
-            ids[k] = rng() % n;
-            w[k] = k % 3 == 2 ? 0.f : 0.5f + 0.5f * u(rng);  // some left out by the gate
-        }
-        for (int k = 0; k < K; ++k) w[(size_t)(Q - 1) * K + k] = 0.f;  // a query with nothing left
+        const BlendInputs in = random_blend_inputs(rng, n, Q, K, T, P, L, 0.2, 0.3, 3);
+        const auto &means = in.means, &coefs = in.coefs, &basis = in.basis, &w = in.w;
+        const auto& ids = in.ids;
         auto k_blend = rt.kernel("track/track.cl", "track_blend", "-DTRAJ_P=2 -DTRAJ_L=1");
         auto dm = rt.upload(means, "m"), dc = rt.upload(coefs, "c"), db = rt.upload(basis, "b"), dw = rt.upload(w, "w");
         auto di = rt.upload(ids, "ids");
@@ -214,21 +230,10 @@ TEST_CASE("track: track_blend_robust matches its CPU reference and follows the m
         {  // Random Gaussians, weights, query frames (one query reads positions), every trim and the median.
             const int n = 41, Q = 7, K = 9, T = 4, W = 31, H = 19;
             std::mt19937 rng(5);
-            std::uniform_real_distribution<float> u(-1, 1);
-            std::vector<float> means(3 * n), coefs((size_t)n * NB * 3), basis((size_t)T * NB), w((size_t)Q * K);
-            std::vector<uint32_t> ids((size_t)Q * K);
+            const BlendInputs in = random_blend_inputs(rng, n, Q, K, T, P, L, 0.1, 0.25, 4);
+            const auto &means = in.means, &coefs = in.coefs, &basis = in.basis, &w = in.w;
+            const auto& ids = in.ids;
             std::vector<int32_t> qf(Q);
-            for (auto& v : means) v = u(rng);
-            for (auto& v : coefs) v = 0.3f * u(rng);
-            for (int t = 0; t < T; ++t) {
-                const auto b = trajectory_basis(P, L, 0.1 + 0.25 * t);
-                for (int j = 0; j < NB; ++j) basis[(size_t)t * NB + j] = (float)b[j];
-            }
-            for (size_t e = 0; e < ids.size(); ++e) {
-                ids[e] = rng() % n;
-                w[e] = e % 4 == 3 ? 0.f : 0.5f + 0.5f * u(rng);  // some left out by the gate
-            }
-            for (int e = 0; e < K; ++e) w[(size_t)(Q - 1) * K + e] = 0.f;  // a query with nothing left
             for (int q = 0; q < Q; ++q) qf[q] = q == 2 ? -1 : (int)(rng() % T);
             for (float trim : {0.f, 1.5f, 4.f}) {
                 CAPTURE(trim);

@@ -32,6 +32,11 @@ __kernel void track_sample(const uint nq, const int C, const int width, const in
     }
 }
 
+// A position's pixel (u, v) and depth: the model's orthographic camera, pixel centres at integers.
+inline float3 track_pixel(const float3 mu, const int width, const int height) {
+    return (float3)((mu.x + 1.f) * 0.5f * (float)width - 0.5f, (mu.y + 1.f) * 0.5f * (float)height - 0.5f, mu.z);
+}
+
 // The weighted mean trajectory of each query's Gaussians (weights from the weights pass, gated on the host;
 // 0 = left out): out[q, t] = sum_k w_k (u, v, z)_k(t) / sum_k w_k, or (0, 0, 0, 0) when no weight is left.
 // out's 4th value is sum_k w_k. One work-item per (query, target time).
@@ -52,7 +57,7 @@ __kernel void track_blend(const uint nq, const int K, const int T, const int wid
         if (w <= 0.f) continue;
         const uint i = ids[(size_t)q * K + k];
         const float3 mu = position_at(i, means, pos_coefs, basis + (size_t)t * TRAJ_NB);
-        acc += w * (float3)((mu.x + 1.f) * 0.5f * (float)width - 0.5f, (mu.y + 1.f) * 0.5f * (float)height - 0.5f, mu.z);
+        acc += w * track_pixel(mu, width, height);
         ws += w;
     }
     const float inv = ws > 0.f ? 1.f / ws : 0.f;
@@ -107,15 +112,12 @@ __kernel void track_blend_robust(const uint nq, const int K, const int T, const 
         const float wk = weights[(size_t)q * K + k];
         if (wk <= 0.f) continue;
         const uint i = ids[(size_t)q * K + k];
-        const float3 mu = position_at(i, means, pos_coefs, basis + (size_t)t * TRAJ_NB);
-        float2 p = (float2)((mu.x + 1.f) * 0.5f * (float)width - 0.5f, (mu.y + 1.f) * 0.5f * (float)height - 0.5f);
-        if (tq >= 0) {
-            const float3 m0 = position_at(i, means, pos_coefs, basis + (size_t)tq * TRAJ_NB);
-            p -= (float2)((m0.x + 1.f) * 0.5f * (float)width - 0.5f, (m0.y + 1.f) * 0.5f * (float)height - 0.5f);
-        }
-        du[n] = p.x;
-        dv[n] = p.y;
-        dz[n] = mu.z;
+        const float3 p = track_pixel(position_at(i, means, pos_coefs, basis + (size_t)t * TRAJ_NB), width, height);
+        const float3 p0 = tq >= 0 ? track_pixel(position_at(i, means, pos_coefs, basis + (size_t)tq * TRAJ_NB), width, height)
+                                  : (float3)(0.f, 0.f, 0.f);
+        du[n] = p.x - p0.x;
+        dv[n] = p.y - p0.y;
+        dz[n] = p.z;
         w[n] = wk;
         wsum += wk;
         ++n;
