@@ -90,7 +90,9 @@ inline float weighted_median(const int n, const float* v, const float* w, const 
 // weighted mean depth z_k(t), their weight), or (m, the weighted median z, the total weight) when trim <= 0;
 // (0, 0, 0, 0) when no weight is left. A minority of Gaussians drawn at the query that move another way
 // (a fit's stray or background ones) then does not drag the point between the two motions, as the weighted
-// mean (track_blend) does. One work-item per (query, target time); K <= VGR_TRACK_MAX_K.
+// mean (track_blend) does. One work-item per (query, target time); K <= VGR_TRACK_MAX_K. Its private arrays
+// (1.3 KB a work-item) live in scratch memory on GPUs: it runs once per query and frame of a read-out, not in
+// a training step.
 __kernel void track_blend_robust(const uint nq, const int K, const int T, const int width, const int height,
                                  const float trim,
                                  __global const uint* ids,         // [Q,K]
