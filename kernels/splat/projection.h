@@ -45,6 +45,22 @@ typedef struct {
     float det;
 } EwaCovariance;
 
+// The screen covariance (low-passed) and its determinant from U = the first two rows of W R S (e->U, [6]
+// values of type T: float, or float8 in projection_lanes.h), for an image of width x height. One definition
+// for the scalar and the lanes EWA: the same math in either type.
+#define VGR_EWA_SCREEN_COV(T, e, width, height)                                                               \
+    do {                                                                                                    \
+        const T* U_ = (e)->U;                                                                               \
+        const T sxx_ = U_[0] * U_[0] + U_[1] * U_[1] + U_[2] * U_[2];                                         \
+        const T sxy_ = U_[0] * U_[3] + U_[1] * U_[4] + U_[2] * U_[5];                                         \
+        const T syy_ = U_[3] * U_[3] + U_[4] * U_[4] + U_[5] * U_[5];                                         \
+        const float fx_ = 0.5f * (float)(width), fy_ = 0.5f * (float)(height);                              \
+        (e)->c00 = fx_ * fx_ * sxx_ + VGR_LOWPASS;                                                          \
+        (e)->c01 = fx_ * fy_ * sxy_;                                                                        \
+        (e)->c11 = fy_ * fy_ * syy_ + VGR_LOWPASS;                                                          \
+        (e)->det = (e)->c00 * (e)->c11 - (e)->c01 * (e)->c01;                                               \
+    } while (0)
+
 inline void ewa_covariance(float4 q, float3 log_scale, const float* V, int width, int height, EwaCovariance* e) {
     e->qn = rsqrt(max(dot(q, q), 1e-30f));
     e->qh = q * e->qn;
@@ -58,15 +74,7 @@ inline void ewa_covariance(float4 q, float3 log_scale, const float* V, int width
             e->Wm[a * 3 + c] = V[a * 3 + 0] * e->R[0 * 3 + c] + V[a * 3 + 1] * e->R[1 * 3 + c] + V[a * 3 + 2] * e->R[2 * 3 + c];
             e->U[a * 3 + c] = e->Wm[a * 3 + c] * e->s[c];
         }
-    const float* U = e->U;
-    const float sxx = U[0] * U[0] + U[1] * U[1] + U[2] * U[2];
-    const float sxy = U[0] * U[3] + U[1] * U[4] + U[2] * U[5];
-    const float syy = U[3] * U[3] + U[4] * U[4] + U[5] * U[5];
-    const float fx = 0.5f * (float)width, fy = 0.5f * (float)height;
-    e->c00 = fx * fx * sxx + VGR_LOWPASS;
-    e->c01 = fx * fy * sxy;
-    e->c11 = fy * fy * syy + VGR_LOWPASS;
-    e->det = e->c00 * e->c11 - e->c01 * e->c01;
+    VGR_EWA_SCREEN_COV(float, e, width, height);
 }
 
 // What project_forward (and its lanes form) writes for a culled Gaussian i besides its depth: no splat,

@@ -7,6 +7,7 @@
 
 #include "common/quat.h"
 #include "common/splat_constants.h"
+#include "splat/projection.h"
 
 typedef struct {
     float8 w, x, y, z;  // normalised quaternion
@@ -36,15 +37,7 @@ __attribute__((always_inline)) inline void ewa_covariance_lanes(float8 qw, float
             e->Wm[a * 3 + c] = V[a * 3 + 0] * R[0 * 3 + c] + V[a * 3 + 1] * R[1 * 3 + c] + V[a * 3 + 2] * R[2 * 3 + c];
             e->U[a * 3 + c] = e->Wm[a * 3 + c] * e->s[c];
         }
-    const float8* U = e->U;
-    const float8 sxx = U[0] * U[0] + U[1] * U[1] + U[2] * U[2];
-    const float8 sxy = U[0] * U[3] + U[1] * U[4] + U[2] * U[5];
-    const float8 syy = U[3] * U[3] + U[4] * U[4] + U[5] * U[5];
-    const float fx = 0.5f * (float)width, fy = 0.5f * (float)height;
-    e->c00 = fx * fx * sxx + VGR_LOWPASS;
-    e->c01 = fx * fy * sxy;
-    e->c11 = fy * fy * syy + VGR_LOWPASS;
-    e->det = e->c00 * e->c11 - e->c01 * e->c01;
+    VGR_EWA_SCREEN_COV(float8, e, width, height);
 }
 
 #endif
