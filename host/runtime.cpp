@@ -82,6 +82,27 @@ void Kernel::set_raw(cl_uint i, size_t size, const void* value) {
     if (err != CL_SUCCESS) throw ClError("clSetKernelArg(" + name_ + ", arg " + std::to_string(i) + ")", err, device_);
 }
 
+void Kernel::track_buffer(cl_uint i, std::weak_ptr<const void> life, const std::string& name) {
+    const bool set = !life.expired();
+    if (!set && i >= buffer_args_.size()) return;
+    if (i >= buffer_args_.size()) buffer_args_.resize(i + 1);
+    BufferArg& a = buffer_args_[i];
+    a.set = set;
+    if (set) {
+        a.life = std::move(life);
+        if (a.name != name) a.name = name;
+    } else {
+        a.life.reset();
+    }
+}
+
+void Kernel::check_buffers() const {
+    for (size_t i = 0; i < buffer_args_.size(); ++i)
+        if (buffer_args_[i].set && buffer_args_[i].life.expired())
+            throw LaunchError("kernel " + name_ + ": argument " + std::to_string(i) + " (buffer '" + buffer_args_[i].name +
+                              "') was released after it was set; set the kernel's arguments again before launching it");
+}
+
 // ---------------------------------------------------------------------------------------------------
 Runtime::Runtime(const std::string& selector, RuntimeOptions options)
     : Runtime(select_device(selector), std::move(options)) {}
@@ -335,6 +356,7 @@ void Runtime::launch(const Kernel& k, const Range& global, const Range& local) {
     if (!k.get()) throw LaunchError("launch of an empty kernel object");
     for (size_t i = 0; i < global.dims; ++i)
         if (global.v[i] == 0) return;
+    k.check_buffers();
     const bool auto_local = local.v[0] == 0;
     if (!auto_local) {
         if (local.dims != global.dims)

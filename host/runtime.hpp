@@ -82,16 +82,29 @@ private:
     template <typename T> void set_arg(cl_uint i, const Buffer<T>& b) {
         cl_mem m = b.mem();
         set_raw(i, sizeof(cl_mem), &m);
+        track_buffer(i, m ? b.life() : std::weak_ptr<const void>(), b.name());
     }
     void set_arg(cl_uint i, const Local& l) {
         set_raw(i, l.bytes, nullptr);
         dynamic_local_[i] = l.bytes;
+        track_buffer(i, {}, {});
     }
     template <typename T> void set_arg(cl_uint i, const T& v) {
         static_assert(std::is_trivially_copyable<T>::value, "kernel scalar arguments must be trivially copyable");
         set_raw(i, sizeof(T), &v);
+        track_buffer(i, {}, {});
     }
     void set_raw(cl_uint i, size_t size, const void* value);
+    // Remembers the buffer set as argument i (an empty token: none), for check_buffers().
+    void track_buffer(cl_uint i, std::weak_ptr<const void> life, const std::string& name);
+    // Throws LaunchError when a buffer argument was released after it was set.
+    void check_buffers() const;
+
+    struct BufferArg {
+        std::weak_ptr<const void> life;
+        std::string name;
+        bool set = false;
+    };
 
     Handle<cl_kernel> k_;
     std::string name_;
@@ -99,6 +112,7 @@ private:
     size_t max_wg_ = 0;
     unsigned long long static_local_ = 0;
     std::map<cl_uint, size_t> dynamic_local_;  // __local arguments set so far
+    std::vector<BufferArg> buffer_args_;        // [argument index] the buffers set so far
 };
 
 // An N-dimensional launch size.

@@ -146,6 +146,40 @@ TEST_CASE("runtime: launch limits are checked before enqueueing") {
     });
 }
 
+TEST_CASE("runtime: a buffer argument released before the launch is refused, not launched") {
+    test::for_each_device([](Runtime& rt) {
+        auto k = rt.kernel("common/smoke.cl", "add_f32");
+        auto a = rt.upload(std::vector<float>(16, 1.f), "a");
+        auto c = rt.alloc<float>(16, "c");
+        {
+            auto gone = rt.upload(std::vector<float>(16, 2.f), "gone");
+            k.args(a, gone, c, uint32_t(16));
+        }
+        try {
+            rt.launch(k, Range(16));
+            FAIL("expected LaunchError");
+        } catch (const LaunchError& e) {
+            const std::string msg = e.what();
+            CHECK(msg.find("add_f32") != std::string::npos);
+            CHECK(msg.find("argument 1") != std::string::npos);
+            CHECK(msg.find("'gone'") != std::string::npos);
+        }
+        // A share keeps the memory, and so the argument, alive; setting the arguments again clears the refusal.
+        auto b = rt.upload(std::vector<float>(16, 3.f), "b");
+        {
+            Buffer<float> shared = b.share();
+            b = Buffer<float>();
+            k.args(a, shared, c, uint32_t(16));
+            b = std::move(shared);
+        }
+        rt.launch(k, Range(16));
+        CHECK(rt.read(c, 2, 0) == std::vector<float>{4.f, 4.f});
+        k.args(a, a, c, uint32_t(16));
+        rt.launch(k, Range(16));
+        CHECK(rt.read(c, 2, 0) == std::vector<float>{2.f, 2.f});
+    });
+}
+
 TEST_CASE("runtime: program cache in memory and on disk, corrupt entries rebuilt") {
     const auto dir = test::scratch_dir("cache");
     const std::string src = "__kernel void twice(__global float* x) { x[get_global_id(0)] *= 2.0f; }\n";
