@@ -18,7 +18,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("fit", "Fit a Video Gaussian Representation to a scene (or a video)");
     static FitOptions o;
     static std::string input, config_file, size, frames;
-    static bool no_depth = false, no_flow = false, no_arap = false, no_labels = false, no_features = false, no_gflow = false, no_gmask = false, no_mask_depth = false, no_order = false;
+    static bool no_depth = false, no_flow = false, no_arap = false, no_labels = false, no_features = false, no_gflow = false, no_gmask = false, no_mask_depth = false, no_order = false, no_occlusion_depth = false;
     static TrainConfig& c = o.config;
     static CLI::App* cmd_ptr = cmd;
     cmd->add_option("scene", input, "Scene folder from vgr prep, or a video / frame folder")->required();
@@ -50,6 +50,8 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_flag("--no-gmask", no_gmask, "Switch the per-Gaussian mask term off");
     cmd->add_flag("--no-order", no_order, "Switch the occlusion-order term off");
     cmd->add_flag("--no-mask-depth", no_mask_depth, "Without a depth prior, do not derive a layered one from the masks");
+    cmd->add_flag("--no-occlusion-depth", no_occlusion_depth,
+                  "Without a depth prior and masks, do not derive a layered one from the motion prior's occlusions");
     cmd->add_flag("--no-labels", no_labels, "Switch the label loss off");
     cmd->add_flag("--no-features", no_features, "Switch the feature loss off");
     static bool deterministic = false;
@@ -113,6 +115,7 @@ void add_fit_command(CLI::App& app, Action& action) {
             if (no_gmask) base.use_gmask = false;
             if (no_order) base.use_order = false;
             if (no_mask_depth) base.depth_from_masks = false;
+            if (no_occlusion_depth) base.depth_from_occlusions = false;
             if (no_labels) base.use_labels = false;
             if (no_features) base.use_features = false;
             if (deterministic) base.deterministic = true;

@@ -16,6 +16,7 @@
 #include "splat/random_gaussians.hpp"
 #include "train/fit_state.hpp"
 #include "train/init.hpp"
+#include "train/occlusion_depth.hpp"
 #include "vgr/splat.hpp"
 
 namespace vgr::bench {
@@ -184,7 +185,10 @@ nlohmann::json bench_step(const std::string& device, const StepWorkload& w, bool
     const bool real = !w.scene_dir.empty();
     Scene scene = real ? load_scene(w.scene_dir) : synthetic_scene(w);
     const TrainConfig cfg = bench_train_config(w);
-    if (real && cfg.use_depth && cfg.depth_from_masks) layered_depth_from_masks(scene, cfg.depth_occluders);  // as vgr fit does
+    if (real && cfg.use_depth) {  // as vgr fit does
+        const bool masks = cfg.depth_from_masks && layered_depth_from_masks(scene, cfg.depth_occluders);
+        if (!masks && cfg.depth_from_occlusions) layered_depth_from_occlusions(scene);
+    }
     const ModelConfig mc = model_config(scene, cfg);
     RuntimeOptions ro;
     ro.profiling = true;

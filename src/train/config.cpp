@@ -16,7 +16,7 @@ namespace vgr {
 // Configuration as JSON: one table of fields, used by --config, the checkpoint and summary.json.
 #define VGR_TRAIN_FIELDS(X)                                                                              \
     X(iters) X(seed) X(P) X(L) X(L_rot) X(w_render) X(w_depth) X(w_flow) X(w_arap) X(w_label) X(w_feature)       \
-    X(use_depth) X(depth_from_masks) X(depth_occluders) X(mask_depth_loss) X(w_mask_depth) X(depth_detached) X(labels_attached) X(deterministic) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
+    X(use_depth) X(depth_from_masks) X(depth_from_occlusions) X(depth_occluders) X(mask_depth_loss) X(w_mask_depth) X(depth_detached) X(labels_attached) X(deterministic) X(use_flow) X(use_arap) X(use_labels) X(use_features) X(arap_nodes) X(arap_every)        \
     X(arap_radius) X(flow_min_alpha) X(w_gflow) X(use_gflow) X(w_gmask) X(label_balance) X(use_gmask) X(gmask_range) X(w_order) X(use_order) X(order_margin) X(w_smooth) X(pair_near) X(pair_near_range) X(adam_selective) X(init_depth_hold) X(init_extrapolate) X(init_neighbours) X(init_mask_carry) X(init_mask_turn) X(init_mask_snap) X(init_mask_hide) X(init_labels) X(gflow_margin) X(gflow_max_spread) X(lr_pos0) X(lr_pos1) X(lr_color) X(lr_scale) X(lr_rot)   \
     X(lr_opacity) X(lr_attr) X(lr_poly0) X(lr_poly1) X(lr_fourier0) X(lr_fourier1) X(densify_from)      \
     X(densify_every) X(densify_until) X(opacity_reset_every) X(grad_threshold) X(min_opacity)           \

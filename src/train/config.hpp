@@ -32,6 +32,9 @@ struct TrainConfig {
     bool use_depth = true, use_flow = true, use_arap = true, use_labels = true, use_features = true;
     // Without a depth prior, masks give a layered one (objects in front of the background; scene.hpp).
     bool depth_from_masks = true;
+    // Without a depth prior and without masks, a layered one from the motion prior's occlusions
+    // (occlusion_depth.hpp): surfaces whose tracks disappear under another's go behind it. Initial depths only.
+    bool depth_from_occlusions = true;
     // In that layered depth, background pixels that hide part of an object in front of it (mask_occluders,
     // scene.hpp: a trunk the masks call background crossing the object); the initialisation gives the
     // background tracks that pass over them that depth and leaves an object's targets hidden behind them.

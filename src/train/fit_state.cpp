@@ -91,7 +91,7 @@ FitState::FitState(Runtime& rt, const Scene& s, const TrainConfig& cfg, const Ho
             label_w_.push_back(rt.upload(w, "label.pix_w"));
         }
     if (mc_.features > 0) feature_w_ = rt.upload(std::vector<float>(2 * (size_t)mc_.features, 1.f), "feature.pix_w");
-    const bool layers = s.has_depth() && s.depth_source == "masks";
+    const bool layers = s.has_depth() && (s.depth_source == "masks" || s.depth_source == "occlusions");
     depth_metric_ = cfg.use_depth && layers && !cfg.mask_depth_loss && cfg.w_mask_depth > 0;
     depth_w_ = depth_metric_ ? cfg.w_mask_depth : cfg.w_depth;
     use_depth_ = depth_metric_ || (cfg.use_depth && cfg.w_depth > 0 && s.has_depth() && (!layers || cfg.mask_depth_loss));

@@ -58,6 +58,10 @@ struct DepthMap {
 DepthMap depth_map(const Scene& s) {
     DepthMap m;
     if (!s.has_depth()) return m;
+    if (s.depth_source == "occlusions") {  // layered_depth_from_occlusions: levels in [object, background]
+        m.lo = kLayerObject, m.hi = kLayerBackground, m.on = true;
+        return m;
+    }
     if (s.depth_source == "masks") {
         m.lo = kLayerObject, m.hi = kLayerBackground, m.on = true;
         m.lowest = (kLayerOccluder - kLayerObject) / (kLayerBackground - kLayerObject);

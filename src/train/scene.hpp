@@ -30,7 +30,7 @@ struct Scene {
     // Depth-order pairs from the flows' occlusions (priors.order, order/pairs.npy): [P,5] of t, x, y of the
     // pixel behind, x, y of the pixel in front; empty when not given.
     std::vector<float> order_pairs;
-    std::string depth_source = "prior";        // "prior", or "masks" (layered_depth_from_masks)
+    std::string depth_source = "prior";        // "prior", "masks" (layered_depth_from_masks) or "occlusions"
     bool has_depth() const { return !depth.empty(); }
     bool has_tracks() const { return !tracks.empty(); }
 };

@@ -19,6 +19,7 @@
 #include "train/checkpoint.hpp"
 #include "train/fit_state.hpp"
 #include "train/image_loss.hpp"
+#include "train/occlusion_depth.hpp"
 #include "train/report.hpp"
 
 namespace vgr {
@@ -139,6 +140,10 @@ FitSummary fit(const FitOptions& o) {
             (cfg.mask_depth_loss ? ""
              : cfg.w_mask_depth > 0 ? "; the rendered depth held at its layers (w_mask_depth)"
                                     : " for the initial depths; no depth loss on it (mask_depth_loss, w_mask_depth)"));
+    else if (OcclusionDepthStats od; cfg.use_depth && cfg.depth_from_occlusions && layered_depth_from_occlusions(scene, &od))
+        say("no depth prior and no masks: a layered depth from the motion prior's occlusions for the initial depths (" +
+            std::to_string(od.events) + " occlusions of " + std::to_string(od.tracks) + " tracks, " +
+            std::to_string(od.ordered) + " tracks ordered)");
     else if (!scene.has_depth() || !cfg.use_depth)
         say("warning: no depth term (no depth prior and no masks, or --no-depth): which surface is in front is learned "
             "from the frames alone");
