@@ -465,7 +465,11 @@ HostModel initialise_model(Runtime& rt, const Scene& s, const TrainConfig& cfg, 
             const float* d = &tr[((size_t)cand[i].first * s.track_points + cand[i].second) * 4];
             seeds.push_back({cand[i].first, cand[i].second, d[0], d[1]});
         }
-        method = "tracks lifted with " + std::string(dm.on ? "the depth prior" : "constant depth") +
+        const char* lifted = !dm.on                            ? "constant depth"
+                             : s.depth_source == "masks"       ? "the masks' layered depth"
+                             : s.depth_source == "occlusions" ? "the occlusions' layered depth"
+                                                               : "the depth prior";
+        method = "tracks lifted with " + std::string(lifted) +
                  ", trajectories fitted by least squares";
     } else if (dm.on) {
         for (size_t i = 0; i < n; ++i) seeds.push_back({(int)(rng() % T), -1, (float)uni(0, W - 1), (float)uni(0, H - 1)});
