@@ -229,8 +229,8 @@ std::vector<float> occlusion_track_depths(const Scene& s, OcclusionDepthStats* s
             Eigen::SparseMatrix<double> A((Eigen::Index)K, (Eigen::Index)K);
             A.setFromTriplets(trip.begin(), trip.end());
             Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper> cg;
-            cg.setTolerance(1e-6);
-            cg.setMaxIterations(4000);
+            cg.setTolerance(1e-4);
+            cg.setMaxIterations(1000);
             cg.compute(A);
             d = cg.solveWithGuess(b, d);
             bool changed = false;
