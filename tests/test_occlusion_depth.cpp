@@ -8,12 +8,17 @@
 #include <filesystem>
 #include <random>
 
+#include <fstream>
+#include <nlohmann/json.hpp>
+
 #include "eval/synth.hpp"
 #include "io/npy.hpp"
+#include "model/model.hpp"
 #include "prep/prep.hpp"
 #include "scratch_dir.hpp"
 #include "train/occlusion_depth.hpp"
 #include "train/scene.hpp"
+#include "train/trainer.hpp"
 
 using namespace vgr;
 
@@ -151,4 +156,26 @@ TEST_CASE("occlusion depth: a synthetic clip prepared from its frames alone orde
     MESSAGE("pairs in the exact order " << right << ", reversed " << wrong << ", tied " << tied);
     CHECK(right > 2 * wrong);
     CHECK(right > tied);
+
+    // vgr fit derives it (summary.json names it) and lifts the initial Gaussians with it; without it every
+    // Gaussian starts at one depth.
+    for (bool on : {true, false}) {
+        FitOptions fo;
+        fo.scene_dir = (d / "scene").string();
+        fo.output_dir = (d / (on ? "fit-on" : "fit-off")).string();
+        fo.quiet = true;
+        fo.config.iters = 0;
+        fo.config.P = 2, fo.config.L = 2, fo.config.init_gaussians = 2000;
+        fo.config.depth_from_occlusions = on;
+        fit(fo);
+        nlohmann::json sum;
+        std::ifstream(d / (on ? "fit-on" : "fit-off") / "summary.json") >> sum;
+        CHECK(sum["priors"]["depth_source"] == (on ? "occlusions" : "none"));
+        const HostModel m = load_model((d / (on ? "fit-on" : "fit-off") / "model").string());
+        float zlo = 1e9f, zhi = -1e9f;
+        for (size_t i = 0; i < m.count; ++i) zlo = std::min(zlo, m.means[3 * i + 2]), zhi = std::max(zhi, m.means[3 * i + 2]);
+        CAPTURE(on);
+        if (on) CHECK(zhi - zlo > 0.5f);
+        else CHECK(zhi - zlo < 1e-3f);
+    }
 }
