@@ -2,6 +2,8 @@
 // order from occlusions").
 #include "train/occlusion_depth.hpp"
 
+#include "train/track_index.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <utility>
@@ -27,70 +29,10 @@ constexpr float kLookCells = 0.75f, kSamePx = 0.4f, kSameRel = 0.2f, kOtherPx = 
 constexpr double kPairWeight = 1.0, kGauge = 1e-3;
 constexpr int kActiveRounds = 4;
 
-struct Tracks {
-    int T = 0, N = 0;
-    std::vector<int> query;                  // [K] query frame of track k
-    std::vector<const float*> base;          // [K] its row at frame 0 (stride N * 4 floats per frame)
-    const float* at(size_t k, int t) const { return base[k] + (size_t)t * N * 4; }
-    bool seen(size_t k, int t) const { return t >= 0 && t < T && at(k, t)[2] > 0.5f; }
-    size_t size() const { return base.size(); }
-};
-
-// The visible tracks of every frame, binned in cells of `cell` px.
-class Bins {
-public:
-    Bins(const Tracks& tr, int W, int H, float cell) : cell_(cell) {
-        cw_ = (int)std::ceil((W + 2.0f) / cell) + 1;
-        ch_ = (int)std::ceil((H + 2.0f) / cell) + 1;
-        start_.resize(tr.T);
-        ids_.resize(tr.T);
-        std::vector<std::pair<int, uint32_t>> b;
-        for (int t = 0; t < tr.T; ++t) {
-            b.clear();
-            for (size_t k = 0; k < tr.size(); ++k)
-                if (tr.seen(k, t)) b.emplace_back(cell_of(tr.at(k, t)[0], tr.at(k, t)[1]), (uint32_t)k);
-            std::sort(b.begin(), b.end());
-            auto& st = start_[t];
-            st.assign((size_t)cw_ * ch_ + 1, 0);
-            for (const auto& e : b) ++st[(size_t)e.first + 1];
-            for (size_t c = 1; c < st.size(); ++c) st[c] += st[c - 1];
-            ids_[t].resize(b.size());
-            for (size_t i = 0; i < b.size(); ++i) ids_[t][i] = b[i].second;
-        }
-    }
-    // Calls f(k) for the tracks seen at t in the cells within `radius` px of (x, y) (a superset of the disc).
-    template <typename F> void near(int t, float x, float y, float radius, F&& f) const {
-        const int r = (int)std::ceil(radius / cell_);
-        const int cx = cx_of(x), cy = cy_of(y);
-        for (int yy = std::max(0, cy - r); yy <= std::min(ch_ - 1, cy + r); ++yy)
-            for (int xx = std::max(0, cx - r); xx <= std::min(cw_ - 1, cx + r); ++xx) {
-                const size_t c = (size_t)yy * cw_ + xx;
-                for (uint32_t i = start_[t][c]; i < start_[t][c + 1]; ++i) f(ids_[t][i]);
-            }
-    }
-    // The same, cell by cell: f(cell index, k).
-    template <typename F> void cells(int t, float x, float y, F&& f) const {
-        const int cx = cx_of(x), cy = cy_of(y);
-        for (int yy = std::max(0, cy - 1); yy <= std::min(ch_ - 1, cy + 1); ++yy)
-            for (int xx = std::max(0, cx - 1); xx <= std::min(cw_ - 1, cx + 1); ++xx) {
-                const size_t c = (size_t)yy * cw_ + xx;
-                for (uint32_t i = start_[t][c]; i < start_[t][c + 1]; ++i) f(c, ids_[t][i]);
-            }
-    }
-
-private:
-    int cx_of(float x) const { return std::clamp((int)std::floor((x + 1.0f) / cell_), 0, cw_ - 1); }
-    int cy_of(float y) const { return std::clamp((int)std::floor((y + 1.0f) / cell_), 0, ch_ - 1); }
-    int cell_of(float x, float y) const { return cy_of(y) * cw_ + cx_of(x); }
-    float cell_;
-    int cw_ = 0, ch_ = 0;
-    std::vector<std::vector<uint32_t>> start_, ids_;
-};
-
-bool comoving(const Tracks& tr, size_t i, size_t j) {
+bool comoving(const TrackIndex& tr, int T, size_t i, size_t j) {
     int common = 0;
     float ox = 0, oy = 0, tol = 0;
-    for (int t = 0; t < tr.T; ++t) {
+    for (int t = 0; t < T; ++t) {
         if (!tr.seen(i, t) || !tr.seen(j, t)) continue;
         const float dx = tr.at(i, t)[0] - tr.at(j, t)[0], dy = tr.at(i, t)[1] - tr.at(j, t)[1];
         if (common++ == 0) {
@@ -104,7 +46,7 @@ bool comoving(const Tracks& tr, size_t i, size_t j) {
 }
 
 // Velocity of track k into frame t from frame t - dir, when seen at both.
-bool velocity(const Tracks& tr, size_t k, int t, int dir, float& vx, float& vy) {
+bool velocity(const TrackIndex& tr, size_t k, int t, int dir, float& vx, float& vy) {
     if (!tr.seen(k, t) || !tr.seen(k, t - dir)) return false;
     vx = tr.at(k, t)[0] - tr.at(k, t - dir)[0];
     vy = tr.at(k, t)[1] - tr.at(k, t - dir)[1];
@@ -114,35 +56,30 @@ bool velocity(const Tracks& tr, size_t k, int t, int dir, float& vx, float& vy) 
 }  // namespace
 
 std::vector<float> occlusion_track_depths(const Scene& s, OcclusionDepthStats* stats) {
-    Tracks tr;
-    tr.T = s.frames;
-    tr.N = s.track_points;
-    if (!s.has_tracks() || tr.N <= 0 || tr.T < 2) return {};
-    for (const auto& [q, data] : s.tracks)
-        for (int p = 0; p < tr.N; ++p) {
-            tr.query.push_back(q);
-            tr.base.push_back(data.data() + (size_t)p * 4);
-        }
-    const size_t K = tr.size();
+    const int T = s.frames;
+    if (!s.has_tracks() || s.track_points <= 0 || T < 2) return {};
     const int W = s.width, H = s.height;
-    const float g = (float)std::sqrt((double)W * H / (double)tr.N);  // the prior's grid spacing
-    const Bins bins(tr, W, H, g);
+    const float g = (float)std::sqrt((double)W * H / (double)s.track_points);  // the prior's grid spacing
+    const TrackIndex tr(s, g);  // cells of g: the 3x3 around a point hold every track within g of it
+    std::vector<int> query;     // [K] each track's query frame
+    for (const auto& [q, data] : s.tracks) query.insert(query.end(), (size_t)s.track_points, q);
+    const size_t K = tr.size();
 
     // Links: at its query frame, each track against up to 3 tracks of each of the 9 cells around it.
     std::vector<std::pair<uint32_t, uint32_t>> links;
     for (size_t i = 0; i < K; ++i) {
-        const int q = tr.query[i];
+        const int q = query[i];
         if (!tr.seen(i, q)) continue;
         const float x = tr.at(i, q)[0], y = tr.at(i, q)[1];
         size_t last_cell = (size_t)-1;
         int tried = 0;
-        bins.cells(q, x, y, [&](size_t c, uint32_t j) {
+        tr.near_by_cell(q, x, y, [&](size_t c, size_t j) {
             if (c != last_cell) last_cell = c, tried = 0;
             if (j <= i || tried >= 3) return;
             const float dx = tr.at(j, q)[0] - x, dy = tr.at(j, q)[1] - y;
             if (dx * dx + dy * dy > 2.25f * g * g) return;
             ++tried;
-            if (comoving(tr, i, j)) links.emplace_back((uint32_t)i, (uint32_t)j);
+            if (comoving(tr, T, i, j)) links.emplace_back((uint32_t)i, (uint32_t)j);
         });
     }
 
@@ -153,12 +90,12 @@ std::vector<float> occlusion_track_depths(const Scene& s, OcclusionDepthStats* s
     const float margin = g;
     std::vector<std::pair<float, uint32_t>> found;
     for (size_t a = 0; a < K; ++a) {
-        const int q = tr.query[a];
+        const int q = query[a];
         if (!tr.seen(a, q)) continue;
         for (int dir : {1, -1}) {
             int t = q;
             while (tr.seen(a, t + dir)) t += dir;
-            if (t + dir < 0 || t + dir >= tr.T) continue;  // seen to the clip's end
+            if (t + dir < 0 || t + dir >= T) continue;  // seen to the clip's end
             const float x = tr.at(a, t)[0], y = tr.at(a, t)[1];
             if (x < margin || y < margin || x > W - 1 - margin || y > H - 1 - margin) continue;  // left the image
             float vx = 0, vy = 0, wx, wy;
@@ -172,13 +109,13 @@ std::vector<float> occlusion_track_depths(const Scene& s, OcclusionDepthStats* s
             std::vector<uint32_t> fronts;
             for (int k = 1; k <= kLookFrames; ++k) {
                 const int u = t + k * dir;
-                if (u < 0 || u >= tr.T) break;
+                if (u < 0 || u >= T) break;
                 const float px = x + vx * (float)k, py = y + vy * (float)k, r = kLookCells * g;
                 found.clear();
-                bins.near(u, px, py, r, [&](uint32_t j) {
+                tr.near(u, px, py, [&](size_t j) {
                     const float dx = tr.at(j, u)[0] - px, dy = tr.at(j, u)[1] - py;
                     const float d2 = dx * dx + dy * dy;
-                    if (d2 <= r * r) found.emplace_back(d2, j);
+                    if (d2 <= r * r) found.emplace_back(d2, (uint32_t)j);
                 });
                 std::sort(found.begin(), found.end());
                 int used = 0;
