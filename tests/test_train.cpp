@@ -3213,7 +3213,8 @@ TEST_CASE("train: the occlusion-order term puts the pixels its pairs name in fro
     // A textured disc moving left over a still texture, without depth or masks: prep's occlusion pairs say
     // the disc covers the texture at its edges. Fitted with and without the term, the rendered depth of each
     // pair's front pixel is nearer than its behind pixel's in most pairs with it, and in about as many as
-    // chance gives without it (every depth starts at 1).
+    // chance gives without it (every depth starts at 1: the occlusion depth off in both). With the occlusion
+    // depth instead of the term, the disc starts in front and the pairs come out in order too.
     auto d = test::scratch_dir("train-order");
     const int T = 8, W = 128, H = 96;
     fs::create_directories(d / "in");
@@ -3263,12 +3264,18 @@ TEST_CASE("train: the occlusion-order term puts the pixels its pairs name in fro
     };
     TrainConfig on = small_config(150);
     on.densify_from = 1000;
+    on.depth_from_occlusions = false;
     TrainConfig off = on;
     off.use_order = false;
+    TrainConfig occ = off;
+    occ.depth_from_occlusions = true;
     run_fit(scene, d / "on", on);
     run_fit(scene, d / "off", off);
-    const double with = nearer_share(d / "on"), without = nearer_share(d / "off");
-    MESSAGE("front pixel nearer by 0.01: " << with << " of the pairs with the term, " << without << " without");
+    run_fit(scene, d / "occ", occ);
+    const double with = nearer_share(d / "on"), without = nearer_share(d / "off"), layered = nearer_share(d / "occ");
+    MESSAGE("front pixel nearer by 0.01: " << with << " of the pairs with the term, " << without << " without, "
+                                           << layered << " with the occlusion depth instead");
     CHECK(with > 0.7);
     CHECK(without < 0.5);
+    CHECK(layered > 0.7);
 }

@@ -235,7 +235,9 @@ bool layered_depth_from_occlusions(Scene& s, OcclusionDepthStats* stats) {
         cv::distanceTransform(free, dist, labels, cv::DIST_L2, cv::DIST_MASK_5, cv::DIST_LABEL_PIXEL);
         std::vector<float> of_label((size_t)W * H + 1, middle);
         for (size_t p = 0; p < hw; ++p)
-            if (cnt[p] > 0) of_label[(size_t)labels.at<int>((int)(p / W), (int)(p % W))] = sum[p] / (float)cnt[p];
+            if (cnt[p] > 0)
+                of_label[(size_t)labels.at<int>((int)(p / W), (int)(p % W))] =
+                    std::clamp(sum[p] / (float)cnt[p], kLayerObject, kLayerBackground);
         for (size_t p = 0; p < hw; ++p) depth[(size_t)t][p] = of_label[(size_t)labels.at<int>((int)(p / W), (int)(p % W))];
     }
     s.depth = std::move(depth);

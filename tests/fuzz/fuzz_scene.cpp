@@ -1,5 +1,5 @@
 // Owns: the libFuzzer target of the scene-folder reader (load_scene and layered_depth_from_masks in
-// src/train/scene.cpp): a bundle (fuzz_files.hpp) becomes scene.json plus the prior arrays it names
+// src/train/scene.cpp, layered_depth_from_occlusions in src/train/occlusion_depth.cpp): a bundle (fuzz_files.hpp) becomes scene.json plus the prior arrays it names
 // (depth/, features/, tracks/ .npy files); the frames and masks PNGs are synthesised at the size scene.json
 // declares (up to 48x48, 6 frames) so that the fuzzer reaches the priors. The reader either refuses the
 // folder with an InputError or returns a scene whose arrays the trainer can index as scene.hpp describes.
@@ -103,6 +103,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     if (layered_depth_from_masks(s, true)) {  // with the occluders (the masks moved by object_motion)
         VGR_FUZZ_REQUIRE(!had_depth && s.depth.size() == T, "a layered depth for every frame");
         for (const auto& d : s.depth) VGR_FUZZ_REQUIRE(d.size() == hw, "[H,W] layered depth");
+    } else if (layered_depth_from_occlusions(s)) {  // neither depth nor masks: the tracks' occlusions
+        VGR_FUZZ_REQUIRE(!had_depth && s.objects == 0 && s.depth.size() == T, "an occlusion depth for every frame");
+        for (const auto& d : s.depth) {
+            VGR_FUZZ_REQUIRE(d.size() == hw, "[H,W] occlusion depth");
+            for (float v : d) VGR_FUZZ_REQUIRE(v >= kLayerObject && v <= kLayerBackground, "occlusion depth within its levels");
+        }
     }
     return 0;
 }
