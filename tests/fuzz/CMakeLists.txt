@@ -15,7 +15,7 @@ set(VGR_FUZZ_SOURCES
   ${CMAKE_SOURCE_DIR}/src/io/json_fields.cpp
   ${CMAKE_SOURCE_DIR}/src/io/atomic_file.cpp ${CMAKE_SOURCE_DIR}/src/io/image_io.cpp
   ${CMAKE_SOURCE_DIR}/src/model/model.cpp
-  ${CMAKE_SOURCE_DIR}/src/train/scene.cpp ${CMAKE_SOURCE_DIR}/src/train/checkpoint.cpp
+  ${CMAKE_SOURCE_DIR}/src/train/scene.cpp ${CMAKE_SOURCE_DIR}/src/train/occlusion_depth.cpp ${CMAKE_SOURCE_DIR}/src/train/checkpoint.cpp
   ${CMAKE_SOURCE_DIR}/src/train/config.cpp ${CMAKE_SOURCE_DIR}/src/train/arap_term.cpp
   ${CMAKE_SOURCE_DIR}/src/splat/engine.cpp ${CMAKE_SOURCE_DIR}/src/primitives/device_sort.cpp
   ${CMAKE_SOURCE_DIR}/host/runtime.cpp ${CMAKE_SOURCE_DIR}/host/device.cpp ${CMAKE_SOURCE_DIR}/host/errors.cpp

@@ -16,6 +16,7 @@
 #include "fuzz_files.hpp"
 #include "io/atomic_file.hpp"
 #include "io/image_io.hpp"
+#include "train/occlusion_depth.hpp"
 #include "train/scene.hpp"
 
 using namespace vgr;
