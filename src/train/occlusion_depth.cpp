@@ -178,6 +178,25 @@ std::vector<float> occlusion_track_depths(const Scene& s, OcclusionDepthStats* s
             if (!changed) break;
         }
         for (size_t k = 0; k < K; ++k) depth[k] = std::isfinite(d[(Eigen::Index)k]) ? (float)d[(Eigen::Index)k] : 0.f;
+        // An order belongs to regions, not to single tracks: each track takes the median depth of the tracks
+        // seen within g of it at its query frame (itself included), which removes the lone depths a deforming
+        // surface's tracks get from their own pairs and keeps a surface's where most of its tracks agree.
+        std::vector<float> filtered(K), around;
+        for (size_t i = 0; i < K; ++i) {
+            const int q = query[i];
+            filtered[i] = depth[i];
+            if (!tr.seen(i, q)) continue;
+            const float x = tr.at(i, q)[0], y = tr.at(i, q)[1];
+            around.clear();
+            tr.near(q, x, y, [&](size_t j) {
+                const float dx = tr.at(j, q)[0] - x, dy = tr.at(j, q)[1] - y;
+                if (dx * dx + dy * dy <= g * g) around.push_back(depth[j]);
+            });
+            if (around.empty()) continue;
+            std::nth_element(around.begin(), around.begin() + (std::ptrdiff_t)(around.size() / 2), around.end());
+            filtered[i] = around[around.size() / 2];
+        }
+        depth = std::move(filtered);
     }
     if (stats) {
         stats->tracks = K;
