@@ -65,7 +65,7 @@ TEST_CASE("occlusion depth: a square passing over a still background goes in fro
     const auto d = occlusion_track_depths(s, &st);
     REQUIRE(d.size() == 4 * (size_t)s.track_points);
     MESSAGE("tracks " << st.tracks << " links " << st.links << " events " << st.events << " pairs " << st.pairs
-                      << " ordered " << st.ordered << " spread " << st.spread);
+                      << " ordered " << st.ordered << " depths " << st.nearest << " .. " << st.farthest);
     CHECK(st.events > 0);
     CHECK(st.pairs > 0);
     // Every square track nearer than every background track.
@@ -133,7 +133,7 @@ TEST_CASE("occlusion depth: a synthetic clip prepared from its frames alone orde
     OcclusionDepthStats st;
     REQUIRE(layered_depth_from_occlusions(s, &st));
     MESSAGE("tracks " << st.tracks << " links " << st.links << " events " << st.events << " pairs " << st.pairs
-                      << " ordered " << st.ordered << " spread " << st.spread);
+                      << " ordered " << st.ordered << " depths " << st.nearest << " .. " << st.farthest);
     std::mt19937 rng(5);
     size_t right = 0, wrong = 0, tied = 0;
     const size_t hw = (size_t)s.width * s.height;

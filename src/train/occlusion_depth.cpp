@@ -2,13 +2,13 @@
 // order from occlusions").
 #include "train/occlusion_depth.hpp"
 
-#include "train/track_index.hpp"
-
 #include <algorithm>
 #include <cmath>
 #include <utility>
 #include <Eigen/Sparse>
 #include <opencv2/imgproc.hpp>
+
+#include "train/track_index.hpp"
 
 namespace vgr {
 
@@ -205,7 +205,8 @@ std::vector<float> occlusion_track_depths(const Scene& s, OcclusionDepthStats* s
         stats->pairs = pairs.size();
         std::vector<float> sorted = depth;
         std::sort(sorted.begin(), sorted.end());
-        stats->spread = K ? sorted[(size_t)(0.98 * (K - 1))] - sorted[(size_t)(0.02 * (K - 1))] : 0.0;
+        stats->nearest = K ? sorted[(size_t)(0.02 * (K - 1))] : 0.f;
+        stats->farthest = K ? sorted[(size_t)(0.98 * (K - 1))] : 0.f;
         const float mid = K ? sorted[K / 2] : 0.f;
         stats->ordered = (size_t)std::count_if(depth.begin(), depth.end(), [&](float v) { return std::abs(v - mid) >= 0.5f; });
     }
@@ -218,9 +219,7 @@ bool layered_depth_from_occlusions(Scene& s, OcclusionDepthStats* stats) {
     const auto d = occlusion_track_depths(s, &st);
     if (stats) *stats = st;
     if (d.empty() || st.pairs == 0) return false;
-    std::vector<float> sorted = d;
-    std::sort(sorted.begin(), sorted.end());
-    const float lo = sorted[(size_t)(0.02 * (sorted.size() - 1))], hi = sorted[(size_t)(0.98 * (sorted.size() - 1))];
+    const float lo = st.nearest, hi = st.farthest;
     if (!(hi - lo >= 0.5f)) return false;  // less than half a layer between near and far: nothing ordered
     const int W = s.width, H = s.height, N = s.track_points;
     const size_t hw = (size_t)W * H;

@@ -18,7 +18,7 @@ struct OcclusionDepthStats {
     size_t events = 0;       // track ends read as an occlusion: the track's surface went under another
     size_t pairs = 0;        // (behind, in front) track pairs those gave
     size_t ordered = 0;      // tracks at least half a layer in front of or behind the median track
-    double spread = 0;       // range of the solved depths (layers), 2nd to 98th percentile
+    float nearest = 0, farthest = 0;  // the solved depths' 2nd and 98th percentiles (layers)
 };
 
 // Per-track relative depths (larger = farther, one unit per layer; 0 where nothing orders a track), indexed
