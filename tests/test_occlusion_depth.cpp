@@ -65,9 +65,14 @@ TEST_CASE("occlusion depth: a square passing over a still background goes in fro
     const auto d = occlusion_track_depths(s, &st);
     REQUIRE(d.size() == 4 * (size_t)s.track_points);
     MESSAGE("tracks " << st.tracks << " links " << st.links << " events " << st.events << " pairs " << st.pairs
-                      << " ordered " << st.ordered << " depths " << st.nearest << " .. " << st.farthest);
+                      << " ordered " << st.ordered << " kept " << st.kept << " contradicted " << st.contradicted
+                      << " depths " << st.nearest << " .. " << st.farthest);
     CHECK(st.events > 0);
     CHECK(st.pairs > 0);
+    // The solve agrees with its evidence: most pairs end a layer apart the right way, hardly any the wrong way.
+    CHECK(st.kept + st.contradicted <= st.pairs);
+    CHECK(st.kept > st.pairs / 2);
+    CHECK(st.contradicted * 10 < st.pairs);
     // Every square track nearer than every background track.
     double fg_max = -1e9, bg_min = 1e9;
     size_t k = 0;

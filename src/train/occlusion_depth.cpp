@@ -209,6 +209,11 @@ std::vector<float> occlusion_track_depths(const Scene& s, OcclusionDepthStats* s
         stats->farthest = K ? sorted[(size_t)(0.98 * (K - 1))] : 0.f;
         const float mid = K ? sorted[K / 2] : 0.f;
         stats->ordered = (size_t)std::count_if(depth.begin(), depth.end(), [&](float v) { return std::abs(v - mid) >= 0.5f; });
+        for (const auto& [bk, fk] : pairs) {
+            const float gap = depth[bk] - depth[fk];
+            stats->kept += gap >= 0.5f;
+            stats->contradicted += gap <= -0.5f;
+        }
     }
     return depth;
 }

@@ -18,6 +18,8 @@ struct OcclusionDepthStats {
     size_t events = 0;       // track ends read as an occlusion: the track's surface went under another
     size_t pairs = 0;        // (behind, in front) track pairs those gave
     size_t ordered = 0;      // tracks at least half a layer in front of or behind the median track
+    size_t kept = 0;         // pairs whose solved depths put the behind track at least half a layer behind
+    size_t contradicted = 0; // pairs whose solved depths put it at least half a layer in front
     float nearest = 0, farthest = 0;  // the solved depths' 2nd and 98th percentiles (layers)
 };
 

@@ -143,7 +143,9 @@ FitSummary fit(const FitOptions& o) {
     else if (OcclusionDepthStats od; cfg.use_depth && cfg.depth_from_occlusions && layered_depth_from_occlusions(scene, &od))
         say("no depth prior and no masks: a layered depth from the motion prior's occlusions for the initial depths (" +
             std::to_string(od.events) + " occlusions of " + std::to_string(od.tracks) + " tracks, " +
-            std::to_string(od.ordered) + " tracks ordered)");
+            std::to_string(od.ordered) + " tracks ordered; of " + std::to_string(od.pairs) + " pairs " +
+            std::to_string(od.kept) + " kept, " + std::to_string(od.contradicted) + " contradicted; links " +
+            std::to_string(od.links) + ")");
     else if (!scene.has_depth() || !cfg.use_depth)
         say("warning: no depth term (no depth prior and no masks, or --no-depth): which surface is in front is learned "
             "from the frames alone");
