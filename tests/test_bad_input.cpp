@@ -612,6 +612,8 @@ Group fit_cases() {
                   [](const Ctx& x) { put_bytes(x.d / "out" / "x", "x"); }, " --force"));
     v.back().out = "";
     v.push_back(F("--force with --resume", "{scene}", "--force and --resume do not go together", {}, " --force --resume"));
+    v.push_back(F("--quick with --resume", "{scene}", "--quick sets a new fit's schedule; a resumed fit keeps the one it started with", {},
+                  " --quick --resume"));
     v.push_back(C("VGR_KERNEL_DIR with a training kernel broken", "fit {scene} -o {d}/out -q --iters 5", "OpenCL program 'train/extras.cl' failed to build", out,
                   broken_kernels("train/extras.cl"), "VGR_KERNEL_DIR={d}/k"));
     // --config

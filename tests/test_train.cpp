@@ -2764,6 +2764,25 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
         CHECK(cs.at("config").at("init_gaussians") == 500);
         CHECK(read_log(d / "cli" / "log.jsonl").back().at("arap") == 0.0);
     }
+    {  // --quick: its schedule and cap, under --config and the typed options
+        std::ofstream(d / "quick.json") << R"({"iters": 0, "init_gaussians": 500})";
+        auto quick_fit = [&](const std::string& name, const std::string& extra) {
+            const std::string cmd = std::string(VGR_CLI_PATH) + " fit " + scene.string() + " -o " + (d / name).string() +
+                                    " --quick --config " + (d / "quick.json").string() + extra + " -q > /dev/null 2>&1";
+            CHECK(std::system(cmd.c_str()) == 0);
+            return read_json(d / name / "summary.json").at("config");
+        };
+        const auto q1 = quick_fit("quick1", "");
+        CHECK(q1.at("max_gaussians") == TrainConfig::kQuickMaxGaussians);
+        CHECK(q1.at("iters") == 0);  // --config over --quick
+        CHECK(TrainConfig().max_gaussians != TrainConfig::kQuickMaxGaussians);
+        const auto q2 = quick_fit("quick2", " --max-gaussians 800");
+        CHECK(q2.at("max_gaussians") == 800);  // typed over both
+        TrainConfig c2;
+        c2.apply_quick();
+        CHECK(c2.iters == TrainConfig::kQuickIters);
+        CHECK(c2.iters < TrainConfig().iters);
+    }
     const double secs = std::chrono::duration<double>(clock::now() - t0).count();
     MESSAGE("end-to-end test took " << secs << " s");
     if (!std::getenv("VGR_KEEP_TEST_DIR")) fs::remove_all(d);  // keep it for a look

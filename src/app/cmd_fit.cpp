@@ -18,6 +18,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     auto* cmd = app.add_subcommand("fit", "Fit a Video Gaussian Representation to a scene (or a video)");
     static FitOptions o;
     static std::string input, config_file, size, frames;
+    static bool quick = false;
     static bool no_depth = false, no_flow = false, no_arap = false, no_labels = false, no_features = false, no_gflow = false, no_gmask = false, no_mask_depth = false, no_order = false, no_occlusion_depth = false;
     static TrainConfig& c = o.config;
     static CLI::App* cmd_ptr = cmd;
@@ -25,6 +26,9 @@ void add_fit_command(CLI::App& app, Action& action) {
     cmd->add_option("-o,--output", o.output_dir, "Model folder to write (must not exist, or be empty)")->required();
     add_device_option(cmd, o.device);
     cmd->add_option("--config", config_file, "JSON file of fit options (names as in docs/training.md)");
+    cmd->add_flag("--quick", quick,
+                  "A quicker fit: 2000 steps, at most 70000 Gaussians (about half the time, 2-3 dB lower; "
+                  "--config, --iters and --max-gaussians still override)");
     cmd->add_option("--iters", c.iters, "Training steps")->capture_default_str();
     cmd->add_option("--seed", c.seed, "Random seed")->capture_default_str()->check(non_negative());
     cmd->add_option("--P", c.P, "Polynomial degree of the trajectories")->capture_default_str();
@@ -75,14 +79,19 @@ void add_fit_command(CLI::App& app, Action& action) {
             namespace fs = std::filesystem;
             install_interrupt_handlers();  // SIGINT / SIGTERM: a checkpoint at the end of the step, exit 130 / 143
             // Every option, the checkpoint and the device are checked before anything is computed or written.
-            // The options: the defaults, or on --resume the checkpoint's; then --config; then those typed.
+            // The options: the defaults, or on --resume the checkpoint's; then --quick; then --config; then those
+            // typed.
             const fs::path out = fs::absolute(o.output_dir);
             TrainConfig base;
             if (o.resume && o.force) (void)check_fit_output(out.string(), "", true, true);  // refuses the pair
+            if (quick && o.resume)
+                throw InputError("--quick sets a new fit's schedule; a resumed fit keeps the one it started with "
+                                 "(drop --quick)");
             if (o.resume) {
                 const fs::path dir = find_checkpoint(out);
                 base = checkpoint_config(read_checkpoint_state(dir), dir);
             }
+            if (quick) base.apply_quick();
             if (!config_file.empty()) base.apply_json(read_json_file(config_file, "--config"), config_file);
             auto* me = cmd_ptr;
             auto keep = [&](const char* opt, auto field) {

@@ -164,6 +164,15 @@ struct TrainConfig {
     // L, or auto_fourier_terms(frames) when L < 0.
     int fourier_terms(int frames) const { return L >= 0 ? L : auto_fourier_terms(frames); }
 
+    // `vgr fit --quick`: a shorter schedule and a lower densification cap (docs/training.md "A quicker fit":
+    // about half the default fit's time, 2-3 dB lower, tracking a little lower). Only these two change.
+    static constexpr int kQuickIters = 2000;
+    static constexpr size_t kQuickMaxGaussians = 70000;
+    void apply_quick() {
+        iters = kQuickIters;
+        max_gaussians = kQuickMaxGaussians;
+    }
+
     // Every option's name (the JSON keys), in a fixed order.
     static std::vector<std::string> keys();
     // The value of option `key` as text: the shortest decimal that reads back to the same float, so that two
