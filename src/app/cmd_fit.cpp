@@ -27,7 +27,7 @@ void add_fit_command(CLI::App& app, Action& action) {
     add_device_option(cmd, o.device);
     cmd->add_option("--config", config_file, "JSON file of fit options (names as in docs/training.md)");
     cmd->add_flag("--quick", quick,
-                  "A quicker fit: 2000 steps, at most 70000 Gaussians (about half the time, 2-3 dB lower; "
+                  "A quicker fit: 2000 steps, at most 70000 Gaussians (about half the time, 1.5-3 dB lower; "
                   "--config, --iters and --max-gaussians still override)");
     cmd->add_option("--iters", c.iters, "Training steps")->capture_default_str();
     cmd->add_option("--seed", c.seed, "Random seed")->capture_default_str()->check(non_negative());
