@@ -62,10 +62,16 @@ struct KernelTiming {
 
 class Runtime;
 
-// One kernel of a built program, with the work-group limits the driver reports for it.
+// One kernel of a built program, with the work-group limits the driver reports for it. Move-only: the
+// OpenCL kernel object holds the arguments set on it, and this object tracks them (check_buffers), so a copy
+// would share the first without the second.
 class Kernel {
 public:
     Kernel() = default;
+    Kernel(const Kernel&) = delete;
+    Kernel& operator=(const Kernel&) = delete;
+    Kernel(Kernel&&) = default;
+    Kernel& operator=(Kernel&&) = default;
     const std::string& name() const { return name_; }
     cl_kernel get() const { return k_.get(); }
     size_t max_work_group() const { return max_wg_; }

@@ -614,6 +614,9 @@ Group fit_cases() {
     v.push_back(F("--force with --resume", "{scene}", "--force and --resume do not go together", {}, " --force --resume"));
     v.push_back(F("--quick with --resume", "{scene}", "--quick sets a new fit's schedule; a resumed fit keeps the one it started with", {},
                   " --quick --resume"));
+    v.push_back(F("--quick with --init-gaussians above its cap", "{scene}",
+                  "init_gaussians (80000) must be in 1..max_gaussians (70000) (--quick sets max_gaussians to 70000; --max-gaussians raises it)", {},
+                  " --quick --init-gaussians 80000"));
     v.push_back(C("VGR_KERNEL_DIR with a training kernel broken", "fit {scene} -o {d}/out -q --iters 5", "OpenCL program 'train/extras.cl' failed to build", out,
                   broken_kernels("train/extras.cl"), "VGR_KERNEL_DIR={d}/k"));
     // --config

@@ -2765,19 +2765,21 @@ TEST_CASE("train: a small fit writes its files, beats the mean colour, resumes e
         CHECK(read_log(d / "cli" / "log.jsonl").back().at("arap") == 0.0);
     }
     {  // --quick: its schedule and cap, under --config and the typed options
-        std::ofstream(d / "quick.json") << R"({"iters": 0, "init_gaussians": 500})";
-        auto quick_fit = [&](const std::string& name, const std::string& extra) {
+        std::ofstream(d / "quick.json") << R"({"init_gaussians": 500})";
+        std::ofstream(d / "quick2.json") << R"({"iters": 0, "init_gaussians": 500, "max_gaussians": 900})";
+        auto quick_fit = [&](const std::string& name, const std::string& config, const std::string& extra) {
             const std::string cmd = std::string(VGR_CLI_PATH) + " fit " + scene.string() + " -o " + (d / name).string() +
-                                    " --quick --config " + (d / "quick.json").string() + extra + " -q > /dev/null 2>&1";
+                                    " --quick --config " + (d / config).string() + extra + " -q > /dev/null 2>&1";
             CHECK(std::system(cmd.c_str()) == 0);
             return read_json(d / name / "summary.json").at("config");
         };
-        const auto q1 = quick_fit("quick1", "");
-        CHECK(q1.at("max_gaussians") == TrainConfig::kQuickMaxGaussians);
-        CHECK(q1.at("iters") == 0);  // --config over --quick
+        const auto q1 = quick_fit("quick1", "quick.json", " --iters 0");
+        CHECK(q1.at("max_gaussians") == TrainConfig::kQuickMaxGaussians);  // --quick's cap
+        CHECK(q1.at("iters") == 0);                                         // typed over --quick
         CHECK(TrainConfig().max_gaussians != TrainConfig::kQuickMaxGaussians);
-        const auto q2 = quick_fit("quick2", " --max-gaussians 800");
-        CHECK(q2.at("max_gaussians") == 800);  // typed over both
+        CHECK(quick_fit("quick2", "quick2.json", "").at("max_gaussians") == 900);  // --config over --quick
+        const auto q3 = quick_fit("quick3", "quick2.json", " --max-gaussians 800");
+        CHECK(q3.at("max_gaussians") == 800);  // typed over both
         TrainConfig c2;
         c2.apply_quick();
         CHECK(c2.iters == TrainConfig::kQuickIters);

@@ -129,7 +129,13 @@ void add_fit_command(CLI::App& app, Action& action) {
             if (no_features) base.use_features = false;
             if (deterministic) base.deterministic = true;
             c = base;
-            c.validate();
+            try {
+                c.validate();
+            } catch (const InputError& e) {  // name the cap --quick set when the user did not type one
+                if (!quick || c.max_gaussians != TrainConfig::kQuickMaxGaussians) throw;
+                throw InputError(std::string(e.what()) + " (--quick sets max_gaussians to " +
+                                 std::to_string(TrainConfig::kQuickMaxGaussians) + "; --max-gaussians raises it)");
+            }
             (void)select_device(o.device);  // DeviceSelectionError listing the devices there are
             if (prep::is_scene_dir(input)) {
                 o.scene_dir = input;

@@ -121,6 +121,7 @@ std::vector<float> occlusion_track_depths(const Scene& s, OcclusionDepthStats* s
                 int used = 0;
                 for (const auto& [d2, j] : found) {
                     if (used >= 4) break;
+                    if (j == a) continue;  // the ended track itself, back after a dropout: not its own occluder
                     float jx, jy;
                     if (!velocity(tr, j, u, dir, jx, jy)) continue;
                     ++used;

@@ -28,7 +28,8 @@ struct OcclusionDepthStats {
 std::vector<float> occlusion_track_depths(const Scene& s, OcclusionDepthStats* stats = nullptr);
 
 // Sets s.depth to per-frame layered depth maps in [kLayerObject, kLayerBackground] (nearer = smaller; every
-// pixel takes the depth of the nearest visible track, the middle where none is near) and s.depth_source to
+// pixel takes the depth of the nearest visible track; a frame with no visible track takes the level of an
+// unordered track, relative depth 0) and s.depth_source to
 // "occlusions". Returns false, changing nothing, when the scene has a depth prior or masks, has no tracks, or
 // when the occlusions order nothing (no pair).
 bool layered_depth_from_occlusions(Scene& s, OcclusionDepthStats* stats = nullptr);

@@ -64,10 +64,13 @@ public:
     }
 
 private:
-    // The cell of a position, clamped to the grid (positions off the image fall in its border cells).
+    // The cell of a position, clamped to the grid (positions off the image fall in its border cells; clamped
+    // as floats first, so that a position far off a fine grid cannot overflow the int).
     std::pair<int, int> cell_xy(float x, float y) const {
-        return {std::clamp((int)std::floor((x + 0.5f) / cell_), 0, cw_ - 1),
-                std::clamp((int)std::floor((y + 0.5f) / cell_), 0, ch_ - 1)};
+        const auto cell = [this](float v, int n) {
+            return (int)std::clamp(std::floor((v + 0.5f) / cell_), 0.f, (float)(n - 1));
+        };
+        return {cell(x, cw_), cell(y, ch_)};
     }
     int cell_of(float x, float y) const {
         const auto [cx, cy] = cell_xy(x, y);
