@@ -131,8 +131,9 @@ void add_fit_command(CLI::App& app, Action& action) {
             c = base;
             try {
                 c.validate();
-            } catch (const InputError& e) {  // name the cap --quick set when the user did not type one
-                if (!quick || c.max_gaussians != TrainConfig::kQuickMaxGaussians) throw;
+            } catch (const InputError& e) {  // the start above --quick's cap: name the cap the user did not type
+                if (!quick || c.max_gaussians != TrainConfig::kQuickMaxGaussians || c.init_gaussians <= c.max_gaussians)
+                    throw;
                 throw InputError(std::string(e.what()) + " (--quick sets max_gaussians to " +
                                  std::to_string(TrainConfig::kQuickMaxGaussians) + "; --max-gaussians raises it)");
             }

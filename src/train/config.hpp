@@ -164,8 +164,9 @@ struct TrainConfig {
     // L, or auto_fourier_terms(frames) when L < 0.
     int fourier_terms(int frames) const { return L >= 0 ? L : auto_fourier_terms(frames); }
 
-    // `vgr fit --quick`: a shorter schedule and a lower densification cap (docs/training.md "A quicker fit":
-    // about half the default fit's time, 1.5-3 dB lower, tracking a little lower). Only these two change.
+    // `vgr fit --quick`: a shorter schedule and a lower densification cap (docs/training.md "Options and
+    // defaults", RESULTS.md "A quicker fit": about half the default fit's time, 1.5-3 dB lower, tracking a
+    // little lower). Only these two change.
     static constexpr int kQuickIters = 2000;
     static constexpr size_t kQuickMaxGaussians = 70000;
     void apply_quick() {
